@@ -1,0 +1,362 @@
+"""Du-PCB: the main replay buffer D with PMIC's positive and negative buffers."""
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any, Callable, Literal
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from torchrl_pmic.episodes import EpisodeAssembler, Span
+from torchrl_pmic.writers import TopReturnWriter
+
+
+class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
+    """PMIC's Dual Progressive Collaboration Buffer around a TorchRL replay buffer.
+
+    The buffer *is* the main replay buffer D: it takes every storage, sampler,
+    writer and transform argument of :class:`~torchrl.data.TensorDictReplayBuffer`
+    and :meth:`sample` returns D's transitions. It also owns two TorchRL replay
+    buffers that the MI estimators train on:
+
+    - :attr:`positive` (D+): the best episodes seen so far. A finished episode
+      whose return is strictly greater than :attr:`threshold`
+      ``= max(R_low, R_bar)`` goes there, where ``R_low`` is the lowest return in
+      D+ and ``R_bar`` the mean return of the last ``window`` finished episodes
+      (used once ``min_window_episodes`` exist). When D+ is full, the
+      lowest-return episodes are evicted (:class:`~torchrl_pmic.writers.TopReturnWriter`),
+      so its minimum return never falls.
+    - :attr:`negative` (D-): every other finished episode, first in first out.
+
+    :meth:`extend` takes collector batches ``[envs, T]`` (or ``[*envs, T]``) or
+    flat ``[N]`` batches, writes every transition to D and routes each episode
+    that finished, stitching episodes that span several batches. A flat batch is
+    read as one environment's steps in time order unless it carries
+    ``traj_key`` (the collector's ``("collector", "traj_ids")``), whose runs then
+    tell the episodes apart. Episodes finishing within one batch are routed in
+    the order of their last step, then of their environment. The moving mean is
+    taken over the returns routed *before* the current episode.
+
+    The return is the team return: the time sum of the reward at ``reward_key``,
+    reduced over its per-sample dims (the agents) by ``reward_reduction``.
+    Episodes routed to D+ and D- carry it at ``return_key``.
+
+    Args:
+        storage, sampler, writer, transform, batch_size, ...: D's components, as in
+            :class:`~torchrl.data.TensorDictReplayBuffer` (keyword only).
+
+    Keyword Args:
+        positive_capacity (int): D+'s size in transitions. Defaults to 1000.
+        negative_capacity (int): D-'s size in transitions. Defaults to 1000.
+        window (int): M, the number of recent episode returns in the moving mean.
+            Defaults to 1000.
+        min_window_episodes (int): the moving mean joins the threshold once this
+            many episodes finished. Defaults to 10.
+        reward_key (NestedKey): the reward entry. Defaults to ``("next", "agents", "reward")``.
+        done_key (NestedKey): the entry that ends an episode (any ``True`` over its
+            per-sample dims). Defaults to ``("next", "done")``.
+        reward_reduction (str or callable): how per-agent rewards become the team
+            reward: ``"mean"`` (default) or ``"sum"`` over the reward's per-sample
+            dims, or a callable mapping the ``[N, ...]`` reward to ``[N]``.
+        segment_length (int, optional): route fixed-length segments of episodes
+            (the paper's 50 steps on MA-MuJoCo), each by its own reward sum, instead
+            of whole episodes. Defaults to ``None``.
+        return_key (NestedKey): where D+ and D- items store their episode return.
+            Defaults to ``"episode_return"``.
+        traj_key (NestedKey): trajectory ids used to split flat batches.
+            Defaults to ``("collector", "traj_ids")``.
+        positive_batch_size, negative_batch_size (int, optional): default sample
+            sizes of D+ and D- (drawn with replacement). Default to ``batch_size``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage
+        >>> from torchrl_pmic import DualProgressiveReplayBuffer
+        >>> rb = DualProgressiveReplayBuffer(
+        ...     storage=LazyTensorStorage(1000), batch_size=8,
+        ...     positive_capacity=20, negative_capacity=20)
+        >>> envs, T = 2, 10  # two envs, 5-step episodes, team reward = env index
+        >>> done = torch.zeros(envs, T, 1, dtype=torch.bool); done[:, 4::5] = True
+        >>> reward = torch.arange(envs).float().view(envs, 1, 1, 1).expand(envs, T, 3, 1)
+        >>> batch = TensorDict({"observation": torch.randn(envs, T, 4),
+        ...     "next": {"done": done, "agents": {"reward": reward}}}, [envs, T])
+        >>> _ = rb.extend(batch)
+        >>> len(rb), len(rb.positive), len(rb.negative)  # env 0's second episode ties R_low
+        (20, 15, 5)
+        >>> rb.threshold  # the lowest return in D+ (fewer than 10 episodes so far)
+        0.0
+        >>> rb.sample().shape
+        torch.Size([8])
+    """
+
+    def __init__(
+        self,
+        *,
+        positive_capacity: int = 1000,
+        negative_capacity: int = 1000,
+        window: int = 1000,
+        min_window_episodes: int = 10,
+        reward_key: NestedKey = ("next", "agents", "reward"),
+        done_key: NestedKey = ("next", "done"),
+        reward_reduction: Literal["mean", "sum"] | Callable = "mean",
+        segment_length: int | None = None,
+        return_key: NestedKey = "episode_return",
+        traj_key: NestedKey = ("collector", "traj_ids"),
+        positive_batch_size: int | None = None,
+        negative_batch_size: int | None = None,
+        **kwargs,
+    ) -> None:
+        for name, value in (
+            ("positive_capacity", positive_capacity),
+            ("negative_capacity", negative_capacity),
+            ("window", window),
+        ):
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}.")
+        if not isinstance(min_window_episodes, int) or min_window_episodes < 1:
+            raise ValueError(
+                f"min_window_episodes must be a positive int, got {min_window_episodes!r}."
+            )
+        if not callable(reward_reduction) and reward_reduction not in ("mean", "sum"):
+            raise ValueError(
+                f"reward_reduction must be 'mean', 'sum' or a callable, got {reward_reduction!r}."
+            )
+        super().__init__(**kwargs)
+        self.reward_key = reward_key
+        self.done_key = done_key
+        self.return_key = return_key
+        self.traj_key = traj_key
+        self.reward_reduction = reward_reduction
+        self.min_window_episodes = min_window_episodes
+        self.positive = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(positive_capacity),
+            writer=TopReturnWriter(rank_key=return_key),
+            batch_size=positive_batch_size or self._batch_size,
+        )
+        self.negative = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(negative_capacity),
+            batch_size=negative_batch_size or self._batch_size,
+        )
+        self._assembler = EpisodeAssembler(segment_length)
+        self._returns: deque[float] = deque(maxlen=window)
+        self._episodes_routed = 0
+        self._stream_shape: torch.Size | None = None
+        self._attach_transforms()
+
+    # ---------------------------------------------------------- properties
+    @property
+    def segment_length(self) -> int | None:
+        return self._assembler.segment_length
+
+    @property
+    def window(self) -> int:
+        return self._returns.maxlen
+
+    @property
+    def moving_mean_return(self) -> float:
+        """R_bar, the mean of the last ``window`` routed returns (``nan`` if none)."""
+        return math.fsum(self._returns) / len(self._returns) if self._returns else math.nan
+
+    @property
+    def threshold(self) -> float:
+        """``max(R_low, R_bar)``: an episode must beat it strictly to enter D+.
+
+        ``R_bar`` counts once ``min_window_episodes`` episodes were routed; with
+        an empty D+ and too few episodes the threshold is ``-inf``.
+        """
+        threshold = self.positive.writer.min_return()
+        if len(self._returns) >= self.min_window_episodes:
+            threshold = max(threshold, self.moving_mean_return)
+        return threshold
+
+    def routing_stats(self) -> dict[str, float]:
+        """Scalars for logging: threshold, D+ returns, sizes, episodes routed."""
+        returns = self.positive.writer.returns()
+        return {
+            "threshold": self.threshold,
+            "moving_mean_return": self.moving_mean_return,
+            "positive_min_return": min(returns) if returns else math.nan,
+            "positive_mean_return": math.fsum(returns) / len(returns) if returns else math.nan,
+            "positive_max_return": max(returns) if returns else math.nan,
+            "positive_size": float(len(self.positive)),
+            "negative_size": float(len(self.negative)),
+            "episodes_routed": float(self._episodes_routed),
+        }
+
+    # ---------------------------------------------------------- writing
+    def extend(self, tensordicts: TensorDictBase, *, update_priority: bool | None = None):
+        """Writes every transition to D and routes the episodes that finished.
+
+        Returns D's write indices, as :meth:`TensorDictReplayBuffer.extend` does.
+        """
+        if not isinstance(tensordicts, TensorDictBase):
+            raise TypeError(
+                f"{type(self).__name__}.extend takes a TensorDict, got {type(tensordicts).__name__}."
+            )
+        batch = tensordicts
+        if batch.batch_dims == 0:
+            raise ValueError(
+                "DualProgressiveReplayBuffer.extend needs a batched tensordict "
+                "([envs, T] or [N]), got batch_size=[]."
+            )
+        if batch.batch_size.numel() == 0:
+            return torch.zeros(0, dtype=torch.long)
+        flat, spans = self._streams(batch)
+        done = self._read(flat, self.done_key, "done").reshape(len(flat), -1).any(-1)
+        team_reward = self._team_reward(flat)
+        units, pending = self._assembler.plan(flat, spans, done, team_reward)
+        too_long = [len(u.data) for u in units if len(u.data) > self.positive.writer.capacity]
+        if too_long:
+            raise ValueError(
+                f"An episode of {too_long[0]} transitions cannot fit in the positive buffer "
+                f"(positive_capacity={self.positive.writer.capacity}): raise "
+                "positive_capacity or set segment_length."
+            )
+        index = super().extend(flat.copy(), update_priority=update_priority)
+        self._route(units)
+        self._assembler.commit(pending)
+        return index
+
+    def _streams(self, batch: TensorDictBase) -> tuple[TensorDictBase, list[Span]]:
+        """Flattens the batch and says which runs of it belong to which stream."""
+        if batch.batch_dims >= 2:
+            streams = batch.shape[:-1]
+            if self._stream_shape is not None and streams != self._stream_shape:
+                raise ValueError(
+                    f"Collector batches must keep their environment dims: the first batch "
+                    f"had {tuple(self._stream_shape)}, this one has {tuple(streams)}."
+                )
+            self._stream_shape = streams
+            T = batch.shape[-1]
+            flat = batch.reshape(-1)
+            return flat, [Span(s, s * T, (s + 1) * T) for s in range(streams.numel())]
+        traj = batch.get(self.traj_key, None)
+        if traj is None:
+            return batch, [Span("flat", 0, batch.shape[0])]
+        traj = traj.reshape(batch.shape[0], -1)[:, 0]
+        change = torch.ones_like(traj, dtype=torch.bool)
+        change[1:] = traj[1:] != traj[:-1]
+        starts = change.nonzero().squeeze(-1).tolist() + [batch.shape[0]]
+        ids = traj.tolist()
+        return batch, [Span(("traj", ids[a]), a, b) for a, b in zip(starts[:-1], starts[1:])]
+
+    @staticmethod
+    def _read(td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
+        value = td.get(key, None)
+        if value is None:
+            raise KeyError(
+                f"DualProgressiveReplayBuffer reads the {what} at {key!r}, which the batch "
+                f"lacks; keys present: {sorted(map(str, td.keys(True, True)))}. "
+                f"Set {what}_key=... to the right entry."
+            )
+        return value
+
+    def _team_reward(self, flat: TensorDictBase) -> torch.Tensor:
+        reward = self._read(flat, self.reward_key, "reward")
+        if callable(self.reward_reduction):
+            team = self.reward_reduction(reward)
+        elif self.reward_reduction == "mean":
+            team = reward.reshape(len(flat), -1).float().mean(-1)
+        else:
+            team = reward.reshape(len(flat), -1).float().sum(-1)
+        if team.shape != (len(flat),):
+            raise ValueError(
+                f"The team reward must have shape [{len(flat)}], got {tuple(team.shape)} "
+                f"from reward_reduction={self.reward_reduction!r}."
+            )
+        bad = ~torch.isfinite(team)
+        if bad.any():
+            raise ValueError(
+                f"Non-finite reward at {self.reward_key!r} in {int(bad.sum())} of {len(flat)} "
+                f"transitions (first at flat index {int(bad.nonzero()[0])}): refusing the whole "
+                "batch so that it reaches neither D nor D+/D-."
+            )
+        return team
+
+    def _route(self, units) -> None:
+        negatives = []
+        for unit in units:
+            data = unit.data.set(
+                self.return_key, torch.full((len(unit.data),), unit.episode_return)
+            )
+            writer = self.positive.writer
+            if unit.episode_return > self.threshold and writer.has_room_for(
+                len(data), unit.episode_return
+            ):
+                self.positive.extend(data)
+            else:
+                negatives.append(data)
+            self._returns.append(unit.episode_return)
+            self._episodes_routed += 1
+        if negatives:
+            data = torch.cat(negatives) if len(negatives) > 1 else negatives[0]
+            # FIFO: anything beyond the capacity would be overwritten within this write.
+            self.negative.extend(data[-self.negative.storage.max_size :])
+
+    # ---------------------------------------------------------- transforms
+    def _attach_transforms(self) -> None:
+        for transform in self._transform.modules():
+            attach = getattr(transform, "_attach_dual_buffer", None)
+            if attach is not None:
+                attach(self)
+
+    def append_transform(self, transform, *, invert: bool = False):
+        super().append_transform(transform, invert=invert)
+        self._attach_transforms()
+        return self
+
+    def insert_transform(self, index: int, transform, *, invert: bool = False):
+        super().insert_transform(index, transform, invert=invert)
+        self._attach_transforms()
+        return self
+
+    # ---------------------------------------------------------- checkpointing
+    def _routing_state(self) -> dict[str, Any]:
+        return {
+            "returns": torch.tensor(list(self._returns), dtype=torch.float64),
+            "episodes_routed": self._episodes_routed,
+            "stream_shape": None if self._stream_shape is None else list(self._stream_shape),
+            "assembler": self._assembler.state_dict(),
+        }
+
+    def _load_routing_state(self, state: dict[str, Any]) -> None:
+        self._returns.clear()
+        self._returns.extend(state["returns"].tolist())
+        self._episodes_routed = int(state["episodes_routed"])
+        shape = state["stream_shape"]
+        self._stream_shape = None if shape is None else torch.Size(shape)
+        self._assembler.load_state_dict(state["assembler"])
+
+    def state_dict(self) -> dict[str, Any]:
+        """D's state plus D+, D-, the return window and the unfinished episodes."""
+        state = super().state_dict()
+        state["positive"] = self.positive.state_dict()
+        state["negative"] = self.negative.state_dict()
+        state["routing"] = self._routing_state()
+        return state
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        super().load_state_dict(state_dict)
+        self.positive.load_state_dict(state_dict["positive"])
+        self.negative.load_state_dict(state_dict["negative"])
+        self._load_routing_state(state_dict["routing"])
+
+    def dumps(self, path) -> None:
+        """Saves D, D+, D- and the routing state under ``path`` (see :meth:`loads`)."""
+        path = Path(path)
+        super().dumps(path)
+        self.positive.dumps(path / "positive")
+        self.negative.dumps(path / "negative")
+        torch.save(self._routing_state(), path / "routing.pt")
+
+    def loads(self, path) -> None:
+        path = Path(path)
+        super().loads(path)
+        self.positive.loads(path / "positive")
+        self.negative.loads(path / "negative")
+        self._load_routing_state(torch.load(path / "routing.pt", weights_only=True))
