@@ -1,6 +1,20 @@
 """torchrl-pmic: PMIC (Progressive Mutual Information Collaboration) for TorchRL."""
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
+from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
+from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss, joint_entry
+from torchrl_pmic.transforms import PMICRewardTransform
 from torchrl_pmic.writers import TopReturnWriter
 
-__all__ = ["DualProgressiveReplayBuffer", "TopReturnWriter"]
+__all__ = [
+    "CLUB",
+    "CLUBLoss",
+    "CategoricalCLUB",
+    "DualMILoss",
+    "DualProgressiveReplayBuffer",
+    "MINE",
+    "MINELoss",
+    "PMICRewardTransform",
+    "TopReturnWriter",
+    "joint_entry",
+]
 __version__ = "0.1.0.dev0"

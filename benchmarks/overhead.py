@@ -1,0 +1,246 @@
+"""What PMIC costs on top of MADDPG, measured side by side in one process.
+
+Both variants run VMAS simple_spread (3 agents, 25-step episodes) with the same
+MADDPG built from TorchRL's stock parts (64-64 actors, a centralised 64-64 critic,
+DDPGLoss, TD0, SoftUpdate) and the authors' cadence: one update at batch 1024 per
+100 environment frames. PMIC adds DualProgressiveReplayBuffer (routing), one MINE
+step on D+ and one CLUB step on D- per update (k = 1), and PMICRewardTransform on
+each sampled batch. The variants alternate chunk by chunk so that machine drift
+hits both alike.
+
+    python benchmarks/overhead.py                 # the default: 40k timed frames each
+    python benchmarks/overhead.py --frames 8000   # a quick look
+
+Prints (a) the time per 1000 frames of each variant and their ratio (the paper's
+table has 30.96 s / 24.43 s = 1.27x), and (b) the per-update breakdown.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+from contextlib import contextmanager
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import StepCounter, TransformedEnv
+from torchrl.envs.libs.vmas import VmasEnv
+from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhDelta, ValueOperator
+from torchrl.modules.models.multiagent import MultiAgentMLP
+from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+
+from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
+
+N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
+GROUP = {"state": ("agents", "observation"), "action": ("agents", "action")}
+
+
+class Timer:
+    """Accumulates wall-clock seconds per named section."""
+
+    def __init__(self):
+        self.seconds = defaultdict(float)
+        self.counts = defaultdict(int)
+
+    @contextmanager
+    def __call__(self, name):
+        start = time.perf_counter()
+        yield
+        self.seconds[name] += time.perf_counter() - start
+        self.counts[name] += 1
+
+
+def make_env(num_envs, seed):
+    env = VmasEnv("simple_spread", num_envs=num_envs, continuous_actions=True, n_agents=N_AGENTS, seed=seed)
+    return TransformedEnv(env, StepCounter(MAX_STEPS))
+
+
+def expand_done_to_agents(data):
+    """DDPGLoss reads done flags next to the per-agent rewards."""
+    for key in ("done", "terminated"):
+        flag = data.get(("next", key))
+        data.set(("next", "agents", key), flag.unsqueeze(-2).expand(*flag.shape[:-1], N_AGENTS, 1))
+    return data
+
+
+class Variant:
+    """One training setup: MADDPG, plus PMIC when ``pmic`` is set."""
+
+    def __init__(self, pmic: bool, num_envs: int, seed: int):
+        torch.manual_seed(seed)
+        self.pmic = pmic
+        self.env = make_env(num_envs, seed)
+        obs_dim = self.env.observation_spec["agents", "observation"].shape[-1]
+        act_spec = self.env.full_action_spec_unbatched["agents", "action"]
+        act_dim = act_spec.shape[-1]
+        actor = TensorDictModule(
+            MultiAgentMLP(obs_dim, act_dim, N_AGENTS, centralized=False, share_params=False, depth=2, num_cells=64),
+            in_keys=[("agents", "observation")],
+            out_keys=[("agents", "param")],
+        )
+        policy = ProbabilisticActor(
+            actor,
+            spec=self.env.full_action_spec_unbatched,
+            in_keys=[("agents", "param")],
+            out_keys=[("agents", "action")],
+            distribution_class=TanhDelta,
+            distribution_kwargs={"low": act_spec.space.low, "high": act_spec.space.high},
+            return_log_prob=False,
+        )
+        explore = TensorDictSequential(
+            policy,
+            AdditiveGaussianModule(spec=self.env.full_action_spec_unbatched, action_key=("agents", "action")),
+        )
+        critic = ValueOperator(
+            MultiAgentMLP(obs_dim + act_dim, 1, N_AGENTS, centralized=True, share_params=True, depth=2, num_cells=64),
+            in_keys=[("agents", "observation"), ("agents", "action")],
+            out_keys=[("agents", "state_action_value")],
+        )
+        self.loss = DDPGLoss(policy, critic, delay_value=True)
+        self.loss.set_keys(
+            state_action_value=("agents", "state_action_value"),
+            reward=("agents", "reward"),
+            done=("agents", "done"),
+            terminated=("agents", "terminated"),
+        )
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=0.95)
+        self.updater = SoftUpdate(self.loss, tau=0.001)
+        self.actor_optim = torch.optim.Adam(self.loss.actor_network_params.values(True, True), lr=1e-4)
+        self.critic_optim = torch.optim.Adam(self.loss.value_network_params.values(True, True), lr=1e-3)
+
+        storage = LazyTensorStorage(1_000_000)
+        if pmic:
+            state_dim, action_dim = N_AGENTS * obs_dim, N_AGENTS * act_dim
+            mine, club = MINE(state_dim, action_dim), CLUB(state_dim, action_dim)
+            self.rb = DualProgressiveReplayBuffer(storage=storage, batch_size=BATCH)
+            self.rb.append_transform(
+                PMICRewardTransform(mine, club, alpha=0.01, beta=0.1, state_key=GROUP["state"], action_key=GROUP["action"])
+            )
+            self.mi_loss = DualMILoss(mine, club)
+            self.mi_loss.set_keys(**GROUP)
+            self.mine_optim = torch.optim.Adam(mine.parameters(), lr=1e-4)
+            self.club_optim = torch.optim.Adam(club.parameters(), lr=1e-4)
+        else:
+            self.rb = TensorDictReplayBuffer(storage=storage, batch_size=BATCH)
+        frames_per_batch = num_envs * MAX_STEPS
+        self.collector = Collector(
+            self.env,
+            explore,
+            frames_per_batch=frames_per_batch,
+            total_frames=-1,
+            postproc=expand_done_to_agents,
+        )
+        self.updates_per_batch = frames_per_batch // FRAMES_PER_UPDATE
+        self._batches = iter(self.collector)
+
+    def run(self, n_batches: int, timer: Timer, train: bool = True) -> int:
+        frames = 0
+        for _ in range(n_batches):
+            with timer("collect"):
+                data = next(self._batches)
+            frames += data.numel()
+            with timer("extend (pmic: + routing)" if self.pmic else "extend"):
+                self.rb.extend(data if self.pmic else data.reshape(-1))
+            if not train:
+                continue
+            for _ in range(self.updates_per_batch):
+                if self.pmic:
+                    self._estimator_update(timer)
+                with timer("sample (pmic: + transform)" if self.pmic else "sample"):
+                    batch = self.rb.sample()
+                with timer("maddpg update"):
+                    self._maddpg_update(batch)
+        return frames
+
+    def _estimator_update(self, timer):
+        with timer("mine update on D+"):
+            out = self.mi_loss.mine_loss(self.rb.positive.sample())
+            out["loss_mine"].backward()
+            self.mine_optim.step()
+            self.mine_optim.zero_grad()
+        with timer("club update on D-"):
+            out = self.mi_loss.club_loss(self.rb.negative.sample())
+            out["loss_club"].backward()
+            self.club_optim.step()
+            self.club_optim.zero_grad()
+
+    def _maddpg_update(self, batch):
+        losses = self.loss(batch)
+        # DDPGLoss detaches the critic inside the actor loss, so one backward serves both
+        (losses["loss_value"] + losses["loss_actor"]).backward()
+        for params, optim in (
+            (self.loss.value_network_params.values(True, True), self.critic_optim),
+            (self.loss.actor_network_params.values(True, True), self.actor_optim),
+        ):
+            torch.nn.utils.clip_grad_norm_(list(params), 0.5)
+            optim.step()
+            optim.zero_grad()
+        self.updater.step()
+
+    def close(self):
+        self.collector.shutdown()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=40_000, help="timed frames per variant")
+    parser.add_argument("--num-envs", type=int, default=32, help="vectorised VMAS envs (a batch is 25 steps of each)")
+    parser.add_argument("--chunks", type=int, default=10, help="alternations between the variants")
+    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    frames_per_batch = args.num_envs * MAX_STEPS
+    batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
+
+    variants = {"maddpg": Variant(False, args.num_envs, args.seed), "pmic": Variant(True, args.num_envs, args.seed)}
+    warmup_timer = Timer()
+    for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
+        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.rb._transform[0].active):
+            variant.run(1, warmup_timer, train=False)
+    timers = {name: Timer() for name in variants}
+    frames = dict.fromkeys(variants, 0)
+    elapsed = dict.fromkeys(variants, 0.0)
+    for _ in range(args.chunks):
+        for name, variant in variants.items():
+            start = time.perf_counter()
+            frames[name] += variant.run(batches_per_chunk, timers[name])
+            elapsed[name] += time.perf_counter() - start
+    for variant in variants.values():
+        variant.close()
+
+    per_1000 = {name: 1000 * elapsed[name] / frames[name] for name in variants}
+    print(
+        f"VMAS simple_spread, {N_AGENTS} agents, {args.num_envs} envs, one update at batch {BATCH} per "
+        f"{FRAMES_PER_UPDATE} frames, {frames['pmic']} timed frames per variant, torch threads "
+        f"{torch.get_num_threads()}"
+    )
+    print("(a) seconds per 1000 frames")
+    for name in variants:
+        print(f"    {name:<8} {per_1000[name]:.3f} s   ({frames[name] / elapsed[name]:.0f} frames/s)")
+    print(f"    ratio pmic / maddpg = {per_1000['pmic'] / per_1000['maddpg']:.3f}x   (paper: 1.27x; target <= 1.10x)")
+    print("(b) per update (ms), mean over the timed run")
+    updates = timers["pmic"].counts["maddpg update"]
+    rows = sorted(set(timers["maddpg"].seconds) | set(timers["pmic"].seconds))
+    print(f"    {'section':<28} {'maddpg':>8} {'pmic':>8}")
+    for row in rows:
+        cells = [
+            f"{1000 * timers[name].seconds[row] / updates:8.2f}" if row in timers[name].seconds else f"{'-':>8}"
+            for name in variants
+        ]
+        print(f"    {row:<28} {cells[0]} {cells[1]}")
+    print(
+        f"    routing (pmic extend - plain extend) per update: "
+        f"{1000 * (timers['pmic'].seconds['extend (pmic: + routing)'] - timers['maddpg'].seconds['extend']) / updates:.2f} ms"
+    )
+    print(
+        f"    transform (pmic sample - plain sample) per update: "
+        f"{1000 * (timers['pmic'].seconds['sample (pmic: + transform)'] - timers['maddpg'].seconds['sample']) / updates:.2f} ms"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,260 @@
+import math
+import re
+
+import pytest
+import torch
+from torch import nn
+
+from torchrl_pmic.estimators import (
+    CLUB,
+    CategoricalCLUB,
+    MINE,
+    dv_per_sample,
+    jsd_per_sample,
+    marginal_log_mean_exp,
+)
+
+
+def softplus(x):
+    return math.log1p(math.exp(x))
+
+
+def leaky_relu(x):
+    return x if x > 0 else 0.01 * x
+
+
+def test_jsd_dv_per_sample_by_hand():
+    table = [[0.5, -1.0, 2.0], [0.3, 1.5, -0.2], [-0.7, 0.1, 0.9]]
+    scores = torch.tensor(table, dtype=torch.float64)
+    n = len(table)
+    marginal = [sum(softplus(table[i][j]) for j in range(n) if j != i) / (n - 1) for i in range(n)]
+    jsd = [2 * math.log(2) - softplus(-table[i][i]) - marginal[i] for i in range(n)]
+    off = [table[j][k] for j in range(n) for k in range(n) if j != k]
+    lme = math.log(sum(math.exp(t) for t in off) / len(off))
+    dv = [table[i][i] - lme for i in range(n)]
+    torch.testing.assert_close(jsd_per_sample(scores), torch.tensor(jsd, dtype=torch.float64))
+    torch.testing.assert_close(dv_per_sample(scores), torch.tensor(dv, dtype=torch.float64))
+    torch.testing.assert_close(marginal_log_mean_exp(scores), torch.tensor(lme, dtype=torch.float64))
+
+
+def test_jsd_zero_critic_and_upper_bound():
+    assert torch.equal(jsd_per_sample(torch.zeros(4, 4)), torch.zeros(4))
+    # A perfect critic (large on the diagonal, very negative elsewhere) approaches 2 log 2.
+    scores = torch.full((4, 4), -50.0).fill_diagonal_(50.0)
+    torch.testing.assert_close(jsd_per_sample(scores), torch.full((4,), 2 * math.log(2)))
+
+
+def test_dv_is_stable_for_large_scores():
+    scores = torch.full((3, 3), 1000.0)
+    assert torch.equal(dv_per_sample(scores), torch.zeros(3))
+
+
+@pytest.mark.parametrize("fn", [jsd_per_sample, dv_per_sample])
+def test_score_functions_reject_bad_shapes(fn):
+    with pytest.raises(ValueError, match=r"square \[B, B\]"):
+        fn(torch.zeros(3, 2))
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        fn(torch.zeros(1, 1))
+
+
+def _set_weights(linear, weight, bias):
+    with torch.no_grad():
+        linear.weight.copy_(torch.tensor(weight, dtype=torch.float64))
+        linear.bias.copy_(torch.tensor(bias, dtype=torch.float64))
+
+
+def _encode_by_hand(x, w1, b1, w2, b2):
+    hidden = [leaky_relu(sum(w * xi for w, xi in zip(row, x)) + b) for row, b in zip(w1, b1)]
+    return [sum(w * h for w, h in zip(row, hidden)) + b for row, b in zip(w2, b2)]
+
+
+@pytest.mark.parametrize("bound", ["jsd", "dv"])
+def test_mine_with_fixed_weights_by_hand(bound):
+    mine = MINE(2, 1, hidden_dim=2, embed_dim=2, bound=bound).double()
+    s_params = ([[1.0, -0.5], [0.3, 0.8]], [0.1, -0.2], [[0.7, -1.2], [0.4, 0.9]], [0.0, 0.3])
+    u_params = ([[1.5], [-0.6]], [0.2, 0.1], [[-0.3, 0.5], [1.1, 0.2]], [0.05, -0.1])
+    for (w1, b1, w2, b2), encoder in ((s_params, mine.state_encoder), (u_params, mine.action_encoder)):
+        _set_weights(encoder[0], w1, b1)
+        _set_weights(encoder[2], w2, b2)
+    states = [[0.5, -1.0], [1.2, 0.3], [-0.4, 0.8]]
+    actions = [[0.7], [-1.1], [0.2]]
+    e_s = [_encode_by_hand(s, *s_params) for s in states]
+    e_u = [_encode_by_hand(u, *u_params) for u in actions]
+    table = [[sum(a * b for a, b in zip(e_s[i], e_u[j])) for j in range(3)] for i in range(3)]
+
+    state = torch.tensor(states, dtype=torch.float64)
+    action = torch.tensor(actions, dtype=torch.float64)
+    scores = mine.scores(state, action)
+    torch.testing.assert_close(scores, torch.tensor(table, dtype=torch.float64))
+    expected = jsd_per_sample(scores) if bound == "jsd" else dv_per_sample(scores)
+    torch.testing.assert_close(mine(state, action), expected)
+
+
+def test_mine_scores_are_pairwise_critic_values():
+    torch.manual_seed(0)
+    mine = MINE(3, 2)
+    state, action = torch.randn(5, 3), torch.randn(5, 2)
+    scores = mine.scores(state, action)
+    for i in range(5):
+        for j in range(5):
+            critic = (mine.state_encoder(state[i]) * mine.action_encoder(action[j])).sum()
+            torch.testing.assert_close(scores[i, j], critic)
+
+
+def _naive_club(club, state, action):
+    mean, log_var = club.gaussian_params(state)
+    normal = torch.distributions.Normal(mean.unsqueeze(1), (0.5 * log_var).exp().unsqueeze(1))
+    log_q = normal.log_prob(action.unsqueeze(0)).sum(-1)  # [i, j] = log q(u_j | s_i)
+    n = state.shape[0]
+    joint = log_q.diagonal()
+    return joint - (log_q.sum(1) - joint) / (n - 1), joint
+
+
+def test_club_closed_form_matches_naive():
+    torch.manual_seed(0)
+    club = CLUB(4, 3).double()
+    state = torch.randn(7, 4, dtype=torch.float64)
+    action = 3.0 + 2.0 * torch.randn(7, 3, dtype=torch.float64)
+    expected, joint = _naive_club(club, state, action)
+    torch.testing.assert_close(club(state, action), expected)
+    torch.testing.assert_close(club.log_likelihood(state, action), joint)
+
+
+def test_club_log_var_is_bounded():
+    club = CLUB(2, 2, log_var_bound=3.0)
+    with torch.no_grad():
+        club.log_var_net[2].bias.fill_(1e3)
+    _, log_var = club.gaussian_params(torch.randn(5, 2))
+    assert log_var.max() <= 3.0
+    torch.testing.assert_close(log_var, torch.full_like(log_var, 3.0))
+
+
+def _naive_categorical_club(club, state, index):
+    logits = club.logits_net(state).split(club.action_sizes, dim=-1)
+    n = state.shape[0]
+
+    def log_q(i, j):  # log q(u_j | s_i), one categorical per agent
+        return sum(
+            torch.distributions.Categorical(logits=chunk[i]).log_prob(index[j, agent])
+            for agent, chunk in enumerate(logits)
+        )
+
+    joint = torch.stack([log_q(i, i) for i in range(n)])
+    others = torch.stack([sum(log_q(i, j) for j in range(n) if j != i) / (n - 1) for i in range(n)])
+    return joint - others, joint
+
+
+def test_categorical_club_matches_naive_for_indices_and_one_hot():
+    torch.manual_seed(0)
+    club = CategoricalCLUB(4, [3, 2, 4]).double()
+    state = torch.randn(6, 4, dtype=torch.float64)
+    index = torch.stack([torch.randint(size, (6,)) for size in (3, 2, 4)], dim=-1)
+    one_hot = torch.cat([nn.functional.one_hot(index[:, a], size) for a, size in enumerate((3, 2, 4))], dim=-1)
+    expected, joint = _naive_categorical_club(club, state, index)
+    for action in (index, one_hot, one_hot.double(), one_hot.bool()):
+        torch.testing.assert_close(club(state, action), expected)
+        torch.testing.assert_close(club.log_likelihood(state, action), joint)
+
+
+def test_categorical_club_constructor_forms():
+    assert CategoricalCLUB(4, 5, n_agents=3).action_sizes == (5, 5, 5)
+    assert CategoricalCLUB(4, [5, 5, 5], n_agents=3).n_agents == 3
+    with pytest.raises(ValueError, match="n_agents"):
+        CategoricalCLUB(4, 5)
+    with pytest.raises(ValueError, match="n_agents"):
+        CategoricalCLUB(4, [5, 5], n_agents=3)
+    with pytest.raises(TypeError, match="action_sizes"):
+        CategoricalCLUB(4, [5.0, 5])
+
+
+def test_categorical_club_rejects_bad_actions():
+    club = CategoricalCLUB(4, [3, 3])
+    state = torch.randn(5, 4)
+    with pytest.raises(ValueError, match=re.escape("integer indices of shape [*batch, 2]")):
+        club(state, torch.zeros(5, 2))  # float indices
+    with pytest.raises(ValueError, match=re.escape("got shape (5, 5)")):
+        club(state, torch.zeros(5, 5))
+    with pytest.raises(ValueError, match=r"\[0, size\)"):
+        club(state, torch.tensor([[0, 3]] * 5))
+    with pytest.raises(ValueError, match="same leading"):
+        club(state, torch.zeros(4, 2, dtype=torch.long))
+
+
+def _estimators():
+    return [MINE(3, 2, bound="jsd"), MINE(3, 2, bound="dv"), CLUB(3, 2), CategoricalCLUB(3, [4, 4])]
+
+
+def _action(estimator, shape):
+    if isinstance(estimator, CategoricalCLUB):
+        return torch.randint(4, (*shape, 2))
+    return torch.randn(*shape, 2)
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_leading_batch_shapes(index):
+    torch.manual_seed(0)
+    estimator = _estimators()[index]
+    state, action = torch.randn(4, 5, 3), _action(estimator, (4, 5))
+    out = estimator(state, action)
+    assert out.shape == (4, 5)
+    flat_action = action.reshape(20, -1)
+    torch.testing.assert_close(out, estimator(state.reshape(20, 3), flat_action).reshape(4, 5))
+    if not isinstance(estimator, MINE):
+        assert estimator.log_likelihood(state, action).shape == (4, 5)
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_single_sample_raises(index):
+    estimator = _estimators()[index]
+    name = type(estimator).__name__
+    for shape in ((1,), ()):
+        with pytest.raises(ValueError, match=f"{name} needs at least 2 samples.*got 1"):
+            estimator(torch.randn(*shape, 3), _action(estimator, shape))
+    if not isinstance(estimator, MINE):
+        assert estimator.log_likelihood(torch.randn(1, 3), _action(estimator, (1,))).shape == (1,)
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_wrong_last_dim_names_argument(index):
+    estimator = _estimators()[index]
+    with pytest.raises(ValueError, match=re.escape("`state` must have shape [*batch, 3], got (8, 4)")):
+        estimator(torch.randn(8, 4), _action(estimator, (8,)))
+    if isinstance(estimator, CategoricalCLUB):
+        return
+    with pytest.raises(ValueError, match=re.escape("`action` must have shape [*batch, 2], got (8, 3)")):
+        estimator(torch.randn(8, 3), torch.randn(8, 3))
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_mismatched_inputs_raise(index):
+    estimator = _estimators()[index]
+    with pytest.raises(ValueError, match=re.escape("same leading (batch) shape, got (8, 3) and (7, 2)")):
+        estimator(torch.randn(8, 3), torch.randn(7, 2))
+    with pytest.raises(TypeError, match="`state` must be a floating point tensor"):
+        estimator(torch.zeros(8, 3, dtype=torch.long), torch.randn(8, 2))
+
+
+def test_constructor_validation():
+    with pytest.raises(ValueError, match="`bound` must be one of"):
+        MINE(3, 2, bound="nwj")
+    with pytest.raises(ValueError, match="state_dim"):
+        MINE(0, 2)
+    with pytest.raises(ValueError, match="log_var_bound"):
+        CLUB(3, 2, log_var_bound=0.0)
+
+
+def test_architecture():
+    mine = MINE(5, 3, hidden_dim=16, embed_dim=8)
+    for encoder, in_dim in ((mine.state_encoder, 5), (mine.action_encoder, 3)):
+        first, act, last = encoder
+        assert (first.in_features, first.out_features, last.out_features) == (in_dim, 16, 8)
+        assert isinstance(act, nn.LeakyReLU)
+    club = CLUB(5, 3)
+    assert club.mean_net[0].out_features == club.log_var_net[0].out_features == 32
+    assert CategoricalCLUB(5, [2, 3]).logits_net[-1].out_features == 5
+    assert set(CategoricalCLUB(5, [2, 3]).state_dict()) == {
+        "logits_net.0.weight",
+        "logits_net.0.bias",
+        "logits_net.2.weight",
+        "logits_net.2.bias",
+    }

@@ -1,0 +1,315 @@
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from torchrl_pmic.estimators import CLUB, CategoricalCLUB, MINE, dv_per_sample, marginal_log_mean_exp
+from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss, joint_entry
+
+
+def flat_batch(n=32, state_dim=6, action_dim=2):
+    data = {"state": torch.randn(n, state_dim), "action": torch.randn(n, action_dim)}
+    return TensorDict(data, batch_size=[n])
+
+
+def agents_batch(n=32, n_agents=3, obs_dim=4, act_dim=2):
+    agents = {"observation": torch.randn(n, n_agents, obs_dim), "action": torch.randn(n, n_agents, act_dim)}
+    return TensorDict({"agents": agents}, batch_size=[n])
+
+
+def all_losses(state_dim=6, action_dim=2):
+    return [
+        MINELoss(MINE(state_dim, action_dim)),
+        MINELoss(MINE(state_dim, action_dim, bound="dv")),
+        CLUBLoss(CLUB(state_dim, action_dim)),
+    ]
+
+
+# ---------------------------------------------------------------- joint_entry
+
+
+def test_joint_entry_flattens_agent_dims():
+    td = agents_batch(n=5)
+    obs = joint_entry(td, ("agents", "observation"))
+    assert obs.shape == (5, 12)
+    assert torch.equal(obs[:, 4:8], td["agents", "observation"][:, 1])
+    td2 = TensorDict({"x": torch.randn(2, 5, 3, 4), "r": torch.randn(2, 5)}, batch_size=[2, 5])
+    assert joint_entry(td2, "x").shape == (2, 5, 12)
+    assert joint_entry(td2, "r").shape == (2, 5, 1)
+
+
+def test_joint_entry_errors():
+    td = TensorDict({"agents": {"action": torch.zeros(4, 3, dtype=torch.long)}}, batch_size=[4])
+    with pytest.raises(KeyError, match=r"'state'.*Available keys: \[\('agents', 'action'\)\]"):
+        joint_entry(td, "state")
+    with pytest.raises(TypeError, match=r"\('agents', 'action'\).*floating-point.*torch.int64"):
+        joint_entry(td, ("agents", "action"))
+    assert joint_entry(td, ("agents", "action"), floating=False).dtype == torch.long
+    with pytest.raises(TypeError, match="must be a tensor"):
+        joint_entry(td, "agents")
+
+
+# ---------------------------------------------------------------- keys
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_default_keys_and_outputs(index):
+    torch.manual_seed(0)
+    loss_fn = all_losses()[index]
+    assert loss_fn.tensor_keys.state == "state" and loss_fn.tensor_keys.action == "action"
+    assert loss_fn.in_keys == ["state", "action"]
+    out = loss_fn(flat_batch())
+    assert set(out.keys()) == set(loss_fn.out_keys)
+    assert out.batch_size == torch.Size([])
+    for key, value in out.items():
+        assert value.shape == () and torch.isfinite(value)
+        assert value.requires_grad == key.startswith("loss_")
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_set_keys_to_multi_agent_entries(index):
+    torch.manual_seed(0)
+    loss_fn = all_losses(state_dim=12, action_dim=6)[index]
+    loss_fn.set_keys(state=("agents", "observation"), action=("agents", "action"))
+    td = agents_batch(n=16)
+    state, action = td["agents", "observation"].reshape(16, 12), td["agents", "action"].reshape(16, 6)
+    flat = TensorDict({"state": state, "action": action}, batch_size=[16])
+    loss_fn.eval()  # keep the DV moving average still, so both calls see the same state
+    out = loss_fn(td)
+    loss_fn.set_keys(state=None, action=None)  # back to the defaults
+    assert loss_fn.tensor_keys.state == "state"
+    torch.testing.assert_close(out, loss_fn(flat))
+
+
+def test_set_keys_unknown_name_raises():
+    with pytest.raises(ValueError, match="observation is not an accepted tensordict key"):
+        MINELoss(MINE(6, 2)).set_keys(observation="obs")
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_missing_key_raises(index):
+    loss_fn = all_losses()[index]
+    loss_fn.set_keys(action=("agents", "action"))
+    with pytest.raises(KeyError, match=r"\('agents', 'action'\) not found"):
+        loss_fn(flat_batch())
+
+
+def test_bad_input_raises():
+    loss_fn = MINELoss(MINE(6, 2))
+    td = flat_batch()
+    td["action"] = torch.zeros(32, 2, dtype=torch.long)
+    with pytest.raises(TypeError, match="'action' must hold floating-point data"):
+        loss_fn(td)
+    with pytest.raises(ValueError, match="batch dimension"):
+        loss_fn(TensorDict({"state": torch.randn(6), "action": torch.randn(2)}, batch_size=[]))
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        loss_fn(flat_batch(n=1))
+    with pytest.raises(TypeError, match="`mine` must be a MINE"):
+        MINELoss(CLUB(6, 2))
+    with pytest.raises(TypeError, match="`club` must be a CLUB"):
+        CLUBLoss(MINE(6, 2))
+    with pytest.raises(ValueError, match="ema_decay"):
+        MINELoss(MINE(6, 2), ema_decay=1.0)
+
+
+# ---------------------------------------------------------------- gradients and values
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_gradients_reach_only_the_estimator(index):
+    torch.manual_seed(0)
+    loss_fn = all_losses()[index]
+    actor = nn.Linear(6, 2)
+    encoder = nn.Linear(6, 6)
+    state = encoder(torch.randn(32, 6))
+    td = TensorDict({"state": state, "action": actor(state)}, batch_size=[32])
+    loss_key = loss_fn.out_keys[0]
+    loss_fn(td)[loss_key].backward()
+    assert all(p.grad is None for p in [*actor.parameters(), *encoder.parameters()])
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in loss_fn.parameters())
+
+
+def test_jsd_loss_is_minus_the_bound_and_deterministic():
+    torch.manual_seed(0)
+    mine = MINE(6, 2)
+    loss_fn = MINELoss(mine)
+    td = flat_batch()
+    out = loss_fn(td)
+    expected = mine(td["state"], td["action"]).mean()
+    torch.testing.assert_close(out["mi_mine"], expected)
+    torch.testing.assert_close(out["loss_mine"], -expected)
+    torch.testing.assert_close(loss_fn(td), out)
+
+
+def test_club_loss_is_the_negative_log_likelihood():
+    torch.manual_seed(0)
+    club = CLUB(6, 2)
+    td = flat_batch()
+    out = CLUBLoss(club)(td)
+    torch.testing.assert_close(out["loss_club"], -club.log_likelihood(td["state"], td["action"]).mean())
+    torch.testing.assert_close(out["mi_club"], club(td["state"], td["action"]).mean())
+
+
+@pytest.mark.parametrize("one_hot", [False, True])
+def test_club_loss_with_discrete_agent_actions(one_hot):
+    torch.manual_seed(0)
+    club = CategoricalCLUB(12, [5, 5, 5])
+    index = torch.randint(5, (16, 3))
+    action = nn.functional.one_hot(index, 5) if one_hot else index  # integer dtype either way
+    td = TensorDict({"agents": {"observation": torch.randn(16, 3, 4), "action": action}}, batch_size=[16])
+    loss_fn = CLUBLoss(club)
+    loss_fn.set_keys(state=("agents", "observation"), action=("agents", "action"))
+    out = loss_fn(td)
+    state = td["agents", "observation"].reshape(16, 12)
+    torch.testing.assert_close(out["loss_club"], -club.log_likelihood(state, index).mean())
+    torch.testing.assert_close(out["mi_club"], club(state, index).mean())
+    out["loss_club"].backward()
+
+
+def test_dv_moving_average():
+    torch.manual_seed(0)
+    mine = MINE(6, 2, bound="dv")
+    loss_fn = MINELoss(mine, ema_decay=0.9)
+    assert "log_ema" in loss_fn.state_dict() and torch.isnan(loss_fn.log_ema)
+    first, second = flat_batch(), flat_batch()
+
+    out = loss_fn(first)
+    lme_first = marginal_log_mean_exp(mine.scores(first["state"], first["action"])).detach()
+    torch.testing.assert_close(loss_fn.log_ema, lme_first)
+    # With the average equal to the batch's own term, the surrogate is -(mean T_ii - 1).
+    joint = mine.scores(first["state"], first["action"]).diagonal().mean()
+    torch.testing.assert_close(out["loss_mine"], -(joint - 1))
+    bound = dv_per_sample(mine.scores(first["state"], first["action"])).mean()
+    torch.testing.assert_close(out["mi_mine"], bound)
+
+    loss_fn(second)
+    lme_second = marginal_log_mean_exp(mine.scores(second["state"], second["action"])).detach()
+    expected = torch.log(0.9 * lme_first.exp() + 0.1 * lme_second.exp())
+    torch.testing.assert_close(loss_fn.log_ema, expected)
+    torch.testing.assert_close(loss_fn.state_dict()["log_ema"], expected)
+
+    loss_fn.eval()
+    loss_fn(first)
+    torch.testing.assert_close(loss_fn.log_ema, expected)
+
+    restored = MINELoss(MINE(6, 2, bound="dv"))
+    restored.load_state_dict(loss_fn.state_dict())
+    torch.testing.assert_close(restored.log_ema, expected)
+
+
+def test_dv_surrogate_gradient():
+    # d/dtheta of the surrogate is -(E_P[grad T] - E_Q[exp(T) grad T] / ema).
+    torch.manual_seed(0)
+    mine = MINE(6, 2, bound="dv", hidden_dim=8, embed_dim=4)
+    loss_fn = MINELoss(mine, ema_decay=0.5)
+    loss_fn(flat_batch())  # give the average a history
+    td = flat_batch()
+    loss_fn.zero_grad()
+    loss_fn(td)["loss_mine"].backward()
+    grads = [p.grad.clone() for p in mine.parameters()]
+
+    scores = mine.scores(td["state"], td["action"])
+    off = ~torch.eye(32, dtype=torch.bool)
+    weights = scores.detach().exp() * off / (off.sum() * loss_fn.log_ema.exp())
+    manual = -(scores.diagonal().mean() - (weights * scores).sum())
+    for grad, expected in zip(grads, torch.autograd.grad(manual, list(mine.parameters()))):
+        torch.testing.assert_close(grad, expected)
+
+
+# ---------------------------------------------------------------- DualMILoss
+
+
+def test_dual_loss_returns_all_keys_and_skips_none():
+    torch.manual_seed(0)
+    loss_fn = DualMILoss(MINE(12, 6, bound="dv"), CLUB(12, 6))
+    loss_fn.set_keys(state=("agents", "observation"), action=("agents", "action"))
+    for sub in (loss_fn.mine_loss, loss_fn.club_loss):
+        assert sub.tensor_keys.state == ("agents", "observation")
+    positive, negative = agents_batch(), agents_batch()
+    out = loss_fn(positive, negative)
+    assert set(out.keys()) == {"loss_mine", "mi_mine", "loss_club", "mi_club"}
+    assert all(torch.isfinite(value) for value in out.values())
+    (out["loss_mine"] + out["loss_club"]).backward()
+    assert all(p.grad is not None for p in loss_fn.parameters())
+
+    assert set(loss_fn(None, negative).keys()) == {"loss_club", "mi_club"}
+    assert set(loss_fn(positive_td=positive, negative_td=None).keys()) == {"loss_mine", "mi_mine"}
+    with pytest.raises(ValueError, match="at least one"):
+        loss_fn(None, None)
+
+
+def test_dual_loss_matches_the_single_losses():
+    torch.manual_seed(0)
+    mine, club = MINE(6, 2), CLUB(6, 2)
+    positive, negative = flat_batch(), flat_batch()
+    out = DualMILoss(mine, club)(positive, negative)
+    torch.testing.assert_close(out.select("loss_mine", "mi_mine"), MINELoss(mine)(positive))
+    torch.testing.assert_close(out.select("loss_club", "mi_club"), CLUBLoss(club)(negative))
+
+
+# ---------------------------------------------------------------- learning on correlated Gaussians
+
+
+def gaussian_batch(n, dim, rho, generator):
+    x = torch.randn(n, dim, generator=generator)
+    y = rho * x + math.sqrt(1 - rho**2) * torch.randn(n, dim, generator=generator)
+    return TensorDict({"state": x, "action": y}, batch_size=[n])
+
+
+def true_mi(dim, rho):
+    return -dim / 2 * math.log(1 - rho**2)
+
+
+def train_and_estimate(loss_fn, dim, rho, *, steps=300, batch=256, lr=1e-3, seed=0):
+    """Trains on fresh samples each step; returns the MI estimate on a large fresh batch."""
+    torch.manual_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
+    loss_key, mi_key = loss_fn.out_keys
+    optim = torch.optim.Adam(loss_fn.parameters(), lr=lr)
+    for _ in range(steps):
+        loss = loss_fn(gaussian_batch(batch, dim, rho, generator))[loss_key]
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+    with torch.no_grad():
+        return loss_fn(gaussian_batch(4096, dim, rho, generator))[mi_key].item()
+
+
+def test_dv_mine_is_close_below_truth_at_small_mi():
+    truth = true_mi(2, 0.5)  # 0.288
+    estimate = train_and_estimate(MINELoss(MINE(2, 2, bound="dv")), 2, 0.5)
+    assert truth - 0.08 < estimate < truth + 0.03
+
+
+@pytest.mark.parametrize("rho", [0.5, 0.8])
+def test_club_is_above_truth(rho):
+    estimate = train_and_estimate(CLUBLoss(CLUB(2, 2)), 2, rho, lr=3e-3)
+    assert estimate > true_mi(2, rho) - 0.05
+    # With the exact conditional q(u|s) = p(u|s), CLUB equals dim * rho^2 / (1 - rho^2).
+    assert estimate == pytest.approx(2 * rho**2 / (1 - rho**2), rel=0.15)
+
+
+def test_jsd_mine_increases_with_mi():
+    estimates = [train_and_estimate(MINELoss(MINE(2, 2)), 2, rho) for rho in (0.2, 0.5, 0.8)]
+    assert estimates[0] + 0.05 < estimates[1] < estimates[2] - 0.1
+    assert max(estimates) < 2 * math.log(2)
+
+
+def test_independent_inputs_give_about_zero():
+    assert abs(train_and_estimate(MINELoss(MINE(2, 2)), 2, 0.0)) < 0.02
+    assert abs(train_and_estimate(CLUBLoss(CLUB(2, 2)), 2, 0.0, lr=3e-3)) < 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bounds_bracket_truth_in_higher_dimension(seed):
+    dim, rho = 5, 0.8
+    truth = true_mi(dim, rho)  # 2.55
+    lower = train_and_estimate(
+        MINELoss(MINE(dim, dim, bound="dv")), dim, rho, steps=3000, batch=512, lr=2e-3, seed=seed
+    )
+    upper = train_and_estimate(CLUBLoss(CLUB(dim, dim)), dim, rho, steps=1000, lr=3e-3, seed=seed)
+    assert truth - 0.25 < lower < truth + 0.05
+    assert upper > truth - 0.05

@@ -1,0 +1,186 @@
+"""PMICRewardTransform: exact arithmetic, no grad, stored data untouched, warm-up, key errors."""
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.transforms import Compose
+
+from torchrl_pmic import CLUB, MINE, DualProgressiveReplayBuffer, PMICRewardTransform
+
+B, N_AGENTS, OBS, ACT = 32, 3, 4, 2
+
+
+class StateSum(nn.Module):
+    """A fixed 'estimator': per-sample sum of the joint state times a learnable scale."""
+
+    def __init__(self, scale):
+        super().__init__()
+        self.scale = nn.Parameter(torch.tensor(float(scale)))
+
+    def forward(self, state, action):
+        return self.scale * state.sum(-1)
+
+
+class ActionSum(StateSum):
+    def forward(self, state, action):
+        return self.scale * action.sum(-1)
+
+
+def transitions(n=B, reward_key=("next", "agents", "reward")):
+    td = TensorDict(
+        {
+            "agents": {
+                "observation": torch.randn(n, N_AGENTS, OBS),
+                "action": torch.randn(n, N_AGENTS, ACT),
+            },
+        },
+        [n],
+    )
+    shape = (n, N_AGENTS, 1) if reward_key[-2:] == ("agents", "reward") else (n, 1)
+    td[reward_key] = torch.randn(shape)
+    return td
+
+
+def make_transform(alpha=0.5, beta=2.0, **kwargs):
+    kwargs.setdefault("state_key", ("agents", "observation"))
+    kwargs.setdefault("action_key", ("agents", "action"))
+    return PMICRewardTransform(StateSum(1.0), ActionSum(1.0), alpha=alpha, beta=beta, **kwargs)
+
+
+def test_exact_arithmetic_and_bonus_key():
+    td = transitions()
+    expected_bonus = 0.5 * td["agents", "observation"].sum((-2, -1)) - 2.0 * td[
+        "agents", "action"
+    ].sum((-2, -1))
+    reward = td["next", "agents", "reward"].clone()
+    out = make_transform()(td.clone())
+    torch.testing.assert_close(out["next", "pmic_reward"], expected_bonus.unsqueeze(-1))
+    torch.testing.assert_close(
+        out["next", "agents", "reward"], reward + expected_bonus.view(B, 1, 1)
+    )
+
+
+def test_team_reward_key():
+    td = transitions(reward_key=("next", "reward"))
+    t = make_transform(reward_key=("next", "reward"))
+    out = t(td.clone())
+    torch.testing.assert_close(
+        out["next", "reward"], td["next", "reward"] + out["next", "pmic_reward"]
+    )
+
+
+def test_no_grad_reaches_the_estimators():
+    t = make_transform()
+    out = t(transitions())
+    assert not out["next", "agents", "reward"].requires_grad
+    assert not out["next", "pmic_reward"].requires_grad
+
+
+def test_alpha_beta_change_during_training_and_zero_weights():
+    t = make_transform()
+    td = transitions()
+    t.alpha, t.beta = 0.0, 1.0
+    out = t(td.clone())
+    torch.testing.assert_close(
+        out["next", "pmic_reward"].squeeze(-1), -td["agents", "action"].sum((-2, -1))
+    )
+    t.beta = 0.0
+    assert (t(td.clone())["next", "pmic_reward"] == 0).all()
+    with pytest.raises(ValueError, match="alpha must be >= 0"):
+        t.alpha = -0.1
+    with pytest.raises(ValueError, match="mine is None"):
+        PMICRewardTransform(None, ActionSum(1.0), alpha=0.1)
+    PMICRewardTransform(None, ActionSum(1.0), alpha=0.0, beta=0.1)  # maximise-free ablation
+
+
+def test_stored_data_unchanged_on_a_replay_buffer():
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=B)
+    rb.append_transform(make_transform())
+    data = transitions(100)
+    rb.extend(data.clone())
+    before = rb.storage[:100].clone()
+    sample = rb.sample()
+    assert (sample["next", "pmic_reward"] != 0).any()  # bonus applied from the first sample
+    assert (rb.storage[:100] == before).all()
+    assert ("next", "pmic_reward") not in rb.storage[:100].keys(True)
+
+
+def test_works_inside_compose_on_a_buffer():
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(100), batch_size=B, transform=Compose(make_transform())
+    )
+    rb.extend(transitions(100))
+    sample = rb.sample()
+    assert sample["next", "pmic_reward"].shape == (B, 1)
+    assert (sample["next", "pmic_reward"] != 0).all()
+
+
+def _episodes(n_episodes, length=5, offset=0.0):
+    n = n_episodes * length
+    td = transitions(n)
+    done = torch.zeros(n, 1, dtype=torch.bool)
+    done[length - 1 :: length] = True
+    td["next", "done"] = done
+    reward = offset + torch.arange(n, dtype=torch.float32)  # increasing returns: all enter D+
+    td["next", "agents", "reward"] = reward.view(n, 1, 1).expand(n, N_AGENTS, 1).clone()
+    return td
+
+
+def test_warmup_on_a_dual_buffer():
+    rb = DualProgressiveReplayBuffer(
+        storage=LazyTensorStorage(1000), batch_size=B, positive_capacity=100
+    )
+    t = make_transform(warmup=20)
+    rb.append_transform(t)
+    assert t._positive is rb.positive
+    rb.extend(_episodes(3))  # 15 transitions in D+: still warming up
+    assert not t.active
+    assert (rb.sample()["next", "pmic_reward"] == 0).all()
+    rb.extend(_episodes(1, offset=1000.0))
+    assert len(rb.positive) >= 20 and t.active
+    assert (rb.sample()["next", "pmic_reward"] != 0).any()
+
+
+def test_warmup_attaches_through_constructor_and_compose():
+    t = make_transform(warmup=7)
+    rb = DualProgressiveReplayBuffer(
+        storage=LazyTensorStorage(10), batch_size=2, transform=Compose(t)
+    )
+    assert t._positive is rb.positive
+
+
+def test_missing_or_wrong_keys_give_clear_errors():
+    t = make_transform()
+    td = transitions()
+    with pytest.raises(KeyError, match="observation"):
+        t(td.exclude(("agents", "observation")))
+    with pytest.raises(KeyError, match="reward"):
+        t(td.exclude(("next", "agents", "reward")))
+    bad = td.clone()
+    bad["next", "agents", "reward"] = torch.zeros(B, N_AGENTS, 1, dtype=torch.long)
+    with pytest.raises(TypeError, match="floating point"):
+        t(bad)
+    real = PMICRewardTransform(
+        MINE(N_AGENTS * OBS + 1, N_AGENTS * ACT),
+        CLUB(N_AGENTS * OBS, N_AGENTS * ACT),
+        state_key=("agents", "observation"),
+        action_key=("agents", "action"),
+    )
+    with pytest.raises(ValueError, match="state"):
+        real(td.clone())
+
+
+def test_real_estimators_on_a_buffer_batch():
+    t = PMICRewardTransform(
+        MINE(N_AGENTS * OBS, N_AGENTS * ACT),
+        CLUB(N_AGENTS * OBS, N_AGENTS * ACT),
+        state_key=("agents", "observation"),
+        action_key=("agents", "action"),
+    )
+    td = transitions()
+    out = t(td.clone())
+    expected = 0.01 * t.mine(
+        td["agents", "observation"].reshape(B, -1), td["agents", "action"].reshape(B, -1)
+    ) - 0.1 * t.club(td["agents", "observation"].reshape(B, -1), td["agents", "action"].reshape(B, -1))
+    torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.detach())

@@ -1,0 +1,444 @@
+"""Neural mutual-information estimators used by PMIC's Du-MIE.
+
+:class:`MINE` gives a lower bound of :math:`I(s; u)` (trained on the positive
+buffer), :class:`CLUB` and :class:`CategoricalCLUB` give an upper bound
+(trained on the negative buffer). All of them take a batch of joint samples
+``(s_i, u_i)`` and use every other sample of the same batch as a
+product-of-marginals sample ``(s_i, u_j), j != i``: nothing is shuffled, so a
+given batch always gives the same estimate.
+
+The bounds of :class:`MINE` are also available as pure functions of a score
+matrix (:func:`jsd_per_sample`, :func:`dv_per_sample`,
+:func:`marginal_log_mean_exp`), which the losses in :mod:`torchrl_pmic.objectives`
+reuse.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn, Tensor
+from torch.nn import functional as F
+
+__all__ = [
+    "MINE",
+    "CLUB",
+    "CategoricalCLUB",
+    "jsd_per_sample",
+    "dv_per_sample",
+    "marginal_log_mean_exp",
+]
+
+_LOG2 = math.log(2.0)
+
+
+def _mlp(in_dim: int, hidden_dim: int, out_dim: int, activation: type[nn.Module]) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_dim, hidden_dim), activation(), nn.Linear(hidden_dim, out_dim))
+
+
+def _check_positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"`{name}` must be an int, got {type(value).__name__}.")
+    if value < 1:
+        raise ValueError(f"`{name}` must be positive, got {value}.")
+    return value
+
+
+def _check_input(name: str, tensor, dim: int) -> None:
+    if not isinstance(tensor, Tensor):
+        raise TypeError(f"`{name}` must be a torch.Tensor, got {type(tensor).__name__}.")
+    if not tensor.is_floating_point():
+        raise TypeError(f"`{name}` must be a floating point tensor, got dtype {tensor.dtype}.")
+    if tensor.ndim == 0 or tensor.shape[-1] != dim:
+        raise ValueError(f"`{name}` must have shape [*batch, {dim}], got {tuple(tensor.shape)}.")
+
+
+def _leading_shape(owner: str, state: Tensor, action: Tensor, min_samples: int) -> torch.Size:
+    """Returns the common leading (batch) shape of ``state`` and ``action``."""
+    leading = state.shape[:-1]
+    if action.shape[:-1] != leading:
+        raise ValueError(
+            f"`state` and `action` must have the same leading (batch) shape, "
+            f"got {tuple(state.shape)} and {tuple(action.shape)}."
+        )
+    if leading.numel() < min_samples:
+        raise ValueError(
+            f"{owner} needs at least {min_samples} samples in the batch (the other samples "
+            f"of the batch are its marginal samples), got {leading.numel()} "
+            f"(state shape {tuple(state.shape)})."
+        )
+    return leading
+
+
+def _check_scores(scores) -> int:
+    if not isinstance(scores, Tensor) or scores.ndim != 2 or scores.shape[0] != scores.shape[1]:
+        shape = tuple(scores.shape) if isinstance(scores, Tensor) else type(scores).__name__
+        raise ValueError(f"`scores` must be a square [B, B] tensor, got {shape}.")
+    if scores.shape[0] < 2:
+        raise ValueError(f"`scores` needs at least 2 samples (B >= 2), got B={scores.shape[0]}.")
+    return scores.shape[0]
+
+
+def _off_diagonal(scores: Tensor) -> Tensor:
+    """Boolean mask that is ``True`` off the diagonal of a square matrix."""
+    return ~torch.eye(scores.shape[0], dtype=torch.bool, device=scores.device)
+
+
+def jsd_per_sample(scores: Tensor) -> Tensor:
+    """Per-sample Jensen-Shannon MI lower bound (PMIC Eq. (7), shifted by ``2 log 2``).
+
+    ``v_i = 2 log 2 - softplus(-T_ii) - mean_{j != i} softplus(T_ij)``: a zero
+    critic gives 0 and the bound never exceeds ``2 log 2``.
+
+    Args:
+        scores (Tensor): ``[B, B]`` critic values, ``scores[i, j] = T(s_i, u_j)``.
+
+    Returns:
+        a ``[B]`` tensor whose mean is the bound.
+
+    Examples:
+        >>> import torch
+        >>> jsd_per_sample(torch.zeros(3, 3))
+        tensor([0., 0., 0.])
+    """
+    batch = _check_scores(scores)
+    marginal = F.softplus(scores).masked_fill(~_off_diagonal(scores), 0.0).sum(-1) / (batch - 1)
+    return 2 * _LOG2 - F.softplus(-scores.diagonal()) - marginal
+
+
+def marginal_log_mean_exp(scores: Tensor) -> Tensor:
+    """``log mean_{j != k} exp(T_jk)`` over all off-diagonal entries, computed stably.
+
+    Args:
+        scores (Tensor): ``[B, B]`` critic values.
+
+    Returns:
+        a scalar tensor.
+
+    Examples:
+        >>> import torch
+        >>> marginal_log_mean_exp(torch.zeros(4, 4))
+        tensor(0.)
+    """
+    batch = _check_scores(scores)
+    masked = scores.masked_fill(~_off_diagonal(scores), float("-inf"))
+    return masked.logsumexp(dim=(0, 1)) - math.log(batch * (batch - 1))
+
+
+def dv_per_sample(scores: Tensor) -> Tensor:
+    """Per-sample Donsker-Varadhan MI lower bound (Belghazi et al., 2018).
+
+    ``v_i = T_ii - log mean_{j != k} exp(T_jk)``: the log-mean-exp is one
+    batch-global term, so the mean of ``v`` is exactly the DV bound.
+
+    Args:
+        scores (Tensor): ``[B, B]`` critic values, ``scores[i, j] = T(s_i, u_j)``.
+
+    Returns:
+        a ``[B]`` tensor whose mean is the bound.
+
+    Examples:
+        >>> import torch
+        >>> dv_per_sample(torch.eye(2))
+        tensor([1., 1.])
+    """
+    log_mean_exp = marginal_log_mean_exp(scores)
+    return scores.diagonal() - log_mean_exp
+
+
+class MINE(nn.Module):
+    """MINE lower bound of :math:`I(s; u)` with a separable critic.
+
+    The critic is ``T(s, u) = <E_s(s), E_u(u)>`` where each encoder is two fully
+    connected layers with a Leaky ReLU in between (PMIC, appendix "Process of
+    training MINE and CLUB"). On a batch, ``(s_i, u_i)`` are the joint samples and
+    ``(s_i, u_j), j != i`` the product-of-marginals samples.
+
+    Args:
+        state_dim (int): size of the (joint) state ``s``.
+        action_dim (int): size of the (joint) action ``u``.
+
+    Keyword Args:
+        hidden_dim (int, optional): hidden width of each encoder. Defaults to ``64``.
+        embed_dim (int, optional): size of the embeddings whose inner product is
+            the critic. Defaults to ``64``.
+        bound (str, optional): ``"jsd"`` (PMIC Eq. (7), see :func:`jsd_per_sample`)
+            or ``"dv"`` (Donsker-Varadhan, see :func:`dv_per_sample`).
+            Defaults to ``"jsd"``.
+        activation (type, optional): activation class used inside the encoders.
+            Defaults to :class:`torch.nn.LeakyReLU`.
+
+    Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
+    ``[*batch, action_dim]``; the batch must hold at least 2 samples. The forward
+    returns a ``[*batch]`` per-sample estimate whose mean is the bound.
+
+    Examples:
+        >>> import torch
+        >>> _ = torch.manual_seed(0)
+        >>> mine = MINE(state_dim=6, action_dim=2, bound="dv")
+        >>> state, action = torch.randn(32, 6), torch.randn(32, 2)
+        >>> mine.scores(state, action).shape
+        torch.Size([32, 32])
+        >>> mine(state, action).shape
+        torch.Size([32])
+        >>> mine(state.reshape(4, 8, 6), action.reshape(4, 8, 2)).shape
+        torch.Size([4, 8])
+    """
+
+    bounds = ("jsd", "dv")
+
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        *,
+        hidden_dim: int = 64,
+        embed_dim: int = 64,
+        bound: str = "jsd",
+        activation: type[nn.Module] = nn.LeakyReLU,
+    ):
+        super().__init__()
+        if bound not in self.bounds:
+            raise ValueError(f"`bound` must be one of {self.bounds}, got {bound!r}.")
+        self.state_dim = _check_positive_int("state_dim", state_dim)
+        self.action_dim = _check_positive_int("action_dim", action_dim)
+        _check_positive_int("hidden_dim", hidden_dim)
+        _check_positive_int("embed_dim", embed_dim)
+        self.bound = bound
+        self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation)
+        self.action_encoder = _mlp(action_dim, hidden_dim, embed_dim, activation)
+
+    def scores(self, state: Tensor, action: Tensor) -> Tensor:
+        """Critic matrix ``scores[i, j] = T(s_i, u_j)`` of shape ``[B, B]``.
+
+        ``B`` is the number of samples, all leading dimensions flattened.
+        """
+        _check_input("state", state, self.state_dim)
+        _check_input("action", action, self.action_dim)
+        _leading_shape(type(self).__name__, state, action, min_samples=2)
+        state_embed = self.state_encoder(state.reshape(-1, self.state_dim))
+        action_embed = self.action_encoder(action.reshape(-1, self.action_dim))
+        return state_embed @ action_embed.T
+
+    def per_sample(self, scores: Tensor) -> Tensor:
+        """Applies this estimator's bound to a ``[B, B]`` score matrix; returns ``[B]``."""
+        if self.bound == "dv":
+            return dv_per_sample(scores)
+        return jsd_per_sample(scores)
+
+    def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        return self.per_sample(self.scores(state, action)).reshape(state.shape[:-1])
+
+
+class CLUB(nn.Module):
+    """CLUB upper bound of :math:`I(s; u)` for continuous actions (Cheng et al., 2020).
+
+    A diagonal Gaussian ``q(u | s) = N(mu(s), exp(logvar(s)))`` approximates the
+    conditional distribution. It is trained by maximum likelihood
+    (:meth:`log_likelihood`), and the forward returns the per-sample estimate
+    ``v_i = log q(u_i | s_i) - mean_{j != i} log q(u_j | s_i)``, computed in
+    closed form in ``O(B * action_dim)``.
+
+    Args:
+        state_dim (int): size of the (joint) state ``s``.
+        action_dim (int): size of the (joint) action ``u``.
+
+    Keyword Args:
+        hidden_dim (int, optional): hidden width of the mean and log-variance
+            heads. Defaults to ``32``.
+        log_var_bound (float, optional): the log-variance is squashed into
+            ``(-log_var_bound, log_var_bound)`` by a scaled tanh. Defaults to ``5.0``.
+        activation (type, optional): activation class used inside the heads.
+            Defaults to :class:`torch.nn.LeakyReLU`.
+
+    Examples:
+        >>> import torch
+        >>> _ = torch.manual_seed(0)
+        >>> club = CLUB(state_dim=6, action_dim=2)
+        >>> state, action = torch.randn(32, 6), torch.randn(32, 2)
+        >>> club.log_likelihood(state, action).shape
+        torch.Size([32])
+        >>> club(state, action).shape
+        torch.Size([32])
+        >>> mean, log_var = club.gaussian_params(state)
+        >>> bool(log_var.abs().max() < 5.0)
+        True
+    """
+
+    def __init__(
+        self,
+        state_dim: int,
+        action_dim: int,
+        *,
+        hidden_dim: int = 32,
+        log_var_bound: float = 5.0,
+        activation: type[nn.Module] = nn.LeakyReLU,
+    ):
+        super().__init__()
+        self.state_dim = _check_positive_int("state_dim", state_dim)
+        self.action_dim = _check_positive_int("action_dim", action_dim)
+        _check_positive_int("hidden_dim", hidden_dim)
+        if not log_var_bound > 0:
+            raise ValueError(f"`log_var_bound` must be positive, got {log_var_bound}.")
+        self.log_var_bound = float(log_var_bound)
+        self.mean_net = _mlp(state_dim, hidden_dim, action_dim, activation)
+        self.log_var_net = _mlp(state_dim, hidden_dim, action_dim, activation)
+
+    def gaussian_params(self, state: Tensor) -> tuple[Tensor, Tensor]:
+        """Mean and bounded log-variance of ``q(u | s)``, each ``[*batch, action_dim]``."""
+        _check_input("state", state, self.state_dim)
+        bound = self.log_var_bound
+        return self.mean_net(state), bound * torch.tanh(self.log_var_net(state) / bound)
+
+    def _checked(self, state: Tensor, action: Tensor, min_samples: int):
+        _check_input("state", state, self.state_dim)
+        _check_input("action", action, self.action_dim)
+        return _leading_shape(type(self).__name__, state, action, min_samples)
+
+    def log_likelihood(self, state: Tensor, action: Tensor) -> Tensor:
+        """Gaussian log-density ``log q(u_i | s_i)`` summed over action dims; shape ``[*batch]``."""
+        self._checked(state, action, min_samples=0)
+        mean, log_var = self.gaussian_params(state)
+        squared = (action - mean).pow(2) * torch.exp(-log_var)
+        return -0.5 * (squared + log_var + math.log(2 * math.pi)).sum(-1)
+
+    def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        leading = self._checked(state, action, min_samples=2)
+        action = action.reshape(-1, self.action_dim)
+        mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
+        batch = action.shape[0]
+        # The normalisation and log-variance terms cancel in the difference, and
+        # sum_{j != i} (u_j - mu_i)^2 = sum_j (u_j - mu_i)^2 - (u_i - mu_i)^2 with
+        # sum_j (u_j - mu_i)^2 = sum_j (u_j - u_bar)^2 + B (u_bar - mu_i)^2
+        # (the centred form of S2 - 2 mu_i S1 + B mu_i^2, to avoid cancellation).
+        action_mean = action.mean(0)
+        spread = (action - action_mean).pow(2).sum(0)
+        joint = (action - mean).pow(2)
+        others = spread + batch * (action_mean - mean).pow(2) - joint
+        inv_var = torch.exp(-log_var)
+        per_dim = 0.5 * inv_var * (others / (batch - 1) - joint)
+        return per_dim.sum(-1).reshape(leading)
+
+
+class CategoricalCLUB(nn.Module):
+    """CLUB upper bound of :math:`I(s; u)` for discrete joint actions (one categorical per agent).
+
+    ``q(u | s) = prod_a Categorical(u^a; softmax(logits_a(s)))``: one network
+    outputs the concatenated logits of all agents. :meth:`log_likelihood` is the
+    joint log-likelihood (sum over agents) and the forward returns
+    ``v_i = log q(u_i | s_i) - mean_{j != i} log q(u_j | s_i)`` in
+    ``O(B * sum(action_sizes))``.
+
+    ``action`` may be integer indices of shape ``[*batch, n_agents]`` or a
+    concatenated one-hot (or any float) encoding of shape
+    ``[*batch, sum(action_sizes)]``.
+
+    Args:
+        state_dim (int): size of the (joint) state ``s``.
+        action_sizes (int or sequence of int): number of actions of each agent,
+            e.g. ``[5, 5, 5]``; an ``int`` together with ``n_agents`` means
+            ``[action_sizes] * n_agents``.
+
+    Keyword Args:
+        n_agents (int, optional): number of agents, required when
+            ``action_sizes`` is an ``int``.
+        hidden_dim (int, optional): hidden width. Defaults to ``32``.
+        activation (type, optional): activation class. Defaults to
+            :class:`torch.nn.LeakyReLU`.
+
+    Examples:
+        >>> import torch
+        >>> _ = torch.manual_seed(0)
+        >>> club = CategoricalCLUB(state_dim=6, action_sizes=[5, 5, 5])
+        >>> state = torch.randn(32, 6)
+        >>> index = torch.randint(5, (32, 3))
+        >>> one_hot = torch.nn.functional.one_hot(index, 5).flatten(-2).float()
+        >>> club(state, index).shape
+        torch.Size([32])
+        >>> torch.allclose(club(state, index), club(state, one_hot))
+        True
+        >>> CategoricalCLUB(6, 5, n_agents=3).action_sizes
+        (5, 5, 5)
+    """
+
+    def __init__(
+        self,
+        state_dim: int,
+        action_sizes: int | Sequence[int],
+        *,
+        n_agents: int | None = None,
+        hidden_dim: int = 32,
+        activation: type[nn.Module] = nn.LeakyReLU,
+    ):
+        super().__init__()
+        if isinstance(action_sizes, int) and not isinstance(action_sizes, bool):
+            if n_agents is None:
+                raise ValueError("`n_agents` is required when `action_sizes` is an int.")
+            action_sizes = [action_sizes] * _check_positive_int("n_agents", n_agents)
+        elif not isinstance(action_sizes, Sequence) or len(action_sizes) == 0:
+            raise TypeError(
+                f"`action_sizes` must be an int or a non-empty sequence of ints, got {action_sizes!r}."
+            )
+        elif n_agents is not None and n_agents != len(action_sizes):
+            raise ValueError(
+                f"`n_agents`={n_agents} does not match len(action_sizes)={len(action_sizes)}."
+            )
+        self.action_sizes = tuple(_check_positive_int("action_sizes[i]", n) for n in action_sizes)
+        self.n_agents = len(self.action_sizes)
+        self.action_dim = sum(self.action_sizes)
+        self.state_dim = _check_positive_int("state_dim", state_dim)
+        _check_positive_int("hidden_dim", hidden_dim)
+        self.logits_net = _mlp(state_dim, hidden_dim, self.action_dim, activation)
+        offsets = torch.tensor((0,) + self.action_sizes[:-1]).cumsum(0)
+        self.register_buffer("_offsets", offsets, persistent=False)
+        self.register_buffer("_sizes", torch.tensor(self.action_sizes), persistent=False)
+
+    def log_probs(self, state: Tensor) -> Tensor:
+        """Per-agent log-probabilities, concatenated: ``[*batch, sum(action_sizes)]``."""
+        _check_input("state", state, self.state_dim)
+        logits = self.logits_net(state).split(self.action_sizes, dim=-1)
+        return torch.cat([chunk.log_softmax(-1) for chunk in logits], dim=-1)
+
+    def _encode(self, action, dtype: torch.dtype) -> Tensor:
+        """Turns ``action`` into a float ``[*batch, sum(action_sizes)]`` encoding."""
+        if not isinstance(action, Tensor):
+            raise TypeError(f"`action` must be a torch.Tensor, got {type(action).__name__}.")
+        last = action.shape[-1] if action.ndim else None
+        is_index = not action.is_floating_point() and action.dtype != torch.bool
+        if is_index and last == self.n_agents:
+            if ((action < 0) | (action >= self._sizes)).any():
+                raise ValueError(
+                    f"`action` indices must lie in [0, size) for action_sizes={self.action_sizes}, "
+                    f"got values in [{int(action.min())}, {int(action.max())}]."
+                )
+            shape = (*action.shape[:-1], self.action_dim)
+            encoding = torch.zeros(shape, dtype=dtype, device=action.device)
+            return encoding.scatter_(-1, action.long() + self._offsets, 1.0)
+        if last == self.action_dim:
+            return action.to(dtype)
+        raise ValueError(
+            f"`action` must be integer indices of shape [*batch, {self.n_agents}] or a one-hot "
+            f"encoding of shape [*batch, {self.action_dim}] (action_sizes={self.action_sizes}), "
+            f"got shape {tuple(action.shape)} with dtype {action.dtype}."
+        )
+
+    def _checked(self, state: Tensor, action: Tensor, min_samples: int):
+        _check_input("state", state, self.state_dim)
+        encoding = self._encode(action, state.dtype)
+        return encoding, _leading_shape(type(self).__name__, state, action, min_samples)
+
+    def log_likelihood(self, state: Tensor, action: Tensor) -> Tensor:
+        """Joint log-likelihood ``sum_a log q(u^a_i | s_i)``; shape ``[*batch]``."""
+        encoding, _ = self._checked(state, action, min_samples=0)
+        return (encoding * self.log_probs(state)).sum(-1)
+
+    def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        encoding, leading = self._checked(state, action, min_samples=2)
+        encoding = encoding.reshape(-1, self.action_dim)
+        log_probs = self.log_probs(state.reshape(-1, self.state_dim))
+        # sum_{j != i} log q(u_j | s_i) only needs the counts of the other samples' actions.
+        others = encoding.sum(0) - encoding
+        joint = (encoding * log_probs).sum(-1)
+        marginal = (others * log_probs).sum(-1) / (encoding.shape[0] - 1)
+        return (joint - marginal).reshape(leading)

@@ -1,0 +1,296 @@
+"""TorchRL loss modules that train PMIC's mutual-information estimators (Du-MIE).
+
+:class:`MINELoss` trains a :class:`~torchrl_pmic.estimators.MINE` lower bound
+(on positive-buffer batches), :class:`CLUBLoss` trains a
+:class:`~torchrl_pmic.estimators.CLUB` or
+:class:`~torchrl_pmic.estimators.CategoricalCLUB` upper bound by maximum
+likelihood (on negative-buffer batches), and :class:`DualMILoss` does both in
+one call. Every loss reads a ``"state"`` and an ``"action"`` entry (configurable
+with ``set_keys``); multi-agent entries such as ``("agents", "observation")`` are
+flattened into one joint vector per sample by :func:`joint_entry`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torch import Tensor
+from torchrl.objectives.common import LossModule
+
+from torchrl_pmic.estimators import (
+    CLUB,
+    CategoricalCLUB,
+    MINE,
+    jsd_per_sample,
+    marginal_log_mean_exp,
+)
+
+__all__ = ["joint_entry", "MINELoss", "CLUBLoss", "DualMILoss"]
+
+
+def joint_entry(tensordict: TensorDictBase, key: NestedKey, *, floating: bool = True) -> Tensor:
+    """Reads ``key`` and flattens every dimension after the batch dimensions into one.
+
+    A multi-agent entry of shape ``[*batch_size, n_agents, dim]`` becomes the joint
+    ``[*batch_size, n_agents * dim]`` vector; an entry without feature dimensions
+    gets a trailing feature dimension of size 1.
+
+    Args:
+        tensordict (TensorDictBase): the data; its ``batch_size`` tells which
+            leading dimensions are batch dimensions.
+        key (NestedKey): the entry to read.
+
+    Keyword Args:
+        floating (bool, optional): if ``True`` (default), the entry must hold
+            floating-point data; pass ``False`` to accept integer action indices.
+
+    Raises:
+        KeyError: if ``key`` is missing (the message lists the keys present).
+        TypeError: if the entry is not a tensor, or not floating point when
+            ``floating=True``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> td = TensorDict({"agents": {"observation": torch.zeros(8, 3, 18)}}, batch_size=[8])
+        >>> joint_entry(td, ("agents", "observation")).shape
+        torch.Size([8, 54])
+    """
+    value = tensordict.get(key, None)
+    if value is None:
+        raise KeyError(
+            f"Key {key!r} not found in the tensordict. Available keys: "
+            f"{list(tensordict.keys(include_nested=True, leaves_only=True))}."
+        )
+    if not isinstance(value, Tensor):
+        raise TypeError(f"Entry {key!r} must be a tensor, got {type(value).__name__}.")
+    if floating and not value.is_floating_point():
+        raise TypeError(f"Entry {key!r} must hold floating-point data, got dtype {value.dtype}.")
+    if value.ndim == tensordict.batch_dims:
+        return value.unsqueeze(-1)
+    return value.flatten(start_dim=tensordict.batch_dims)
+
+
+class _EstimatorLoss(LossModule):
+    """Shared keys and input reading of the MI-estimator losses."""
+
+    @dataclass
+    class _AcceptedKeys:
+        """Maintains default values for all configurable tensordict keys.
+
+        Attributes:
+            state (NestedKey): the (joint) state ``s``. Defaults to ``"state"``.
+            action (NestedKey): the (joint) action ``u``. Defaults to ``"action"``.
+        """
+
+        state: NestedKey = "state"
+        action: NestedKey = "action"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    @property
+    def in_keys(self):
+        return [self.tensor_keys.state, self.tensor_keys.action]
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    def _read(self, tensordict: TensorDictBase, *, floating_action: bool = True):
+        if tensordict.batch_dims == 0:
+            raise ValueError(
+                f"{type(self).__name__} needs a tensordict with a batch dimension, "
+                f"got batch_size={tuple(tensordict.batch_size)}."
+            )
+        # The data may come from actors that carry gradients: only the estimator learns here.
+        state = joint_entry(tensordict, self.tensor_keys.state).detach()
+        action = joint_entry(tensordict, self.tensor_keys.action, floating=floating_action).detach()
+        return state, action
+
+
+class MINELoss(_EstimatorLoss):
+    """Trains a :class:`~torchrl_pmic.estimators.MINE` lower bound of :math:`I(s; u)`.
+
+    With ``bound="jsd"`` the loss is minus the Jensen-Shannon bound (PMIC Eq. (7)).
+    With ``bound="dv"`` it is the bias-corrected surrogate of Belghazi et al. (2018):
+    an exponential moving average of the marginal term ``mean_{j != k} exp(T_jk)``
+    is kept in log-space in the ``log_ema`` buffer (NaN until the first batch,
+    which initialises it) and the loss is
+    ``-(mean_i T_ii - exp(lme - log_ema))`` with ``lme`` the batch's
+    log-mean-exp, so that its gradient is
+    ``E_P[grad T] - E_Q[exp(T) grad T] / ema``. The EMA only moves in training
+    mode. The surrogate's value is not the bound: the bound, detached, is
+    reported as ``"mi_mine"`` for both bounds.
+
+    States and actions are detached, so gradients only reach the estimator.
+
+    Args:
+        mine (MINE): the estimator to train.
+
+    Keyword Args:
+        ema_decay (float, optional): decay of the moving average used with
+            ``bound="dv"``, in ``[0, 1)``. Defaults to ``0.99``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl_pmic.estimators import MINE
+        >>> _ = torch.manual_seed(0)
+        >>> loss_fn = MINELoss(MINE(state_dim=54, action_dim=6, bound="dv"))
+        >>> loss_fn.set_keys(state=("agents", "observation"), action=("agents", "action"))
+        >>> batch = TensorDict(
+        ...     {"agents": {"observation": torch.randn(64, 3, 18), "action": torch.randn(64, 3, 2)}},
+        ...     batch_size=[64],
+        ... )
+        >>> loss_td = loss_fn(batch)
+        >>> sorted(loss_td.keys())
+        ['loss_mine', 'mi_mine']
+        >>> loss_td["loss_mine"].backward()
+        >>> bool(torch.isfinite(loss_fn.log_ema))
+        True
+    """
+
+    out_keys = ["loss_mine", "mi_mine"]
+
+    def __init__(self, mine: MINE, *, ema_decay: float = 0.99):
+        super().__init__()
+        if not isinstance(mine, MINE):
+            raise TypeError(f"`mine` must be a MINE estimator, got {type(mine).__name__}.")
+        if not 0.0 <= ema_decay < 1.0:
+            raise ValueError(f"`ema_decay` must be in [0, 1), got {ema_decay}.")
+        self.mine = mine
+        self.ema_decay = float(ema_decay)
+        self.register_buffer("log_ema", torch.tensor(float("nan")))
+
+    @torch.no_grad()
+    def _update_log_ema(self, lme: Tensor) -> None:
+        log_decay = math.log(self.ema_decay) if self.ema_decay > 0 else -math.inf
+        updated = torch.logaddexp(self.log_ema + log_decay, lme + math.log1p(-self.ema_decay))
+        self.log_ema.copy_(torch.where(torch.isnan(self.log_ema), lme, updated))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        state, action = self._read(tensordict)
+        scores = self.mine.scores(state, action)
+        if self.mine.bound == "jsd":
+            bound = jsd_per_sample(scores).mean()
+            loss = -bound
+        else:
+            joint = scores.diagonal().mean()
+            lme = marginal_log_mean_exp(scores)
+            if self.training:
+                self._update_log_ema(lme.detach())
+            log_ema = torch.where(torch.isnan(self.log_ema), lme.detach(), self.log_ema)
+            bound = joint - lme
+            loss = -(joint - torch.exp(lme - log_ema))
+        return TensorDict({"loss_mine": loss, "mi_mine": bound.detach()}, batch_size=[])
+
+
+class CLUBLoss(_EstimatorLoss):
+    """Trains a CLUB upper bound of :math:`I(s; u)` by maximum likelihood.
+
+    ``"loss_club"`` is ``-mean_i log q(u_i | s_i)`` and ``"mi_club"`` the detached
+    CLUB estimate ``mean_i club(s_i, u_i)``. With a
+    :class:`~torchrl_pmic.estimators.CategoricalCLUB` the action entry may hold
+    integer indices or a one-hot encoding.
+
+    States and actions are detached, so gradients only reach the estimator.
+
+    Args:
+        club (CLUB or CategoricalCLUB): the estimator to train.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl_pmic.estimators import CLUB
+        >>> _ = torch.manual_seed(0)
+        >>> loss_fn = CLUBLoss(CLUB(state_dim=8, action_dim=2))
+        >>> batch = TensorDict(
+        ...     {"state": torch.randn(64, 8), "action": torch.randn(64, 2)}, batch_size=[64]
+        ... )
+        >>> loss_td = loss_fn(batch)
+        >>> sorted(loss_td.keys())
+        ['loss_club', 'mi_club']
+        >>> loss_td["loss_club"].backward()
+    """
+
+    out_keys = ["loss_club", "mi_club"]
+
+    def __init__(self, club: CLUB | CategoricalCLUB):
+        super().__init__()
+        if not isinstance(club, (CLUB, CategoricalCLUB)):
+            raise TypeError(
+                f"`club` must be a CLUB or CategoricalCLUB estimator, got {type(club).__name__}."
+            )
+        self.club = club
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        discrete = isinstance(self.club, CategoricalCLUB)  # integer action indices allowed
+        state, action = self._read(tensordict, floating_action=not discrete)
+        loss = -self.club.log_likelihood(state, action).mean()
+        with torch.no_grad():
+            bound = self.club(state, action).mean()
+        return TensorDict({"loss_club": loss, "mi_club": bound}, batch_size=[])
+
+
+class DualMILoss(_EstimatorLoss):
+    """PMIC's Du-MIE loss: MINE on a positive batch and CLUB on a negative batch.
+
+    Builds a :class:`MINELoss` (``mine_loss``) and a :class:`CLUBLoss`
+    (``club_loss``) from the two estimators. :meth:`set_keys` applies to both.
+    The forward takes the positive and the negative batch and returns
+    ``"loss_mine"``/``"mi_mine"`` (positive batch) and
+    ``"loss_club"``/``"mi_club"`` (negative batch); a batch given as ``None``
+    skips its estimator and its keys (e.g. when ``alpha = 0`` or ``beta = 0``).
+    Summing the ``"loss_*"`` entries gives the paper's Eq. (11).
+
+    Args:
+        mine (MINE): the lower-bound estimator.
+        club (CLUB or CategoricalCLUB): the upper-bound estimator.
+
+    Keyword Args:
+        ema_decay (float, optional): passed to :class:`MINELoss`. Defaults to ``0.99``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl_pmic.estimators import CLUB, MINE
+        >>> _ = torch.manual_seed(0)
+        >>> loss_fn = DualMILoss(MINE(8, 2), CLUB(8, 2))
+        >>> def batch():
+        ...     data = {"state": torch.randn(64, 8), "action": torch.randn(64, 2)}
+        ...     return TensorDict(data, batch_size=[64])
+        >>> loss_td = loss_fn(batch(), batch())
+        >>> sorted(loss_td.keys())
+        ['loss_club', 'loss_mine', 'mi_club', 'mi_mine']
+        >>> sum(value for key, value in loss_td.items() if key.startswith("loss_")).backward()
+        >>> sorted(loss_fn(None, batch()).keys())
+        ['loss_club', 'mi_club']
+    """
+
+    out_keys = ["loss_mine", "mi_mine", "loss_club", "mi_club"]
+
+    def __init__(self, mine: MINE, club: CLUB | CategoricalCLUB, *, ema_decay: float = 0.99):
+        super().__init__()
+        self.mine_loss = MINELoss(mine, ema_decay=ema_decay)
+        self.club_loss = CLUBLoss(club)
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        self.mine_loss.set_keys(**kwargs)
+        self.club_loss.set_keys(**kwargs)
+
+    def forward(
+        self, positive_td: TensorDictBase | None, negative_td: TensorDictBase | None
+    ) -> TensorDictBase:
+        if positive_td is None and negative_td is None:
+            raise ValueError(
+                "DualMILoss needs at least one of `positive_td` and `negative_td`, got two None."
+            )
+        out = TensorDict(batch_size=[])
+        if positive_td is not None:
+            out.update(self.mine_loss(positive_td))
+        if negative_td is not None:
+            out.update(self.club_loss(negative_td))
+        return out
