@@ -12,6 +12,7 @@ from torchrl_pmic.estimators import (
     dv_per_sample,
     jsd_per_sample,
     marginal_log_mean_exp,
+    split_scores,
 )
 
 
@@ -32,29 +33,63 @@ def test_jsd_dv_per_sample_by_hand():
     off = [table[j][k] for j in range(n) for k in range(n) if j != k]
     lme = math.log(sum(math.exp(t) for t in off) / len(off))
     dv = [table[i][i] - lme for i in range(n)]
-    torch.testing.assert_close(jsd_per_sample(scores), torch.tensor(jsd, dtype=torch.float64))
-    torch.testing.assert_close(dv_per_sample(scores), torch.tensor(dv, dtype=torch.float64))
-    torch.testing.assert_close(marginal_log_mean_exp(scores), torch.tensor(lme, dtype=torch.float64))
+    torch.testing.assert_close(jsd_per_sample(*split_scores(scores)), torch.tensor(jsd, dtype=torch.float64))
+    torch.testing.assert_close(dv_per_sample(*split_scores(scores)), torch.tensor(dv, dtype=torch.float64))
+    torch.testing.assert_close(marginal_log_mean_exp(split_scores(scores)[1]), torch.tensor(lme, dtype=torch.float64))
 
 
 def test_jsd_zero_critic_and_upper_bound():
-    assert torch.equal(jsd_per_sample(torch.zeros(4, 4)), torch.zeros(4))
+    assert torch.equal(jsd_per_sample(*split_scores(torch.zeros(4, 4))), torch.zeros(4))
     # A perfect critic (large on the diagonal, very negative elsewhere) approaches 2 log 2.
     scores = torch.full((4, 4), -50.0).fill_diagonal_(50.0)
-    torch.testing.assert_close(jsd_per_sample(scores), torch.full((4,), 2 * math.log(2)))
+    torch.testing.assert_close(jsd_per_sample(*split_scores(scores)), torch.full((4,), 2 * math.log(2)))
 
 
 def test_dv_is_stable_for_large_scores():
     scores = torch.full((3, 3), 1000.0)
-    assert torch.equal(dv_per_sample(scores), torch.zeros(3))
+    assert torch.equal(dv_per_sample(*split_scores(scores)), torch.zeros(3))
 
 
 @pytest.mark.parametrize("fn", [jsd_per_sample, dv_per_sample])
-def test_score_functions_reject_bad_shapes(fn):
+def test_bound_functions_reject_bad_shapes(fn):
+    with pytest.raises(ValueError, match=r"\[B\] and `marginal` \[B, M\]"):
+        fn(torch.zeros(3), torch.zeros(2, 2))
+    with pytest.raises(ValueError, match="at least one marginal sample"):
+        fn(torch.zeros(1), torch.zeros(1, 0))
     with pytest.raises(ValueError, match=r"square \[B, B\]"):
-        fn(torch.zeros(3, 2))
+        split_scores(torch.zeros(3, 2))
     with pytest.raises(ValueError, match="at least 2 samples"):
-        fn(torch.zeros(1, 1))
+        split_scores(torch.zeros(1, 1))
+
+
+def test_split_scores_matches_a_mask():
+    scores = torch.randn(7, 7)
+    joint, marginal = split_scores(scores)
+    assert torch.equal(joint, scores.diagonal())
+    assert torch.equal(marginal, scores[~torch.eye(7, dtype=torch.bool)].view(7, 6))
+
+
+@pytest.mark.parametrize("bound", ["jsd", "dv"])
+def test_mine_with_k_cyclic_marginals(bound):
+    torch.manual_seed(0)
+    full = MINE(5, 3, bound=bound)
+    state, action = torch.randn(10, 5), torch.randn(10, 3)
+    shifted = MINE(5, 3, bound=bound, marginals=4)
+    shifted.load_state_dict(full.state_dict())
+    scores = full.scores(state, action)
+    joint, marginal = shifted.critic_terms(state, action)
+    rows = torch.arange(10).unsqueeze(1)
+    expected = scores[rows, (rows + torch.arange(1, 5)) % 10]
+    torch.testing.assert_close(joint, scores.diagonal())
+    torch.testing.assert_close(marginal, expected)
+    per_sample = jsd_per_sample if bound == "jsd" else dv_per_sample
+    torch.testing.assert_close(shifted(state, action), per_sample(joint, expected))
+    # with K = B - 1 the cyclic marginals are every other sample
+    every = MINE(5, 3, bound=bound, marginals=9)
+    every.load_state_dict(full.state_dict())
+    torch.testing.assert_close(every(state, action), full(state, action))
+    with pytest.raises(ValueError, match="marginals=4"):
+        shifted(state[:4], action[:4])
 
 
 def _set_weights(linear, weight, bias):
@@ -86,7 +121,7 @@ def test_mine_with_fixed_weights_by_hand(bound):
     action = torch.tensor(actions, dtype=torch.float64)
     scores = mine.scores(state, action)
     torch.testing.assert_close(scores, torch.tensor(table, dtype=torch.float64))
-    expected = jsd_per_sample(scores) if bound == "jsd" else dv_per_sample(scores)
+    expected = jsd_per_sample(*split_scores(scores)) if bound == "jsd" else dv_per_sample(*split_scores(scores))
     torch.testing.assert_close(mine(state, action), expected)
 
 

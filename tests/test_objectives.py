@@ -5,7 +5,14 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from torchrl_pmic.estimators import CLUB, CategoricalCLUB, MINE, dv_per_sample, marginal_log_mean_exp
+from torchrl_pmic.estimators import (
+    CLUB,
+    CategoricalCLUB,
+    MINE,
+    dv_per_sample,
+    marginal_log_mean_exp,
+    split_scores,
+)
 from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss, joint_entry
 
 
@@ -176,16 +183,16 @@ def test_dv_moving_average():
     first, second = flat_batch(), flat_batch()
 
     out = loss_fn(first)
-    lme_first = marginal_log_mean_exp(mine.scores(first["state"], first["action"])).detach()
+    lme_first = marginal_log_mean_exp(split_scores(mine.scores(first["state"], first["action"]))[1]).detach()
     torch.testing.assert_close(loss_fn.log_ema, lme_first)
     # With the average equal to the batch's own term, the surrogate is -(mean T_ii - 1).
     joint = mine.scores(first["state"], first["action"]).diagonal().mean()
     torch.testing.assert_close(out["loss_mine"], -(joint - 1))
-    bound = dv_per_sample(mine.scores(first["state"], first["action"])).mean()
+    bound = dv_per_sample(*split_scores(mine.scores(first["state"], first["action"]))).mean()
     torch.testing.assert_close(out["mi_mine"], bound)
 
     loss_fn(second)
-    lme_second = marginal_log_mean_exp(mine.scores(second["state"], second["action"])).detach()
+    lme_second = marginal_log_mean_exp(split_scores(mine.scores(second["state"], second["action"]))[1]).detach()
     expected = torch.log(0.9 * lme_first.exp() + 0.1 * lme_second.exp())
     torch.testing.assert_close(loss_fn.log_ema, expected)
     torch.testing.assert_close(loss_fn.state_dict()["log_ema"], expected)

@@ -25,6 +25,7 @@ __all__ = [
     "MINE",
     "CLUB",
     "CategoricalCLUB",
+    "split_scores",
     "jsd_per_sample",
     "dv_per_sample",
     "marginal_log_mean_exp",
@@ -71,80 +72,101 @@ def _leading_shape(owner: str, state: Tensor, action: Tensor, min_samples: int) 
     return leading
 
 
-def _check_scores(scores) -> int:
+def _check_terms(joint: Tensor, marginal: Tensor) -> None:
+    if joint.ndim != 1 or marginal.ndim != 2 or marginal.shape[0] != joint.shape[0]:
+        raise ValueError(
+            f"`joint` must be [B] and `marginal` [B, M], got {tuple(joint.shape)} and "
+            f"{tuple(marginal.shape)}."
+        )
+    if marginal.shape[1] < 1:
+        raise ValueError("`marginal` needs at least one marginal sample per row (B >= 2).")
+
+
+def split_scores(scores: Tensor) -> tuple[Tensor, Tensor]:
+    """Splits a ``[B, B]`` critic matrix into its joint and marginal terms.
+
+    Returns ``(joint, marginal)``: the diagonal ``T_ii`` (``[B]``) and, per row,
+    the off-diagonal entries ``T_ij, j != i`` (``[B, B - 1]``).
+
+    Examples:
+        >>> import torch
+        >>> joint, marginal = split_scores(torch.arange(9.0).view(3, 3))
+        >>> joint, marginal
+        (tensor([0., 4., 8.]), tensor([[1., 2.],
+                [3., 5.],
+                [6., 7.]]))
+    """
     if not isinstance(scores, Tensor) or scores.ndim != 2 or scores.shape[0] != scores.shape[1]:
         shape = tuple(scores.shape) if isinstance(scores, Tensor) else type(scores).__name__
         raise ValueError(f"`scores` must be a square [B, B] tensor, got {shape}.")
-    if scores.shape[0] < 2:
-        raise ValueError(f"`scores` needs at least 2 samples (B >= 2), got B={scores.shape[0]}.")
-    return scores.shape[0]
+    batch = scores.shape[0]
+    if batch < 2:
+        raise ValueError(f"`scores` needs at least 2 samples (B >= 2), got B={batch}.")
+    # Dropping the first entry makes each diagonal element the last of a row of B + 1.
+    off = scores.flatten()[1:].view(batch - 1, batch + 1)[:, :-1].reshape(batch, batch - 1)
+    return scores.diagonal(), off
 
 
-def _off_diagonal(scores: Tensor) -> Tensor:
-    """Boolean mask that is ``True`` off the diagonal of a square matrix."""
-    return ~torch.eye(scores.shape[0], dtype=torch.bool, device=scores.device)
-
-
-def jsd_per_sample(scores: Tensor) -> Tensor:
+def jsd_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
     """Per-sample Jensen-Shannon MI lower bound (PMIC Eq. (7), shifted by ``2 log 2``).
 
-    ``v_i = 2 log 2 - softplus(-T_ii) - mean_{j != i} softplus(T_ij)``: a zero
-    critic gives 0 and the bound never exceeds ``2 log 2``.
+    ``v_i = 2 log 2 - softplus(-T_ii) - mean_j softplus(T_ij)`` over the marginal
+    samples ``j`` of row ``i``: a zero critic gives 0 and the bound never exceeds
+    ``2 log 2``.
 
     Args:
-        scores (Tensor): ``[B, B]`` critic values, ``scores[i, j] = T(s_i, u_j)``.
+        joint (Tensor): ``[B]`` critic values on the joint samples, ``T(s_i, u_i)``.
+        marginal (Tensor): ``[B, M]`` critic values on marginal samples, ``T(s_i, u_j)``.
 
     Returns:
         a ``[B]`` tensor whose mean is the bound.
 
     Examples:
         >>> import torch
-        >>> jsd_per_sample(torch.zeros(3, 3))
+        >>> jsd_per_sample(*split_scores(torch.zeros(3, 3)))
         tensor([0., 0., 0.])
     """
-    batch = _check_scores(scores)
-    marginal = F.softplus(scores).masked_fill(~_off_diagonal(scores), 0.0).sum(-1) / (batch - 1)
-    return 2 * _LOG2 - F.softplus(-scores.diagonal()) - marginal
+    _check_terms(joint, marginal)
+    return 2 * _LOG2 - F.softplus(-joint) - F.softplus(marginal).mean(-1)
 
 
-def marginal_log_mean_exp(scores: Tensor) -> Tensor:
-    """``log mean_{j != k} exp(T_jk)`` over all off-diagonal entries, computed stably.
+def marginal_log_mean_exp(marginal: Tensor) -> Tensor:
+    """``log mean exp(T_ij)`` over every marginal entry, computed stably.
 
     Args:
-        scores (Tensor): ``[B, B]`` critic values.
+        marginal (Tensor): ``[B, M]`` critic values on marginal samples.
 
     Returns:
         a scalar tensor.
 
     Examples:
         >>> import torch
-        >>> marginal_log_mean_exp(torch.zeros(4, 4))
+        >>> marginal_log_mean_exp(torch.zeros(4, 3))
         tensor(0.)
     """
-    batch = _check_scores(scores)
-    masked = scores.masked_fill(~_off_diagonal(scores), float("-inf"))
-    return masked.logsumexp(dim=(0, 1)) - math.log(batch * (batch - 1))
+    return marginal.logsumexp(dim=(0, 1)) - math.log(marginal.numel())
 
 
-def dv_per_sample(scores: Tensor) -> Tensor:
+def dv_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
     """Per-sample Donsker-Varadhan MI lower bound (Belghazi et al., 2018).
 
-    ``v_i = T_ii - log mean_{j != k} exp(T_jk)``: the log-mean-exp is one
-    batch-global term, so the mean of ``v`` is exactly the DV bound.
+    ``v_i = T_ii - log mean exp(T_jk)`` over all marginal entries: the log-mean-exp
+    is one batch-global term, so the mean of ``v`` is exactly the DV bound.
 
     Args:
-        scores (Tensor): ``[B, B]`` critic values, ``scores[i, j] = T(s_i, u_j)``.
+        joint (Tensor): ``[B]`` critic values on the joint samples.
+        marginal (Tensor): ``[B, M]`` critic values on marginal samples.
 
     Returns:
         a ``[B]`` tensor whose mean is the bound.
 
     Examples:
         >>> import torch
-        >>> dv_per_sample(torch.eye(2))
+        >>> dv_per_sample(*split_scores(torch.eye(2)))
         tensor([1., 1.])
     """
-    log_mean_exp = marginal_log_mean_exp(scores)
-    return scores.diagonal() - log_mean_exp
+    _check_terms(joint, marginal)
+    return joint - marginal_log_mean_exp(marginal)
 
 
 class MINE(nn.Module):
@@ -168,6 +190,12 @@ class MINE(nn.Module):
             Defaults to ``"jsd"``.
         activation (type, optional): activation class used inside the encoders.
             Defaults to :class:`torch.nn.LeakyReLU`.
+        marginals (int, optional): how many marginal samples each joint sample is
+            compared with. ``None`` (default, the authors' choice): every other
+            sample of the batch, ``O(B^2)``. An int ``K``: the next ``K`` samples of
+            the batch, cyclically (``u_{i+1}, ..., u_{i+K}`` modulo ``B``), ``O(B K)``;
+            still deterministic, much cheaper for large batches, with a noisier
+            marginal term. Must be below the batch size at call time.
 
     Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
     ``[*batch, action_dim]``; the batch must hold at least 2 samples. The forward
@@ -197,10 +225,12 @@ class MINE(nn.Module):
         embed_dim: int = 64,
         bound: str = "jsd",
         activation: type[nn.Module] = nn.LeakyReLU,
+        marginals: int | None = None,
     ):
         super().__init__()
         if bound not in self.bounds:
             raise ValueError(f"`bound` must be one of {self.bounds}, got {bound!r}.")
+        self.marginals = None if marginals is None else _check_positive_int("marginals", marginals)
         self.state_dim = _check_positive_int("state_dim", state_dim)
         self.action_dim = _check_positive_int("action_dim", action_dim)
         _check_positive_int("hidden_dim", hidden_dim)
@@ -209,26 +239,49 @@ class MINE(nn.Module):
         self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation)
         self.action_encoder = _mlp(action_dim, hidden_dim, embed_dim, activation)
 
+    def _embed(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        _check_input("state", state, self.state_dim)
+        _check_input("action", action, self.action_dim)
+        _leading_shape(type(self).__name__, state, action, min_samples=2)
+        return (
+            self.state_encoder(state.reshape(-1, self.state_dim)),
+            self.action_encoder(action.reshape(-1, self.action_dim)),
+        )
+
     def scores(self, state: Tensor, action: Tensor) -> Tensor:
         """Critic matrix ``scores[i, j] = T(s_i, u_j)`` of shape ``[B, B]``.
 
         ``B`` is the number of samples, all leading dimensions flattened.
         """
-        _check_input("state", state, self.state_dim)
-        _check_input("action", action, self.action_dim)
-        _leading_shape(type(self).__name__, state, action, min_samples=2)
-        state_embed = self.state_encoder(state.reshape(-1, self.state_dim))
-        action_embed = self.action_encoder(action.reshape(-1, self.action_dim))
+        state_embed, action_embed = self._embed(state, action)
         return state_embed @ action_embed.T
 
-    def per_sample(self, scores: Tensor) -> Tensor:
-        """Applies this estimator's bound to a ``[B, B]`` score matrix; returns ``[B]``."""
+    def critic_terms(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        """The critic on the joint samples (``[B]``) and on the marginal samples (``[B, M]``).
+
+        ``M`` is ``B - 1`` (every other sample) or ``marginals``.
+        """
+        if self.marginals is None:
+            return split_scores(self.scores(state, action))
+        state_embed, action_embed = self._embed(state, action)
+        batch = state_embed.shape[0]
+        if self.marginals >= batch:
+            raise ValueError(
+                f"MINE(marginals={self.marginals}) needs a batch of more than "
+                f"{self.marginals} samples, got {batch}."
+            )
+        joint = (state_embed * action_embed).sum(-1)
+        shifted = torch.stack([action_embed.roll(-k, 0) for k in range(1, self.marginals + 1)], 1)
+        return joint, torch.einsum("be,bke->bk", state_embed, shifted)
+
+    def per_sample(self, joint: Tensor, marginal: Tensor) -> Tensor:
+        """Applies this estimator's bound to its critic terms; returns ``[B]``."""
         if self.bound == "dv":
-            return dv_per_sample(scores)
-        return jsd_per_sample(scores)
+            return dv_per_sample(joint, marginal)
+        return jsd_per_sample(joint, marginal)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
-        return self.per_sample(self.scores(state, action)).reshape(state.shape[:-1])
+        return self.per_sample(*self.critic_terms(state, action)).reshape(state.shape[:-1])
 
 
 class CLUB(nn.Module):

@@ -173,18 +173,17 @@ class MINELoss(_EstimatorLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         state, action = self._read(tensordict)
-        scores = self.mine.scores(state, action)
+        joint, marginal = self.mine.critic_terms(state, action)
         if self.mine.bound == "jsd":
-            bound = jsd_per_sample(scores).mean()
+            bound = jsd_per_sample(joint, marginal).mean()
             loss = -bound
         else:
-            joint = scores.diagonal().mean()
-            lme = marginal_log_mean_exp(scores)
+            lme = marginal_log_mean_exp(marginal)
             if self.training:
                 self._update_log_ema(lme.detach())
             log_ema = torch.where(torch.isnan(self.log_ema), lme.detach(), self.log_ema)
-            bound = joint - lme
-            loss = -(joint - torch.exp(lme - log_ema))
+            bound = joint.mean() - lme
+            loss = -(joint.mean() - torch.exp(lme - log_ema))
         return TensorDict({"loss_mine": loss, "mi_mine": bound.detach()}, batch_size=[])
 
 
