@@ -56,6 +56,10 @@ def test_bound_functions_reject_bad_shapes(fn):
         fn(torch.zeros(3), torch.zeros(2, 2))
     with pytest.raises(ValueError, match="at least one marginal sample"):
         fn(torch.zeros(1), torch.zeros(1, 0))
+    with pytest.raises(ValueError, match="at least one marginal sample"):
+        fn(torch.zeros(1), torch.zeros(1, 1), exclude_diagonal=True)
+    with pytest.raises(ValueError, match="square"):
+        fn(torch.zeros(3), torch.zeros(3, 2), exclude_diagonal=True)
     with pytest.raises(ValueError, match=r"square \[B, B\]"):
         split_scores(torch.zeros(3, 2))
     with pytest.raises(ValueError, match="at least 2 samples"):
@@ -67,29 +71,34 @@ def test_split_scores_matches_a_mask():
     joint, marginal = split_scores(scores)
     assert torch.equal(joint, scores.diagonal())
     assert torch.equal(marginal, scores[~torch.eye(7, dtype=torch.bool)].view(7, 6))
+    for fn in (jsd_per_sample, dv_per_sample):  # the square fast path gives the same values
+        torch.testing.assert_close(fn(joint, scores, exclude_diagonal=True), fn(joint, marginal))
 
 
 @pytest.mark.parametrize("bound", ["jsd", "dv"])
-def test_mine_with_k_cyclic_marginals(bound):
+def test_mine_with_k_marginals_uses_groups_of_k_plus_one(bound):
     torch.manual_seed(0)
     full = MINE(5, 3, bound=bound)
     state, action = torch.randn(10, 5), torch.randn(10, 3)
-    shifted = MINE(5, 3, bound=bound, marginals=4)
-    shifted.load_state_dict(full.state_dict())
+    grouped = MINE(5, 3, bound=bound, marginals=3)
+    grouped.load_state_dict(full.state_dict())
     scores = full.scores(state, action)
-    joint, marginal = shifted.critic_terms(state, action)
-    rows = torch.arange(10).unsqueeze(1)
-    expected = scores[rows, (rows + torch.arange(1, 5)) % 10]
+    joint, marginal = grouped.critic_terms(state, action)
+    # groups {0..3}, {4..7}, {8, 9, 0, 1} (the last one wraps around)
+    groups = [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 0, 1]]
+    expected = torch.stack(
+        [scores[i, [j for j in g if j != i]] for g in groups for i in g][:10]
+    )
     torch.testing.assert_close(joint, scores.diagonal())
     torch.testing.assert_close(marginal, expected)
     per_sample = jsd_per_sample if bound == "jsd" else dv_per_sample
-    torch.testing.assert_close(shifted(state, action), per_sample(joint, expected))
-    # with K = B - 1 the cyclic marginals are every other sample
+    torch.testing.assert_close(grouped(state, action), per_sample(joint, expected))
+    # with K = B - 1 there is one group: every other sample, as marginals=None
     every = MINE(5, 3, bound=bound, marginals=9)
     every.load_state_dict(full.state_dict())
     torch.testing.assert_close(every(state, action), full(state, action))
-    with pytest.raises(ValueError, match="marginals=4"):
-        shifted(state[:4], action[:4])
+    with pytest.raises(ValueError, match="marginals=3"):
+        grouped(state[:3], action[:3])
 
 
 def _set_weights(linear, weight, bias):

@@ -72,13 +72,18 @@ def _leading_shape(owner: str, state: Tensor, action: Tensor, min_samples: int) 
     return leading
 
 
-def _check_terms(joint: Tensor, marginal: Tensor) -> None:
+def _check_terms(joint: Tensor, marginal: Tensor, exclude_diagonal: bool) -> None:
     if joint.ndim != 1 or marginal.ndim != 2 or marginal.shape[0] != joint.shape[0]:
         raise ValueError(
             f"`joint` must be [B] and `marginal` [B, M], got {tuple(joint.shape)} and "
             f"{tuple(marginal.shape)}."
         )
-    if marginal.shape[1] < 1:
+    if exclude_diagonal and marginal.shape[1] != marginal.shape[0]:
+        raise ValueError(
+            f"With exclude_diagonal=True `marginal` must be the square [B, B] critic matrix, "
+            f"got {tuple(marginal.shape)}."
+        )
+    if marginal.shape[1] - int(exclude_diagonal) < 1:
         raise ValueError("`marginal` needs at least one marginal sample per row (B >= 2).")
 
 
@@ -107,7 +112,7 @@ def split_scores(scores: Tensor) -> tuple[Tensor, Tensor]:
     return scores.diagonal(), off
 
 
-def jsd_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
+def jsd_per_sample(joint: Tensor, marginal: Tensor, *, exclude_diagonal: bool = False) -> Tensor:
     """Per-sample Jensen-Shannon MI lower bound (PMIC Eq. (7), shifted by ``2 log 2``).
 
     ``v_i = 2 log 2 - softplus(-T_ii) - mean_j softplus(T_ij)`` over the marginal
@@ -118,23 +123,37 @@ def jsd_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
         joint (Tensor): ``[B]`` critic values on the joint samples, ``T(s_i, u_i)``.
         marginal (Tensor): ``[B, M]`` critic values on marginal samples, ``T(s_i, u_j)``.
 
+    Keyword Args:
+        exclude_diagonal (bool): ``marginal`` is the square ``[B, B]`` critic matrix
+            and its diagonal (the joint samples) is left out: every other sample
+            is a marginal sample, with no ``[B, B - 1]`` copy. Defaults to ``False``.
+
     Returns:
         a ``[B]`` tensor whose mean is the bound.
 
     Examples:
         >>> import torch
-        >>> jsd_per_sample(*split_scores(torch.zeros(3, 3)))
+        >>> jsd_per_sample(torch.zeros(3), torch.zeros(3, 3), exclude_diagonal=True)
         tensor([0., 0., 0.])
     """
-    _check_terms(joint, marginal)
-    return 2 * _LOG2 - F.softplus(-joint) - F.softplus(marginal).mean(-1)
+    _check_terms(joint, marginal, exclude_diagonal)
+    softplus = F.softplus(marginal)
+    if exclude_diagonal:
+        marginal_term = (softplus.sum(-1) - softplus.diagonal()) / (marginal.shape[1] - 1)
+    else:
+        marginal_term = softplus.mean(-1)
+    return 2 * _LOG2 - F.softplus(-joint) - marginal_term
 
 
-def marginal_log_mean_exp(marginal: Tensor) -> Tensor:
+def marginal_log_mean_exp(marginal: Tensor, *, exclude_diagonal: bool = False) -> Tensor:
     """``log mean exp(T_ij)`` over every marginal entry, computed stably.
 
     Args:
         marginal (Tensor): ``[B, M]`` critic values on marginal samples.
+
+    Keyword Args:
+        exclude_diagonal (bool): ``marginal`` is the square ``[B, B]`` critic matrix
+            whose diagonal is left out. Defaults to ``False``.
 
     Returns:
         a scalar tensor.
@@ -144,10 +163,15 @@ def marginal_log_mean_exp(marginal: Tensor) -> Tensor:
         >>> marginal_log_mean_exp(torch.zeros(4, 3))
         tensor(0.)
     """
-    return marginal.logsumexp(dim=(0, 1)) - math.log(marginal.numel())
+    count = marginal.numel()
+    if exclude_diagonal:
+        eye = torch.eye(marginal.shape[0], dtype=torch.bool, device=marginal.device)
+        marginal = marginal.masked_fill(eye, float("-inf"))
+        count -= marginal.shape[0]
+    return marginal.logsumexp(dim=(0, 1)) - math.log(count)
 
 
-def dv_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
+def dv_per_sample(joint: Tensor, marginal: Tensor, *, exclude_diagonal: bool = False) -> Tensor:
     """Per-sample Donsker-Varadhan MI lower bound (Belghazi et al., 2018).
 
     ``v_i = T_ii - log mean exp(T_jk)`` over all marginal entries: the log-mean-exp
@@ -157,6 +181,9 @@ def dv_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
         joint (Tensor): ``[B]`` critic values on the joint samples.
         marginal (Tensor): ``[B, M]`` critic values on marginal samples.
 
+    Keyword Args:
+        exclude_diagonal (bool): as in :func:`jsd_per_sample`. Defaults to ``False``.
+
     Returns:
         a ``[B]`` tensor whose mean is the bound.
 
@@ -165,8 +192,8 @@ def dv_per_sample(joint: Tensor, marginal: Tensor) -> Tensor:
         >>> dv_per_sample(*split_scores(torch.eye(2)))
         tensor([1., 1.])
     """
-    _check_terms(joint, marginal)
-    return joint - marginal_log_mean_exp(marginal)
+    _check_terms(joint, marginal, exclude_diagonal)
+    return joint - marginal_log_mean_exp(marginal, exclude_diagonal=exclude_diagonal)
 
 
 class MINE(nn.Module):
@@ -192,10 +219,12 @@ class MINE(nn.Module):
             Defaults to :class:`torch.nn.LeakyReLU`.
         marginals (int, optional): how many marginal samples each joint sample is
             compared with. ``None`` (default, the authors' choice): every other
-            sample of the batch, ``O(B^2)``. An int ``K``: the next ``K`` samples of
-            the batch, cyclically (``u_{i+1}, ..., u_{i+K}`` modulo ``B``), ``O(B K)``;
-            still deterministic, much cheaper for large batches, with a noisier
-            marginal term. Must be below the batch size at call time.
+            sample of the batch, ``O(B^2)``. An int ``K``: the batch is cut into
+            consecutive groups of ``K + 1`` samples (the last group wraps around to
+            the batch's start) and each sample's marginal samples are the ``K``
+            others of its group, ``O(B K)``: still deterministic, much cheaper for
+            large batches, with a noisier marginal term. ``K`` must be below the
+            batch size at call time.
 
     Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
     ``[*batch, action_dim]``; the batch must hold at least 2 samples. The forward
@@ -257,28 +286,45 @@ class MINE(nn.Module):
         return state_embed @ action_embed.T
 
     def critic_terms(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
-        """The critic on the joint samples (``[B]``) and on the marginal samples (``[B, M]``).
+        """The critic on the joint samples (``[B]``) and on the marginal samples.
 
-        ``M`` is ``B - 1`` (every other sample) or ``marginals``.
+        With ``marginals=None`` the second term is the whole ``[B, B]`` critic
+        matrix, whose diagonal holds the joint samples (pass
+        ``exclude_diagonal=True`` to the bound functions, as :meth:`per_sample`
+        does); with ``marginals=K`` it is ``[B, K]``.
         """
         if self.marginals is None:
-            return split_scores(self.scores(state, action))
+            scores = self.scores(state, action)
+            return scores.diagonal(), scores
         state_embed, action_embed = self._embed(state, action)
-        batch = state_embed.shape[0]
-        if self.marginals >= batch:
+        batch, group = state_embed.shape[0], self.marginals + 1
+        if group > batch:
             raise ValueError(
                 f"MINE(marginals={self.marginals}) needs a batch of more than "
                 f"{self.marginals} samples, got {batch}."
             )
-        joint = (state_embed * action_embed).sum(-1)
-        shifted = torch.stack([action_embed.roll(-k, 0) for k in range(1, self.marginals + 1)], 1)
-        return joint, torch.einsum("be,bke->bk", state_embed, shifted)
+        # Groups of K + 1 consecutive samples; the last one wraps around to the start.
+        n_groups = -(-batch // group)
+        index = torch.arange(n_groups * group, device=state_embed.device) % batch
+        embed_dim = state_embed.shape[-1]
+        blocks = torch.bmm(
+            state_embed[index].view(n_groups, group, embed_dim),
+            action_embed[index].view(n_groups, group, embed_dim).transpose(1, 2),
+        )
+        joint = blocks.diagonal(dim1=1, dim2=2).reshape(-1)[:batch]
+        # the off-diagonal entries of each block: the same trick as split_scores
+        off = blocks.reshape(n_groups, group * group)[:, 1:]
+        off = off.reshape(n_groups, group - 1, group + 1)[:, :, :-1]
+        return joint, off.reshape(n_groups * group, group - 1)[:batch]
 
     def per_sample(self, joint: Tensor, marginal: Tensor) -> Tensor:
-        """Applies this estimator's bound to its critic terms; returns ``[B]``."""
-        if self.bound == "dv":
-            return dv_per_sample(joint, marginal)
-        return jsd_per_sample(joint, marginal)
+        """Applies this estimator's bound to its :meth:`critic_terms`; returns ``[B]``."""
+        bound = dv_per_sample if self.bound == "dv" else jsd_per_sample
+        return bound(joint, marginal, exclude_diagonal=self.marginals is None)
+
+    def marginal_log_mean_exp(self, marginal: Tensor) -> Tensor:
+        """The DV marginal term ``log mean exp(T)`` of :meth:`critic_terms`' marginal part."""
+        return marginal_log_mean_exp(marginal, exclude_diagonal=self.marginals is None)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
         return self.per_sample(*self.critic_terms(state, action)).reshape(state.shape[:-1])

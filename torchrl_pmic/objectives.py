@@ -20,13 +20,7 @@ from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.objectives.common import LossModule
 
-from torchrl_pmic.estimators import (
-    CLUB,
-    CategoricalCLUB,
-    MINE,
-    jsd_per_sample,
-    marginal_log_mean_exp,
-)
+from torchrl_pmic.estimators import CLUB, CategoricalCLUB, MINE
 
 __all__ = ["joint_entry", "MINELoss", "CLUBLoss", "DualMILoss"]
 
@@ -175,10 +169,10 @@ class MINELoss(_EstimatorLoss):
         state, action = self._read(tensordict)
         joint, marginal = self.mine.critic_terms(state, action)
         if self.mine.bound == "jsd":
-            bound = jsd_per_sample(joint, marginal).mean()
+            bound = self.mine.per_sample(joint, marginal).mean()
             loss = -bound
         else:
-            lme = marginal_log_mean_exp(marginal)
+            lme = self.mine.marginal_log_mean_exp(marginal)
             if self.training:
                 self._update_log_ema(lme.detach())
             log_ema = torch.where(torch.isnan(self.log_ema), lme.detach(), self.log_ema)
