@@ -272,3 +272,24 @@ def test_dumps_loads_round_trip(tmp_path):
     rb.extend(more.clone())
     fresh.extend(more.clone())
     _same_buffers(rb, fresh)
+
+
+def test_episode_spanning_many_batches_is_stitched_in_order():
+    rb = make_rb(positive=100, negative=100)
+    full = episodes_batch([5.0, 9.0], length=8)
+    for start in range(0, 16, 3):  # 3-step batches: each episode spans 3 or 4 of them
+        rb.extend(full[start : start + 3])
+    assert sorted(rb.positive.writer.returns()) == [5.0, 9.0]
+    obs = rb.positive.storage[: len(rb.positive)]["observation"].squeeze(-1)
+    assert obs.tolist() == list(range(16))  # each episode whole, in time order
+
+
+def test_estimator_keys_limit_what_d_plus_and_d_minus_keep():
+    rb = make_rb(positive=100, negative=100, estimator_keys=["observation"])
+    rb.extend(episodes_batch([1.0, 0.5]))
+    for buffer in (rb.positive, rb.negative):
+        keys = set(buffer.storage[: len(buffer)].keys(True, True)) - {"index"}  # TorchRL's own
+        assert keys == {"observation", "episode_return"}
+    assert ("next", "agents", "reward") in rb.storage[: len(rb)].keys(True, True)
+    with pytest.raises(KeyError, match="estimator_keys"):
+        make_rb(estimator_keys=["state"]).extend(episodes_batch([1.0]))

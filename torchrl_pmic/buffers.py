@@ -71,6 +71,10 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             Defaults to ``("collector", "traj_ids")``.
         positive_batch_size, negative_batch_size (int, optional): default sample
             sizes of D+ and D- (drawn with replacement). Default to ``batch_size``.
+        estimator_keys (list of NestedKey, optional): the entries D+ and D- keep
+            (plus ``return_key``), e.g. the state and action keys the estimators
+            read: less to copy when routing and sampling. ``None`` (default) keeps
+            every entry.
 
     Examples:
         >>> import torch
@@ -109,6 +113,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         traj_key: NestedKey = ("collector", "traj_ids"),
         positive_batch_size: int | None = None,
         negative_batch_size: int | None = None,
+        estimator_keys: list[NestedKey] | None = None,
         **kwargs,
     ) -> None:
         for name, value in (
@@ -132,6 +137,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self.return_key = return_key
         self.traj_key = traj_key
         self.reward_reduction = reward_reduction
+        self.estimator_keys = None if estimator_keys is None else list(estimator_keys)
         self.min_window_episodes = min_window_episodes
         self.positive = TensorDictReplayBuffer(
             storage=LazyTensorStorage(positive_capacity),
@@ -144,6 +150,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         )
         self._assembler = EpisodeAssembler(segment_length)
         self._returns: deque[float] = deque(maxlen=window)
+        self._returns_sum = 0.0  # running, and checkpointed, so that a resume is exact
         self._episodes_routed = 0
         self._stream_shape: torch.Size | None = None
         self._attach_transforms()
@@ -160,7 +167,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     @property
     def moving_mean_return(self) -> float:
         """R_bar, the mean of the last ``window`` routed returns (``nan`` if none)."""
-        return math.fsum(self._returns) / len(self._returns) if self._returns else math.nan
+        return self._returns_sum / len(self._returns) if self._returns else math.nan
 
     @property
     def threshold(self) -> float:
@@ -209,8 +216,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         flat, spans = self._streams(batch)
         done = self._read(flat, self.done_key, "done").reshape(len(flat), -1).any(-1)
         team_reward = self._team_reward(flat)
-        units, pending = self._assembler.plan(flat, spans, done, team_reward)
-        too_long = [len(u.data) for u in units if len(u.data) > self.positive.writer.capacity]
+        plan = self._assembler.plan(self._estimator_view(flat), spans, done, team_reward)
+        too_long = [u.length for u in plan.units if u.length > self.positive.writer.capacity]
         if too_long:
             raise ValueError(
                 f"An episode of {too_long[0]} transitions cannot fit in the positive buffer "
@@ -218,9 +225,21 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
                 "positive_capacity or set segment_length."
             )
         index = super().extend(flat.copy(), update_priority=update_priority)
-        self._route(units)
-        self._assembler.commit(pending)
+        self._route(plan)
+        self._assembler.commit(plan)
         return index
+
+    def _estimator_view(self, flat: TensorDictBase) -> TensorDictBase:
+        """The entries that D+ and D- keep."""
+        if self.estimator_keys is None:
+            return flat
+        missing = [key for key in self.estimator_keys if key not in flat.keys(True)]
+        if missing:
+            raise KeyError(
+                f"estimator_keys names {missing}, which the batch lacks; keys present: "
+                f"{sorted(map(str, flat.keys(True, True)))}."
+            )
+        return flat.select(*self.estimator_keys)
 
     def _streams(self, batch: TensorDictBase) -> tuple[TensorDictBase, list[Span]]:
         """Flattens the batch and says which runs of it belong to which stream."""
@@ -278,25 +297,31 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             )
         return team
 
-    def _route(self, units) -> None:
+    def _route(self, plan) -> None:
         negatives = []
-        for unit in units:
-            data = unit.data.set(
-                self.return_key, torch.full((len(unit.data),), unit.episode_return)
-            )
-            writer = self.positive.writer
-            if unit.episode_return > self.threshold and writer.has_room_for(
-                len(data), unit.episode_return
-            ):
-                self.positive.extend(data)
+        writer = self.positive.writer
+        for unit in plan.units:
+            ret = unit.episode_return
+            if ret > self.threshold and writer.has_room_for(unit.length, ret):
+                data = plan.gather([unit])
+                self.positive.extend(data.set(self.return_key, torch.full((unit.length,), ret)))
             else:
-                negatives.append(data)
-            self._returns.append(unit.episode_return)
-            self._episodes_routed += 1
+                negatives.append(unit)
+            self._record_return(ret)
         if negatives:
-            data = torch.cat(negatives) if len(negatives) > 1 else negatives[0]
+            data = plan.gather(negatives)
+            returns = torch.tensor([u.episode_return for u in negatives])
+            lengths = torch.tensor([u.length for u in negatives])
+            data.set(self.return_key, returns.repeat_interleave(lengths))
             # FIFO: anything beyond the capacity would be overwritten within this write.
             self.negative.extend(data[-self.negative.storage.max_size :])
+
+    def _record_return(self, episode_return: float) -> None:
+        if len(self._returns) == self._returns.maxlen:
+            self._returns_sum -= self._returns[0]
+        self._returns.append(episode_return)
+        self._returns_sum += episode_return
+        self._episodes_routed += 1
 
     # ---------------------------------------------------------- transforms
     def _attach_transforms(self) -> None:
@@ -319,6 +344,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     def _routing_state(self) -> dict[str, Any]:
         return {
             "returns": torch.tensor(list(self._returns), dtype=torch.float64),
+            "returns_sum": self._returns_sum,
             "episodes_routed": self._episodes_routed,
             "stream_shape": None if self._stream_shape is None else list(self._stream_shape),
             "assembler": self._assembler.state_dict(),
@@ -327,6 +353,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     def _load_routing_state(self, state: dict[str, Any]) -> None:
         self._returns.clear()
         self._returns.extend(state["returns"].tolist())
+        self._returns_sum = float(state["returns_sum"])
         self._episodes_routed = int(state["episodes_routed"])
         shape = state["stream_shape"]
         self._stream_shape = None if shape is None else torch.Size(shape)

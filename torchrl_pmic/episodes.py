@@ -2,30 +2,17 @@
 
 A collector hands out ``[envs, T]`` batches whose episodes start in one batch and
 end in a later one. :class:`EpisodeAssembler` keeps the unfinished tail of each
-environment's episode between calls and returns every unit (episode, or
-segment of ``segment_length`` steps) that finished, with its return.
+environment's episode between calls and tells which units (episodes, or segments
+of ``segment_length`` steps) finished, with their returns. Units are index
+ranges into one tensordict, so that routing many units costs a few gathers, not
+one tensordict slice per unit.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Hashable, NamedTuple
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-
-
-class Unit(NamedTuple):
-    """A finished episode or segment: its transitions (flat ``[L]``) and its return."""
-
-    data: TensorDictBase
-    episode_return: float
-
-
-@dataclass
-class _Pending:
-    pieces: list[TensorDictBase] = field(default_factory=list)
-    length: int = 0
-    reward_sum: float = 0.0
 
 
 class Span(NamedTuple):
@@ -34,6 +21,42 @@ class Span(NamedTuple):
     stream: Hashable
     start: int
     stop: int
+
+
+class Unit(NamedTuple):
+    """A finished episode or segment: index ranges into the plan's data, and its return."""
+
+    ranges: tuple[tuple[int, int], ...]
+    episode_return: float
+
+    @property
+    def length(self) -> int:
+        return sum(stop - start for start, stop in self.ranges)
+
+
+class _Held(NamedTuple):
+    ranges: tuple[tuple[int, int], ...]  # into the data of the plan that made it
+    reward_sum: float
+
+
+class Plan(NamedTuple):
+    """What :meth:`EpisodeAssembler.plan` found: ``data`` holds every step the units use."""
+
+    data: TensorDictBase
+    units: list[Unit]
+    tails: TensorDictBase | None
+    held: dict
+
+    def gather(self, units: list[Unit]) -> TensorDictBase:
+        """The transitions of ``units``, concatenated in order (one gather)."""
+        index = torch.cat(
+            [torch.arange(start, stop) for unit in units for start, stop in unit.ranges]
+        )
+        return self.data[index]
+
+
+def _index(ranges) -> torch.Tensor:
+    return torch.cat([torch.arange(start, stop) for start, stop in ranges])
 
 
 class EpisodeAssembler:
@@ -52,8 +75,10 @@ class EpisodeAssembler:
         >>> asm = EpisodeAssembler()
         >>> batch = TensorDict({"r": torch.ones(4)}, [4])
         >>> done = torch.tensor([False, True, False, False])
-        >>> [(len(u.data), u.episode_return) for u in asm.split(batch, [Span(0, 0, 4)], done, torch.ones(4))]
+        >>> plan = asm.plan(batch, [Span(0, 0, 4)], done, torch.ones(4))
+        >>> [(unit.length, unit.episode_return) for unit in plan.units]
         [(2, 2.0)]
+        >>> asm.commit(plan)
         >>> asm.pending_lengths()  # two steps wait for the episode's end
         {0: 2}
     """
@@ -66,90 +91,96 @@ class EpisodeAssembler:
                 f"segment_length must be a positive int or None, got {segment_length!r}."
             )
         self.segment_length = segment_length
-        self._pending: dict[Hashable, _Pending] = {}
+        self._tails: TensorDictBase | None = None  # every held step, concatenated
+        self._held: dict[Hashable, _Held] = {}  # stream -> its ranges in _tails
 
     def pending_lengths(self) -> dict[Hashable, int]:
         """Steps held per stream, waiting for their episode (or segment) to end."""
-        return {stream: p.length for stream, p in self._pending.items()}
+        return {
+            stream: sum(b - a for a, b in held.ranges) for stream, held in self._held.items()
+        }
 
-    def split(
+    def plan(
         self,
         flat: TensorDictBase,
         spans: list[Span],
         done: torch.Tensor,
         team_reward: torch.Tensor,
-    ) -> list[Unit]:
-        """Returns the units that finished in ``flat``, in the order of their last step.
+    ) -> Plan:
+        """Finds the units that finish in ``flat``, in the order of their last step.
 
-        The unfinished tails are kept for the next call. ``done`` and
-        ``team_reward`` are flat ``[N]`` tensors aligned with ``flat``.
+        Changes nothing: pass the plan to :meth:`commit` once its units were
+        handled, so that an error raised in between leaves the assembler as it was.
+        ``done`` and ``team_reward`` are flat ``[N]`` tensors aligned with ``flat``.
         """
-        units, pending = self.plan(flat, spans, done, team_reward)
-        self.commit(pending)
-        return units
-
-    def plan(self, flat, spans, done, team_reward):
-        """Like :meth:`split` but changes nothing: returns ``(units, new_pending)``.
-
-        Pass ``new_pending`` to :meth:`commit` once the units were handled, so that
-        an error raised in between leaves the assembler as it was.
-        """
+        offset = 0 if self._tails is None else len(self._tails)
+        data = flat if self._tails is None else torch.cat([self._tails, flat])
         done_at = done.nonzero().squeeze(-1).tolist()
         cumulative = torch.cat(
             [torch.zeros(1, dtype=torch.float64), team_reward.to(torch.float64).cumsum(0)]
         ).tolist()
         seg = self.segment_length
-        pending = dict(self._pending)
+        still_held = dict(self._held)
+        held_next: dict[Hashable, _Held] = {}
         finished = []  # (local end step, span order, Unit)
         cursor = 0
         for order, (stream, start, stop) in enumerate(spans):
-            while cursor < len(done_at) and done_at[cursor] < start:
-                cursor += 1
-            held = pending.pop(stream, _Pending())
+            held = still_held.pop(stream, _Held((), 0.0))
+            held_length = sum(b - a for a, b in held.ranges)
             pos = start
             while pos < stop:
                 while cursor < len(done_at) and done_at[cursor] < pos:
                     cursor += 1
-                end = done_at[cursor] if cursor < len(done_at) and done_at[cursor] < stop else None
-                last = stop - 1 if end is None else end
-                if seg is not None and held.length + (last - pos + 1) >= seg:
-                    last = pos + seg - held.length - 1
-                    end = last
+                ends = cursor < len(done_at) and done_at[cursor] < stop
+                last = done_at[cursor] if ends else stop - 1
+                if seg is not None and held_length + (last - pos + 1) >= seg:
+                    last, ends = pos + seg - held_length - 1, True
                 reward_sum = held.reward_sum + cumulative[last + 1] - cumulative[pos]
-                piece = flat[pos : last + 1]
-                if end is None:
-                    held = _Pending(held.pieces + [piece.clone()], held.length + len(piece), reward_sum)
+                ranges = held.ranges + ((offset + pos, offset + last + 1),)
+                if ends:
+                    finished.append((last - start, order, Unit(ranges, reward_sum)))
+                    held, held_length = _Held((), 0.0), 0
                 else:
-                    pieces = held.pieces + [piece]
-                    data = pieces[0] if len(pieces) == 1 else torch.cat(pieces)
-                    finished.append((last - start, order, Unit(data, reward_sum)))
-                    held = _Pending()
+                    held, held_length = _Held(ranges, reward_sum), held_length + last + 1 - pos
                 pos = last + 1
-            if held.length:
-                pending[stream] = held
+            if held.ranges:
+                held_next[stream] = held
+        held_next.update(still_held)  # streams absent from this batch keep waiting
         finished.sort(key=lambda item: item[:2])
-        return [unit for *_, unit in finished], pending
+        tails, held_next = self._pack(data, held_next)
+        return Plan(data, [unit for *_, unit in finished], tails, held_next)
 
-    def commit(self, pending: dict[Hashable, _Pending]) -> None:
-        self._pending = pending
+    @staticmethod
+    def _pack(data: TensorDictBase, held: dict) -> tuple[TensorDictBase | None, dict]:
+        """Copies every held step into one tensordict (one gather) and re-points the ranges."""
+        if not held:
+            return None, {}
+        tails = data[_index([r for h in held.values() for r in h.ranges])]
+        packed, offset = {}, 0
+        for stream, h in held.items():
+            length = sum(b - a for a, b in h.ranges)
+            packed[stream] = _Held(((offset, offset + length),), h.reward_sum)
+            offset += length
+        return tails, packed
+
+    def commit(self, plan: Plan) -> None:
+        self._tails, self._held = plan.tails, plan.held
 
     # ---------------------------------------------------------- checkpointing
     def state_dict(self) -> dict:
+        # plain nested dicts of tensors, so that torch.load(weights_only=True) reads them
         return {
-            "streams": list(self._pending),
-            # plain nested dicts of tensors, so that torch.load(weights_only=True) reads them
-            "pieces": [torch.cat(p.pieces).to_dict() for p in self._pending.values()],
-            "lengths": [p.length for p in self._pending.values()],
-            "reward_sums": [p.reward_sum for p in self._pending.values()],
+            "tails": None if self._tails is None else self._tails.to_dict(),
+            "tails_length": 0 if self._tails is None else len(self._tails),
+            "streams": list(self._held),
+            "ranges": [list(h.ranges[0]) for h in self._held.values()],
+            "reward_sums": [h.reward_sum for h in self._held.values()],
         }
 
     def load_state_dict(self, state_dict: dict) -> None:
-        self._pending = {
-            stream: _Pending([TensorDict(data, batch_size=[length])], length, float(reward_sum))
-            for stream, data, length, reward_sum in zip(
-                state_dict["streams"],
-                state_dict["pieces"],
-                state_dict["lengths"],
-                state_dict["reward_sums"],
-            )
+        tails = state_dict["tails"]
+        self._tails = None if tails is None else TensorDict(tails, batch_size=[state_dict["tails_length"]])
+        self._held = {
+            stream: _Held((tuple(r),), float(s))
+            for stream, r, s in zip(state_dict["streams"], state_dict["ranges"], state_dict["reward_sums"])
         }
