@@ -66,11 +66,16 @@ def expand_done_to_agents(data):
 
 
 class Variant:
-    """One training setup: MADDPG, plus PMIC when ``pmic`` is set."""
+    """One training setup: MADDPG, plus PMIC when ``pmic`` is a dict of PMIC options.
 
-    def __init__(self, pmic: bool, num_envs: int, seed: int):
+    PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
+    for every other sample) and ``estimator_keys`` (whether D+ and D- keep only the
+    state and action entries).
+    """
+
+    def __init__(self, pmic: dict | None, num_envs: int, seed: int):
         torch.manual_seed(seed)
-        self.pmic = pmic
+        self.pmic = pmic is not None
         self.env = make_env(num_envs, seed)
         obs_dim = self.env.observation_spec["agents", "observation"].shape[-1]
         act_spec = self.env.full_action_spec_unbatched["agents", "action"]
@@ -111,10 +116,15 @@ class Variant:
         self.critic_optim = torch.optim.Adam(self.loss.value_network_params.values(True, True), lr=1e-3)
 
         storage = LazyTensorStorage(1_000_000)
-        if pmic:
+        if self.pmic:
             state_dim, action_dim = N_AGENTS * obs_dim, N_AGENTS * act_dim
-            mine, club = MINE(state_dim, action_dim), CLUB(state_dim, action_dim)
-            self.rb = DualProgressiveReplayBuffer(storage=storage, batch_size=BATCH)
+            mine = MINE(state_dim, action_dim, marginals=pmic["marginals"])
+            club = CLUB(state_dim, action_dim)
+            self.rb = DualProgressiveReplayBuffer(
+                storage=storage,
+                batch_size=BATCH,
+                estimator_keys=list(GROUP.values()) if pmic["estimator_keys"] else None,
+            )
             self.rb.append_transform(
                 PMICRewardTransform(mine, club, alpha=0.01, beta=0.1, state_key=GROUP["state"], action_key=GROUP["action"])
             )
@@ -190,13 +200,24 @@ def main():
     parser.add_argument("--chunks", type=int, default=10, help="alternations between the variants")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--fast-marginals", type=int, default=64,
+        help="MINE marginal samples per joint sample in the 'pmic-fast' variant",
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     frames_per_batch = args.num_envs * MAX_STEPS
     batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
 
-    variants = {"maddpg": Variant(False, args.num_envs, args.seed), "pmic": Variant(True, args.num_envs, args.seed)}
+    variants = {
+        "maddpg": Variant(None, args.num_envs, args.seed),
+        # the package defaults: every other sample of the batch is a marginal sample
+        "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed),
+        "pmic-fast": Variant(
+            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed
+        ),
+    }
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
         while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.rb._transform[0].active):
@@ -215,31 +236,38 @@ def main():
     per_1000 = {name: 1000 * elapsed[name] / frames[name] for name in variants}
     print(
         f"VMAS simple_spread, {N_AGENTS} agents, {args.num_envs} envs, one update at batch {BATCH} per "
-        f"{FRAMES_PER_UPDATE} frames, {frames['pmic']} timed frames per variant, torch threads "
+        f"{FRAMES_PER_UPDATE} frames, {frames['maddpg']} timed frames per variant, torch threads "
         f"{torch.get_num_threads()}"
     )
+    print("pmic: package defaults (MINE marginals = every other sample, D+/D- keep every entry)")
+    print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("(a) seconds per 1000 frames")
     for name in variants:
-        print(f"    {name:<8} {per_1000[name]:.3f} s   ({frames[name] / elapsed[name]:.0f} frames/s)")
-    print(f"    ratio pmic / maddpg = {per_1000['pmic'] / per_1000['maddpg']:.3f}x   (paper: 1.27x; target <= 1.10x)")
+        ratio = per_1000[name] / per_1000["maddpg"]
+        print(
+            f"    {name:<10} {per_1000[name]:.3f} s   ({frames[name] / elapsed[name]:6.0f} frames/s)"
+            f"   {ratio:.3f}x maddpg"
+        )
+    print("    (paper, HalfCheetah 6x1: 30.96 s / 24.43 s = 1.27x; target <= 1.10x)")
     print("(b) per update (ms), mean over the timed run")
-    updates = timers["pmic"].counts["maddpg update"]
-    rows = sorted(set(timers["maddpg"].seconds) | set(timers["pmic"].seconds))
-    print(f"    {'section':<28} {'maddpg':>8} {'pmic':>8}")
+    rows = sorted({row for timer in timers.values() for row in timer.seconds})
+    print(f"    {'section':<28}" + "".join(f"{name:>11}" for name in variants))
     for row in rows:
-        cells = [
-            f"{1000 * timers[name].seconds[row] / updates:8.2f}" if row in timers[name].seconds else f"{'-':>8}"
-            for name in variants
-        ]
-        print(f"    {row:<28} {cells[0]} {cells[1]}")
-    print(
-        f"    routing (pmic extend - plain extend) per update: "
-        f"{1000 * (timers['pmic'].seconds['extend (pmic: + routing)'] - timers['maddpg'].seconds['extend']) / updates:.2f} ms"
-    )
-    print(
-        f"    transform (pmic sample - plain sample) per update: "
-        f"{1000 * (timers['pmic'].seconds['sample (pmic: + transform)'] - timers['maddpg'].seconds['sample']) / updates:.2f} ms"
-    )
+        cells = []
+        for name in variants:
+            updates = timers[name].counts["maddpg update"]
+            seconds = timers[name].seconds.get(row)
+            cells.append(f"{1000 * seconds / updates:11.2f}" if seconds is not None else f"{'-':>11}")
+        print(f"    {row:<28}" + "".join(cells))
+    base = timers["maddpg"]
+    for name in ("pmic", "pmic-fast"):
+        timer, updates = timers[name], timers[name].counts["maddpg update"]
+        routing = timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]
+        transform = timer.seconds["sample (pmic: + transform)"] - base.seconds["sample"] * updates / base.counts["maddpg update"]
+        print(
+            f"    {name}: routing (its extend - plain extend) {1000 * routing / updates:.2f} ms, "
+            f"transform (its sample - plain sample) {1000 * transform / updates:.2f} ms per update"
+        )
 
 
 if __name__ == "__main__":

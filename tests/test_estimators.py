@@ -302,3 +302,15 @@ def test_architecture():
         "logits_net.2.weight",
         "logits_net.2.bias",
     }
+
+
+@pytest.mark.parametrize("make", [lambda: CLUB(6, 4), lambda: CategoricalCLUB(6, [2, 2])])
+def test_likelihood_and_bound_match_the_separate_calls(make):
+    torch.manual_seed(0)
+    club = make()
+    state = torch.randn(16, 6)
+    action = torch.randn(16, 4) if isinstance(club, CLUB) else torch.randint(2, (16, 2))
+    likelihood, bound = club.likelihood_and_bound(state, action)
+    torch.testing.assert_close(likelihood, club.log_likelihood(state, action))
+    torch.testing.assert_close(bound, club(state, action))
+    assert likelihood.requires_grad and not bound.requires_grad

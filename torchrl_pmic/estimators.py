@@ -398,14 +398,33 @@ class CLUB(nn.Module):
     def log_likelihood(self, state: Tensor, action: Tensor) -> Tensor:
         """Gaussian log-density ``log q(u_i | s_i)`` summed over action dims; shape ``[*batch]``."""
         self._checked(state, action, min_samples=0)
-        mean, log_var = self.gaussian_params(state)
+        return self._log_likelihood(action, *self.gaussian_params(state))
+
+    @staticmethod
+    def _log_likelihood(action: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:
         squared = (action - mean).pow(2) * torch.exp(-log_var)
         return -0.5 * (squared + log_var + math.log(2 * math.pi)).sum(-1)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
         leading = self._checked(state, action, min_samples=2)
+        mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
+        return self._bound(action.reshape(-1, self.action_dim), mean, log_var).reshape(leading)
+
+    def likelihood_and_bound(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        """``(log_likelihood(s, u), forward(s, u).detach())`` from one pass of the heads.
+
+        What :class:`~torchrl_pmic.objectives.CLUBLoss` needs: the likelihood to train
+        on and the bound to log.
+        """
+        leading = self._checked(state, action, min_samples=2)
         action = action.reshape(-1, self.action_dim)
         mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
+        likelihood = self._log_likelihood(action, mean, log_var)
+        bound = self._bound(action, mean.detach(), log_var.detach())
+        return likelihood.reshape(leading), bound.reshape(leading)
+
+    @staticmethod
+    def _bound(action: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:
         batch = action.shape[0]
         # The normalisation and log-variance terms cancel in the difference, and
         # sum_{j != i} (u_j - mu_i)^2 = sum_j (u_j - mu_i)^2 - (u_i - mu_i)^2 with
@@ -416,8 +435,7 @@ class CLUB(nn.Module):
         joint = (action - mean).pow(2)
         others = spread + batch * (action_mean - mean).pow(2) - joint
         inv_var = torch.exp(-log_var)
-        per_dim = 0.5 * inv_var * (others / (batch - 1) - joint)
-        return per_dim.sum(-1).reshape(leading)
+        return (0.5 * inv_var * (others / (batch - 1) - joint)).sum(-1)
 
 
 class CategoricalCLUB(nn.Module):
@@ -533,11 +551,20 @@ class CategoricalCLUB(nn.Module):
         return (encoding * self.log_probs(state)).sum(-1)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        return self.likelihood_and_bound(state, action, detach_bound=False)[1]
+
+    def likelihood_and_bound(
+        self, state: Tensor, action: Tensor, *, detach_bound: bool = True
+    ) -> tuple[Tensor, Tensor]:
+        """``(log_likelihood(s, u), forward(s, u).detach())`` from one pass of the network."""
         encoding, leading = self._checked(state, action, min_samples=2)
         encoding = encoding.reshape(-1, self.action_dim)
         log_probs = self.log_probs(state.reshape(-1, self.state_dim))
+        joint = (encoding * log_probs).sum(-1)
+        if detach_bound:
+            log_probs = log_probs.detach()
         # sum_{j != i} log q(u_j | s_i) only needs the counts of the other samples' actions.
         others = encoding.sum(0) - encoding
-        joint = (encoding * log_probs).sum(-1)
         marginal = (others * log_probs).sum(-1) / (encoding.shape[0] - 1)
-        return (joint - marginal).reshape(leading)
+        bound = (joint.detach() if detach_bound else joint) - marginal
+        return joint.reshape(leading), bound.reshape(leading)

@@ -222,10 +222,10 @@ class CLUBLoss(_EstimatorLoss):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         discrete = isinstance(self.club, CategoricalCLUB)  # integer action indices allowed
         state, action = self._read(tensordict, floating_action=not discrete)
-        loss = -self.club.log_likelihood(state, action).mean()
-        with torch.no_grad():
-            bound = self.club(state, action).mean()
-        return TensorDict({"loss_club": loss, "mi_club": bound}, batch_size=[])
+        likelihood, bound = self.club.likelihood_and_bound(state, action)
+        return TensorDict(
+            {"loss_club": -likelihood.mean(), "mi_club": bound.mean()}, batch_size=[]
+        )
 
 
 class DualMILoss(_EstimatorLoss):
