@@ -1,0 +1,339 @@
+"""Training throughput (frames/s): TorchRL's own MADDPG script vs our example, side by side.
+
+Three training runs are compared on the same workload:
+
+1. TorchRL's multi-agent MADDPG script, ``sota-implementations/multiagent/maddpg_iddpg.py``
+   as shipped inside the installed torchrl wheel (run from where it is installed, with a
+   config built from ``benchmarks/torchrl_maddpg.yaml``; the wheel ships no yaml);
+2. ``examples/maddpg_pmic.py`` with ``pmic.enabled=false`` (plain MADDPG);
+3. ``examples/maddpg_pmic.py`` with ``pmic.enabled=true`` (PMIC-MADDPG).
+
+The workload: VMAS simple_spread, 3 agents, 25-step episodes, E = frames_per_batch // 25
+vectorised envs (TorchRL's rule), 256-cell depth-2 Tanh MLPs (TorchRL's script hard-codes
+these sizes), minibatch ``--minibatch``, the same number of gradient steps per collected
+frame, all on the CPU (GPUs are hidden from the subprocesses). TorchRL's script does
+``epochs * (frames_per_batch // minibatch)`` gradient steps per collector batch; with the
+defaults (6144, 1024, 6 epochs) that is 36 steps per batch.
+
+The two sides cannot always collect identical batches, and the harness prints what each
+one got:
+
+* TorchRL's collector rounds frames_per_batch up to a multiple of E: 6144 with 245 envs
+  becomes 26 * 245 = 6370 frames per batch (36 steps: one per ~177 frames, 5.65 per 1000).
+* Our example wants whole episodes per batch (E * 25 = 6125) and an integer
+  ``train.frames_per_update`` that divides it. The harness picks the divisor whose cadence is
+  closest to TorchRL's: 175, i.e. 35 steps per 6125 frames, 5.71 per 1000 (1.1% more gradient
+  steps than TorchRL's, so against us). Settings where both sides match exactly need
+  frames_per_batch % 25 == 0 and minibatch % epochs == 0, e.g.
+  ``--frames-per-batch 5100 --minibatch 1020 --epochs 6`` (one step per 170 frames on both).
+* Networks: our example has per-agent actors and one shared centralised critic. TorchRL's
+  script has one switch for both, ``model.shared_parameters``; the default here (true: one
+  shared actor, one centralised critic) does the same work per step as ours, while false
+  gives per-agent actors but also three centralised critics (``--torchrl-shared-parameters``).
+
+How frames/s are measured: start-up (imports, env creation, JIT/first-call warm-up) must
+not count, and TorchRL's script prints no timing of its own loop. So each variant is run
+twice as a subprocess, with ``--iters-a`` and ``--iters-b`` collector iterations and
+everything else equal, and
+
+    fps = (frames_b - frames_a) / (wall_b - wall_a)
+
+from the wall-clock time of each whole subprocess. Our example is measured the same way;
+the ``fps=`` of its own ``summary:`` line (its training loop only) is reported alongside
+for reference. With ``--repeats N`` everything is run N times and medians are reported.
+
+    python benchmarks/throughput.py                        # defaults: 6144 frames/batch, mb 1024, 6 epochs
+    python benchmarks/throughput.py --repeats 3            # medians of 3
+    python benchmarks/throughput.py --skip-ours            # TorchRL's script only
+    python benchmarks/throughput.py --frames-per-batch 2048 --minibatch 1024 --epochs 1 \\
+        --iters-a 1 --iters-b 2                            # a quick smoke run
+
+Prints the settings and the frames/s of each variant, plus two ratios:
+``ours(pmic off) / torchrl`` (target >= 1.0) and ``time ratio pmic on / off``
+(target <= 1.10). The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import shlex
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TEMPLATE = Path(__file__).resolve().parent / "torchrl_maddpg.yaml"
+EXAMPLE = ROOT / "examples" / "maddpg_pmic.py"
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "throughput.txt"
+MAX_STEPS, N_AGENTS, HIDDEN, DEPTH = 25, 3, 256, 2
+CONFIG_NAME = "maddpg_iddpg"  # the script's @hydra.main(config_name=...)
+
+
+class BenchmarkError(RuntimeError):
+    pass
+
+
+def torchrl_script() -> Path:
+    import torchrl
+
+    path = Path(torchrl.__file__).resolve().parents[1] / "sota-implementations" / "multiagent" / "maddpg_iddpg.py"
+    if not path.is_file():
+        raise BenchmarkError(f"TorchRL's MADDPG script was not found at {path} (torchrl {torchrl.__version__})")
+    return path
+
+
+def run_subprocess(label: str, cmd: list[str], cwd: Path, env: dict, timeout: float) -> tuple[float, str]:
+    """Run ``cmd``; return (wall seconds, stdout + stderr). Raises BenchmarkError on failure."""
+    print(f"  [{label}] {shlex.join(cmd)}", flush=True)
+    start = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        stderr = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
+        raise BenchmarkError(f"{label}: timed out after {timeout:.0f} s (--timeout)\n{tail(stderr)}") from None
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise BenchmarkError(
+            f"{label}: exited with status {proc.returncode}\n"
+            f"--- last 30 lines of stderr ---\n{tail(proc.stderr)}"
+        )
+    print(f"  [{label}] {wall:.2f} s", flush=True)
+    return wall, proc.stdout + "\n" + proc.stderr
+
+
+def tail(text: str, n: int = 30) -> str:
+    return "\n".join(text.splitlines()[-n:])
+
+
+def subprocess_env(extra_pythonpath: Path | None, threads: int | None) -> dict:
+    env = dict(os.environ)
+    env["HYDRA_FULL_ERROR"] = "1"
+    env["CUDA_VISIBLE_DEVICES"] = ""  # maddpg_iddpg.py moves to cuda:0 when it sees a GPU; ours runs on device=cpu
+    if extra_pythonpath is not None:
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(extra_pythonpath), env.get("PYTHONPATH")) if p)
+    if threads is not None:
+        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env[var] = str(threads)
+    return env
+
+
+def collector_iterations(requested_total: int, actual_batch: int) -> int:
+    """Iterations a TorchRL collector runs: it stops once collected frames >= total_frames."""
+    return -(-requested_total // actual_batch)
+
+
+def run_torchrl(args, s: dict, n_iters: int, workdir: Path) -> tuple[int, float]:
+    """One run of TorchRL's script with ``n_iters`` iterations; returns (frames, wall seconds)."""
+    from omegaconf import OmegaConf
+
+    script = torchrl_script()
+    cfg = OmegaConf.load(TEMPLATE)
+    cfg.collector.frames_per_batch = args.frames_per_batch
+    cfg.collector.n_iters = n_iters
+    cfg.train.num_epochs = args.epochs
+    cfg.train.minibatch_size = args.minibatch
+    cfg.seed = args.seed
+    cfg.model.shared_parameters = args.torchrl_shared_parameters
+    confdir = Path(tempfile.mkdtemp(prefix=f"torchrl-{n_iters}it-", dir=workdir))
+    OmegaConf.save(cfg, confdir / f"{CONFIG_NAME}.yaml")
+    cmd = [
+        sys.executable, str(script),
+        "--config-path", str(confdir), "--config-name", CONFIG_NAME,
+        f"hydra.run.dir={confdir / 'run'}",  # keep Hydra's outputs/ out of site-packages
+    ]
+    wall, out = run_subprocess(
+        f"torchrl {n_iters} it", cmd, script.parent, subprocess_env(script.parent, args.threads), args.timeout
+    )
+    seen = [int(i) for i in re.findall(r"Iteration (\d+)", out)]
+    expected = collector_iterations(args.frames_per_batch * n_iters, s["actual_batch"])
+    if not seen:
+        print(f"  warning: torchrl {n_iters} it: no 'Iteration <i>' log lines seen; assuming {expected} iterations")
+    elif max(seen) + 1 != expected:
+        raise BenchmarkError(f"torchrl {n_iters} it: logged {max(seen) + 1} iterations, expected {expected}")
+    return expected * s["actual_batch"], wall
+
+
+def parse_summary(label: str, out: str) -> dict:
+    lines = [line for line in out.splitlines() if line.startswith("summary:")]
+    if not lines:
+        raise BenchmarkError(f"{label}: no line starting with 'summary:' in its output\n{tail(out)}")
+    fields = dict(tok.split("=", 1) for tok in lines[-1][len("summary:"):].split() if "=" in tok)
+    for key in ("frames", "train_seconds", "fps"):
+        if key not in fields:
+            raise BenchmarkError(f"{label}: summary line lacks {key}=: {lines[-1]!r}")
+    return fields
+
+
+def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[int, float, float]:
+    """One run of examples/maddpg_pmic.py; returns (frames, wall seconds, its own summary fps)."""
+    rundir = Path(tempfile.mkdtemp(prefix=f"ours-{'pmic' if pmic else 'plain'}-{n_iters}it-", dir=workdir))
+    overrides = [
+        "env=vmas_simple_spread",
+        f"env.num_envs={s['envs']}",
+        f"collector.frames_per_batch={s['ours_batch']}",
+        f"total_frames={n_iters * s['ours_batch']}",
+        f"model.hidden={HIDDEN}",
+        "model.activation=tanh",
+        f"train.batch_size={args.minibatch}",
+        f"train.frames_per_update={s['frames_per_update']}",
+        "logger.backend=none",
+        "eval.interval_frames=0",
+        "checkpoint.interval_frames=0",
+        f"seed={args.seed}",
+        f"pmic.enabled={'true' if pmic else 'false'}",
+        f"hydra.run.dir={rundir}",
+        "progress=false",  # no tqdm bar
+    ]
+    label = f"ours pmic {'on' if pmic else 'off'} {n_iters} it"
+    wall, out = run_subprocess(label, [sys.executable, str(EXAMPLE), *overrides], ROOT,
+                               subprocess_env(None, args.threads), args.timeout)
+    summary = parse_summary(label, out)
+    return int(summary["frames"]), wall, float(summary["fps"])
+
+
+def differenced_fps(label: str, a: tuple, b: tuple) -> float:
+    (frames_a, wall_a), (frames_b, wall_b) = a[:2], b[:2]
+    if frames_b <= frames_a or wall_b <= wall_a:
+        print(f"  warning: {label}: run b ({frames_b} frames, {wall_b:.2f} s) is not longer than run a "
+              f"({frames_a} frames, {wall_a:.2f} s); increase --iters-b", flush=True)
+        return math.nan
+    return (frames_b - frames_a) / (wall_b - wall_a)
+
+
+def settings(args) -> dict:
+    if args.frames_per_batch < MAX_STEPS:
+        raise BenchmarkError(f"--frames-per-batch must be at least {MAX_STEPS} (one env)")
+    if args.frames_per_batch % args.minibatch:
+        raise BenchmarkError(
+            f"--frames-per-batch ({args.frames_per_batch}) must be a multiple of --minibatch ({args.minibatch}): "
+            "TorchRL's maddpg_iddpg.py fails otherwise"
+        )
+    if not 1 <= args.iters_a < args.iters_b:
+        raise BenchmarkError("need 1 <= --iters-a < --iters-b")
+    envs = args.frames_per_batch // MAX_STEPS                       # what maddpg_iddpg.py computes
+    actual_batch = -(-args.frames_per_batch // envs) * envs          # what TorchRL's collector then collects
+    steps = args.epochs * (args.frames_per_batch // args.minibatch)  # gradient steps per collector batch
+    # Our example wants whole episodes per batch and a frames_per_update that divides the batch.
+    ours_batch = envs * MAX_STEPS
+    if args.frames_per_update:
+        if ours_batch % args.frames_per_update:
+            raise BenchmarkError(f"--frames-per-update ({args.frames_per_update}) must divide our batch ({ours_batch})")
+        frames_per_update = args.frames_per_update
+    else:  # the divisor of our batch whose cadence is closest to TorchRL's (ties: more gradient steps)
+        target = steps / actual_batch
+        frames_per_update = min((d for d in range(1, ours_batch + 1) if ours_batch % d == 0),
+                                key=lambda d: (abs(1 / d - target), d))
+    return dict(envs=envs, actual_batch=actual_batch, steps=steps, ours_batch=ours_batch,
+                frames_per_update=frames_per_update)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--frames-per-batch", type=int, default=6144,
+                   help="frames per collector batch requested (envs = this // 25)")
+    p.add_argument("--minibatch", type=int, default=1024, help="gradient-step batch size")
+    p.add_argument("--epochs", type=int, default=6,
+                   help="TorchRL's num_epochs: gradient steps per batch = epochs * (frames_per_batch // minibatch); "
+                        "the default gives 36 per 6144 (6370 actual) frames, one per ~177 frames")
+    p.add_argument("--frames-per-update", type=int, default=None,
+                   help="our example's train.frames_per_update; must divide our batch (envs * 25). Default: the "
+                        "divisor whose cadence is closest to TorchRL's")
+    p.add_argument("--iters-a", type=int, default=2, help="collector iterations of the short run")
+    p.add_argument("--iters-b", type=int, default=6, help="collector iterations of the long run")
+    p.add_argument("--repeats", type=int, default=1, help="repeat everything; report medians")
+    p.add_argument("--skip-ours", action="store_true", help="only run TorchRL's script")
+    p.add_argument("--timeout", type=float, default=1800.0, help="seconds allowed per subprocess")
+    p.add_argument("--threads", type=int, default=None,
+                   help="set OMP_NUM_THREADS/MKL_NUM_THREADS for every subprocess (default: inherit)")
+    p.add_argument("--torchrl-shared-parameters", type=lambda v: v.lower() in ("1", "true", "yes"), default=True,
+                   metavar="{true,false}",
+                   help="TorchRL's model.shared_parameters. true (default): one actor and one centralised critic, "
+                        "the same FLOPs per step as our per-agent actors and single centralised critic; false: "
+                        "per-agent actors and three centralised critics (3x the critic work)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file")
+    args = p.parse_args(argv)
+
+    try:
+        s = settings(args)
+        if not args.skip_ours and not EXAMPLE.is_file():
+            raise BenchmarkError(f"{EXAMPLE} does not exist (use --skip-ours to time TorchRL's script alone)")
+        script = torchrl_script()
+        import torch
+        import torchrl
+
+        header = [
+            "Training throughput: TorchRL maddpg_iddpg.py vs examples/maddpg_pmic.py",
+            f"torch {torch.__version__}, torchrl {torchrl.__version__}, {os.cpu_count()} CPUs, "
+            f"threads {args.threads if args.threads else 'default (' + str(torch.get_num_threads()) + ')'}",
+            f"TorchRL script: {script}",
+            f"env: VMAS simple_spread, {N_AGENTS} agents, {MAX_STEPS}-step episodes, {s['envs']} envs",
+            f"frames per batch: torchrl {s['actual_batch']} ({args.frames_per_batch} requested, rounded up by its "
+            f"collector to a multiple of {s['envs']} envs); ours {s['ours_batch']} (whole episodes)",
+            f"networks: {HIDDEN}-cell depth-{DEPTH} Tanh MLPs; torchrl "
+            + ("one shared actor + one centralised critic" if args.torchrl_shared_parameters
+               else "per-agent actors + per-agent centralised critics")
+            + "; ours per-agent actors + one centralised critic",
+            f"minibatch: {args.minibatch}",
+            f"gradient steps per 1000 frames: torchrl {1000 * s['steps'] / s['actual_batch']:.3f} "
+            f"({s['steps']} per batch = {args.epochs} epochs x {args.frames_per_batch // args.minibatch}); "
+            f"ours {1000 / s['frames_per_update']:.3f} (one per {s['frames_per_update']} frames, "
+            f"{s['ours_batch'] // s['frames_per_update']} per batch)",
+            f"timing: fps = (frames_b - frames_a) / (wall_b - wall_a) over whole subprocesses, "
+            f"{args.iters_a} vs {args.iters_b} collector iterations, median of {args.repeats} repeat(s)",
+        ]
+        for line in header:
+            print(line)
+
+        variants = ["torchrl"] + ([] if args.skip_ours else ["off", "on"])
+        fps = {v: [] for v in variants}
+        own_fps = {v: [] for v in variants if v != "torchrl"}
+        with tempfile.TemporaryDirectory(prefix="pmic-throughput-") as tmp:
+            workdir = Path(tmp)
+            for r in range(args.repeats):
+                print(f"repeat {r + 1}/{args.repeats}", flush=True)
+                for v in variants:
+                    runs = []
+                    for n in (args.iters_a, args.iters_b):
+                        if v == "torchrl":
+                            runs.append(run_torchrl(args, s, n, workdir))
+                        else:
+                            runs.append(run_ours(args, s, n, v == "on", workdir))
+                    fps[v].append(differenced_fps(v, runs[0], runs[1]))
+                    if v != "torchrl":
+                        own_fps[v].append(runs[1][2])
+                    print(f"  {v}: {fps[v][-1]:.0f} frames/s", flush=True)
+    except BenchmarkError as exc:
+        print(f"throughput benchmark FAILED: {exc}", file=sys.stderr)
+        return 1
+
+    med = {v: statistics.median(x) for v, x in fps.items()}
+    own = {v: statistics.median(x) for v, x in own_fps.items()}
+    lines = header + ["frames/s (differenced, start-up excluded):"]
+    lines.append(f"  torchrl maddpg_iddpg.py   {med['torchrl']:9.0f}")
+    if args.skip_ours:
+        lines.append("  ours (pmic off/on)        skipped (--skip-ours)")
+    else:
+        lines.append(f"  ours (pmic off)           {med['off']:9.0f}   (its own summary fps: {own['off']:.0f})")
+        lines.append(f"  ours (pmic on)            {med['on']:9.0f}   (its own summary fps: {own['on']:.0f})")
+        lines.append(f"ours(pmic off) / torchrl:   {med['off'] / med['torchrl']:.3f}x   (target >= 1.0)")
+        lines.append(f"time ratio pmic on / off:   {med['off'] / med['on']:.3f}x   (target <= 1.10)")
+    if args.repeats > 1:
+        for v, x in fps.items():
+            lines.append(f"  all repeats, {v}: " + ", ".join(f"{f:.0f}" for f in x))
+    print()
+    print("\n".join(lines))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,2 @@
+# needs the tensorboard package
+backend: tensorboard

@@ -1,0 +1,3 @@
+# Weights & Biases, offline unless logger.mode=online
+backend: wandb
+mode: offline

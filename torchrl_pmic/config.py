@@ -1,0 +1,190 @@
+"""Structured (dataclass) configs for the examples, registered in Hydra's ConfigStore.
+
+Hydra checks every override against these schemas: a mistyped key or a value of
+the wrong type is refused before anything runs. :func:`check_config` adds the
+checks a type cannot express (ranges, divisibility, known names).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+
+
+@dataclass
+class EnvConfig:
+    name: str = "vmas_simple_spread"  # a key of torchrl_pmic.envs.ENVS
+    num_envs: int = 32  # vectorised training envs
+    max_steps: int = 25  # episode length (a truncation)
+    n_agents: int = 3
+    kwargs: dict[str, Any] = field(default_factory=dict)  # passed to the env factory
+
+
+@dataclass
+class ModelConfig:
+    hidden: int = 64  # units per hidden layer (actors and critic)
+    depth: int = 2
+    activation: str = "relu"  # relu | tanh
+    share_actor_params: bool = False  # one actor for all agents
+
+
+@dataclass
+class CollectorConfig:
+    frames_per_batch: int = 3200  # a multiple of env.num_envs and of train.frames_per_update
+
+
+@dataclass
+class TrainConfig:
+    batch_size: int = 1024
+    frames_per_update: int = 100  # one gradient step per this many env frames
+    replay_size: int = 1_000_000
+    warmup_frames: int = 1024  # no update before this many frames
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    gamma: float = 0.95
+    tau: float = 0.001
+    max_grad_norm: float = 0.5
+
+
+@dataclass
+class ExplorationConfig:
+    sigma_init: float = 0.5  # Gaussian noise on the actions, annealed linearly
+    sigma_end: float = 0.05
+    annealing_frames: int = 500_000
+
+
+@dataclass
+class MINEConfig:
+    bound: str = "jsd"  # jsd (the paper's Eq. 7) | dv
+    hidden: int = 64
+    marginals: Optional[int] = None  # None: every other sample of the batch
+
+
+@dataclass
+class CLUBConfig:
+    hidden: int = 32
+
+
+@dataclass
+class PMICConfig:
+    enabled: bool = True  # false: plain MADDPG, everything else identical
+    alpha: float = 0.01  # weight of MINE (maximised on D+)
+    beta: float = 0.1  # weight of CLUB (minimised on D-)
+    dual_buffer: bool = True  # false: the "w/o Du-PCB" ablation, both estimators train on D
+    positive_capacity: int = 1000  # transitions
+    negative_capacity: int = 1000
+    window: int = 1000  # M, episodes in the moving-mean threshold
+    warmup: int = 500  # D+ transitions before the bonus switches on
+    interval: int = 1  # k: estimator updates every k MADDPG updates
+    lr: float = 1e-4
+    batch_size: int = 1024  # estimator batch, drawn with replacement
+    mine: MINEConfig = field(default_factory=MINEConfig)
+    club: CLUBConfig = field(default_factory=CLUBConfig)
+
+
+@dataclass
+class EvalConfig:
+    interval_frames: int = 50_000  # 0 disables evaluation
+    episodes: int = 10  # deterministic episodes per evaluation (vectorised)
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = "csv"  # csv | wandb | tensorboard | none
+    project: str = "torchrl-pmic"
+    mode: str = "offline"  # wandb only: offline | online
+
+
+@dataclass
+class CheckpointConfig:
+    interval_frames: int = 250_000  # 0: only at the end
+    keep: int = 2  # checkpoints kept on disk
+
+
+@dataclass
+class MADDPGPMICConfig:
+    seed: int = 0
+    device: str = "cpu"
+    total_frames: int = 600_000
+    resume: Optional[str] = None  # a run directory or a checkpoint directory
+    progress: bool = True  # the tqdm bar
+    env: EnvConfig = field(default_factory=EnvConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    pmic: PMICConfig = field(default_factory=PMICConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+
+
+def register_configs() -> None:
+    """Registers the schemas: ``maddpg_pmic_schema`` and the group schemas."""
+    cs = ConfigStore.instance()
+    cs.store(name="maddpg_pmic_schema", node=MADDPGPMICConfig)
+    cs.store(group="env", name="env_schema", node=EnvConfig, package="env")
+    cs.store(group="logger", name="logger_schema", node=LoggerConfig, package="logger")
+
+
+def check_config(cfg) -> None:
+    """Refuses what the schema's types allow but the run cannot use.
+
+    Raises:
+        ValueError: one line naming the option, what was expected and what came.
+    """
+    from torchrl_pmic.envs import ENVS
+
+    def need(ok: bool, message: str) -> None:
+        if not ok:
+            raise ValueError(message)
+
+    need(cfg.env.name in ENVS, f"env.name must be one of {sorted(ENVS)}, got {cfg.env.name!r}")
+    for name in ("env.num_envs", "env.max_steps", "env.n_agents", "collector.frames_per_batch",
+                 "train.batch_size", "train.frames_per_update", "train.replay_size", "total_frames",
+                 "pmic.positive_capacity", "pmic.negative_capacity", "pmic.window", "pmic.interval",
+                 "pmic.batch_size", "eval.episodes", "model.hidden", "model.depth"):
+        value = _get(cfg, name)
+        need(value >= 1, f"{name} must be >= 1, got {value}")
+    for name in ("pmic.alpha", "pmic.beta", "pmic.warmup", "train.warmup_frames",
+                 "eval.interval_frames", "checkpoint.interval_frames", "pmic.lr",
+                 "train.actor_lr", "train.critic_lr", "train.max_grad_norm"):
+        value = _get(cfg, name)
+        need(value >= 0, f"{name} must be >= 0, got {value}")
+    need(0 < cfg.train.gamma <= 1, f"train.gamma must be in (0, 1], got {cfg.train.gamma}")
+    need(0 < cfg.train.tau <= 1, f"train.tau must be in (0, 1], got {cfg.train.tau}")
+    need(
+        cfg.train.batch_size <= cfg.train.replay_size,
+        f"train.batch_size ({cfg.train.batch_size}) must not exceed the replay capacity "
+        f"train.replay_size ({cfg.train.replay_size})",
+    )
+    fpb = cfg.collector.frames_per_batch
+    need(
+        fpb % cfg.env.num_envs == 0,
+        f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs ({cfg.env.num_envs})",
+    )
+    need(
+        fpb % cfg.train.frames_per_update == 0,
+        f"collector.frames_per_batch ({fpb}) must be a multiple of train.frames_per_update "
+        f"({cfg.train.frames_per_update})",
+    )
+    need(cfg.model.activation in ("relu", "tanh"),
+         f"model.activation must be relu or tanh, got {cfg.model.activation!r}")
+    need(cfg.pmic.mine.bound in ("jsd", "dv"), f"pmic.mine.bound must be jsd or dv, got {cfg.pmic.mine.bound!r}")
+    need(cfg.logger.backend in ("csv", "wandb", "tensorboard", "none"),
+         f"logger.backend must be csv, wandb, tensorboard or none, got {cfg.logger.backend!r}")
+    need(cfg.logger.mode in ("offline", "online"), f"logger.mode must be offline or online, got {cfg.logger.mode!r}")
+    episode_frames = cfg.env.num_envs * cfg.env.max_steps
+    need(
+        fpb % episode_frames == 0,
+        f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs * env.max_steps "
+        f"({episode_frames}), so that batches (and checkpoints) end on episode boundaries",
+    )
+
+
+def _get(cfg, dotted: str):
+    value = cfg
+    for part in dotted.split("."):
+        value = getattr(value, part)
+    return value

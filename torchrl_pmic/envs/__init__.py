@@ -1,0 +1,106 @@
+"""Environment factories: ``make_env(name, ...)`` gives a TorchRL env ready for PMIC.
+
+Every env has one agent group, ``"agents"``, with ``("agents", "observation")``,
+``("agents", "action")``, ``("agents", "reward")`` and group-level ``done`` /
+``terminated`` / ``truncated`` flags, and reports time limits as truncation
+(:class:`~torchrl.envs.StepCounter`), so TD targets bootstrap through them.
+Adding an environment is one factory function registered here plus one
+``conf/env/<name>.yaml``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from torchrl.envs import EnvBase, SerialEnv, StepCounter, TransformedEnv
+
+from torchrl_pmic.envs.common import GroupDoneTransform
+
+__all__ = ["ENVS", "GroupDoneTransform", "make_env", "register_env"]
+
+ENVS: dict[str, Callable[..., EnvBase]] = {}
+
+
+def register_env(name: str):
+    """Decorator: registers ``factory(num_envs, seed, device, **kwargs) -> EnvBase`` under ``name``."""
+
+    def decorate(factory):
+        ENVS[name] = factory
+        return factory
+
+    return decorate
+
+
+def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu", **kwargs) -> EnvBase:
+    """Builds the environment registered as ``name``.
+
+    Args:
+        name (str): one of :data:`ENVS` (``"vmas_simple_spread"``, ``"mpe2_simple_spread"``).
+
+    Keyword Args:
+        num_envs (int): vectorised environments (the env's batch size). Defaults to 1.
+        seed (int): the seed. Defaults to 0.
+        device (str): the device. Defaults to ``"cpu"``.
+        **kwargs: passed to the factory (e.g. ``n_agents``, ``max_steps``).
+
+    Examples:
+        >>> from torchrl_pmic.envs import make_env
+        >>> env = make_env("vmas_simple_spread", num_envs=4, max_steps=25)
+        >>> env.rollout(3)["next", "agents", "done"].shape
+        torch.Size([4, 3, 3, 1])
+    """
+    if name not in ENVS:
+        raise ValueError(f"Unknown environment {name!r}; known: {sorted(ENVS)}.")
+    return ENVS[name](num_envs=num_envs, seed=seed, device=device, **kwargs)
+
+
+@register_env("vmas_simple_spread")
+def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
+    """VMAS simple_spread (cooperative navigation), vectorised, continuous actions.
+
+    Built without VMAS's own ``max_steps`` (which VMAS reports as ``terminated``);
+    :class:`~torchrl.envs.StepCounter` adds the limit as truncation instead.
+    """
+    from torchrl.envs.libs.vmas import VmasEnv
+
+    env = VmasEnv(
+        "simple_spread",
+        num_envs=num_envs,
+        continuous_actions=True,
+        seed=seed,
+        device=device,
+        n_agents=n_agents,
+        **scenario,
+    )
+    env = TransformedEnv(env, StepCounter(max_steps))
+    env.append_transform(GroupDoneTransform("agents", n_agents=n_agents))
+    return env
+
+
+@register_env("mpe2_simple_spread")
+def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **kwargs):
+    """PettingZoo MPE simple_spread (the ``mpe2`` package) through ``PettingZooWrapper``.
+
+    One group ``"agents"``; the global ``"state"`` is the env's own. ``num_envs > 1``
+    runs copies in a :class:`~torchrl.envs.SerialEnv`.
+    """
+    from mpe2 import simple_spread_v3
+    from torchrl.envs import PettingZooWrapper
+    from torchrl.envs.utils import MarlGroupMapType
+
+    def one(offset: int = 0):
+        return PettingZooWrapper(
+            simple_spread_v3.parallel_env(
+                N=n_agents, max_cycles=max_steps, continuous_actions=True, **kwargs
+            ),
+            group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
+            return_state=True,
+            seed=seed + offset,
+            device=device,
+        )
+
+    if num_envs == 1:
+        env = one()
+    else:
+        env = SerialEnv(num_envs, [lambda i=i: one(i) for i in range(num_envs)])
+    # PettingZoo truncates at max_cycles itself; the counter keeps the step index.
+    return TransformedEnv(env, StepCounter(max_steps))
