@@ -234,7 +234,7 @@ def main(cfg) -> None:
         data = next(batches)
         frames += data.numel()
         policy_explore[-1].step(data.numel())  # anneal the exploration noise
-        replay.extend(data)
+        replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         metrics = {}
         if frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
             records = []

@@ -1,0 +1,132 @@
+"""examples/maddpg_pmic.py as a user runs it: tiny overrides, a few seconds per run."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+pytest.importorskip("hydra")
+pytest.importorskip("vmas")
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "maddpg_pmic.py"
+TINY = [
+    "env.num_envs=8",
+    "collector.frames_per_batch=400",
+    "train.batch_size=64",
+    "train.replay_size=10000",
+    "train.warmup_frames=0",
+    "pmic.warmup=0",
+    "pmic.positive_capacity=100",
+    "pmic.negative_capacity=100",
+    "pmic.batch_size=64",
+    "eval.episodes=2",
+    "eval.interval_frames=800",
+    "checkpoint.interval_frames=0",
+    "progress=false",
+]
+# the scalars a run logs (TorchRL's CSVLogger: one <name>.csv of "step,value" rows each)
+ALWAYS = ["eval/random_return", "eval/return", "train/return", "train/loss_actor", "train/loss_value", "perf/fps"]
+WITH_PMIC = ["train/mi_mine", "train/mi_club", "train/loss_mine", "train/loss_club", "train/pmic_bonus",
+             "pmic/threshold", "pmic/positive_min_return", "pmic/positive_size", "pmic/negative_size"]
+
+
+def run(tmp_path, *overrides, name="run", check=True):
+    run_dir = tmp_path / name
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
+    result = subprocess.run(
+        [sys.executable, str(EXAMPLE), *TINY, *overrides, f"hydra.run.dir={run_dir}"],
+        capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
+    )
+    if check:
+        assert result.returncode == 0, result.stderr[-3000:]
+    return result, run_dir
+
+
+def summary(result) -> dict:
+    line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
+    return dict(item.split("=", 1) for item in line[len("summary: "):].split(" "))
+
+
+def scalars(run_dir: Path) -> set:
+    root = run_dir / "logs" / "maddpg_pmic" / "scalars"
+    return {str(p.relative_to(root).with_suffix("")) for p in root.rglob("*.csv")}
+
+
+def test_default_env_with_pmic_writes_logs_curve_and_summary(tmp_path):
+    result, run_dir = run(tmp_path, "total_frames=1600")
+    info = summary(result)
+    assert info["frames"] == "1600" and info["pmic"] == "True"
+    assert float(info["final_eval_return"]) == pytest.approx(float(info["final_eval_return"]))
+    assert set(ALWAYS + WITH_PMIC) <= scalars(run_dir)
+    rows = (run_dir / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in rows] == ["0", "800", "1600"]
+    assert (run_dir / "learning_curve.png").stat().st_size > 1000
+    assert (run_dir / "summary.json").exists()
+    assert (run_dir / "checkpoints" / "latest").exists()
+
+
+def test_plain_maddpg_baseline(tmp_path):
+    result, run_dir = run(tmp_path, "total_frames=800", "pmic.enabled=false")
+    assert summary(result)["pmic"] == "False"
+    assert set(ALWAYS) <= scalars(run_dir)
+    assert not any(name.startswith("pmic/") or "mine" in name for name in scalars(run_dir))
+
+
+def test_pettingzoo_mpe2_env(tmp_path):
+    pytest.importorskip("mpe2")
+    result, run_dir = run(tmp_path, "env=mpe2_simple_spread", "env.num_envs=2", "collector.frames_per_batch=100",
+                          "total_frames=400", "eval.interval_frames=400", "train.frames_per_update=50")
+    assert summary(result)["env"] == "mpe2_simple_spread"
+    assert {"train/mi_mine", "train/mi_club"} <= scalars(run_dir)
+
+
+@pytest.mark.parametrize(
+    "ablation, present, absent",
+    [
+        ("pmic.alpha=0", {"train/loss_club"}, {"train/loss_mine"}),
+        ("pmic.beta=0", {"train/loss_mine"}, {"train/loss_club"}),
+        ("pmic.dual_buffer=false", {"train/loss_mine", "train/loss_club"}, {"pmic/threshold"}),
+        ("pmic.mine.bound=dv", {"train/loss_mine", "train/loss_club"}, set()),
+        ("pmic.interval=3", {"train/loss_mine", "train/loss_club"}, set()),
+    ],
+)
+def test_ablation_switches(tmp_path, ablation, present, absent):
+    _, run_dir = run(tmp_path, "total_frames=800", ablation)
+    logged = scalars(run_dir)
+    assert present <= logged and not absent & logged
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("pmic.alpah=0.1", "Key 'alpah' not in 'PMICConfig'"),
+        ("env=no_such_env", "Could not find 'env/no_such_env'"),
+        ("pmic.alpha=-0.1", "error: pmic.alpha must be >= 0, got -0.1"),
+        ("train.batch_size=20000", "error: train.batch_size (20000) must not exceed the replay capacity"),
+        ("collector.frames_per_batch=300", "error: collector.frames_per_batch (300) must be a multiple of"),
+    ],
+)
+def test_bad_options_are_refused_with_one_clear_line(tmp_path, override, message):
+    result, _ = run(tmp_path, override, check=False)
+    assert result.returncode != 0
+    assert message in result.stderr
+
+
+def test_resume_continues_exactly(tmp_path):
+    _, straight = run(tmp_path, "total_frames=1600", "checkpoint.interval_frames=800", name="straight")
+    _, first = run(tmp_path, "total_frames=800", name="first")
+    resumed, _ = run(tmp_path, "total_frames=1600", f"resume={first}", name="ignored")
+    assert summary(resumed)["run_dir"] == str(first)  # logs and checkpoints continue in the first run
+    a = torch.load(straight / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    b = torch.load(first / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    for part in ("loss", "mi_loss", "policy", "actor_optim", "critic_optim", "mi_optim"):
+        assert a[part].keys() == b[part].keys()
+        for key in a[part]:
+            if isinstance(a[part][key], torch.Tensor):
+                torch.testing.assert_close(a[part][key], b[part][key], rtol=0, atol=0, equal_nan=True)
+    assert a["eval_history"] == b["eval_history"]
+    rows = (first / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in rows] == ["0", "800", "1600"]  # one curve, no seam
