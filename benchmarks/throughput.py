@@ -32,15 +32,17 @@ one got:
   gives per-agent actors but also three centralised critics (``--torchrl-shared-parameters``).
 
 How frames/s are measured: start-up (imports, env creation, JIT/first-call warm-up) must
-not count, and TorchRL's script prints no timing of its own loop. So each variant is run
+not count, and TorchRL's script prints no timing of its own training loop. So each variant is run
 twice as a subprocess, with ``--iters-a`` and ``--iters-b`` collector iterations and
 everything else equal, and
 
     fps = (frames_b - frames_a) / (wall_b - wall_a)
 
-from the wall-clock time of each whole subprocess. Our example is measured the same way;
-the ``fps=`` of its own ``summary:`` line (its training loop only) is reported alongside
-for reference. With ``--repeats N`` everything is run N times and medians are reported.
+from the wall-clock time of each whole subprocess. Our example is measured the same way.
+For reference, two in-process figures from each long run are printed alongside: for
+TorchRL, frames/s between the timestamps of its first and last "Iteration <i>" log lines;
+for ours, the ``fps=`` of its ``summary:`` line (its training loop only). With
+``--repeats N`` everything is run N times and medians are reported.
 
     python benchmarks/throughput.py                        # defaults: 6144 frames/batch, mb 1024, 6 epochs
     python benchmarks/throughput.py --repeats 3            # medians of 3
@@ -64,6 +66,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from datetime import datetime
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -127,8 +130,22 @@ def collector_iterations(requested_total: int, actual_batch: int) -> int:
     return -(-requested_total // actual_batch)
 
 
-def run_torchrl(args, s: dict, n_iters: int, workdir: Path) -> tuple[int, float]:
-    """One run of TorchRL's script with ``n_iters`` iterations; returns (frames, wall seconds)."""
+# maddpg_iddpg.py logs "\nIteration <i>" through torchrl's logger, right after batch i is collected
+ITERATION_LOG = re.compile(r"(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) \[torchrl\]\[INFO\][^\n]*\nIteration (\d+)")
+
+
+def log_fps(out: str, batch: int) -> float:
+    """frames/s between TorchRL's first and last "Iteration" log lines (ms timestamps), nan if < 2."""
+    stamps = [(int(i), datetime.strptime(ts, "%Y-%m-%d %H:%M:%S,%f")) for ts, i in ITERATION_LOG.findall(out)]
+    if len(stamps) < 2:
+        return math.nan
+    (i0, t0), (i1, t1) = stamps[0], stamps[-1]
+    seconds = (t1 - t0).total_seconds()
+    return (i1 - i0) * batch / seconds if seconds > 0 else math.nan
+
+
+def run_torchrl(args, s: dict, n_iters: int, workdir: Path) -> tuple[int, float, float]:
+    """One run of TorchRL's script with ``n_iters`` iterations; returns (frames, wall seconds, log fps)."""
     from omegaconf import OmegaConf
 
     script = torchrl_script()
@@ -155,7 +172,7 @@ def run_torchrl(args, s: dict, n_iters: int, workdir: Path) -> tuple[int, float]
         print(f"  warning: torchrl {n_iters} it: no 'Iteration <i>' log lines seen; assuming {expected} iterations")
     elif max(seen) + 1 != expected:
         raise BenchmarkError(f"torchrl {n_iters} it: logged {max(seen) + 1} iterations, expected {expected}")
-    return expected * s["actual_batch"], wall
+    return expected * s["actual_batch"], wall, log_fps(out, s["actual_batch"])
 
 
 def parse_summary(label: str, out: str) -> dict:
@@ -293,7 +310,7 @@ def main(argv=None) -> int:
 
         variants = ["torchrl"] + ([] if args.skip_ours else ["off", "on"])
         fps = {v: [] for v in variants}
-        own_fps = {v: [] for v in variants if v != "torchrl"}
+        own_fps = {v: [] for v in variants}
         with tempfile.TemporaryDirectory(prefix="pmic-throughput-") as tmp:
             workdir = Path(tmp)
             for r in range(args.repeats):
@@ -306,8 +323,7 @@ def main(argv=None) -> int:
                         else:
                             runs.append(run_ours(args, s, n, v == "on", workdir))
                     fps[v].append(differenced_fps(v, runs[0], runs[1]))
-                    if v != "torchrl":
-                        own_fps[v].append(runs[1][2])
+                    own_fps[v].append(runs[1][2])
                     print(f"  {v}: {fps[v][-1]:.0f} frames/s", flush=True)
     except BenchmarkError as exc:
         print(f"throughput benchmark FAILED: {exc}", file=sys.stderr)
@@ -316,7 +332,8 @@ def main(argv=None) -> int:
     med = {v: statistics.median(x) for v, x in fps.items()}
     own = {v: statistics.median(x) for v, x in own_fps.items()}
     lines = header + ["frames/s (differenced, start-up excluded):"]
-    lines.append(f"  torchrl maddpg_iddpg.py   {med['torchrl']:9.0f}")
+    lines.append(f"  torchrl maddpg_iddpg.py   {med['torchrl']:9.0f}   (from its Iteration-log timestamps: "
+                 f"{own['torchrl']:.0f})")
     if args.skip_ours:
         lines.append("  ours (pmic off/on)        skipped (--skip-ours)")
     else:
