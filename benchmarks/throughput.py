@@ -13,7 +13,7 @@ vectorised envs (TorchRL's rule), 256-cell depth-2 Tanh MLPs (TorchRL's script h
 these sizes), minibatch ``--minibatch``, the same number of gradient steps per collected
 frame, all on the CPU (GPUs are hidden from the subprocesses). TorchRL's script does
 ``epochs * (frames_per_batch // minibatch)`` gradient steps per collector batch; with the
-defaults (6144, 1024, 6 epochs) that is 36 steps per batch.
+defaults (5100, 1020, 6 epochs) that is 30 steps per batch: one per 170 frames on both sides.
 
 The two sides cannot always collect identical batches, and the harness prints what each
 one got:
@@ -26,10 +26,11 @@ one got:
   steps than TorchRL's, so against us). Settings where both sides match exactly need
   frames_per_batch % 25 == 0 and minibatch % epochs == 0, e.g.
   ``--frames-per-batch 5100 --minibatch 1020 --epochs 6`` (one step per 170 frames on both).
-* Networks: our example has per-agent actors and one shared centralised critic. TorchRL's
-  script has one switch for both, ``model.shared_parameters``; the default here (true: one
-  shared actor, one centralised critic) does the same work per step as ours, while false
-  gives per-agent actors but also three centralised critics (``--torchrl-shared-parameters``).
+* Networks: TorchRL's script has one switch, ``model.shared_parameters``, for its actors and
+  its critic; the default here (true: one shared actor, one centralised critic) is matched
+  by our ``model.share_actor_params=true`` (our critic is always one centralised network).
+  With false TorchRL builds per-agent actors and three centralised critics, ours per-agent
+  actors and one critic (``--torchrl-shared-parameters``).
 
 How frames/s are measured: start-up (imports, env creation, JIT/first-call warm-up) must
 not count, and TorchRL's script prints no timing of its own training loop. So each variant is run
@@ -44,7 +45,7 @@ TorchRL, frames/s between the timestamps of its first and last "Iteration <i>" l
 for ours, the ``fps=`` of its ``summary:`` line (its training loop only). With
 ``--repeats N`` everything is run N times and medians are reported.
 
-    python benchmarks/throughput.py                        # defaults: 6144 frames/batch, mb 1024, 6 epochs
+    python benchmarks/throughput.py                        # defaults: 5100 frames/batch, mb 1020, 6 epochs
     python benchmarks/throughput.py --repeats 3            # medians of 3
     python benchmarks/throughput.py --skip-ours            # TorchRL's script only
     python benchmarks/throughput.py --frames-per-batch 2048 --minibatch 1024 --epochs 1 \\
@@ -196,12 +197,14 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
         f"total_frames={n_iters * s['ours_batch']}",
         f"model.hidden={HIDDEN}",
         "model.activation=tanh",
+        f"model.share_actor_params={'true' if args.torchrl_shared_parameters else 'false'}",
         f"train.batch_size={args.minibatch}",
         f"train.frames_per_update={s['frames_per_update']}",
         "logger.backend=none",
         "eval.interval_frames=0",
-        "checkpoint.interval_frames=0",
+        "checkpoint.enabled=false",
         f"seed={args.seed}",
+        f"train.target_actor={'true' if args.target_actor else 'false'}",
         f"pmic.enabled={'true' if pmic else 'false'}",
         f"hydra.run.dir={rundir}",
         "progress=false",  # no tqdm bar
@@ -252,12 +255,12 @@ def settings(args) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--frames-per-batch", type=int, default=6144,
+    p.add_argument("--frames-per-batch", type=int, default=5100,
                    help="frames per collector batch requested (envs = this // 25)")
-    p.add_argument("--minibatch", type=int, default=1024, help="gradient-step batch size")
+    p.add_argument("--minibatch", type=int, default=1020, help="gradient-step batch size")
     p.add_argument("--epochs", type=int, default=6,
                    help="TorchRL's num_epochs: gradient steps per batch = epochs * (frames_per_batch // minibatch); "
-                        "the default gives 36 per 6144 (6370 actual) frames, one per ~177 frames")
+                        "the default gives 30 per 5100 frames, one per 170 frames on both sides")
     p.add_argument("--frames-per-update", type=int, default=None,
                    help="our example's train.frames_per_update; must divide our batch (envs * 25). Default: the "
                         "divisor whose cadence is closest to TorchRL's")
@@ -268,6 +271,10 @@ def main(argv=None) -> int:
     p.add_argument("--timeout", type=float, default=1800.0, help="seconds allowed per subprocess")
     p.add_argument("--threads", type=int, default=None,
                    help="set OMP_NUM_THREADS/MKL_NUM_THREADS for every subprocess (default: inherit)")
+    p.add_argument("--target-actor", type=lambda v: v.lower() in ("1", "true", "yes"), default=False,
+                   metavar="{true,false}",
+                   help="our train.target_actor. false (default): no target actors, as TorchRL's script "
+                        "(the same algorithm on both sides); true: MADDPG as published, our example's default")
     p.add_argument("--torchrl-shared-parameters", type=lambda v: v.lower() in ("1", "true", "yes"), default=True,
                    metavar="{true,false}",
                    help="TorchRL's model.shared_parameters. true (default): one actor and one centralised critic, "
@@ -296,7 +303,10 @@ def main(argv=None) -> int:
             f"networks: {HIDDEN}-cell depth-{DEPTH} Tanh MLPs; torchrl "
             + ("one shared actor + one centralised critic" if args.torchrl_shared_parameters
                else "per-agent actors + per-agent centralised critics")
-            + "; ours per-agent actors + one centralised critic",
+            + "; ours "
+            + ("one shared actor" if args.torchrl_shared_parameters else "per-agent actors")
+            + " + one centralised critic; target actors: torchrl none, ours "
+            + ("yes (MADDPG as published)" if args.target_actor else "none (train.target_actor=false)"),
             f"minibatch: {args.minibatch}",
             f"gradient steps per 1000 frames: torchrl {1000 * s['steps'] / s['actual_batch']:.3f} "
             f"({s['steps']} per batch = {args.epochs} epochs x {args.frames_per_batch // args.minibatch}); "

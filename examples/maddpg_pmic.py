@@ -77,7 +77,8 @@ def build_maddpg(env, cfg):
     policy_explore = TensorDictSequential(policy, exploration)
     critic_net = MultiAgentMLP(obs_dim + action_dim, 1, n_agents, centralized=True, share_params=True, **mlp)
     critic = ValueOperator(critic_net, in_keys=[OBSERVATION, ACTION], out_keys=[("agents", "state_action_value")])
-    loss = DDPGLoss(actor_network=policy, value_network=critic, delay_actor=True, delay_value=True)
+    loss = DDPGLoss(actor_network=policy, value_network=critic, delay_actor=cfg.train.target_actor,
+                    delay_value=True)
     loss.set_keys(state_action_value=("agents", "state_action_value"), reward=REWARD,
                   done=("agents", "done"), terminated=("agents", "terminated"))
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.train.gamma)
@@ -273,7 +274,8 @@ def main(cfg) -> None:
         batch_frames = cfg.collector.frames_per_batch
         if cfg.eval.interval_frames and (last or frames % cfg.eval.interval_frames < batch_frames):
             evaluate_now()
-        if last or (cfg.checkpoint.interval_frames and frames % cfg.checkpoint.interval_frames < batch_frames):
+        due = last or (cfg.checkpoint.interval_frames and frames % cfg.checkpoint.interval_frames < batch_frames)
+        if cfg.checkpoint.enabled and due:
             save_checkpoint()
             if not last:
                 collector.shutdown()

@@ -45,6 +45,7 @@ class TrainConfig:
     gamma: float = 0.95
     tau: float = 0.001
     max_grad_norm: float = 0.5
+    target_actor: bool = True  # MADDPG's target policies (TorchRL's own script has none)
 
 
 @dataclass
@@ -86,7 +87,7 @@ class PMICConfig:
 @dataclass
 class EvalConfig:
     interval_frames: int = 50_000  # 0 disables evaluation
-    episodes: int = 10  # deterministic episodes per evaluation (vectorised)
+    episodes: int = 32  # deterministic episodes per evaluation (vectorised)
 
 
 @dataclass
@@ -98,6 +99,7 @@ class LoggerConfig:
 
 @dataclass
 class CheckpointConfig:
+    enabled: bool = True  # false: no checkpoint at all (benchmarks)
     interval_frames: int = 250_000  # 0: only at the end
     keep: int = 2  # checkpoints kept on disk
 
@@ -106,7 +108,7 @@ class CheckpointConfig:
 class MADDPGPMICConfig:
     seed: int = 0
     device: str = "cpu"
-    total_frames: int = 600_000
+    total_frames: int = 640_000  # 200 batches of 3200: about 4 minutes here with PMIC on
     resume: Optional[str] = None  # a run directory or a checkpoint directory
     progress: bool = True  # the tqdm bar
     env: EnvConfig = field(default_factory=EnvConfig)
