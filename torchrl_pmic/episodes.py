@@ -49,10 +49,7 @@ class Plan(NamedTuple):
 
     def gather(self, units: list[Unit]) -> TensorDictBase:
         """The transitions of ``units``, concatenated in order (one gather)."""
-        index = torch.cat(
-            [torch.arange(start, stop) for unit in units for start, stop in unit.ranges]
-        )
-        return self.data[index]
+        return self.data[_index([r for unit in units for r in unit.ranges])]
 
 
 def _index(ranges) -> torch.Tensor:
