@@ -1,9 +1,9 @@
 """What PMIC costs on top of MADDPG, measured side by side in one process.
 
-Both variants run VMAS simple_spread (3 agents, 25-step episodes) with the same
-MADDPG built from TorchRL's stock parts (64-64 actors, a centralised 64-64 critic,
-DDPGLoss, TD0, SoftUpdate) and the authors' cadence: one update at batch 1024 per
-100 environment frames. PMIC adds DualProgressiveReplayBuffer (routing), one MINE
+Both variants run VMAS simple_spread (3 agents, 25-step episodes) with the MADDPG
+of ``examples/maddpg_pmic.py`` (its ``build_maddpg``: 64-64 actors, a centralised
+64-64 critic, DDPGLoss with target networks, TD0, SoftUpdate) and the authors'
+cadence: one update at batch 1024 per 100 environment frames. PMIC adds DualProgressiveReplayBuffer (routing), one MINE
 step on D+ and one CLUB step on D- per update (k = 1), and PMICRewardTransform on
 each sampled batch. The variants alternate chunk by chunk so that machine drift
 hits both alike.
@@ -17,24 +17,21 @@ table has 30.96 s / 24.43 s = 1.27x), and (b) the per-update breakdown.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import time
 from collections import defaultdict
 from contextlib import contextmanager
+from pathlib import Path
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from omegaconf import OmegaConf
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import StepCounter, TransformedEnv
-from torchrl.envs.libs.vmas import VmasEnv
-from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhDelta, ValueOperator
-from torchrl.modules.models.multiagent import MultiAgentMLP
-from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+from torchrl.objectives import SoftUpdate
 
-from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
+from torchrl_pmic.config import MADDPGPMICConfig
+from torchrl_pmic.envs import make_env
 
 N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
-GROUP = {"state": ("agents", "observation"), "action": ("agents", "action")}
 
 
 class Timer:
@@ -52,97 +49,55 @@ class Timer:
         self.counts[name] += 1
 
 
-def make_env(num_envs, seed):
-    env = VmasEnv("simple_spread", num_envs=num_envs, continuous_actions=True, n_agents=N_AGENTS, seed=seed)
-    return TransformedEnv(env, StepCounter(MAX_STEPS))
+def load_example():
+    """examples/maddpg_pmic.py as a module: the benchmark times the example's own MADDPG."""
+    path = Path(__file__).resolve().parents[1] / "examples" / "maddpg_pmic.py"
+    spec = importlib.util.spec_from_file_location("maddpg_pmic_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def expand_done_to_agents(data):
-    """DDPGLoss reads done flags next to the per-agent rewards."""
-    for key in ("done", "terminated"):
-        flag = data.get(("next", key))
-        data.set(("next", "agents", key), flag.unsqueeze(-2).expand(*flag.shape[:-1], N_AGENTS, 1))
-    return data
+EXAMPLE = load_example()
 
 
 class Variant:
-    """One training setup: MADDPG, plus PMIC when ``pmic`` is a dict of PMIC options.
+    """One training setup: the example's MADDPG, plus PMIC when ``pmic`` is a dict of options.
 
     PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
     for every other sample) and ``estimator_keys`` (whether D+ and D- keep only the
-    state and action entries).
+    state and action entries). Everything else is the example's default config
+    (``torchrl_pmic.config``), whose cadence is the authors'.
     """
 
     def __init__(self, pmic: dict | None, num_envs: int, seed: int):
         torch.manual_seed(seed)
         self.pmic = pmic is not None
-        self.env = make_env(num_envs, seed)
-        obs_dim = self.env.observation_spec["agents", "observation"].shape[-1]
-        act_spec = self.env.full_action_spec_unbatched["agents", "action"]
-        act_dim = act_spec.shape[-1]
-        actor = TensorDictModule(
-            MultiAgentMLP(obs_dim, act_dim, N_AGENTS, centralized=False, share_params=False, depth=2, num_cells=64),
-            in_keys=[("agents", "observation")],
-            out_keys=[("agents", "param")],
-        )
-        policy = ProbabilisticActor(
-            actor,
-            spec=self.env.full_action_spec_unbatched,
-            in_keys=[("agents", "param")],
-            out_keys=[("agents", "action")],
-            distribution_class=TanhDelta,
-            distribution_kwargs={"low": act_spec.space.low, "high": act_spec.space.high},
-            return_log_prob=False,
-        )
-        explore = TensorDictSequential(
-            policy,
-            AdditiveGaussianModule(spec=self.env.full_action_spec_unbatched, action_key=("agents", "action")),
-        )
-        critic = ValueOperator(
-            MultiAgentMLP(obs_dim + act_dim, 1, N_AGENTS, centralized=True, share_params=True, depth=2, num_cells=64),
-            in_keys=[("agents", "observation"), ("agents", "action")],
-            out_keys=[("agents", "state_action_value")],
-        )
-        self.loss = DDPGLoss(policy, critic, delay_value=True)
-        self.loss.set_keys(
-            state_action_value=("agents", "state_action_value"),
-            reward=("agents", "reward"),
-            done=("agents", "done"),
-            terminated=("agents", "terminated"),
-        )
-        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=0.95)
-        self.updater = SoftUpdate(self.loss, tau=0.001)
-        self.actor_optim = torch.optim.Adam(self.loss.actor_network_params.values(True, True), lr=1e-4)
-        self.critic_optim = torch.optim.Adam(self.loss.value_network_params.values(True, True), lr=1e-3)
-
-        storage = LazyTensorStorage(1_000_000)
+        cfg = OmegaConf.structured(MADDPGPMICConfig)
+        cfg.seed, cfg.env.num_envs = seed, num_envs
+        cfg.collector.frames_per_batch = num_envs * MAX_STEPS
+        cfg.train.batch_size, cfg.train.frames_per_update = BATCH, FRAMES_PER_UPDATE
+        cfg.pmic.enabled = self.pmic
+        cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
         if self.pmic:
-            state_dim, action_dim = N_AGENTS * obs_dim, N_AGENTS * act_dim
-            mine = MINE(state_dim, action_dim, marginals=pmic["marginals"])
-            club = CLUB(state_dim, action_dim)
-            self.rb = DualProgressiveReplayBuffer(
-                storage=storage,
-                batch_size=BATCH,
-                estimator_keys=list(GROUP.values()) if pmic["estimator_keys"] else None,
-            )
-            self.rb.append_transform(
-                PMICRewardTransform(mine, club, alpha=0.01, beta=0.1, state_key=GROUP["state"], action_key=GROUP["action"])
-            )
-            self.mi_loss = DualMILoss(mine, club)
-            self.mi_loss.set_keys(**GROUP)
-            self.mine_optim = torch.optim.Adam(mine.parameters(), lr=1e-4)
-            self.club_optim = torch.optim.Adam(club.parameters(), lr=1e-4)
-        else:
-            self.rb = TensorDictReplayBuffer(storage=storage, batch_size=BATCH)
-        frames_per_batch = num_envs * MAX_STEPS
-        self.collector = Collector(
-            self.env,
-            explore,
-            frames_per_batch=frames_per_batch,
-            total_frames=-1,
-            postproc=expand_done_to_agents,
-        )
-        self.updates_per_batch = frames_per_batch // FRAMES_PER_UPDATE
+            cfg.pmic.mine.marginals = pmic["marginals"]
+        self.env = make_env("vmas_simple_spread", num_envs=num_envs, seed=seed, n_agents=N_AGENTS,
+                            max_steps=MAX_STEPS)
+        _, explore, self.loss = EXAMPLE.build_maddpg(self.env, cfg)
+        self.updater = SoftUpdate(self.loss, tau=cfg.train.tau)
+        self.actor_params = list(self.loss.actor_network_params.values(True, True))
+        self.critic_params = list(self.loss.value_network_params.values(True, True))
+        self.actor_optim = torch.optim.Adam(self.actor_params, lr=cfg.train.actor_lr)
+        self.critic_optim = torch.optim.Adam(self.critic_params, lr=cfg.train.critic_lr)
+        self.rb, self.mi_loss = EXAMPLE.build_replay_and_pmic(self.env, cfg)
+        if self.pmic:
+            if not pmic["estimator_keys"]:
+                self.rb.estimator_keys = None  # D+ and D- keep every entry
+            self.mine_optim = torch.optim.Adam(self.mi_loss.mine_loss.parameters(), lr=cfg.pmic.lr)
+            self.club_optim = torch.optim.Adam(self.mi_loss.club_loss.parameters(), lr=cfg.pmic.lr)
+        self.collector = Collector(self.env, explore, frames_per_batch=cfg.collector.frames_per_batch,
+                                   total_frames=-1, auto_register_policy_transforms=False)
+        self.updates_per_batch = cfg.collector.frames_per_batch // FRAMES_PER_UPDATE
         self._batches = iter(self.collector)
 
     def run(self, n_batches: int, timer: Timer, train: bool = True) -> int:
@@ -152,7 +107,7 @@ class Variant:
                 data = next(self._batches)
             frames += data.numel()
             with timer("extend (pmic: + routing)" if self.pmic else "extend"):
-                self.rb.extend(data if self.pmic else data.reshape(-1))
+                self.rb.extend(data.reshape(-1))
             if not train:
                 continue
             for _ in range(self.updates_per_batch):
@@ -180,11 +135,8 @@ class Variant:
         losses = self.loss(batch)
         # DDPGLoss detaches the critic inside the actor loss, so one backward serves both
         (losses["loss_value"] + losses["loss_actor"]).backward()
-        for params, optim in (
-            (self.loss.value_network_params.values(True, True), self.critic_optim),
-            (self.loss.actor_network_params.values(True, True), self.actor_optim),
-        ):
-            torch.nn.utils.clip_grad_norm_(list(params), 0.5)
+        for params, optim in ((self.critic_params, self.critic_optim), (self.actor_params, self.actor_optim)):
+            torch.nn.utils.clip_grad_norm_(params, 0.5)
             optim.step()
             optim.zero_grad()
         self.updater.step()

@@ -6,36 +6,29 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage
-from torchrl.envs import StepCounter, TransformedEnv, check_env_specs
+from torchrl.envs import check_env_specs
 from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhDelta, ValueOperator
 from torchrl.modules.models.multiagent import MultiAgentMLP
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
 
+from torchrl_pmic.envs import make_env
+
 vmas = pytest.importorskip("vmas")
-from torchrl.envs.libs.vmas import VmasEnv  # noqa: E402
 
 N_AGENTS, NUM_ENVS, MAX_STEPS = 3, 8, 10
 GROUP_KEYS = {"state_key": ("agents", "observation"), "action_key": ("agents", "action")}
 
 
-def make_env(num_envs=NUM_ENVS):
-    base = VmasEnv("simple_spread", num_envs=num_envs, continuous_actions=True, seed=0, n_agents=N_AGENTS)
-    return TransformedEnv(base, StepCounter(MAX_STEPS))
-
-
-def expand_done_to_agents(data):
-    """DDPGLoss reads done flags next to the per-agent rewards."""
-    for key in ("done", "terminated"):
-        flag = data.get(("next", key))
-        data.set(("next", "agents", key), flag.unsqueeze(-2).expand(*flag.shape[:-1], N_AGENTS, 1))
-    return data
+def make_vmas(num_envs=NUM_ENVS):
+    # group-level done flags beside the per-agent rewards, which DDPGLoss reads
+    return make_env("vmas_simple_spread", num_envs=num_envs, n_agents=N_AGENTS, max_steps=MAX_STEPS)
 
 
 def test_maddpg_with_pmic_runs_two_iterations():
     torch.manual_seed(0)
-    env = make_env()
+    env = make_vmas()
     obs_dim = env.observation_spec["agents", "observation"].shape[-1]
     act_spec = env.full_action_spec_unbatched["agents", "action"]
     act_dim = act_spec.shape[-1]
@@ -85,7 +78,7 @@ def test_maddpg_with_pmic_runs_two_iterations():
     frames_per_batch = NUM_ENVS * 2 * MAX_STEPS
     collector = Collector(
         env, explore, frames_per_batch=frames_per_batch, total_frames=2 * frames_per_batch,
-        postproc=expand_done_to_agents,
+        auto_register_policy_transforms=False,
     )
     for data in collector:
         rb.extend(data)
@@ -109,7 +102,7 @@ def test_maddpg_with_pmic_runs_two_iterations():
 
 
 def test_transform_on_a_vmas_env_passes_check_env_specs():
-    env = make_env()
+    env = make_vmas()
     obs_dim = env.observation_spec["agents", "observation"].shape[-1]
     act_dim = env.full_action_spec_unbatched["agents", "action"].shape[-1]
     t = PMICRewardTransform(MINE(N_AGENTS * obs_dim, N_AGENTS * act_dim), CLUB(N_AGENTS * obs_dim, N_AGENTS * act_dim), **GROUP_KEYS)
