@@ -139,6 +139,7 @@ def main(cfg) -> None:
     critic_optim = torch.optim.Adam(critic_params, lr=cfg.train.critic_lr)
     target_updater = SoftUpdate(loss, tau=cfg.train.tau)
     replay, mi_loss = build_replay_and_pmic(env, cfg)
+    experiment.compact_storage_checkpoints(replay)  # checkpoints hold the filled part only
     mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr) if mi_loss is not None else None
 
     def make_collector():

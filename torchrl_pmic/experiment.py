@@ -174,6 +174,30 @@ def save_checkpoint(directory: Path, frames: int, state: dict, buffer, *, keep: 
     return final
 
 
+def compact_storage_checkpoints(buffer) -> None:
+    """Makes ``buffer.dumps`` write only the filled part of its storage.
+
+    TorchRL's storage checkpointer writes the whole capacity (a 1e6-transition
+    replay is about 0.45 GB however little of it is filled); these hooks cut it to
+    ``len(storage)`` on save and pad it back on load.
+    """
+    storage = buffer.storage
+
+    def save_hook(data, path=None):
+        return data[: len(storage)]
+
+    def load_hook(data, out=None):
+        capacity = storage.max_size
+        if data.shape[0] == capacity:
+            return data
+        full = out if out is not None else data[0].expand(capacity).clone()
+        full[: data.shape[0]] = data
+        return full
+
+    buffer.register_save_hook(save_hook)
+    buffer.register_load_hook(load_hook)
+
+
 def _fsync_tree(path: Path) -> None:
     for file in path.rglob("*"):
         if file.is_file():
