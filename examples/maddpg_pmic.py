@@ -235,7 +235,7 @@ def main(cfg) -> None:
         start = time.perf_counter()
         data = next(batches)
         frames += data.numel()
-        policy_explore[-1].step(data.numel())  # anneal the exploration noise
+        experiment.anneal_noise(policy_explore[-1], data.numel())  # = .step(frames), without its per-frame loop
         replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         metrics = {}
         if frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:

@@ -68,3 +68,20 @@ def test_learning_curve_png(tmp_path):
     pytest.importorskip("matplotlib")
     experiment.plot_learning_curve([0, 10, 20], [-3.0, -2.0, -1.5], tmp_path / "c.png", title="t", baseline=-3.5)
     assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_anneal_noise_matches_torchrl_step():
+    from torchrl.data import Bounded
+    from torchrl.modules import AdditiveGaussianModule
+
+    spec = Bounded(-1.0, 1.0, shape=(2,))
+    ours, theirs = (AdditiveGaussianModule(spec, sigma_init=1.0, sigma_end=0.1, annealing_num_steps=1000)
+                    for _ in range(2))
+    done = 0
+    for frames in (300, 300, 600):  # the last call hits the floor
+        experiment.anneal_noise(ours, frames)
+        theirs.step(frames)
+        done += frames
+        assert float(ours.sigma) == pytest.approx(max(0.1, 1.0 - done * 0.9 / 1000), abs=1e-6)
+        # TorchRL's per-frame float32 subtractions drift a little from the exact schedule
+        torch.testing.assert_close(ours.sigma, theirs.sigma, atol=1e-4, rtol=0)

@@ -75,6 +75,18 @@ def team_returns(rollout: TensorDictBase, reward_key=("next", "agents", "reward"
     return team.sum(-1)
 
 
+# ---------------------------------------------------------------- exploration
+@torch.no_grad()
+def anneal_noise(module, frames: int) -> None:
+    """``module.step(frames)`` of an ``AdditiveGaussianModule``, in one tensor operation.
+
+    TorchRL's ``step`` loops in Python once per frame (about 12 us each: 60 ms per
+    5000-frame batch); the linear schedule it walks is computed here directly.
+    """
+    decrement = frames * (module.sigma_init - module.sigma_end) / module.annealing_num_steps
+    module.sigma.copy_(torch.maximum(module.sigma_end, module.sigma - decrement))
+
+
 # ---------------------------------------------------------------- randomness
 def _numpy_state(state) -> list:
     name, keys, pos, has_gauss, cached = state
