@@ -9,7 +9,7 @@ from torchrl.data import LazyTensorStorage
 from torchrl_pmic import DualProgressiveReplayBuffer
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import assume, given, settings, strategies as st  # noqa: E402
 
 WINDOW, MIN_EPISODES = 5, 3
 
@@ -19,7 +19,7 @@ def collector_batches(draw):
     envs = draw(st.integers(1, 3))
     batches = []
     for _ in range(draw(st.integers(1, 5))):
-        steps = draw(st.integers(1, 6))
+        steps = draw(st.integers(0, 6))  # 0: an empty batch
         done = draw(st.lists(st.booleans(), min_size=envs * steps, max_size=envs * steps))
         reward = draw(st.lists(st.integers(-4, 4), min_size=envs * steps, max_size=envs * steps))
         batches.append((torch.tensor(done).view(envs, steps), torch.tensor(reward, dtype=torch.float32).view(envs, steps)))
@@ -83,7 +83,9 @@ def test_routing_matches_the_rule_and_loses_nothing(batches):
 @given(collector_batches(), st.sampled_from([float("nan"), float("inf"), -float("inf")]))
 def test_non_finite_rewards_never_enter(batches, bad):
     rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10_000), batch_size=4)
-    done, reward = batches[0]
+    non_empty = [batch for batch in batches if batch[0].numel()]
+    assume(non_empty)
+    done, reward = non_empty[0]
     reward = reward.clone()
     reward.view(-1)[0] = bad
     with pytest.raises(ValueError, match="Non-finite reward"):

@@ -85,3 +85,25 @@ def test_anneal_noise_matches_torchrl_step():
         assert float(ours.sigma) == pytest.approx(max(0.1, 1.0 - done * 0.9 / 1000), abs=1e-6)
         # TorchRL's per-frame float32 subtractions drift a little from the exact schedule
         torch.testing.assert_close(ours.sigma, theirs.sigma, atol=1e-4, rtol=0)
+
+
+class _Payload:
+    """Unpickling this runs code: what a tampered checkpoint could hold."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_a_tampered_pickle_in_a_checkpoint_is_refused_before_it_runs(tmp_path):
+    import pickle
+
+    rb = filled_buffer()
+    path = experiment.save_checkpoint(tmp_path, 1, {"frames": 1}, rb)
+    marker = tmp_path / "payload-ran"
+    (path / "replay" / "prefetch.pkl").write_bytes(pickle.dumps(_Payload(str(marker))))
+    with pytest.raises(RuntimeError, match="prefetch.pkl"):
+        experiment.load_checkpoint(path, filled_buffer())
+    assert not marker.exists()

@@ -347,7 +347,7 @@ class CLUB(nn.Module):
         hidden_dim (int, optional): hidden width of the mean and log-variance
             heads. Defaults to ``32``.
         log_var_bound (float, optional): the log-variance is squashed into
-            ``(-log_var_bound, log_var_bound)`` by a scaled tanh. Defaults to ``5.0``.
+            ``[-log_var_bound, log_var_bound]`` by a scaled tanh. Defaults to ``5.0``.
         activation (type, optional): activation class used inside the heads.
             Defaults to :class:`torch.nn.LeakyReLU`.
 

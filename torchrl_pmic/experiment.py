@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import random
 import shutil
 import sys
@@ -228,14 +229,41 @@ def latest_checkpoint(path: str | Path) -> Path:
     raise FileNotFoundError(f"resume={str(path)!r} holds no checkpoint (no state.pt, no latest pointer).")
 
 
+class _PlainUnpickler(pickle.Unpickler):
+    """Reads only plain data (None, numbers, strings, lists, dicts): no class, no function."""
+
+    def find_class(self, module, name):
+        raise pickle.UnpicklingError(f"refusing to load {module}.{name}")
+
+
+def _check_pickles(directory: Path) -> None:
+    # TorchRL's ReplayBuffer.loads unpickles <dir>/prefetch.pkl as it is; make sure it is plain data first.
+    for file in directory.rglob("*.pkl"):
+        try:
+            with open(file, "rb") as handle:
+                _PlainUnpickler(handle).load()
+        except Exception as err:
+            raise RuntimeError(f"Refusing checkpoint file {file}: it is not plain data ({err}).") from err
+
+
 def load_checkpoint(path: str | Path, buffer) -> dict:
-    """Loads a checkpoint written by :func:`save_checkpoint` into ``buffer``; returns its state."""
+    """Loads a checkpoint written by :func:`save_checkpoint` into ``buffer``; returns its state.
+
+    Nothing in it is unpickled as code: ``state.pt`` loads with
+    ``torch.load(weights_only=True)``, and the pickle files TorchRL's buffers write
+    are checked to hold plain data before the buffer reads them. A truncated or
+    tampered file raises an error that names it.
+    """
     path = latest_checkpoint(path)
     try:
         state = torch.load(path / "state.pt", weights_only=True)
     except Exception as err:  # a truncated or tampered file
         raise RuntimeError(f"Cannot read checkpoint {path / 'state.pt'}: {err}") from err
-    buffer.loads(path / "replay")
+    _check_pickles(path / "replay")
+    try:
+        buffer.loads(path / "replay")
+    except Exception as err:
+        raise RuntimeError(f"Cannot read the replay buffers of checkpoint {path}: {err}") from err
     return state
 
 
