@@ -33,3 +33,31 @@ def test_unknown_env_is_refused_with_the_known_names():
     with pytest.raises(ValueError, match="known: .*vmas_simple_spread"):
         make_env("no_such_env")
     assert {"vmas_simple_spread", "mpe2_simple_spread"} <= set(ENVS)
+
+
+def _place(env, agents, landmarks):
+    """Puts every VMAS env's agents and landmarks at the given positions, at rest."""
+    world = env.base_env._env.world
+    for entity, xy in zip(list(world.agents) + list(world.landmarks), agents + landmarks):
+        entity.set_pos(torch.tensor(xy, dtype=torch.float32).expand(env.batch_size[0], 2), batch_index=None)
+        entity.set_vel(torch.zeros(env.batch_size[0], 2), batch_index=None)
+
+
+def test_cooperative_navigation_pays_the_papers_reward():
+    env = make_env("cooperative_navigation", num_envs=2, n_agents=3, max_steps=25)
+    check_env_specs(env)
+    scenario = env.base_env._env.scenario
+    landmarks = [[-0.6, 0.0], [0.0, 0.6], [0.6, 0.0]]
+    # every landmark covered, nobody touching: +1
+    _place(env, agents=landmarks, landmarks=landmarks)
+    torch.testing.assert_close(scenario.reward(scenario.world.agents[0]), torch.ones(2))
+    # agents 0 and 1 on the same spot (one colliding pair), agent 2 on landmark 2:
+    # landmark 0 at distance 0, landmark 1 at distance sqrt(0.6^2 + 0.6^2) from the pair, not all occupied
+    _place(env, agents=[[-0.6, 0.0], [-0.6, 0.0], [0.6, 0.0]], landmarks=landmarks)
+    nearest_to_1 = min(0.6 * 2 ** 0.5, (0.6**2 + 0.6**2) ** 0.5)
+    expected = -(0.0 + nearest_to_1 + 0.0) - 1.0
+    torch.testing.assert_close(scenario.reward(scenario.world.agents[0]), torch.full((2,), expected))
+    # every agent gets the same team reward, and the env reports it under ("agents", "reward")
+    rollout = env.rollout(3)
+    reward = rollout["next", "agents", "reward"]
+    assert torch.equal(reward, reward[..., :1, :].expand_as(reward))

@@ -34,7 +34,8 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
     """Builds the environment registered as ``name``.
 
     Args:
-        name (str): one of :data:`ENVS` (``"vmas_simple_spread"``, ``"mpe2_simple_spread"``).
+        name (str): one of :data:`ENVS` (``"vmas_simple_spread"``, ``"cooperative_navigation"``,
+            ``"mpe2_simple_spread"``).
 
     Keyword Args:
         num_envs (int): vectorised environments (the env's batch size). Defaults to 1.
@@ -53,6 +54,17 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
     return ENVS[name](num_envs=num_envs, seed=seed, device=device, **kwargs)
 
 
+def _vmas(scenario, *, num_envs, seed, device, n_agents, max_steps, **scenario_kwargs):
+    """A VMAS scenario (name or instance) with the time limit as truncation and group dones."""
+    from torchrl.envs.libs.vmas import VmasEnv
+
+    env = VmasEnv(scenario, num_envs=num_envs, continuous_actions=True, seed=seed, device=device,
+                  n_agents=n_agents, **scenario_kwargs)
+    env = TransformedEnv(env, StepCounter(max_steps))
+    env.append_transform(GroupDoneTransform("agents", n_agents=n_agents))
+    return env
+
+
 @register_env("vmas_simple_spread")
 def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
     """VMAS simple_spread (cooperative navigation), vectorised, continuous actions.
@@ -60,20 +72,18 @@ def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
     Built without VMAS's own ``max_steps`` (which VMAS reports as ``terminated``);
     :class:`~torchrl.envs.StepCounter` adds the limit as truncation instead.
     """
-    from torchrl.envs.libs.vmas import VmasEnv
+    return _vmas("simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
+                 max_steps=max_steps, **scenario)
 
-    env = VmasEnv(
-        "simple_spread",
-        num_envs=num_envs,
-        continuous_actions=True,
-        seed=seed,
-        device=device,
-        n_agents=n_agents,
-        **scenario,
-    )
-    env = TransformedEnv(env, StepCounter(max_steps))
-    env.append_transform(GroupDoneTransform("agents", n_agents=n_agents))
-    return env
+
+@register_env("cooperative_navigation")
+def cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
+    """Cooperative Navigation with the paper's team reward (see
+    :mod:`torchrl_pmic.envs.cooperative_navigation`), on VMAS."""
+    from torchrl_pmic.envs.cooperative_navigation import CooperativeNavigation
+
+    return _vmas(CooperativeNavigation(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
+                 max_steps=max_steps, **scenario)
 
 
 @register_env("mpe2_simple_spread")
