@@ -15,7 +15,7 @@ from torchrl.envs import EnvBase, SerialEnv, StepCounter, TransformedEnv
 
 from torchrl_pmic.envs.common import GroupDoneTransform
 
-__all__ = ["ENVS", "GroupDoneTransform", "make_env", "register_env"]
+__all__ = ["ENVS", "GroupDoneTransform", "make_env", "make_vmas_env", "register_env"]
 
 ENVS: dict[str, Callable[..., EnvBase]] = {}
 
@@ -54,8 +54,23 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
     return ENVS[name](num_envs=num_envs, seed=seed, device=device, **kwargs)
 
 
-def _vmas(scenario, *, num_envs, seed, device, n_agents, max_steps, **scenario_kwargs):
-    """A VMAS scenario (name or instance) with the time limit as truncation and group dones."""
+def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, **scenario_kwargs):
+    """A VMAS env that keeps this package's contract: truncation at ``max_steps``, group dones.
+
+    Args:
+        scenario (str or vmas BaseScenario): a VMAS scenario name or instance.
+
+    Keyword Args:
+        num_envs, seed, device: as in :func:`make_env`.
+        n_agents (int): the number of agents (a scenario kwarg of VMAS's MPE tasks).
+        max_steps (int): the episode length, applied by :class:`~torchrl.envs.StepCounter`.
+        **scenario_kwargs: passed to the scenario.
+
+    Examples:
+        >>> env = make_vmas_env("simple_spread", num_envs=2, seed=0, device="cpu", n_agents=3, max_steps=4)
+        >>> env.rollout(4)["next", "truncated"][:, -1].all()
+        tensor(True)
+    """
     from torchrl.envs.libs.vmas import VmasEnv
 
     env = VmasEnv(scenario, num_envs=num_envs, continuous_actions=True, seed=seed, device=device,
@@ -72,7 +87,7 @@ def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
     Built without VMAS's own ``max_steps`` (which VMAS reports as ``terminated``);
     :class:`~torchrl.envs.StepCounter` adds the limit as truncation instead.
     """
-    return _vmas("simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
+    return make_vmas_env("simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
                  max_steps=max_steps, **scenario)
 
 
@@ -82,7 +97,7 @@ def cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_ste
     :mod:`torchrl_pmic.envs.cooperative_navigation`), on VMAS."""
     from torchrl_pmic.envs.cooperative_navigation import CooperativeNavigation
 
-    return _vmas(CooperativeNavigation(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
+    return make_vmas_env(CooperativeNavigation(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
                  max_steps=max_steps, **scenario)
 
 
