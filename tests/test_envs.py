@@ -61,3 +61,71 @@ def test_cooperative_navigation_pays_the_papers_reward():
     rollout = env.rollout(3)
     reward = rollout["next", "agents", "reward"]
     assert torch.equal(reward, reward[..., :1, :].expand_as(reward))
+
+
+@pytest.mark.parametrize("n_predators", [3, 6, 12, 24])
+def test_predator_prey_specs_for_every_team_size(n_predators):
+    env = make_env("predator_prey", num_envs=2, n_agents=n_predators, max_steps=25)
+    check_env_specs(env)
+    assert env.full_action_spec["agents", "action"].shape == (2, n_predators, 2)  # no action for the prey
+    assert env.group_map == {"agents": [f"agent_{i}" for i in range(n_predators)]}
+
+
+def _predator_prey(n=3, num_envs=2):
+    env = make_env("predator_prey", num_envs=num_envs, n_agents=n, max_steps=25)
+    return env, env.base_env._env.scenario, env.base_env._env
+
+
+def _set(entity, xy, num_envs=2):
+    entity.set_pos(torch.tensor(xy, dtype=torch.float32).expand(num_envs, 2), batch_index=None)
+    entity.set_vel(torch.zeros(num_envs, 2), batch_index=None)
+
+
+def test_predator_prey_reward_is_ten_per_contact_for_the_whole_team():
+    env, scenario, _ = _predator_prey()
+    predators, prey = scenario.predators, scenario.prey
+    for landmark, xy in zip(scenario.world.landmarks, ([5.0, 5.0], [-5.0, 5.0])):
+        _set(landmark, xy)
+    _set(prey, [0.0, 0.0])
+    for predator, xy in zip(predators, ([0.1, 0.0], [0.0, 0.1], [0.9, 0.9])):  # two touch (0.075 + 0.05)
+        _set(predator, xy)
+    rewards = [scenario.reward(p) for p in predators]
+    for reward in rewards:
+        torch.testing.assert_close(reward, torch.full((2,), 20.0))
+    _set(predators[1], [0.0, 0.5])
+    torch.testing.assert_close(scenario.reward(predators[0]), torch.full((2,), 10.0))
+
+
+def test_predator_prey_masks_entities_beyond_the_view_radius():
+    env, scenario, _ = _predator_prey()
+    predators, prey = scenario.predators, scenario.prey
+    for landmark, xy in zip(scenario.world.landmarks, ([0.0, 0.2], [0.0, -0.3])):  # one seen, one not
+        _set(landmark, xy)
+    _set(predators[0], [0.0, 0.0])
+    _set(predators[1], [0.24, 0.0])  # seen
+    _set(predators[2], [0.26, 0.0])  # not seen
+    _set(prey, [-0.5, 0.0])  # not seen
+    obs = scenario.observation(predators[0])[0]
+    # [vel 2, pos 2, landmark 0 (2 + flag), landmark 1, predator 1, predator 2, prey offset 2, prey vel 2, flag]
+    landmark0, landmark1 = obs[4:7], obs[7:10]
+    other1, other2 = obs[10:13], obs[13:16]
+    prey_part = obs[16:21]
+    torch.testing.assert_close(landmark0, torch.tensor([0.0, 0.2, 1.0]))
+    assert torch.equal(landmark1, torch.zeros(3))
+    torch.testing.assert_close(other1, torch.tensor([0.24, 0.0, 1.0]))
+    assert torch.equal(other2, torch.zeros(3)) and torch.equal(prey_part, torch.zeros(5))
+
+
+def test_the_prey_ignores_the_actions():
+    _, scenario, vmas_env = _predator_prey()
+    positions = {}
+    for label, action in (("still", 0.0), ("pushing", 1.0)):
+        for entity, xy in zip(scenario.world.landmarks, ([5.0, 5.0], [-5.0, 5.0])):
+            _set(entity, xy)
+        _set(scenario.prey, [0.0, 0.0])
+        for predator, xy in zip(scenario.predators, ([0.6, 0.0], [-0.6, 0.0], [0.0, 0.7])):  # far: no contact
+            _set(predator, xy)
+        vmas_env.step([torch.full((2, 2), action) for _ in scenario.predators])
+        positions[label] = scenario.prey.state.pos.clone()
+    torch.testing.assert_close(positions["still"], positions["pushing"])
+    assert not torch.equal(positions["still"], torch.zeros(2, 2))  # it did move: it flees on its own

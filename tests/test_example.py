@@ -83,10 +83,12 @@ def test_pettingzoo_mpe2_env(tmp_path):
     assert {"train/mi_mine", "train/mi_club"} <= scalars(run_dir)
 
 
-def test_cooperative_navigation_env(tmp_path):
-    result, _ = run(tmp_path, "env=cooperative_navigation", "env.num_envs=8", "collector.frames_per_batch=400",
+@pytest.mark.parametrize("env_option, name", [("cooperative_navigation", "cooperative_navigation"),
+                                              ("predator_prey_6", "predator_prey")])
+def test_the_papers_vmas_envs(tmp_path, env_option, name):
+    result, _ = run(tmp_path, f"env={env_option}", "env.num_envs=8", "collector.frames_per_batch=400",
                     "total_frames=400")
-    assert summary(result)["env"] == "cooperative_navigation"
+    assert summary(result)["env"] == name
 
 
 @pytest.mark.parametrize(

@@ -101,6 +101,16 @@ def cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_ste
                  max_steps=max_steps, **scenario)
 
 
+@register_env("predator_prey")
+def predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
+    """Predator-Prey from the paper (see :mod:`torchrl_pmic.envs.predator_prey`): ``n_agents``
+    learning predators, one scripted prey, partial observation, +10 per contact; on VMAS."""
+    from torchrl_pmic.envs.predator_prey import PredatorPrey
+
+    return make_vmas_env(PredatorPrey(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
+                         max_steps=max_steps, **scenario)
+
+
 @register_env("mpe2_simple_spread")
 def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **kwargs):
     """PettingZoo MPE simple_spread (the ``mpe2`` package) through ``PettingZooWrapper``.

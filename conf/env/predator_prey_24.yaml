@@ -1,0 +1,14 @@
+# @package _global_
+# Predator-Prey (torchrl_pmic/envs/predator_prey.py) with 24 learning predators, one scripted
+# prey, view radius 0.25, +10 per contact, 25-step episodes; VMAS, vectorised.
+# alpha and beta: the paper's table ("Predator Prey (24 Agents)", PMIC-MADDPG).
+env:
+  name: predator_prey
+  num_envs: 32
+  max_steps: 25
+  n_agents: 24
+collector:
+  frames_per_batch: 3200
+pmic:
+  alpha: 0.01
+  beta: 0.1
