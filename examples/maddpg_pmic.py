@@ -56,8 +56,8 @@ def build_maddpg(env, cfg):
     obs_dim = env.observation_spec[OBSERVATION].shape[-1]
     action_spec = env.full_action_spec_unbatched[ACTION]
     action_dim = action_spec.shape[-1]
-    mlp = dict(depth=cfg.model.depth, num_cells=cfg.model.hidden,
-               activation_class=ACTIVATIONS[cfg.model.activation], device=cfg.device)
+    cells = list(cfg.model.cells) if cfg.model.cells else [cfg.model.hidden] * cfg.model.depth
+    mlp = dict(num_cells=cells, activation_class=ACTIVATIONS[cfg.model.activation], device=cfg.device)
     actor_net = MultiAgentMLP(obs_dim, action_dim, n_agents, centralized=False,
                               share_params=cfg.model.share_actor_params, **mlp)
     policy = ProbabilisticActor(
@@ -102,7 +102,8 @@ def build_replay_and_pmic(env, cfg):
         replay = DualProgressiveReplayBuffer(
             storage=storage, batch_size=cfg.train.batch_size,
             positive_capacity=pmic.positive_capacity, negative_capacity=pmic.negative_capacity,
-            window=pmic.window, reward_key=("next", *REWARD), done_key=("next", "done"),
+            window=pmic.window, segment_length=pmic.segment_length,
+            reward_key=("next", *REWARD), done_key=("next", "done"),
             positive_batch_size=pmic.batch_size, negative_batch_size=pmic.batch_size,
             estimator_keys=[state_key, ACTION],
         )

@@ -129,3 +129,25 @@ def test_the_prey_ignores_the_actions():
         positions[label] = scenario.prey.state.pos.clone()
     torch.testing.assert_close(positions["still"], positions["pushing"])
     assert not torch.equal(positions["still"], torch.zeros(2, 2))  # it did move: it flees on its own
+
+
+@pytest.mark.parametrize("name, n_agents, joints", [("halfcheetah_2x3", 2, 3), ("halfcheetah_6x1", 6, 1)])
+def test_mamujoco_halfcheetah_with_agent_obsk_0(name, n_agents, joints):
+    pytest.importorskip("gymnasium_robotics")
+    from gymnasium_robotics import mamujoco_v1
+
+    env = make_env(name, num_envs=1, n_agents=n_agents, max_steps=1000)
+    check_env_specs(env)
+    raw = mamujoco_v1.parallel_env("HalfCheetah", name.split("_")[1], agent_obsk=0)
+    per_agent = raw.observation_space(raw.possible_agents[0]).shape[0]
+    rollout = env.rollout(4)
+    assert rollout["agents", "observation"].shape == (4, n_agents, per_agent)
+    # agent_obsk=0: an agent sees its own joints (position and velocity) plus the same
+    # global categories for every agent, less than the whole 17-dim state
+    assert per_agent - 2 * joints == 5 and per_agent < 17
+    assert rollout["state"].shape == (4, 17)
+    assert rollout["agents", "observation"].dtype == rollout["state"].dtype == torch.float32
+    assert rollout["agents", "action"].shape == (4, n_agents, joints)
+    assert rollout["next", "agents", "done"].shape == (4, n_agents, 1)
+    with pytest.raises(ValueError, match="n_agents=3"):
+        make_env(name, num_envs=1, n_agents=3)

@@ -91,6 +91,16 @@ def test_the_papers_vmas_envs(tmp_path, env_option, name):
     assert summary(result)["env"] == name
 
 
+def test_mamujoco_halfcheetah_with_segments(tmp_path):
+    pytest.importorskip("gymnasium_robotics")
+    result, run_dir = run(tmp_path, "env=halfcheetah_6x1", "env.num_envs=1", "collector.frames_per_batch=1000",
+                          "train.frames_per_update=100", "eval.episodes=1", "eval.interval_frames=1000",
+                          "total_frames=1000")
+    assert summary(result)["env"] == "halfcheetah_6x1"
+    routed = (run_dir / "logs/maddpg_pmic/scalars/pmic/episodes_routed.csv").read_text().split(",")[-1]
+    assert float(routed) == 20  # one 1000-step episode routed as twenty 50-step segments
+
+
 @pytest.mark.parametrize(
     "ablation, present, absent",
     [

@@ -25,6 +25,7 @@ class EnvConfig:
 class ModelConfig:
     hidden: int = 64  # units per hidden layer (actors and critic)
     depth: int = 2
+    cells: Optional[list[int]] = None  # per-layer sizes, e.g. [200, 100]; overrides hidden and depth
     activation: str = "relu"  # relu | tanh
     share_actor_params: bool = False  # one actor for all agents
 
@@ -76,6 +77,7 @@ class PMICConfig:
     positive_capacity: int = 1000  # transitions
     negative_capacity: int = 1000
     window: int = 1000  # M, episodes in the moving-mean threshold
+    segment_length: Optional[int] = None  # route fixed-length segments (the paper's 50 on MA-MuJoCo)
     warmup: int = 500  # D+ transitions before the bonus switches on
     interval: int = 1  # k: estimator updates every k MADDPG updates
     lr: float = 1e-4
@@ -171,6 +173,10 @@ def check_config(cfg) -> None:
         f"collector.frames_per_batch ({fpb}) must be a multiple of train.frames_per_update "
         f"({cfg.train.frames_per_update})",
     )
+    need(cfg.pmic.segment_length is None or cfg.pmic.segment_length >= 1,
+         f"pmic.segment_length must be >= 1 or null, got {cfg.pmic.segment_length}")
+    need(cfg.model.cells is None or (len(cfg.model.cells) >= 1 and min(cfg.model.cells) >= 1),
+         f"model.cells must be a non-empty list of positive sizes or null, got {cfg.model.cells}")
     need(cfg.model.activation in ("relu", "tanh"),
          f"model.activation must be relu or tanh, got {cfg.model.activation!r}")
     need(cfg.pmic.mine.bound in ("jsd", "dv"), f"pmic.mine.bound must be jsd or dv, got {cfg.pmic.mine.bound!r}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from torchrl.envs import EnvBase, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, TransformedEnv
 
 from torchrl_pmic.envs.common import GroupDoneTransform
 
@@ -109,6 +109,34 @@ def predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int =
 
     return make_vmas_env(PredatorPrey(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
                          max_steps=max_steps, **scenario)
+
+
+def _halfcheetah(agent_conf, *, num_envs, seed, device, n_agents=None, max_steps: int = 1000, agent_obsk: int = 0):
+    from torchrl_pmic.envs.mamujoco import halfcheetah
+
+    if num_envs == 1:
+        env = halfcheetah(agent_conf, seed=seed, device=device, agent_obsk=agent_obsk)
+    else:
+        env = SerialEnv(num_envs, [lambda i=i: halfcheetah(agent_conf, seed=seed + i, device=device,
+                                                           agent_obsk=agent_obsk) for i in range(num_envs)])
+    if n_agents is not None and env.full_action_spec["agents", "action"].shape[-2] != n_agents:
+        raise ValueError(f"HalfCheetah {agent_conf} has {env.full_action_spec['agents', 'action'].shape[-2]} "
+                         f"agents, got n_agents={n_agents}.")
+    # MaMuJoCo speaks float64; MuJoCo's own limit (1000 steps) is a truncation already, and
+    # the counter enforces max_steps too.
+    return TransformedEnv(env, Compose(DoubleToFloat(), StepCounter(max_steps)))
+
+
+@register_env("halfcheetah_2x3")
+def halfcheetah_2x3(*, num_envs, seed, device, **kwargs):
+    """MA-MuJoCo HalfCheetah, two agents of three joints, ``agent_obsk=0`` (see :mod:`torchrl_pmic.envs.mamujoco`)."""
+    return _halfcheetah("2x3", num_envs=num_envs, seed=seed, device=device, **kwargs)
+
+
+@register_env("halfcheetah_6x1")
+def halfcheetah_6x1(*, num_envs, seed, device, **kwargs):
+    """MA-MuJoCo HalfCheetah, six agents of one joint, ``agent_obsk=0``."""
+    return _halfcheetah("6x1", num_envs=num_envs, seed=seed, device=device, **kwargs)
 
 
 @register_env("mpe2_simple_spread")
