@@ -12,3 +12,5 @@ collector:
 pmic:
   alpha: 0.0001
   beta: 0.01
+eval:
+  episodes: 10  # evaluation envs run one after another here (SerialEnv)
