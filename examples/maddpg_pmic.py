@@ -42,7 +42,7 @@ from tqdm import tqdm
 from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
-from torchrl_pmic.envs import make_env
+from torchrl_pmic.envs import episode_metrics, make_env
 
 register_configs()
 
@@ -178,10 +178,15 @@ def main(cfg) -> None:
             for name, value in values.items():
                 logger.log_scalar(name, float(value), step=step)
 
+    final_eval = {}  # the last evaluation's env metrics (Wildlife Rescue: joint-behaviour fractions)
+
     def evaluate_now() -> None:
-        value = experiment.evaluate(eval_env, policy, cfg.env.max_steps, reward_key=("next", *REWARD))
-        eval_history.append([frames, value])
-        log({"eval/return": value}, frames)
+        result = experiment.evaluate_episodes(eval_env, policy, cfg.env.max_steps, reward_key=("next", *REWARD),
+                                              metrics=episode_metrics(cfg.env.name))
+        eval_history.append([frames, result["return"]])
+        log({f"eval/{name}": value for name, value in result.items() if value == value}, frames)
+        final_eval.clear()
+        final_eval.update({name: value for name, value in result.items() if name != "return"})
 
     def save_checkpoint() -> None:
         state = {
@@ -296,6 +301,7 @@ def main(cfg) -> None:
         "final_eval_return": eval_history[-1][1] if eval_history else None,
         "best_eval_return": max(r for _, r in eval_history) if eval_history else None,
         "random_return": random_return, "pmic": cfg.pmic.enabled, "env": cfg.env.name, "run_dir": str(run_dir),
+        **{f"final_eval_{name}": round(value, 4) for name, value in final_eval.items()},
     }
     experiment.write_json(run_dir / "summary.json", summary)
     if logger is not None and hasattr(logger.experiment, "finish"):

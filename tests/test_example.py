@@ -91,6 +91,17 @@ def test_the_papers_vmas_envs(tmp_path, env_option, name):
     assert summary(result)["env"] == name
 
 
+def test_wildlife_rescue_reports_the_joint_behaviours(tmp_path):
+    result, run_dir = run(tmp_path, "env=wildlife_rescue", "env.num_envs=4", "collector.frames_per_batch=480",
+                          "train.frames_per_update=80", "eval.episodes=4", "eval.interval_frames=480",
+                          "total_frames=480")
+    info = summary(result)
+    fractions = [float(info[f"final_eval_{name}"]) for name in ("tiger_tiger", "deer_deer", "cat_cat", "other")]
+    assert info["env"] == "wildlife_rescue" and sum(fractions) == pytest.approx(1.0)
+    assert {"eval/tiger_tiger", "eval/deer_deer", "eval/cat_cat", "eval/other"} <= scalars(run_dir)
+    assert all(f * 4 == round(f * 4) for f in fractions)  # whole episodes of the 4 evaluated
+
+
 def test_mamujoco_halfcheetah_with_segments(tmp_path):
     pytest.importorskip("gymnasium_robotics")
     result, run_dir = run(tmp_path, "env=halfcheetah_6x1", "env.num_envs=1", "collector.frames_per_batch=1000",

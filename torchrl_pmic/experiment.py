@@ -13,7 +13,7 @@ import shutil
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from tensordict import TensorDictBase
@@ -63,10 +63,35 @@ def evaluate(env, policy, max_steps: int, reward_key=("next", "agents", "reward"
     dims (the agents). ``policy=None`` plays random actions. The global RNG state
     is restored afterwards, so evaluating never changes what training draws.
     """
+    return evaluate_episodes(env, policy, max_steps, reward_key)["return"]
+
+
+def evaluate_episodes(env, policy, max_steps: int, reward_key=("next", "agents", "reward"),
+                      metrics: Callable[[TensorDictBase], dict] | None = None) -> dict[str, float]:
+    """:func:`evaluate`, plus the env's own episode metrics.
+
+    Args:
+        env, policy, max_steps, reward_key: as in :func:`evaluate`.
+        metrics (callable, optional): ``rollout -> {name: float}``, e.g.
+            :func:`torchrl_pmic.envs.episode_metrics` for the env (Wildlife Rescue's
+            joint-behaviour fractions).
+
+    Returns:
+        dict: ``{"return": mean team return, **metrics(rollout)}``.
+
+    Examples:
+        >>> from torchrl_pmic.envs import episode_metrics, make_env
+        >>> env = make_env("wildlife_rescue", num_envs=4, max_steps=60)
+        >>> sorted(evaluate_episodes(env, None, 60, metrics=episode_metrics("wildlife_rescue")))
+        ['cat_cat', 'deer_deer', 'other', 'return', 'tiger_tiger']
+    """
     with isolated_rng(), set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(max_steps, policy=policy, break_when_any_done=False,
                               auto_cast_to_device=True)
-    return float(team_returns(rollout, reward_key).mean())
+    result = {"return": float(team_returns(rollout, reward_key).mean())}
+    if metrics is not None:
+        result.update({name: float(value) for name, value in metrics(rollout).items()})
+    return result
 
 
 def team_returns(rollout: TensorDictBase, reward_key=("next", "agents", "reward")) -> torch.Tensor:

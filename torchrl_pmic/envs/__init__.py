@@ -15,19 +15,50 @@ from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter
 
 from torchrl_pmic.envs.common import GroupDoneTransform
 
-__all__ = ["ENVS", "GroupDoneTransform", "make_env", "make_vmas_env", "register_env"]
+__all__ = ["ENVS", "EPISODE_METRICS", "GroupDoneTransform", "episode_metrics", "make_env", "make_vmas_env",
+           "register_env"]
 
 ENVS: dict[str, Callable[..., EnvBase]] = {}
+EPISODE_METRICS: dict[str, Callable] = {}
 
 
-def register_env(name: str):
-    """Decorator: registers ``factory(num_envs, seed, device, **kwargs) -> EnvBase`` under ``name``."""
+def register_env(name: str, *, metrics: Callable | None = None):
+    """Decorator: registers ``factory(num_envs, seed, device, **kwargs) -> EnvBase`` under ``name``.
+
+    Args:
+        name (str): the name :func:`make_env` and ``conf/env/<name>.yaml`` use.
+        metrics (callable, optional): ``rollout -> {name: float}``, what the env reports about
+            finished episodes beyond their return (see :func:`episode_metrics`).
+    """
 
     def decorate(factory):
         ENVS[name] = factory
+        if metrics is not None:
+            EPISODE_METRICS[name] = metrics
         return factory
 
     return decorate
+
+
+def episode_metrics(name: str) -> Callable | None:
+    """The env's episode metrics, ``rollout -> {name: float}``, or ``None`` if it has none.
+
+    Wildlife Rescue reports the fraction of ended episodes in each joint behaviour
+    (``tiger_tiger``, ``deer_deer``, ``cat_cat``, ``other``).
+
+    Examples:
+        >>> episode_metrics("vmas_simple_spread") is None
+        True
+    """
+    if name not in ENVS:
+        raise ValueError(f"Unknown environment {name!r}; known: {sorted(ENVS)}.")
+    return EPISODE_METRICS.get(name)
+
+
+def _wildlife_behaviours(rollout) -> dict[str, float]:
+    from torchrl_pmic.envs.wildlife_rescue import behaviour_fractions
+
+    return {name.replace("/", "_"): value for name, value in behaviour_fractions(rollout).items()}
 
 
 def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu", **kwargs) -> EnvBase:
@@ -54,7 +85,8 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
     return ENVS[name](num_envs=num_envs, seed=seed, device=device, **kwargs)
 
 
-def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, **scenario_kwargs):
+def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, continuous_actions=True,
+                  **scenario_kwargs):
     """A VMAS env that keeps this package's contract: truncation at ``max_steps``, group dones.
 
     Args:
@@ -64,6 +96,8 @@ def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, **sc
         num_envs, seed, device: as in :func:`make_env`.
         n_agents (int): the number of agents (a scenario kwarg of VMAS's MPE tasks).
         max_steps (int): the episode length, applied by :class:`~torchrl.envs.StepCounter`.
+        continuous_actions (bool): forces in ``[-1, 1]^2`` (default), or VMAS's five discrete
+            moves as integer actions (for QMIX).
         **scenario_kwargs: passed to the scenario.
 
     Examples:
@@ -73,7 +107,7 @@ def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, **sc
     """
     from torchrl.envs.libs.vmas import VmasEnv
 
-    env = VmasEnv(scenario, num_envs=num_envs, continuous_actions=True, seed=seed, device=device,
+    env = VmasEnv(scenario, num_envs=num_envs, continuous_actions=continuous_actions, seed=seed, device=device,
                   n_agents=n_agents, **scenario_kwargs)
     env = TransformedEnv(env, StepCounter(max_steps))
     env.append_transform(GroupDoneTransform("agents", n_agents=n_agents))
@@ -109,6 +143,17 @@ def predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int =
 
     return make_vmas_env(PredatorPrey(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
                          max_steps=max_steps, **scenario)
+
+
+@register_env("wildlife_rescue", metrics=_wildlife_behaviours)
+def wildlife_rescue(*, num_envs, seed, device, n_agents: int = 2, max_steps: int = 60, **scenario):
+    """Wildlife Rescue, the paper's motivating example (see :mod:`torchrl_pmic.envs.wildlife_rescue`):
+    two rescuers, a tiger, a deer and a cat, the paper's end-of-episode reward matrix, ``T_c = 8``,
+    ``T = max_steps = 60``; on VMAS. The final step is a termination (the game is over)."""
+    from torchrl_pmic.envs.wildlife_rescue import WildlifeRescue
+
+    return make_vmas_env(WildlifeRescue(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
+                         max_steps=max_steps, episode_length=max_steps, **scenario)
 
 
 def _halfcheetah(agent_conf, *, num_envs, seed, device, n_agents=None, max_steps: int = 1000, agent_obsk: int = 0):

@@ -51,7 +51,7 @@ class PredatorPrey(BaseScenario):
         self.view_radius = kwargs.pop("view_radius", 0.25)
         self.contact_reward = kwargs.pop("contact_reward", 10.0)
         self.bound = kwargs.pop("bound", 1.0)
-        ScenarioUtils.check_kwargs_consumed(kwargs)
+        ScenarioUtils.check_kwargs_consumed(kwargs, warn=False)
         world = World(batch_dim=batch_dim, device=device, x_semidim=None, y_semidim=None)
         for i in range(n_predators):
             world.add_agent(Agent(name=f"agent_{i}", collide=True, shape=Sphere(radius=0.075),

@@ -1,0 +1,31 @@
+# @package _global_
+# Wildlife Rescue, the paper's motivating example (torchrl_pmic/envs/wildlife_rescue.py): two
+# rescuers, a tiger, a deer and a cat; the paper's end-of-episode reward matrix, T_c = 8, T = 60;
+# VMAS, vectorised. `+env.kwargs.continuous_actions=false` gives the discrete variant.
+# From the paper's appendix for Wildlife Rescue: MINE/CLUB lr 1e-3, replay 3e5, D+ and D- 6000
+# transitions; alpha and beta from its table ("Wildlife Rescue", PMIC-MADDPG).
+# Where this file departs from the paper's MPE settings (measured with MADDPG, 288k frames, seed 0):
+# - actor lr 1e-3, not the 1e-2 the appendix gives for Wildlife Rescue: at 1e-2 the evaluation
+#   return swung between +2.6 and -26 and ended at -25;
+# - gamma 0.99, not 0.95: the only reward comes at step 60, and 0.95^60 = 0.05;
+# - one update per 20 frames, not per 100: with 1 per 100 (2880 updates) and with gamma 0.95
+#   or 0.99 MADDPG settled on catching nothing (return 0); with 1 per 20 it reached deer/deer
+#   in 72 % of the evaluation episodes.
+env:
+  name: wildlife_rescue
+  num_envs: 40
+  max_steps: 60
+  n_agents: 2
+collector:
+  frames_per_batch: 4800
+train:
+  replay_size: 300000
+  actor_lr: 0.001
+  gamma: 0.99
+  frames_per_update: 20
+pmic:
+  alpha: 0.001
+  beta: 0.1
+  lr: 0.001
+  positive_capacity: 6000
+  negative_capacity: 6000
