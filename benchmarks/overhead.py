@@ -30,6 +30,7 @@ from torchrl.objectives import SoftUpdate
 
 from torchrl_pmic.config import MADDPGPMICConfig
 from torchrl_pmic.envs import make_env
+from torchrl_pmic.recipe import build_replay_and_pmic
 
 N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
 
@@ -89,7 +90,7 @@ class Variant:
         self.critic_params = list(self.loss.value_network_params.values(True, True))
         self.actor_optim = torch.optim.Adam(self.actor_params, lr=cfg.train.actor_lr)
         self.critic_optim = torch.optim.Adam(self.critic_params, lr=cfg.train.critic_lr)
-        self.rb, self.mi_loss = EXAMPLE.build_replay_and_pmic(self.env, cfg)
+        self.rb, self.mi_loss = build_replay_and_pmic(self.env, cfg)
         if self.pmic:
             if not pmic["estimator_keys"]:
                 self.rb.estimator_keys = None  # D+ and D- keep every entry

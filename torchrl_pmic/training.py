@@ -1,0 +1,173 @@
+"""The bookkeeping around an example's training loop: resume, logs, evaluation, checkpoints, summary.
+
+Each example builds its algorithm and writes its own loop (collect, extend, update);
+:class:`Run` does what every loop needs around that, the same way for all of them:
+
+- ``resume=PATH``: restores the counters, every module and optimiser, the three buffers,
+  the logger and every RNG state, so the run continues bit for bit;
+- logging through ``torchrl.record.loggers`` (CSV, wandb, TensorBoard);
+- the deterministic evaluation every ``eval.interval_frames`` (with the env's own episode
+  metrics, e.g. Wildlife Rescue's joint behaviours) and the random-policy baseline;
+- atomic checkpoints every ``checkpoint.interval_frames`` and at the end;
+- the tqdm bar, the learning-curve PNG, ``summary.json`` and the ``summary:`` line.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from torchrl_pmic import experiment
+from torchrl_pmic.buffers import DualProgressiveReplayBuffer
+from torchrl_pmic.envs import episode_metrics
+
+__all__ = ["Run"]
+
+
+class Run:
+    """One training run's state and bookkeeping.
+
+    Args:
+        cfg: the example's config (``seed``, ``total_frames``, ``resume``, ``progress``,
+            ``env``, ``collector``, ``eval``, ``logger``, ``checkpoint`` nodes).
+        run_dir (Path): where logs, checkpoints and the summary go (Hydra's run directory);
+            a resumed run continues in its own directory instead.
+        name (str): the experiment name (logs go to ``logs/<name>/``).
+        stateful (dict): ``{checkpoint key: object with state_dict/load_state_dict}``:
+            policies, losses, optimisers; ``None`` values are skipped.
+        replay: the replay buffer (checkpointed with its D+ and D-).
+        eval_env (EnvBase): the evaluation env, one episode per vectorised env.
+        eval_policy: the deterministic policy to evaluate.
+        reward_key (NestedKey): the per-agent reward the returns are summed from.
+        title (str): the learning curve's title.
+
+    Attributes:
+        frames, updates (int), train_seconds (float): the counters, restored on resume.
+    """
+
+    def __init__(self, cfg, run_dir: Path, *, name: str, stateful: dict, replay, eval_env, eval_policy,
+                 reward_key=("next", "agents", "reward"), title: str):
+        self.cfg, self.run_dir, self.name, self.title = cfg, Path(run_dir), name, title
+        self.stateful, self.replay = stateful, replay
+        self.eval_env, self.eval_policy, self.reward_key = eval_env, eval_policy, reward_key
+        self.frames = self.updates = 0
+        self.train_seconds = 0.0
+        self.eval_history: list[list[float]] = []
+        self.final_eval: dict[str, float] = {}
+        self.random_return = None
+        logger_state = None
+        if cfg.resume:
+            state = experiment.load_checkpoint(cfg.resume, replay)
+            self.run_dir = Path(state["run_dir"])
+            for key, module in stateful.items():
+                if module is not None:
+                    module.load_state_dict(state[key])
+            self.frames, self.updates, self.train_seconds = state["frames"], state["updates"], state["train_seconds"]
+            self.eval_history, self.random_return = state["eval_history"], state["random_return"]
+            logger_state = state["logger"]
+            experiment.restore_rng(state["rng"])
+        self.logger = experiment.make_logger(cfg.logger.backend, self.run_dir, name, project=cfg.logger.project,
+                                             mode=cfg.logger.mode, state=logger_state)
+        if self.logger is not None and logger_state is None:
+            self.logger.log_hparams(experiment.flat_hparams(OmegaConf.to_container(cfg, resolve=True)))
+        if self.random_return is None:
+            self.random_return = experiment.evaluate(eval_env, None, cfg.env.max_steps, reward_key=reward_key)
+            self.log({"eval/random_return": self.random_return}, 0)
+            if cfg.eval.interval_frames:
+                self.evaluate()
+        self.bar = tqdm(total=cfg.total_frames, initial=self.frames, unit="frames", disable=not cfg.progress,
+                        dynamic_ncols=True)
+        self._batch_start = None
+
+    @property
+    def done(self) -> bool:
+        return self.frames >= self.cfg.total_frames
+
+    def log(self, values: dict, step: int | None = None) -> None:
+        if self.logger is not None:
+            for name, value in values.items():
+                self.logger.log_scalar(name, float(value), step=self.frames if step is None else step)
+
+    def evaluate(self) -> None:
+        result = experiment.evaluate_episodes(self.eval_env, self.eval_policy, self.cfg.env.max_steps,
+                                              reward_key=self.reward_key, metrics=episode_metrics(self.cfg.env.name))
+        self.eval_history.append([self.frames, result["return"]])
+        self.log({f"eval/{name}": value for name, value in result.items() if value == value})
+        self.final_eval = {name: value for name, value in result.items() if name != "return"}
+
+    def save_checkpoint(self) -> None:
+        state = {
+            "run_dir": str(self.run_dir), "frames": self.frames, "updates": self.updates,
+            "train_seconds": self.train_seconds,
+            **{key: module.state_dict() if module is not None else None for key, module in self.stateful.items()},
+            "eval_history": self.eval_history, "random_return": self.random_return,
+            "logger": self.logger.state_dict() if self.logger is not None else None,
+            "rng": experiment.capture_rng(),
+        }
+        experiment.save_checkpoint(self.run_dir / "checkpoints", self.frames, state, self.replay,
+                                   keep=self.cfg.checkpoint.keep)
+
+    def start_batch(self) -> None:
+        """Call before collecting a batch: the training clock starts."""
+        self._batch_start = time.perf_counter()
+
+    def end_batch(self, data, metrics: dict, *, episode_reward_key=("next", "agents", "episode_reward")) -> bool:
+        """Call after the batch's updates (and after adding ``data.numel()`` to :attr:`frames`).
+
+        Logs the training return, D+/D- routing, frames/s and ``metrics``; evaluates and
+        checkpoints when due. Returns ``True`` when a checkpoint was written before the end:
+        the example must then build a new collector, so that a resumed run collects
+        exactly what this one does.
+        """
+        self.train_seconds += time.perf_counter() - self._batch_start
+        metrics = dict(metrics)
+        done = data["next", "done"].squeeze(-1)
+        if done.any():
+            episode_reward = data[episode_reward_key]
+            metrics["train/return"] = episode_reward.reshape(*done.shape, -1).mean(-1)[done].mean()
+        if isinstance(self.replay, DualProgressiveReplayBuffer):
+            stats = self.replay.routing_stats()
+            metrics.update({f"pmic/{key}": value for key, value in stats.items() if value == value})
+        metrics["perf/fps"] = self.frames / max(self.train_seconds, 1e-9)
+        self.log(metrics)
+        self.bar.update(data.numel())
+        postfix = {"fps": f"{metrics['perf/fps']:.0f}"}
+        if "train/return" in metrics:
+            postfix["return"] = f"{float(metrics['train/return']):.1f}"
+        if self.eval_history:
+            postfix["eval"] = f"{self.eval_history[-1][1]:.1f}"
+        self.bar.set_postfix(postfix)
+
+        cfg, last = self.cfg, self.done
+        batch_frames = cfg.collector.frames_per_batch
+        if cfg.eval.interval_frames and (last or self.frames % cfg.eval.interval_frames < batch_frames):
+            self.evaluate()
+        due = last or (cfg.checkpoint.interval_frames and self.frames % cfg.checkpoint.interval_frames < batch_frames)
+        if cfg.checkpoint.enabled and due:
+            self.save_checkpoint()
+            return not last
+        return False
+
+    def finish(self, **extra) -> dict:
+        """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary."""
+        self.bar.close()
+        history = self.eval_history
+        if history:
+            experiment.plot_learning_curve([f for f, _ in history], [r for _, r in history],
+                                           self.run_dir / "learning_curve.png", title=self.title,
+                                           baseline=self.random_return)
+        summary = {
+            "frames": self.frames, "train_seconds": round(self.train_seconds, 3),
+            "fps": round(self.frames / max(self.train_seconds, 1e-9), 1),
+            "final_eval_return": history[-1][1] if history else None,
+            "best_eval_return": max(r for _, r in history) if history else None,
+            "random_return": self.random_return, **extra, "env": self.cfg.env.name, "run_dir": str(self.run_dir),
+            **{f"final_eval_{name}": round(value, 4) for name, value in self.final_eval.items()},
+        }
+        experiment.write_json(self.run_dir / "summary.json", summary)
+        if self.logger is not None and hasattr(self.logger.experiment, "finish"):
+            self.logger.experiment.finish()  # wandb
+        print("summary: " + " ".join(f"{key}={value}" for key, value in summary.items()))
+        return summary
