@@ -12,12 +12,21 @@ hits both alike.
     python benchmarks/overhead.py --frames 8000   # a quick look
 
 Prints (a) the time per 1000 frames of each variant and their ratio (the paper's
-table has 30.96 s / 24.43 s = 1.27x), and (b) the per-update breakdown.
+table has 30.96 s / 24.43 s = 1.27x), (b) the per-update breakdown, and (c) PMIC-QMIX
+over QMIX and PMIC-MASAC over MASAC: ``examples/qmix_pmic.py`` and
+``examples/masac_pmic.py`` run with PMIC on and off (alternating, ``--repeats`` each; no
+evaluation, no checkpoints, no logger), timed by their own training clock.
+
+    python benchmarks/overhead.py --examples          # skip (c)
+    python benchmarks/overhead.py --example-frames 128000
 """
 from __future__ import annotations
 
 import argparse
+import statistics
 import importlib.util
+import subprocess
+import sys
 import time
 from collections import defaultdict
 from contextlib import contextmanager
@@ -157,6 +166,10 @@ def main():
         "--fast-marginals", type=int, default=64,
         help="MINE marginal samples per joint sample in the 'pmic-fast' variant",
     )
+    parser.add_argument("--examples", nargs="*", default=["qmix", "masac"], choices=["qmix", "masac"],
+                        help="(c): the examples to time with PMIC on and off (none: skip)")
+    parser.add_argument("--example-frames", type=int, default=64_000, help="(c): frames per example run")
+    parser.add_argument("--repeats", type=int, default=2, help="(c): runs per example and setting")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -221,6 +234,36 @@ def main():
             f"    {name}: routing (its extend - plain extend) {1000 * routing / updates:.2f} ms, "
             f"transform (its sample - plain sample) {1000 * transform / updates:.2f} ms per update"
         )
+    if args.examples:
+        time_examples(args.examples, args.example_frames, args.repeats, args.seed)
+
+
+def example_seconds(example: str, pmic: bool, frames: int, seed: int) -> float:
+    """One run of ``examples/<example>_pmic.py`` (VMAS simple_spread); its training seconds."""
+    script = Path(__file__).resolve().parents[1] / "examples" / f"{example}_pmic.py"
+    out = Path("outputs") / "overhead" / f"{example}-{'pmic' if pmic else 'plain'}"
+    command = [sys.executable, str(script), f"pmic.enabled={str(pmic).lower()}", f"total_frames={frames}",
+               f"seed={seed}", "eval.interval_frames=0", "checkpoint.enabled=false", "logger=none",
+               "progress=false", f"hydra.run.dir={out}"]
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed:\n{result.stderr[-2000:]}")
+    line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
+    return float(dict(item.split("=", 1) for item in line.split()[1:])["train_seconds"])
+
+
+def time_examples(examples: list[str], frames: int, repeats: int, seed: int) -> None:
+    print(f"(c) the QMIX and MASAC examples, VMAS simple_spread, their defaults (one update at batch 1024 per "
+          f"100 frames), {frames} frames per run, {repeats} runs each (alternating), median seconds per 1000 frames")
+    for example in examples:
+        seconds = {True: [], False: []}
+        for _ in range(repeats):
+            for pmic in (False, True):
+                seconds[pmic].append(example_seconds(example, pmic, frames, seed))
+        per_1000 = {pmic: 1000 * statistics.median(values) / frames for pmic, values in seconds.items()}
+        name = example.upper()
+        print(f"    {name:<6} {per_1000[False]:.3f} s   PMIC-{name} {per_1000[True]:.3f} s   "
+              f"{per_1000[True] / per_1000[False]:.3f}x   (target <= 1.10x)")
 
 
 if __name__ == "__main__":

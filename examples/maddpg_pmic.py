@@ -28,16 +28,14 @@ from hydra.core.hydra_config import HydraConfig
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
-from torchrl.envs import RewardSum
 from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhDelta, ValueOperator
 from torchrl.modules.models.multiagent import MultiAgentMLP
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
-from torchrl_pmic.envs import make_env
 from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step
-from torchrl_pmic.training import Run
+from torchrl_pmic.training import Run, make_envs, mean_metrics
 
 register_configs()
 
@@ -89,10 +87,7 @@ def main(cfg) -> None:
     torch.manual_seed(cfg.seed)
 
     # ---- environments: training (vectorised) and evaluation (one episode per env)
-    env_kwargs = dict(n_agents=cfg.env.n_agents, max_steps=cfg.env.max_steps, device=cfg.device, **cfg.env.kwargs)
-    env = make_env(cfg.env.name, num_envs=cfg.env.num_envs, seed=cfg.seed, **env_kwargs)
-    env.append_transform(RewardSum(in_keys=[REWARD], out_keys=[("agents", "episode_reward")]))
-    eval_env = make_env(cfg.env.name, num_envs=cfg.eval.episodes, seed=cfg.seed + 10_000, **env_kwargs)
+    env, eval_env = make_envs(cfg)
 
     # ---- MADDPG, the replay buffer and PMIC
     policy, policy_explore, loss = build_maddpg(env, cfg)
@@ -151,9 +146,8 @@ def main(cfg) -> None:
                 record.update(maddpg_step(batch).detach())
                 if mi_loss is not None:
                     record["pmic_bonus"] = batch["next", "pmic_reward"].mean().detach()
-                records.append({key: float(value) for key, value in record.items() if value.numel() == 1})
-            metrics = {f"train/{key}": sum(r[key] for r in records if key in r) / sum(key in r for r in records)
-                       for key in {key for r in records for key in r}}
+                records.append(record)
+            metrics = mean_metrics(records)
         if run.end_batch(data, metrics):  # a checkpoint was written: collect on from its RNG state
             collector.shutdown()
             collector = make_collector()

@@ -314,3 +314,53 @@ def test_likelihood_and_bound_match_the_separate_calls(make):
     torch.testing.assert_close(likelihood, club.log_likelihood(state, action))
     torch.testing.assert_close(bound, club(state, action))
     assert likelihood.requires_grad and not bound.requires_grad
+
+
+def _noisy_table_samples(n: int, eps: float, generator: torch.Generator):
+    """s uniform over 4 one-hot states; agent a plays bit a of s, flipped with probability eps."""
+    s = torch.randint(4, (n,), generator=generator)
+    bits = torch.stack([s // 2, s % 2], dim=-1)
+    flips = torch.rand(n, 2, generator=generator) < eps
+    return nn.functional.one_hot(s, 4).float(), torch.where(flips, 1 - bits, bits)
+
+
+def test_categorical_club_on_a_table_with_known_mutual_information():
+    """I(s;u) = H(u) - H(u|s) = log 4 - 2 h(eps); CLUB at the true q(u|s) has the closed form
+    -2 h(eps) - log(1 - eps) - log(eps) (u' drawn from the uniform marginal), an upper bound."""
+    eps = 0.1
+    h = -(eps * math.log(eps) + (1 - eps) * math.log(1 - eps))
+    true_mi = math.log(4) - 2 * h
+    club_at_truth = -2 * h - math.log(1 - eps) - math.log(eps)
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    club = CategoricalCLUB(4, [2, 2], hidden_dim=16)
+    optim = torch.optim.Adam(club.parameters(), lr=1e-2)
+    for _ in range(300):
+        state, action = _noisy_table_samples(512, eps, generator)
+        (-club.log_likelihood(state, action).mean()).backward()
+        optim.step()
+        optim.zero_grad()
+    state, action = _noisy_table_samples(8192, eps, generator)
+    with torch.no_grad():
+        estimate = club(state, action).mean().item()
+        nll = -club.log_likelihood(state, action).mean().item()
+    assert nll == pytest.approx(2 * h, abs=0.02)  # q(u|s) learned the table
+    assert estimate == pytest.approx(club_at_truth, abs=0.05)
+    assert estimate > true_mi + 0.5  # an upper bound, and here a loose one
+
+
+def test_categorical_club_of_a_deterministic_action_exceeds_its_entropy():
+    """u = f(s) bijective: I(s;u) = H(u) = log 4, and CLUB's upper bound grows past it as q sharpens."""
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(1)
+    club = CategoricalCLUB(4, [2, 2], hidden_dim=16)
+    optim = torch.optim.Adam(club.parameters(), lr=1e-2)
+    for _ in range(300):
+        state, action = _noisy_table_samples(512, 0.0, generator)
+        (-club.log_likelihood(state, action).mean()).backward()
+        optim.step()
+        optim.zero_grad()
+    state, action = _noisy_table_samples(4096, 0.0, generator)
+    with torch.no_grad():
+        assert club(state, action).mean().item() > math.log(4)
+        assert -club.log_likelihood(state, action).mean().item() < 0.05  # H(u|s) = 0

@@ -18,6 +18,7 @@ class EnvConfig:
     num_envs: int = 32  # vectorised training envs
     max_steps: int = 25  # episode length (a truncation)
     n_agents: int = 3
+    map: Optional[str] = None  # SMAC map (env=smacv2 only), e.g. 3s5z
     kwargs: dict[str, Any] = field(default_factory=dict)  # passed to the env factory
 
 
@@ -124,10 +125,63 @@ class MADDPGPMICConfig:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
 
 
+@dataclass
+class QMIXConfig:
+    mixer: str = "qmix"  # qmix | vdn
+    mixing_embed_dim: int = 32
+    lr: float = 5e-4  # the agents' Q-networks and the mixer (train.actor_lr/critic_lr are MADDPG's)
+    eps_init: float = 1.0  # epsilon-greedy collection, annealed linearly
+    eps_end: float = 0.05
+    eps_annealing_frames: int = 300_000
+
+
+@dataclass
+class QMIXPMICConfig(MADDPGPMICConfig):
+    """examples/qmix_pmic.py: the MADDPG schema's shared nodes plus ``qmix``."""
+
+    total_frames: int = 480_000
+    qmix: QMIXConfig = field(default_factory=QMIXConfig)
+
+
+@dataclass
+class MASACConfig:
+    num_qvalue_nets: int = 2  # 1: single Q, the paper's fix for Wildlife Rescue (its appendix)
+    alpha_init: float = 1.0  # SAC's entropy temperature
+    fixed_alpha: bool = False
+    alpha_lr: float = 3e-4
+
+
+@dataclass
+class MASACPMICConfig(MADDPGPMICConfig):
+    """examples/masac_pmic.py: the MADDPG schema's shared nodes plus ``masac``."""
+
+    masac: MASACConfig = field(default_factory=MASACConfig)
+
+
+#: The paper's alpha and beta for PMIC on SMAC (its table "Selection of alpha, beta on SMAC").
+SMAC_WEIGHTS = {"MMM2": (0.0001, 0.0001), "MMM": (0.0001, 0.001), "2s3z": (0.001, 0.1),
+                "3s_vs_5z": (0.001, 0.01), "3s5z": (0.001, 0.01), "10m_vs_11m": (0.01, 0.01)}
+
+
+def smac_weight(map_name: str, which: str) -> float:
+    """The paper's ``alpha`` or ``beta`` for a SMAC map (the ``smac_weight`` resolver of conf/env/smacv2.yaml)."""
+    if map_name not in SMAC_WEIGHTS:
+        raise ValueError(f"env.map: the paper gives alpha and beta for {sorted(SMAC_WEIGHTS)}, got {map_name!r}; "
+                         f"set pmic.alpha and pmic.beta yourself for other maps.")
+    return SMAC_WEIGHTS[map_name][("alpha", "beta").index(which)]
+
+
 def register_configs() -> None:
-    """Registers the schemas: ``maddpg_pmic_schema`` and the group schemas."""
+    """Registers the schemas (``maddpg_pmic_schema``, ``qmix_pmic_schema``, ``masac_pmic_schema``,
+    the group schemas) and the ``smac_weight`` resolver."""
+    from omegaconf import OmegaConf
+
     cs = ConfigStore.instance()
     cs.store(name="maddpg_pmic_schema", node=MADDPGPMICConfig)
+    cs.store(name="qmix_pmic_schema", node=QMIXPMICConfig)
+    cs.store(name="masac_pmic_schema", node=MASACPMICConfig)
+    if not OmegaConf.has_resolver("smac_weight"):
+        OmegaConf.register_new_resolver("smac_weight", smac_weight)
     cs.store(group="env", name="env_schema", node=EnvConfig, package="env")
     cs.store(group="logger", name="logger_schema", node=LoggerConfig, package="logger")
 
@@ -189,6 +243,16 @@ def check_config(cfg) -> None:
         f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs * env.max_steps "
         f"({episode_frames}), so that batches (and checkpoints) end on episode boundaries",
     )
+    if "qmix" in cfg:
+        need(cfg.qmix.mixer in ("qmix", "vdn"), f"qmix.mixer must be qmix or vdn, got {cfg.qmix.mixer!r}")
+        need(0 <= cfg.qmix.eps_end <= cfg.qmix.eps_init <= 1,
+             f"need 0 <= qmix.eps_end <= qmix.eps_init <= 1, got {cfg.qmix.eps_end} and {cfg.qmix.eps_init}")
+        need(cfg.qmix.eps_annealing_frames >= 1,
+             f"qmix.eps_annealing_frames must be >= 1, got {cfg.qmix.eps_annealing_frames}")
+        need(cfg.qmix.lr > 0, f"qmix.lr must be > 0, got {cfg.qmix.lr}")
+    if "masac" in cfg:
+        need(cfg.masac.num_qvalue_nets >= 1, f"masac.num_qvalue_nets must be >= 1, got {cfg.masac.num_qvalue_nets}")
+        need(cfg.masac.alpha_init > 0, f"masac.alpha_init must be > 0, got {cfg.masac.alpha_init}")
 
 
 def _get(cfg, dotted: str):

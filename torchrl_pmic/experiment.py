@@ -104,13 +104,15 @@ def team_returns(rollout: TensorDictBase, reward_key=("next", "agents", "reward"
 # ---------------------------------------------------------------- exploration
 @torch.no_grad()
 def anneal_noise(module, frames: int) -> None:
-    """``module.step(frames)`` of an ``AdditiveGaussianModule``, in one tensor operation.
+    """``module.step(frames)`` of an ``AdditiveGaussianModule`` or ``EGreedyModule``, in one tensor operation.
 
     TorchRL's ``step`` loops in Python once per frame (about 12 us each: 60 ms per
     5000-frame batch); the linear schedule it walks is computed here directly.
     """
-    decrement = frames * (module.sigma_init - module.sigma_end) / module.annealing_num_steps
-    module.sigma.copy_(torch.maximum(module.sigma_end, module.sigma - decrement))
+    name = "sigma" if hasattr(module, "sigma_init") else "eps"
+    start, end, value = (getattr(module, f"{name}{suffix}") for suffix in ("_init", "_end", ""))
+    decrement = frames * (start - end) / module.annealing_num_steps
+    value.copy_(torch.maximum(torch.as_tensor(end, dtype=value.dtype), value - decrement))
 
 
 # ---------------------------------------------------------------- randomness

@@ -23,7 +23,41 @@ from torchrl_pmic import experiment
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.envs import episode_metrics
 
-__all__ = ["Run"]
+__all__ = ["Run", "make_envs", "mean_metrics"]
+
+
+def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float]:
+    """The mean of each scalar over the update records that have it, as ``{prefix + name: mean}``."""
+    sums, counts = {}, {}
+    for record in records:
+        for key, value in record.items():
+            if value.numel() == 1:
+                sums[key] = sums.get(key, 0.0) + float(value)
+                counts[key] = counts.get(key, 0) + 1
+    return {f"{prefix}{key}": sums[key] / counts[key] for key in sums}
+
+
+def make_envs(cfg, **kwargs):
+    """The training env (``cfg.env.num_envs`` vectorised, with the agents' episode return
+    summed into ``("agents", "episode_reward")``) and the evaluation env (one episode per
+    env, ``cfg.eval.episodes`` of them, its own seed).
+
+    Args:
+        cfg: the example's config (``seed``, ``device``, ``env``, ``eval`` nodes).
+        **kwargs: passed to both factories on top of ``cfg.env`` (e.g. ``continuous_actions``).
+    """
+    from torchrl.envs import RewardSum
+
+    from torchrl_pmic.envs import make_env
+
+    env_kwargs = dict(n_agents=cfg.env.n_agents, max_steps=cfg.env.max_steps, device=cfg.device,
+                      **cfg.env.kwargs, **kwargs)
+    if cfg.env.map is not None:
+        env_kwargs["map"] = cfg.env.map
+    env = make_env(cfg.env.name, num_envs=cfg.env.num_envs, seed=cfg.seed, **env_kwargs)
+    env.append_transform(RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]))
+    eval_env = make_env(cfg.env.name, num_envs=cfg.eval.episodes, seed=cfg.seed + 10_000, **env_kwargs)
+    return env, eval_env
 
 
 class Run:

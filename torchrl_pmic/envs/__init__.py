@@ -185,7 +185,8 @@ def halfcheetah_6x1(*, num_envs, seed, device, **kwargs):
 
 
 @register_env("mpe2_simple_spread")
-def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **kwargs):
+def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25,
+                       continuous_actions: bool = True, **kwargs):
     """PettingZoo MPE simple_spread (the ``mpe2`` package) through ``PettingZooWrapper``.
 
     One group ``"agents"``; the global ``"state"`` is the env's own. ``num_envs > 1``
@@ -198,7 +199,7 @@ def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
     def one(offset: int = 0):
         return PettingZooWrapper(
             simple_spread_v3.parallel_env(
-                N=n_agents, max_cycles=max_steps, continuous_actions=True, **kwargs
+                N=n_agents, max_cycles=max_steps, continuous_actions=continuous_actions, **kwargs
             ),
             group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
             return_state=True,
@@ -212,3 +213,41 @@ def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
         env = SerialEnv(num_envs, [lambda i=i: one(i) for i in range(num_envs)])
     # PettingZoo truncates at max_cycles itself; the counter keeps the step index.
     return TransformedEnv(env, StepCounter(max_steps))
+
+
+def _starcraft_missing() -> str | None:
+    """What SMACv2 lacks here, in words, or ``None`` when it can run."""
+    import importlib.util
+    import os
+    from pathlib import Path
+
+    if importlib.util.find_spec("smacv2") is None:
+        return "the smacv2 package is not installed (pip install git+https://github.com/oxwhirl/smacv2)"
+    sc2 = Path(os.environ.get("SC2PATH", Path.home() / "StarCraftII"))
+    if not (sc2 / "Versions").is_dir():
+        return f"StarCraft II is not installed (no {sc2 / 'Versions'}; set SC2PATH to its folder)"
+    return None
+
+
+@register_env("smacv2")
+def smacv2(*, num_envs, seed, device, map: str | None = None, n_agents=None, max_steps=None,
+           continuous_actions: bool = False, **kwargs):
+    """SMACv2 through TorchRL's ``SMACv2Env`` (discrete actions, for QMIX).
+
+    Needs StarCraft II and the ``smacv2`` package, neither of which installs from PyPI;
+    without them this raises one ``RuntimeError`` saying which is missing.
+    ``n_agents`` and ``max_steps`` are the map's own and are not overridden.
+    """
+    missing = _starcraft_missing()
+    if missing is not None:
+        raise RuntimeError(f"env=smacv2 needs StarCraft II and smacv2: {missing}.")
+    if continuous_actions:
+        raise ValueError("env=smacv2 has discrete actions only; use examples/qmix_pmic.py.")
+    from torchrl.envs.libs.smacv2 import SMACv2Env
+
+    if num_envs != 1:
+        env = SerialEnv(num_envs, [lambda i=i: SMACv2Env(map_name=map, seed=seed + i, device=device, **kwargs)
+                                   for i in range(num_envs)])
+    else:
+        env = SMACv2Env(map_name=map, seed=seed, device=device, **kwargs)
+    return TransformedEnv(env, StepCounter())

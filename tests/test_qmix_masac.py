@@ -1,0 +1,230 @@
+"""examples/qmix_pmic.py and examples/masac_pmic.py as a user runs them, and their parts in process."""
+import importlib.util
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+pytest.importorskip("hydra")
+pytest.importorskip("vmas")
+
+from torchrl.collectors import Collector  # noqa: E402
+
+from torchrl_pmic.config import MASACPMICConfig, QMIXPMICConfig  # noqa: E402
+from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step  # noqa: E402
+from torchrl_pmic.training import make_envs  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["env.num_envs=8", "collector.frames_per_batch=400", "train.batch_size=64", "train.replay_size=10000",
+        "train.warmup_frames=0", "pmic.warmup=0", "pmic.positive_capacity=100", "pmic.negative_capacity=100",
+        "pmic.batch_size=64", "eval.episodes=2", "eval.interval_frames=800", "checkpoint.interval_frames=0",
+        "progress=false"]
+
+
+def run(tmp_path, example, *overrides, name="run", check=True, tiny=True):
+    run_dir = tmp_path / name
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / f"{example}.py"), *(TINY if tiny else []), *overrides,
+         f"hydra.run.dir={run_dir}"],
+        capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
+    )
+    if check:
+        assert result.returncode == 0, result.stderr[-3000:]
+    return result, run_dir
+
+
+def summary(result) -> dict:
+    line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
+    return dict(item.split("=", 1) for item in line[len("summary: "):].split(" "))
+
+
+def last_values(run_dir: Path, example: str, names) -> dict:
+    root = run_dir / "logs" / example / "scalars"
+    return {name: float((root / f"{name}.csv").read_text().splitlines()[-1].split(",")[1]) for name in names}
+
+
+# ---------------------------------------------------------------- QMIX
+@pytest.mark.parametrize("env_option, extra", [
+    ("vmas_simple_spread", []),
+    ("wildlife_rescue", ["env.num_envs=4", "collector.frames_per_batch=480", "train.frames_per_update=80",
+                         "eval.interval_frames=960"]),
+    ("predator_prey", []),
+    ("mpe2_simple_spread", ["env.num_envs=2", "collector.frames_per_batch=100", "train.frames_per_update=50",
+                            "eval.interval_frames=400"]),
+])
+def test_qmix_runs_on_every_discrete_env_with_finite_losses(tmp_path, env_option, extra):
+    if env_option.startswith("mpe2"):
+        pytest.importorskip("mpe2")
+    result, run_dir = run(tmp_path, "qmix_pmic", f"env={env_option}", *extra, "total_frames=960"
+                          if env_option == "wildlife_rescue" else "total_frames=800")
+    info = summary(result)
+    assert info["pmic"] == "True" and info["mixer"] == "qmix"
+    values = last_values(run_dir, "qmix_pmic", ["train/loss", "train/loss_mine", "train/loss_club",
+                                                "train/mi_club", "train/pmic_bonus", "train/epsilon"])
+    assert all(math.isfinite(v) for v in values.values()), values
+    assert 0.05 <= values["train/epsilon"] < 1.0  # annealed from 1
+
+
+def test_plain_qmix_and_vdn(tmp_path):
+    result, run_dir = run(tmp_path, "qmix_pmic", "pmic.enabled=false", "qmix.mixer=vdn", "total_frames=800")
+    info = summary(result)
+    assert info["pmic"] == "False" and info["mixer"] == "vdn"
+    assert not (run_dir / "logs/qmix_pmic/scalars/pmic").exists()
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["env=smacv2", "env.map=3s5z"], "error: env=smacv2 needs StarCraft II and smacv2: "),
+    (["env=halfcheetah_6x1"], "error: env=halfcheetah_6x1 has no discrete-action variant, which QMIX needs"),
+    (["qmix.mixer=qtran"], "error: qmix.mixer must be qmix or vdn, got 'qtran'"),
+    (["qmix.eps_end=0.5", "qmix.eps_init=0.2"], "error: need 0 <= qmix.eps_end <= qmix.eps_init <= 1"),
+])
+def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
+    result, _ = run(tmp_path, "qmix_pmic", *overrides, check=False, tiny=False)
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert len([line for line in result.stderr.splitlines() if line.startswith("error:")]) == 1
+
+
+def test_smac_weights_follow_the_map():
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_pmic.config import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        for map_name, (alpha, beta) in (("MMM2", (0.0001, 0.0001)), ("2s3z", (0.001, 0.1)),
+                                        ("10m_vs_11m", (0.01, 0.01))):
+            cfg = compose("qmix_pmic", overrides=["env=smacv2", f"env.map={map_name}"])
+            assert (cfg.pmic.alpha, cfg.pmic.beta) == (alpha, beta)
+            assert (cfg.pmic.positive_capacity, cfg.pmic.negative_capacity, cfg.pmic.batch_size) == (500, 3000, 128)
+
+
+def _load(example: str):
+    spec = importlib.util.spec_from_file_location(f"{example}_under_test", ROOT / "examples" / f"{example}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _tiny_cfg(schema):
+    cfg = OmegaConf.structured(schema)
+    cfg.env.num_envs, cfg.collector.frames_per_batch = 4, 200
+    cfg.train.batch_size, cfg.pmic.batch_size, cfg.pmic.warmup = 64, 64, 0
+    cfg.pmic.positive_capacity = cfg.pmic.negative_capacity = 100
+    cfg.train.replay_size, cfg.eval.episodes = 2000, 2
+    return cfg
+
+
+def _changed(module, before: dict) -> bool:
+    return all(not torch.equal(p, before[name]) for name, p in module.named_parameters() if p.requires_grad)
+
+
+def test_qmix_parts_train_the_q_network_and_both_estimators():
+    torch.manual_seed(0)
+    example = _load("qmix_pmic")
+    cfg = _tiny_cfg(QMIXPMICConfig)
+    env, _ = make_envs(cfg, continuous_actions=False)
+    policy, explore, loss, n_actions = example.build_qmix(env, cfg)
+    replay, mi_loss = build_replay_and_pmic(env, cfg, action_key=example.ONE_HOT, reward_key=("next", "reward"),
+                                            action_sizes=[n_actions] * cfg.env.n_agents)
+    assert type(mi_loss.club_loss.club).__name__ == "CategoricalCLUB"
+    collector = Collector(env, explore, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False)
+    data = example.with_team_reward(next(iter(collector)))
+    collector.shutdown()
+    one_hot = data["agents", "action_one_hot"]
+    assert torch.equal(one_hot.argmax(-1), data["agents", "action"]) and one_hot.sum(-1).eq(1).all()
+    torch.testing.assert_close(data["next", "reward"], data["next", "agents", "reward"].mean(-2))
+    replay.extend(data.reshape(-1))
+    assert len(replay.positive) > 0 and len(replay.negative) > 0
+    optim = torch.optim.Adam(loss.parameters(), lr=1e-3)
+    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=1e-3)
+    before_q = {n: p.detach().clone() for n, p in loss.named_parameters()}
+    before_mi = {n: p.detach().clone() for n, p in mi_loss.named_parameters()}
+    for _ in range(3):
+        out = estimator_step(replay, mi_loss, mi_optim, cfg.pmic)
+        assert all(torch.isfinite(v).all() for v in out.values()) and {"loss_mine", "loss_club"} <= set(out)
+        batch = replay.sample()
+        assert "pmic_reward" in batch["next"].keys()
+        losses = loss(batch)
+        assert torch.isfinite(losses["loss"])
+        losses["loss"].backward()
+        optim.step()
+        optim.zero_grad()
+    assert _changed(mi_loss, before_mi)
+    q_params = {n: p for n, p in loss.named_parameters() if "target" not in n}
+    assert any(not torch.equal(p, before_q[n]) for n, p in q_params.items())
+
+
+# ---------------------------------------------------------------- MASAC
+@pytest.mark.parametrize("env_option, extra", [
+    ("vmas_simple_spread", []),
+    ("wildlife_rescue", ["env.num_envs=4", "collector.frames_per_batch=480", "train.frames_per_update=80",
+                         "eval.interval_frames=960", "masac.num_qvalue_nets=1"]),
+])
+def test_masac_runs_with_finite_losses(tmp_path, env_option, extra):
+    total = "total_frames=960" if env_option == "wildlife_rescue" else "total_frames=800"
+    result, run_dir = run(tmp_path, "masac_pmic", f"env={env_option}", *extra, total)
+    info = summary(result)
+    assert info["pmic"] == "True"
+    assert info["num_qvalue_nets"] == ("1" if env_option == "wildlife_rescue" else "2")
+    values = last_values(run_dir, "masac_pmic", ["train/loss_actor", "train/loss_qvalue", "train/loss_alpha",
+                                                 "train/alpha", "train/loss_mine", "train/loss_club"])
+    assert all(math.isfinite(v) for v in values.values()), values
+
+
+def test_plain_masac(tmp_path):
+    result, run_dir = run(tmp_path, "masac_pmic", "pmic.enabled=false", "total_frames=800")
+    assert summary(result)["pmic"] == "False"
+    assert not (run_dir / "logs/masac_pmic/scalars/pmic").exists()
+
+
+def test_masac_parts_train_actor_critic_and_estimators():
+    torch.manual_seed(0)
+    example = _load("masac_pmic")
+    cfg = _tiny_cfg(MASACPMICConfig)
+    cfg.masac.num_qvalue_nets = 1
+    env, _ = make_envs(cfg)
+    policy, loss = example.build_masac(env, cfg)
+    assert loss.num_qvalue_nets == 1
+    replay, mi_loss = build_replay_and_pmic(env, cfg)
+    collector = Collector(env, policy, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False)
+    replay.extend(next(iter(collector)).reshape(-1))
+    collector.shutdown()
+    optim = torch.optim.Adam(loss.parameters(), lr=1e-3)
+    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=1e-3)
+    before = {n: p.detach().clone() for n, p in loss.named_parameters()}
+    before_mi = {n: p.detach().clone() for n, p in mi_loss.named_parameters()}
+    for _ in range(3):
+        estimator_step(replay, mi_loss, mi_optim, cfg.pmic)
+        losses = loss(replay.sample())
+        total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
+        assert torch.isfinite(total)
+        total.backward()
+        optim.step()
+        optim.zero_grad()
+    assert _changed(mi_loss, before_mi)
+    for part in ("actor_network_params", "qvalue_network_params"):
+        assert any(not torch.equal(p, before[n]) for n, p in loss.named_parameters() if n.startswith(part))
+
+
+@pytest.mark.parametrize("example", ["qmix_pmic", "masac_pmic"])
+def test_resume_continues_exactly(tmp_path, example):
+    _, straight = run(tmp_path, example, "total_frames=1600", "checkpoint.interval_frames=800", name="straight")
+    _, first = run(tmp_path, example, "total_frames=800", name="first")
+    run(tmp_path, example, "total_frames=1600", f"resume={first}", name="ignored")
+    a = torch.load(straight / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    b = torch.load(first / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    parts = [key for key, value in a.items() if isinstance(value, dict) and key != "logger"]
+    assert {"loss", "policy", "mi_loss", "mi_optim"} <= set(parts)
+    for part in parts:
+        assert a[part].keys() == b[part].keys()
+        for key, value in a[part].items():
+            if isinstance(value, torch.Tensor):
+                torch.testing.assert_close(value, b[part][key], rtol=0, atol=0, equal_nan=True)
+    assert a["eval_history"] == b["eval_history"]
