@@ -35,7 +35,7 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
 from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step
-from torchrl_pmic.training import Run, make_envs, mean_metrics
+from torchrl_pmic.training import Run, make_envs, mean_metrics, set_threads
 
 register_configs()
 
@@ -84,6 +84,7 @@ def main(cfg) -> None:
         check_config(cfg)
     except ValueError as err:
         raise SystemExit(f"error: {err}")
+    set_threads(cfg)
     torch.manual_seed(cfg.seed)
 
     # ---- environments: training (vectorised) and evaluation (one episode per env)

@@ -28,7 +28,7 @@ from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
 from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step
-from torchrl_pmic.training import Run, make_envs, mean_metrics
+from torchrl_pmic.training import Run, make_envs, mean_metrics, set_threads
 
 register_configs()
 
@@ -70,6 +70,7 @@ def build_masac(env, cfg):
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="masac_pmic")
 def main(cfg) -> None:
+    set_threads(cfg)
     try:
         check_config(cfg)
         env, eval_env = make_envs(cfg)

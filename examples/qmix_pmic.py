@@ -35,7 +35,7 @@ from torchrl.objectives.multiagent.qmixer import QMixerLoss
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
 from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step, state_key_of
-from torchrl_pmic.training import Run, make_envs, mean_metrics
+from torchrl_pmic.training import Run, make_envs, mean_metrics, set_threads
 
 register_configs()
 
@@ -99,6 +99,7 @@ def with_team_reward(data):
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="qmix_pmic")
 def main(cfg) -> None:
+    set_threads(cfg)
     try:
         check_config(cfg)
         env, eval_env = make_envs(cfg, continuous_actions=False)

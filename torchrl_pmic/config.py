@@ -111,6 +111,7 @@ class CheckpointConfig:
 class MADDPGPMICConfig:
     seed: int = 0
     device: str = "cpu"
+    threads: Optional[int] = None  # torch.set_num_threads; default: the launcher's cpus_per_task, else torch's
     total_frames: int = 640_000  # 200 batches of 3200: about 4 minutes here with PMIC on
     resume: Optional[str] = None  # a run directory or a checkpoint directory
     progress: bool = True  # the tqdm bar
@@ -210,6 +211,7 @@ def check_config(cfg) -> None:
                  "train.actor_lr", "train.critic_lr", "train.max_grad_norm"):
         value = _get(cfg, name)
         need(value >= 0, f"{name} must be >= 0, got {value}")
+    need(cfg.threads is None or cfg.threads >= 1, f"threads must be >= 1 or null, got {cfg.threads}")
     need(0 < cfg.train.gamma <= 1, f"train.gamma must be in (0, 1], got {cfg.train.gamma}")
     need(0 < cfg.train.tau <= 1, f"train.tau must be in (0, 1], got {cfg.train.tau}")
     need(

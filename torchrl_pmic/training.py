@@ -23,7 +23,24 @@ from torchrl_pmic import experiment
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.envs import episode_metrics
 
-__all__ = ["Run", "make_envs", "mean_metrics"]
+__all__ = ["Run", "make_envs", "mean_metrics", "set_threads"]
+
+
+def set_threads(cfg) -> int:
+    """``torch.set_num_threads``: ``cfg.threads``, else the Hydra launcher's ``cpus_per_task``
+    (``hydra/launcher=local`` gives each job of a sweep one thread), else torch's default.
+    Returns the number of threads in use."""
+    import torch
+
+    threads = cfg.threads
+    if threads is None:
+        from hydra.core.hydra_config import HydraConfig
+
+        if HydraConfig.initialized():
+            threads = HydraConfig.get().launcher.get("cpus_per_task")
+    if threads:
+        torch.set_num_threads(int(threads))
+    return torch.get_num_threads()
 
 
 def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float]:

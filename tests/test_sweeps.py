@@ -1,0 +1,102 @@
+"""Seed sweeps through hydra-submitit-launcher, and benchmarks/aggregate.py on runs with known answers."""
+import csv
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _aggregate():
+    spec = importlib.util.spec_from_file_location("aggregate_under_test", ROOT / "benchmarks" / "aggregate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _fake_run(folder: Path, overrides: list[str], returns: list[float], **final) -> None:
+    """A run folder as the examples write it: overrides, the eval curve every 100 frames, the summary."""
+    (folder / ".hydra").mkdir(parents=True)
+    (folder / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
+    scalars = folder / "logs" / "maddpg_pmic" / "scalars" / "eval"
+    scalars.mkdir(parents=True)
+    (scalars / "return.csv").write_text("".join(f"{100 * i},{value}\n" for i, value in enumerate(returns)))
+    summary = {"final_eval_return": returns[-1], **{f"final_eval_{key}": value for key, value in final.items()}}
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    """Two configurations of five seeds: constant curves of 1 (PMIC off), and seeds ending at 0..4 (on)."""
+    for seed in range(5):
+        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=false", "hydra/launcher=local"],
+                  [0.0, 1.0, 1.0], cat_cat=1.0, other=0.0)
+        _fake_run(tmp_path / str(5 + seed), [f"seed={seed}", "pmic.enabled=true"],
+                  [0.0, float(seed), float(seed)], cat_cat=seed / 4, other=1 - seed / 4)
+    return tmp_path
+
+
+def test_runs_are_grouped_by_their_overrides_without_the_seed(sweep):
+    runs = _aggregate().collect(sweep)
+    assert sorted(runs) == ["pmic.enabled=false", "pmic.enabled=true"]
+    assert all(len(members) == 5 for members in runs.values())
+
+
+def test_final_table_has_the_known_means_iqms_and_intervals(sweep, tmp_path):
+    out = tmp_path / "out"
+    table = {row["configuration"]: row for row in _aggregate().main([str(sweep), "--out", str(out)])}
+    off, on = table["pmic.enabled=false"], table["pmic.enabled=true"]
+    assert off["final_mean"] == off["final_iqm"] == off["final_mean_ci_low"] == off["final_mean_ci_high"] == 1.0
+    assert on["final_mean"] == 2.0
+    assert on["final_iqm"] == 2.0  # the middle runs 1, 2, 3
+    assert 0.0 <= on["final_mean_ci_low"] < 2.0 < on["final_mean_ci_high"] <= 4.0
+    assert on["final_iqm_ci_low"] <= 2.0 <= on["final_iqm_ci_high"]
+    assert off["cat_cat"] == 1.0 and on["cat_cat"] == 0.5 and on["other"] == 0.5
+    assert 0.0 <= on["cat_cat_ci_low"] < 0.5 < on["cat_cat_ci_high"] <= 1.0
+    for name in ("curves.csv", "final.csv", "final.md", "curves.png"):
+        assert (out / name).stat().st_size > 0
+    assert "| pmic.enabled=true | 5 | 2.00 [" in (out / "final.md").read_text()
+
+
+def test_curves_have_the_mean_and_a_band_at_every_common_point(sweep, tmp_path):
+    _aggregate().main([str(sweep), "--out", str(tmp_path / "out")])
+    rows = list(csv.DictReader((tmp_path / "out" / "curves.csv").open()))
+    on = [row for row in rows if row["configuration"] == "pmic.enabled=true"]
+    assert [int(row["frames"]) for row in on] == [0, 100, 200]
+    assert [float(row["mean"]) for row in on] == [0.0, 2.0, 2.0]
+    assert float(on[0]["ci_low"]) == float(on[0]["ci_high"]) == 0.0  # every seed starts at 0
+    assert float(on[1]["ci_low"]) < 2.0 < float(on[1]["ci_high"])
+
+
+def test_a_folder_without_runs_is_refused(tmp_path):
+    with pytest.raises(SystemExit, match="no run with a summary.json"):
+        _aggregate().main([str(tmp_path)])
+
+
+def test_a_local_sweep_of_two_seeds_runs_and_aggregates(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("rliable")
+    sweep_dir = tmp_path / "sweep"
+    command = [
+        sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), "-m", "seed=0,1", "hydra/launcher=local",
+        "env.num_envs=4", "collector.frames_per_batch=200", "train.batch_size=64", "train.replay_size=2000",
+        "train.warmup_frames=0", "pmic.warmup=0", "pmic.positive_capacity=100", "pmic.negative_capacity=100",
+        "pmic.batch_size=64", "eval.episodes=2", "eval.interval_frames=200", "checkpoint.enabled=false",
+        "total_frames=400", f"hydra.sweep.dir={sweep_dir}",
+    ]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                            env={**os.environ, "HYDRA_FULL_ERROR": "1"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    summaries = sorted(sweep_dir.glob("*/summary.json"))
+    assert len(summaries) == 2
+    assert sorted(json.loads(p.read_text())["frames"] for p in summaries) == [400, 400]
+    assert (sweep_dir / ".submitit").is_dir()  # the jobs went through submitit
+    table = _aggregate().main([str(sweep_dir)])
+    assert [row["seeds"] for row in table] == [2]
+    assert np.isfinite(table[0]["final_mean"])
