@@ -1,12 +1,13 @@
 """Aggregates a sweep: learning curves with 95 % bootstrap bands and final-performance intervals.
 
     python benchmarks/aggregate.py multirun/2026-12-12/10-00-00
-    python benchmarks/aggregate.py SWEEP --out benchmarks/results/cooperative-navigation --title "..."
+    python benchmarks/aggregate.py SWEEP [SWEEP ...] --out benchmarks/results/cooperative-navigation --title "..."
 
 A sweep folder holds one folder per run (Hydra's multirun layout: ``0/``, ``1/``, ...),
 each with ``.hydra/overrides.yaml``, ``summary.json`` and the CSV logs
 (``logs/<example>/scalars/eval/return.csv``). Runs are grouped into configurations by
-their overrides without ``seed`` (and without the launcher choice); each seed is one run.
+their overrides without ``seed``, the launcher choice and the overrides all runs share;
+each seed is one run.
 
 Writes into ``--out`` (default: the sweep folder):
 
@@ -31,14 +32,13 @@ BOOTSTRAP_SAMPLES = 2000
 IGNORED_OVERRIDES = ("seed=", "hydra/launcher=", "hydra.", "progress=", "logger=")
 
 
-def configuration_of(run_dir: Path) -> str:
-    """The run's overrides without the seed (and launcher), joined: the configuration label."""
+def overrides_of(run_dir: Path) -> list[str]:
+    """The run's overrides without the seed and the launcher."""
     overrides_file = run_dir / ".hydra" / "overrides.yaml"
     if not overrides_file.exists():
         raise FileNotFoundError(f"{run_dir}: no .hydra/overrides.yaml; is this a Hydra run folder?")
     overrides = [line.strip()[2:] for line in overrides_file.read_text().splitlines() if line.strip().startswith("- ")]
-    kept = [item for item in overrides if not item.startswith(IGNORED_OVERRIDES)]
-    return " ".join(sorted(kept)) or "defaults"
+    return sorted(item for item in overrides if not item.startswith(IGNORED_OVERRIDES))
 
 
 def read_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -52,17 +52,21 @@ def read_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     return frames, values
 
 
-def collect(sweep: Path) -> dict[str, list[dict]]:
-    """``{configuration: [run, ...]}``, a run being ``{"dir", "frames", "returns", "summary"}``."""
-    runs: dict[str, list[dict]] = {}
-    run_dirs = sorted(p.parent for p in sweep.rglob("summary.json"))
+def collect(*sweeps: Path) -> dict[str, list[dict]]:
+    """``{configuration: [run, ...]}`` over every run under ``sweeps``, a run being
+    ``{"dir", "frames", "returns", "summary"}``. A configuration is named by its overrides
+    without the seed, the launcher, and the overrides every run shares."""
+    run_dirs = sorted(p.parent for sweep in sweeps for p in Path(sweep).rglob("summary.json"))
     if not run_dirs:
-        raise SystemExit(f"error: no run with a summary.json under {sweep}")
+        raise SystemExit(f"error: no run with a summary.json under {', '.join(map(str, sweeps))}")
+    overrides = {run_dir: overrides_of(run_dir) for run_dir in run_dirs}
+    shared = set.intersection(*(set(items) for items in overrides.values())) if len(run_dirs) > 1 else set()
+    runs: dict[str, list[dict]] = {}
     for run_dir in run_dirs:
         frames, returns = read_curve(run_dir)
         summary = json.loads((run_dir / "summary.json").read_text())
-        runs.setdefault(configuration_of(run_dir), []).append(
-            {"dir": run_dir, "frames": frames, "returns": returns, "summary": summary})
+        label = " ".join(item for item in overrides[run_dir] if item not in shared) or "defaults"
+        runs.setdefault(label, []).append({"dir": run_dir, "frames": frames, "returns": returns, "summary": summary})
     return runs
 
 
@@ -166,14 +170,14 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
 
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("sweep", type=Path, help="a multirun folder (one sub-folder per run)")
+    parser.add_argument("sweeps", type=Path, nargs="+", help="multirun folders (one sub-folder per run)")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: the sweep folder)")
     parser.add_argument("--title", default=None, help="the plot's title (default: the sweep folder's name)")
     parser.add_argument("--seed", type=int, default=0, help="the bootstrap's seed")
     args = parser.parse_args(argv)
-    out = args.out or args.sweep
+    out = args.out or args.sweeps[0]
     out.mkdir(parents=True, exist_ok=True)
-    runs = collect(args.sweep)
+    runs = collect(*args.sweeps)
     rng = np.random.default_rng(args.seed)
     curve_rows = curves(runs, rng)
     table = final_table(runs, rng, args.seed)
@@ -181,7 +185,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     write_csv(out / "final.csv", table)
     text = markdown(table)
     (out / "final.md").write_text(text + "\n")
-    plot(curve_rows, out / "curves.png", args.title or args.sweep.name)
+    plot(curve_rows, out / "curves.png", args.title or args.sweeps[0].name)
     print(text)
     return table
 

@@ -238,13 +238,14 @@ def main():
         time_examples(args.examples, args.example_frames, args.repeats, args.seed)
 
 
-def example_seconds(example: str, pmic: bool, frames: int, seed: int) -> float:
-    """One run of ``examples/<example>_pmic.py`` (VMAS simple_spread); its training seconds."""
+def example_seconds(example: str, pmic: bool, frames: int, seed: int, overrides: tuple[str, ...] = ()) -> float:
+    """One run of ``examples/<example>_pmic.py`` (VMAS simple_spread unless ``overrides`` say
+    otherwise) without evaluation, checkpoints or logger; its own training seconds."""
     script = Path(__file__).resolve().parents[1] / "examples" / f"{example}_pmic.py"
     out = Path("outputs") / "overhead" / f"{example}-{'pmic' if pmic else 'plain'}"
     command = [sys.executable, str(script), f"pmic.enabled={str(pmic).lower()}", f"total_frames={frames}",
                f"seed={seed}", "eval.interval_frames=0", "checkpoint.enabled=false", "logger=none",
-               "progress=false", f"hydra.run.dir={out}"]
+               "progress=false", f"hydra.run.dir={out}", *overrides]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     if result.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed:\n{result.stderr[-2000:]}")

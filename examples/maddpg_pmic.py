@@ -34,7 +34,7 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
-from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step
+from torchrl_pmic.recipe import build_replay_and_pmic, update_step
 from torchrl_pmic.training import Run, make_envs, mean_metrics, set_threads
 
 register_configs()
@@ -138,16 +138,10 @@ def main(cfg) -> None:
         metrics = {}
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
             records = []
-            for _ in range(updates_per_batch):
+            for _ in range(updates_per_batch):  # estimators every pmic.interval, then MADDPG on a shaped batch
                 run.updates += 1
-                record = {}
-                if mi_loss is not None and run.updates % cfg.pmic.interval == 0:
-                    record.update(estimator_step(replay, mi_loss, mi_optim, cfg.pmic))
-                batch = replay.sample()
-                record.update(maddpg_step(batch).detach())
-                if mi_loss is not None:
-                    record["pmic_bonus"] = batch["next", "pmic_reward"].mean().detach()
-                records.append(record)
+                records.append(update_step(replay, maddpg_step, mi_loss=mi_loss, mi_optim=mi_optim,
+                                           pmic_cfg=cfg.pmic, update=run.updates))
             metrics = mean_metrics(records)
         if run.end_batch(data, metrics):  # a checkpoint was written: collect on from its RNG state
             collector.shutdown()

@@ -35,9 +35,9 @@ def _fake_run(folder: Path, overrides: list[str], returns: list[float], **final)
 def sweep(tmp_path):
     """Two configurations of five seeds: constant curves of 1 (PMIC off), and seeds ending at 0..4 (on)."""
     for seed in range(5):
-        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=false", "hydra/launcher=local"],
+        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=false", "hydra/launcher=local", "env=x"],
                   [0.0, 1.0, 1.0], cat_cat=1.0, other=0.0)
-        _fake_run(tmp_path / str(5 + seed), [f"seed={seed}", "pmic.enabled=true"],
+        _fake_run(tmp_path / str(5 + seed), [f"seed={seed}", "pmic.enabled=true", "env=x"],
                   [0.0, float(seed), float(seed)], cat_cat=seed / 4, other=1 - seed / 4)
     return tmp_path
 

@@ -15,7 +15,7 @@ from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
 from torchrl_pmic.objectives import DualMILoss
 from torchrl_pmic.transforms import PMICRewardTransform
 
-__all__ = ["build_replay_and_pmic", "estimator_step", "state_key_of"]
+__all__ = ["build_replay_and_pmic", "estimator_step", "state_key_of", "update_step"]
 
 
 def state_key_of(env) -> NestedKey:
@@ -103,3 +103,28 @@ def estimator_step(replay, mi_loss: DualMILoss, optimizer: torch.optim.Optimizer
         optimizer.step()
         optimizer.zero_grad()
     return {key: value.detach() for key, value in out.items()}
+
+
+def update_step(replay, algorithm_step, *, mi_loss: DualMILoss | None, mi_optim, pmic_cfg, update: int) -> dict:
+    """One PMIC update: the estimators every ``pmic_cfg.interval`` updates, then the
+    algorithm's own step on a sampled batch, whose reward the transform has shaped.
+
+    Args:
+        replay: the replay buffer (with :class:`~torchrl_pmic.PMICRewardTransform` when PMIC is on).
+        algorithm_step (callable): ``batch -> losses`` (a tensordict), e.g. a DDPG, QMIX or SAC step.
+        mi_loss, mi_optim: from :func:`build_replay_and_pmic`, ``None`` with PMIC off.
+        pmic_cfg: the ``pmic`` config node.
+        update (int): this update's number, counted from 1.
+
+    Returns:
+        dict: the algorithm's losses, the estimators' (when they ran) and ``pmic_bonus``, the
+        batch's mean bonus.
+    """
+    record = {}
+    if mi_loss is not None and update % pmic_cfg.interval == 0:
+        record.update(estimator_step(replay, mi_loss, mi_optim, pmic_cfg))
+    batch = replay.sample()
+    record.update(algorithm_step(batch).detach())
+    if mi_loss is not None:
+        record["pmic_bonus"] = batch["next", "pmic_reward"].mean().detach()
+    return record

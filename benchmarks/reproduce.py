@@ -1,0 +1,110 @@
+"""The paper's experiments, one command each: a Hydra sweep on submitit, then the aggregate.
+
+    python benchmarks/reproduce.py wildlife_rescue          # MADDPG, PMIC-MADDPG, maximise-only
+    python benchmarks/reproduce.py cooperative_navigation   # MADDPG vs PMIC-MADDPG
+    python benchmarks/reproduce.py predator_prey            # 3 predators, MADDPG vs PMIC-MADDPG
+    python benchmarks/reproduce.py ablations                # cooperative navigation: w/o Du-PCB, alpha=0, beta=0
+    python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
+
+Each experiment runs ``examples/maddpg_pmic.py -m ...`` once per group of configurations
+(``hydra/launcher=local`` by default: every job at once, one torch thread each; ``slurm``
+sends the same jobs to a cluster), into ``outputs/reproduce/<experiment>/<group>``. It then
+copies each run's overrides, summary and evaluation CSVs into
+``benchmarks/results/<experiment>/runs/`` (the committed run data) and writes the
+aggregate there with ``benchmarks/aggregate.py`` (curves, final table with intervals).
+``benchmarks/write_results.py`` turns every aggregate into ``docs/RESULTS.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+
+#: experiment -> (fixed overrides, {group: overrides swept or set}, default frames, title)
+EXPERIMENTS = {
+    "wildlife_rescue": (
+        ["env=wildlife_rescue"],
+        {"maddpg_and_pmic": ["pmic.enabled=true,false"], "maximise_only": ["pmic.beta=0"]},
+        192_000, "Wildlife Rescue: MADDPG, PMIC-MADDPG, maximise-only (beta=0)",
+    ),
+    "cooperative_navigation": (
+        ["env=cooperative_navigation"], {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
+        192_000, "Cooperative Navigation (paper's reward): MADDPG vs PMIC-MADDPG",
+    ),
+    "predator_prey": (
+        ["env=predator_prey"], {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
+        192_000, "Predator-Prey, 3 predators: MADDPG vs PMIC-MADDPG",
+    ),
+    "ablations": (
+        ["env=cooperative_navigation"],
+        {"full_and_ablations": ["pmic.dual_buffer=true,false"], "minimise_only": ["pmic.alpha=0"],
+         "maximise_only": ["pmic.beta=0"]},
+        192_000, "Ablations on Cooperative Navigation: w/o Du-PCB, minimise-only, maximise-only, full",
+    ),
+}
+
+
+def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
+    """Copies every run's overrides, summary and eval CSVs; returns how many runs it copied."""
+    runs = sorted((p.parent for p in sweep.glob("*/summary.json")), key=lambda p: int(p.name))
+    for i, run in enumerate(runs):
+        target = destination / f"{offset + i:03d}"
+        (target / ".hydra").mkdir(parents=True, exist_ok=True)
+        shutil.copy(run / ".hydra" / "overrides.yaml", target / ".hydra" / "overrides.yaml")
+        shutil.copy(run / "summary.json", target / "summary.json")
+        for csv_file in run.glob("logs/*/scalars/eval/*.csv"):
+            relative = csv_file.relative_to(run)
+            (target / relative.parent).mkdir(parents=True, exist_ok=True)
+            shutil.copy(csv_file, target / relative)
+    return len(runs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    parser.add_argument("--seeds", default="0,1,2,3,4")
+    parser.add_argument("--frames", type=int, default=None, help="frames per run (default: the experiment's)")
+    parser.add_argument("--launcher", default="local", choices=["local", "slurm"])
+    parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run")
+    args = parser.parse_args()
+    fixed, groups, default_frames, title = EXPERIMENTS[args.experiment]
+    frames = args.frames or default_frames
+    eval_every = frames // 10
+    out = RESULTS / args.experiment
+    if (out / "runs").exists():
+        shutil.rmtree(out / "runs")
+    copied = 0
+    started = time.time()
+    for group, overrides in groups.items():
+        sweep = ROOT / "outputs" / "reproduce" / args.experiment / group
+        if sweep.exists():
+            shutil.rmtree(sweep)
+        command = [sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), "-m", f"seed={args.seeds}",
+                   *fixed, *overrides, f"total_frames={frames}", f"eval.interval_frames={eval_every}",
+                   "checkpoint.interval_frames=0", "progress=false", f"hydra/launcher={args.launcher}",
+                   f"hydra.sweep.dir={sweep}", *args.extra]
+        print("$", " ".join(command[1:]), flush=True)
+        subprocess.run(command, check=True, cwd=ROOT)
+        copied += keep_run_data(sweep, out / "runs", copied)
+    wall = time.time() - started
+    (out / "experiment.json").write_text(json.dumps({
+        "experiment": args.experiment, "title": title, "frames_per_run": frames, "seeds": args.seeds,
+        "launcher": args.launcher, "runs": copied, "wall_seconds": round(wall, 1),
+        "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
+        "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"],
+    }, indent=2) + "\n")
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "aggregate.py"), str(out / "runs"), "--out", str(out),
+                    "--title", title], check=True)
+
+
+if __name__ == "__main__":
+    main()

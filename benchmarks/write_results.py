@@ -1,0 +1,192 @@
+"""Writes docs/RESULTS.md from the committed results: every number in it comes from a file.
+
+    python benchmarks/write_results.py
+
+Reads ``benchmarks/results/<experiment>/`` (``experiment.json``, ``final.csv``,
+``curves.png``, and for Wildlife Rescue ``mi_by_behaviour.csv``) as written by
+``benchmarks/reproduce.py`` and ``benchmarks/wildlife_mi.py``, and
+``benchmarks/results/time-table.csv`` from ``benchmarks/time_table.py``. The paper's
+figures are those of ``../shared/REFERENCE-NOTES.md`` (read off the authors' plots), kept
+in :data:`PAPER` below with that source. An experiment without results is listed as not
+yet run.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+OUT = ROOT / "docs" / "RESULTS.md"
+
+#: Final training returns read off the authors' plots (REFERENCE-NOTES.md), and the paper's time table.
+PAPER = {
+    "wildlife_rescue": {"MADDPG": 4.3, "PMIC-MADDPG": 8},
+    "cooperative_navigation": {"MADDPG": -143, "PMIC-MADDPG": -113},
+    "predator_prey": {"MADDPG": 31, "PMIC-MADDPG": 42},
+    "time_table": {"MADDPG s/1000 steps": 24.43, "PMIC-MADDPG s/1000 steps": 30.96},
+}
+LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "pmic.beta=0": "maximise-only (beta=0)",
+          "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB",
+          "pmic.dual_buffer=True": "PMIC-MADDPG (full)"}
+SCALE_NOTES = {
+    "cooperative_navigation": (
+        "Scale: our `cooperative_navigation` return is the paper's team reward summed over the 25 steps "
+        "(random policy about -44). The authors' -143 and -113 look like a return summed over the three agents "
+        "as well, so the two columns are not on one scale; compare the ordering, not the values."),
+    "predator_prey": (
+        "Scale: +10 per predator-prey contact per step, shared by the team, summed over 25 steps; the authors' "
+        "plot appears to use the same reward."),
+    "wildlife_rescue": (
+        "Scale: one end-of-episode payment from the paper's matrix; the authors' plot shows the same quantity."),
+}
+
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def label(configuration: str) -> str:
+    return LABELS.get(configuration, configuration)
+
+
+def interval(row: dict, name: str, digits: int = 2) -> str:
+    return f"{float(row[name]):.{digits}f} [{float(row[name + '_ci_low']):.{digits}f}, " \
+           f"{float(row[name + '_ci_high']):.{digits}f}]"
+
+
+def verdict(rows: dict[str, dict], a: str, b: str) -> str:
+    """Plain words on two configurations' final means and whether their 95 % intervals overlap."""
+    if a not in rows or b not in rows:
+        return ""
+    ra, rb = rows[a], rows[b]
+    ma, mb = float(ra["final_mean"]), float(rb["final_mean"])
+    overlap = float(ra["final_mean_ci_low"]) <= float(rb["final_mean_ci_high"]) and \
+        float(rb["final_mean_ci_low"]) <= float(ra["final_mean_ci_high"])
+    order = "higher" if ma > mb else "lower" if ma < mb else "equal"
+    tail = ("the 95 % intervals overlap, so this budget does not separate them" if overlap else
+            "the 95 % intervals do not overlap")
+    return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
+
+
+def experiment_section(name: str, heading: str, notes: str) -> list[str]:
+    folder = RESULTS / name
+    lines = [f"## {heading}", ""]
+    if not (folder / "final.csv").exists():
+        return lines + [f"Not yet run: `python benchmarks/reproduce.py {name}`.", ""]
+    meta = json.loads((folder / "experiment.json").read_text())
+    table = read_csv(folder / "final.csv")
+    rows = {row["configuration"]: row for row in table}
+    lines += [
+        f"- Command: `{meta['commands'][0]}`",
+        f"- Budget: {meta['frames_per_run']} frames per run, seeds {meta['seeds']} "
+        f"({meta['runs']} runs), launcher `{meta['launcher']}`; wall time {meta['wall_seconds'] / 60:.1f} min on "
+        f"{meta.get('machine', 'this machine')}.",
+        f"- Data: `benchmarks/results/{name}/runs/` (each run's overrides, summary and evaluation CSVs); "
+        f"aggregate: `final.csv`, `curves.csv`.",
+        "",
+    ]
+    extra = [key for key in table[0] if key not in ("configuration", "seeds") and not key.startswith("final_")
+             and not key.endswith(("_ci_low", "_ci_high"))]
+    header = ["configuration", "seeds", "final eval return, mean [95% CI]", "IQM [95% CI]",
+              *[f"{key} [95% CI]" for key in extra]]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in table:
+        cells = [label(row["configuration"]), row["seeds"], interval(row, "final_mean"), interval(row, "final_iqm"),
+                 *[interval(row, key) for key in extra]]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", f"![learning curves]({os.path.relpath(folder / 'curves.png', OUT.parent)})", ""]
+    if name in PAPER:
+        paper = ", ".join(f"{key} {value}" for key, value in PAPER[name].items())
+        lines += [f"The paper (final training return read off its plot): {paper}."]
+        if name in SCALE_NOTES:
+            lines += ["", SCALE_NOTES[name]]
+        lines += [""]
+    comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False")]
+    if name == "ablations":
+        comparisons = [verdict(rows, "pmic.dual_buffer=True", other)
+                       for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0")]
+    if name == "wildlife_rescue":
+        comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
+    lines += [f"Ours: {text}" for text in comparisons if text] + [""]
+    if notes:
+        lines += [notes, ""]
+    return lines
+
+
+def mi_section() -> list[str]:
+    path = RESULTS / "wildlife_rescue" / "mi_by_behaviour.csv"
+    lines = ["## What the trained estimators say about each joint behaviour (Fig. 1d in miniature)", ""]
+    if not path.exists():
+        return lines + ["Not yet run: `python benchmarks/wildlife_mi.py outputs/reproduce/wildlife_rescue/"
+                        "maddpg_and_pmic --out benchmarks/results/wildlife_rescue`.", ""]
+    rows = read_csv(path)
+    behaviours = list(dict.fromkeys(row["behaviour"] for row in rows))
+    lines += ["Each PMIC-MADDPG run's final MINE (trained on D+) and CLUB (trained on D-), on transitions of "
+              "scripted joint behaviours (`benchmarks/wildlife_mi.py`); mean over the runs [95% bootstrap CI], nats.",
+              "", "| behaviour | MINE | CLUB |", "|---|---|---|"]
+    for behaviour in behaviours:
+        cells = {row["estimator"]: row for row in rows if row["behaviour"] == behaviour}
+        lines.append(f"| {behaviour} | " + " | ".join(
+            f"{float(cells[e]['mean']):.3f} [{float(cells[e]['ci_low']):.3f}, {float(cells[e]['ci_high']):.3f}]"
+            for e in ("MINE", "CLUB")) + " |")
+    lines += ["", "![MI by behaviour](../benchmarks/results/wildlife_rescue/mi_by_behaviour.png)", "",
+              "The paper's Fig. 1d shows MINE's estimate highest on the optimal behaviour. Here MINE is "
+              "trained on whatever D+ held at the end of a short run, so it measures correlation on the "
+              "behaviours the agents reached, which need not include tiger/tiger.", ""]
+    return lines
+
+
+def time_section() -> list[str]:
+    path = RESULTS / "time-table.csv"
+    lines = ["## Time per 1000 frames (the paper's time table)", ""]
+    if not path.exists():
+        return lines + ["Not yet run: `python benchmarks/time_table.py`.", ""]
+    rows = read_csv(path)
+    paper = PAPER["time_table"]
+    lines += ["`python benchmarks/time_table.py` (runs alternate, median of the repeats, each run's own "
+              "training clock; nothing else running):", "",
+              "| env | MADDPG s/1000 | PMIC-MADDPG s/1000 | ratio | frames per run | repeats | torch threads |",
+              "|---|---|---|---|---|---|---|"]
+    for row in rows:
+        lines.append(f"| {row['env']} | {row['maddpg_s_per_1000']} | {row['pmic_maddpg_s_per_1000']} | "
+                     f"{row['ratio']}x | {row['frames_per_run']} | {row['repeats']} | {row['torch_threads']} |")
+    ratio = paper["PMIC-MADDPG s/1000 steps"] / paper["MADDPG s/1000 steps"]
+    lines += ["", f"The paper, HalfCheetah 6x1: MADDPG {paper['MADDPG s/1000 steps']} s, PMIC-MADDPG "
+              f"{paper['PMIC-MADDPG s/1000 steps']} s per 1000 steps ({ratio:.2f}x), on its own hardware.", ""]
+    return lines
+
+
+def main() -> None:
+    lines = [
+        "# Results",
+        "",
+        "Written by `python benchmarks/write_results.py` from the files under `benchmarks/results/`; "
+        "no number below is typed by hand. Each experiment is one command (`benchmarks/reproduce.py`), "
+        "a Hydra sweep over seeds on hydra-submitit-launcher, aggregated by `benchmarks/aggregate.py` "
+        "(mean and IQM with 95% stratified-bootstrap intervals from `rliable`; curves with 95% "
+        "percentile-bootstrap bands over seeds). Budgets are far below the paper's (millions of "
+        "steps): these runs show what a few minutes per seed on a 2-core CPU give, not the paper's "
+        "asymptotic numbers.",
+        "",
+    ]
+    lines += experiment_section(
+        "wildlife_rescue", "Wildlife Rescue (the paper's Fig. 1c and 1e)",
+        "Joint-behaviour columns: the fraction of each run's final evaluation episodes (32 deterministic "
+        "episodes) that ended tiger/tiger, deer/deer, cat/cat or otherwise, mean over seeds [95% CI]. The "
+        "paper reports PMIC-MADDPG reaching tiger/tiger most often and MADDPG settling on safer behaviours.")
+    lines += mi_section()
+    lines += experiment_section("cooperative_navigation", "Cooperative Navigation", "")
+    lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "")
+    lines += experiment_section("ablations", "Ablations on Cooperative Navigation", "")
+    lines += time_section()
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text("\n".join(lines).rstrip() + "\n")
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
