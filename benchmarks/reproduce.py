@@ -4,6 +4,7 @@
     python benchmarks/reproduce.py cooperative_navigation   # MADDPG vs PMIC-MADDPG
     python benchmarks/reproduce.py predator_prey            # 3 predators, MADDPG vs PMIC-MADDPG
     python benchmarks/reproduce.py ablations                # cooperative navigation: w/o Du-PCB, alpha=0, beta=0
+                                                            # (with cooperative_navigation's runs as the full method)
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
 
 Each experiment runs ``examples/maddpg_pmic.py -m ...`` once per group of configurations
@@ -46,11 +47,13 @@ EXPERIMENTS = {
     ),
     "ablations": (
         ["env=cooperative_navigation"],
-        {"full_and_ablations": ["pmic.dual_buffer=true,false"], "minimise_only": ["pmic.alpha=0"],
+        {"without_du_pcb": ["pmic.dual_buffer=false"], "minimise_only": ["pmic.alpha=0"],
          "maximise_only": ["pmic.beta=0"]},
         192_000, "Ablations on Cooperative Navigation: w/o Du-PCB, minimise-only, maximise-only, full",
     ),
 }
+#: experiments whose runs an experiment's aggregate includes (the full method and MADDPG, run once)
+REUSE = {"ablations": ["cooperative_navigation"]}
 
 
 def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
@@ -102,8 +105,13 @@ def main() -> None:
         "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
         "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"],
     }, indent=2) + "\n")
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "aggregate.py"), str(out / "runs"), "--out", str(out),
-                    "--title", title], check=True)
+    reused = [RESULTS / name / "runs" for name in REUSE.get(args.experiment, [])]
+    for folder in reused:
+        if not folder.exists():
+            raise SystemExit(f"error: {args.experiment} reuses {folder}: run `python benchmarks/reproduce.py "
+                             f"{folder.parent.name}` first (same --frames)")
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "aggregate.py"), str(out / "runs"), *map(str, reused),
+                    "--out", str(out), "--title", title], check=True)
 
 
 if __name__ == "__main__":

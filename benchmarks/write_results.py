@@ -29,8 +29,7 @@ PAPER = {
     "time_table": {"MADDPG s/1000 steps": 24.43, "PMIC-MADDPG s/1000 steps": 30.96},
 }
 LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "pmic.beta=0": "maximise-only (beta=0)",
-          "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB",
-          "pmic.dual_buffer=True": "PMIC-MADDPG (full)"}
+          "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB"}
 SCALE_NOTES = {
     "cooperative_navigation": (
         "Scale: our `cooperative_navigation` return is the paper's team reward summed over the 25 steps "
@@ -107,8 +106,8 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
         lines += [""]
     comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False")]
     if name == "ablations":
-        comparisons = [verdict(rows, "pmic.dual_buffer=True", other)
-                       for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0")]
+        comparisons = [verdict(rows, "pmic.enabled=True", other)
+                       for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0", "pmic.enabled=False")]
     if name == "wildlife_rescue":
         comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
     lines += [f"Ours: {text}" for text in comparisons if text] + [""]
