@@ -12,6 +12,7 @@ yet run.
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import os
@@ -132,7 +133,8 @@ def mi_section() -> list[str]:
         lines.append(f"| {behaviour} | " + " | ".join(
             f"{float(cells[e]['mean']):.3f} [{float(cells[e]['ci_low']):.3f}, {float(cells[e]['ci_high']):.3f}]"
             for e in ("MINE", "CLUB")) + " |")
-    lines += ["", "![MI by behaviour](../benchmarks/results/wildlife_rescue/mi_by_behaviour.png)", "",
+    picture = os.path.relpath(RESULTS / "wildlife_rescue" / "mi_by_behaviour.png", OUT.parent)
+    lines += ["", f"![MI by behaviour]({picture})", "",
               "The paper's Fig. 1d shows MINE's estimate highest on the optimal behaviour. Here MINE is "
               "trained on whatever D+ held at the end of a short run, so it measures correlation on the "
               "behaviours the agents reached, which need not include tiger/tiger.", ""]
@@ -159,7 +161,13 @@ def time_section() -> list[str]:
     return lines
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    global RESULTS, OUT
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+    RESULTS, OUT = args.results, args.out
     lines = [
         "# Results",
         "",

@@ -35,23 +35,23 @@ def _fake_run(folder: Path, overrides: list[str], returns: list[float], **final)
 def sweep(tmp_path):
     """Two configurations of five seeds: constant curves of 1 (PMIC off), and seeds ending at 0..4 (on)."""
     for seed in range(5):
-        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=false", "hydra/launcher=local", "env=x"],
+        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=False", "hydra/launcher=local", "env=x"],
                   [0.0, 1.0, 1.0], cat_cat=1.0, other=0.0)
-        _fake_run(tmp_path / str(5 + seed), [f"seed={seed}", "pmic.enabled=true", "env=x"],
+        _fake_run(tmp_path / str(5 + seed), [f"seed={seed}", "pmic.enabled=True", "env=x"],
                   [0.0, float(seed), float(seed)], cat_cat=seed / 4, other=1 - seed / 4)
     return tmp_path
 
 
 def test_runs_are_grouped_by_their_overrides_without_the_seed(sweep):
     runs = _aggregate().collect(sweep)
-    assert sorted(runs) == ["pmic.enabled=false", "pmic.enabled=true"]
+    assert sorted(runs) == ["pmic.enabled=False", "pmic.enabled=True"]
     assert all(len(members) == 5 for members in runs.values())
 
 
 def test_final_table_has_the_known_means_iqms_and_intervals(sweep, tmp_path):
     out = tmp_path / "out"
     table = {row["configuration"]: row for row in _aggregate().main([str(sweep), "--out", str(out)])}
-    off, on = table["pmic.enabled=false"], table["pmic.enabled=true"]
+    off, on = table["pmic.enabled=False"], table["pmic.enabled=True"]
     assert off["final_mean"] == off["final_iqm"] == off["final_mean_ci_low"] == off["final_mean_ci_high"] == 1.0
     assert on["final_mean"] == 2.0
     assert on["final_iqm"] == 2.0  # the middle runs 1, 2, 3
@@ -61,13 +61,13 @@ def test_final_table_has_the_known_means_iqms_and_intervals(sweep, tmp_path):
     assert 0.0 <= on["cat_cat_ci_low"] < 0.5 < on["cat_cat_ci_high"] <= 1.0
     for name in ("curves.csv", "final.csv", "final.md", "curves.png"):
         assert (out / name).stat().st_size > 0
-    assert "| pmic.enabled=true | 5 | 2.00 [" in (out / "final.md").read_text()
+    assert "| pmic.enabled=True | 5 | 2.00 [" in (out / "final.md").read_text()
 
 
 def test_curves_have_the_mean_and_a_band_at_every_common_point(sweep, tmp_path):
     _aggregate().main([str(sweep), "--out", str(tmp_path / "out")])
     rows = list(csv.DictReader((tmp_path / "out" / "curves.csv").open()))
-    on = [row for row in rows if row["configuration"] == "pmic.enabled=true"]
+    on = [row for row in rows if row["configuration"] == "pmic.enabled=True"]
     assert [int(row["frames"]) for row in on] == [0, 100, 200]
     assert [float(row["mean"]) for row in on] == [0.0, 2.0, 2.0]
     assert float(on[0]["ci_low"]) == float(on[0]["ci_high"]) == 0.0  # every seed starts at 0
@@ -100,3 +100,22 @@ def test_a_local_sweep_of_two_seeds_runs_and_aggregates(tmp_path):
     table = _aggregate().main([str(sweep_dir)])
     assert [row["seeds"] for row in table] == [2]
     assert np.isfinite(table[0]["final_mean"])
+
+
+def test_results_page_is_written_from_the_files(sweep, tmp_path):
+    spec = importlib.util.spec_from_file_location("write_results_under_test", ROOT / "benchmarks" / "write_results.py")
+    write_results = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(write_results)
+    results = tmp_path / "results"
+    experiment = results / "cooperative_navigation"
+    _aggregate().main([str(sweep), "--out", str(experiment)])
+    (experiment / "experiment.json").write_text(json.dumps({
+        "frames_per_run": 300, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 60.0,
+        "commands": ["python benchmarks/reproduce.py cooperative_navigation"]}))
+    page = tmp_path / "docs" / "RESULTS.md"
+    write_results.main(["--results", str(results), "--out", str(page)])
+    text = page.read_text()
+    assert "| PMIC-MADDPG | 5 | 2.00 [" in text and "| MADDPG | 5 | 1.00 [1.00, 1.00]" in text
+    assert "PMIC-MADDPG's final mean (2.00) is higher than MADDPG's (1.00)" in text
+    assert "Not yet run: `python benchmarks/reproduce.py wildlife_rescue`" in text
+    assert "![learning curves](../results/cooperative_navigation/curves.png)" in text
