@@ -160,7 +160,9 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
         ax.plot(frames, [row["mean"] for row in mine], label=f"{config} (n={mine[0]['seeds']})")
         ax.fill_between(frames, [row["ci_low"] for row in mine], [row["ci_high"] for row in mine], alpha=0.25)
     ax.set_xlabel("frames")
-    ax.set_ylabel("evaluation return (mean over seeds, 95% bootstrap band)")
+    ax.set_ylabel("evaluation return")
+    ax.text(0.99, 0.99, "mean over seeds, 95% bootstrap band", transform=ax.transAxes, fontsize=7,
+            ha="right", va="top")
     ax.set_title(title)
     ax.legend(fontsize=7)
     fig.tight_layout()
