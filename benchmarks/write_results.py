@@ -33,8 +33,8 @@ LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "p
           "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB"}
 SCALE_NOTES = {
     "cooperative_navigation": (
-        "Scale: our `cooperative_navigation` return is the paper's team reward summed over the 25 steps "
-        "(random policy about -44). The authors' -143 and -113 look like a return summed over the three agents "
+        "Scale: our `cooperative_navigation` return is the paper's team reward summed over the 25 steps. "
+        "The authors' -143 and -113 look like a return summed over the three agents "
         "as well, so the two columns are not on one scale; compare the ordering, not the values."),
     "predator_prey": (
         "Scale: +10 per predator-prey contact per step, shared by the team, summed over 25 steps; the authors' "
@@ -98,6 +98,14 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
         cells = [label(row["configuration"]), row["seeds"], interval(row, "final_mean"), interval(row, "final_iqm"),
                  *[interval(row, key) for key in extra]]
         lines.append("| " + " | ".join(cells) + " |")
+    randoms = [json.loads(path.read_text()).get("random_return") for path in sorted(folder.glob("runs/*/summary.json"))]
+    randoms = [value for value in randoms if value is not None]
+    if randoms:
+        random_mean = sum(randoms) / len(randoms)
+        above = [label(row["configuration"]) for row in table if float(row["final_mean_ci_low"]) > random_mean]
+        lines += ["", f"A random policy, on each run's evaluation envs: mean return {random_mean:.2f} over the "
+                      f"{len(randoms)} runs. Final return clearly above it (95% interval entirely above): "
+                      f"{', '.join(above) if above else 'none of the configurations'}."]
     lines += ["", f"![learning curves]({os.path.relpath(folder / 'curves.png', OUT.parent)})", ""]
     if name in PAPER:
         paper = ", ".join(f"{key} {value}" for key, value in PAPER[name].items())
@@ -136,8 +144,10 @@ def mi_section() -> list[str]:
     picture = os.path.relpath(RESULTS / "wildlife_rescue" / "mi_by_behaviour.png", OUT.parent)
     lines += ["", f"![MI by behaviour]({picture})", "",
               "The paper's Fig. 1d shows MINE's estimate highest on the optimal behaviour. Here MINE is "
-              "trained on whatever D+ held at the end of a short run, so it measures correlation on the "
-              "behaviours the agents reached, which need not include tiger/tiger.", ""]
+              "trained on whatever D+ held at the end of a short run (the table above says which joint "
+              "behaviours the PMIC policies reached); the scripted full-force trajectories lie outside the state-action region it was "
+              "trained on, where its critic extrapolates (hence large negative lower bounds). Read this "
+              "table as a check of the pipeline, not as a reproduction of Fig. 1d.", ""]
     return lines
 
 
