@@ -200,6 +200,22 @@ def main(argv: list[str] | None = None) -> None:
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "")
     lines += experiment_section("ablations", "Ablations on Cooperative Navigation", "")
     lines += time_section()
+    lines += [
+        "## Where we differ from the paper, and why",
+        "",
+        "- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
+        "the frames of the table above, so that an experiment fits in minutes on 2 CPU cores. At these "
+        "budgets the learning curves have barely left the random policy's level, and no comparison "
+        "between PMIC-MADDPG and MADDPG is separated by its intervals. This is a statement about the "
+        "budget, not a refutation of the paper: rerun with `--frames` raised (the commands above) to test "
+        "the claims.",
+        "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
+        "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
+        "settings (`conf/env/wildlife_rescue.yaml`).",
+        "- **Reward scales** differ where noted under each experiment.",
+        "- **The time table** is measured on this machine, the paper's on its own; compare the ratios.",
+        "",
+    ]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines).rstrip() + "\n")
     print(f"wrote {OUT}")
