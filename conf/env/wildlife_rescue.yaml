@@ -4,7 +4,8 @@
 # VMAS, vectorised. `+env.kwargs.continuous_actions=false` gives the discrete variant.
 # From the paper's appendix for Wildlife Rescue: MINE/CLUB lr 1e-3, replay 3e5, D+ and D- 6000
 # transitions; alpha and beta from its table ("Wildlife Rescue", PMIC-MADDPG).
-# Where this file departs from the paper's MPE settings (measured with MADDPG, 288k frames, seed 0):
+# Where this file departs from the paper's MPE settings (measured with MADDPG, 288k frames, seed 0, on
+# draft layouts of the scenario: the cat 0.29 from the start instead of 0.36, or all animals further):
 # - actor lr 1e-3, not the 1e-2 the appendix gives for Wildlife Rescue: at 1e-2 the evaluation
 #   return swung between +2.6 and -26 and ended at -25;
 # - gamma 0.99, not 0.95: the only reward comes at step 60, and 0.95^60 = 0.05;
