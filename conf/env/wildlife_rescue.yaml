@@ -1,7 +1,7 @@
 # @package _global_
 # Wildlife Rescue, the paper's motivating example (torchrl_pmic/envs/wildlife_rescue.py): two
 # rescuers, a tiger, a deer and a cat; the paper's end-of-episode reward matrix, T_c = 8, T = 60;
-# VMAS, vectorised. `+env.kwargs.continuous_actions=false` gives the discrete variant.
+# VMAS, vectorised; examples/qmix_pmic.py runs its discrete variant (continuous_actions=False).
 # From the paper's appendix for Wildlife Rescue: MINE/CLUB lr 1e-3, replay 3e5, D+ and D- 6000
 # transitions; alpha and beta from its table ("Wildlife Rescue", PMIC-MADDPG).
 # Where this file departs from the paper's MPE settings (measured with MADDPG, 288k frames, seed 0, on
