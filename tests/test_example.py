@@ -136,6 +136,7 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
         ("pmic.alpha=-0.1", "error: pmic.alpha must be >= 0, got -0.1"),
         ("train.batch_size=20000", "error: train.batch_size (20000) must not exceed the replay capacity"),
         ("collector.frames_per_batch=300", "error: collector.frames_per_batch (300) must be a multiple of"),
+        ("threads=0", "error: threads must be >= 1 or null, got 0"),
     ],
 )
 def test_bad_options_are_refused_with_one_clear_line(tmp_path, override, message):
