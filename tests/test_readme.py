@@ -21,3 +21,12 @@ def test_readme_pipeline_example_runs():
     rb = namespace["rb"]
     assert len(rb) == 32 * 25 * 10
     assert len(rb.positive) > 0 and len(rb.negative) > 0
+
+
+def test_readme_wildlife_rescue_snippet_runs(capsys):
+    pytest.importorskip("vmas")
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    snippet = next(block for block in blocks if "behaviour_fractions" in block)
+    exec(compile(snippet, str(README), "exec"), {})
+    printed = capsys.readouterr().out
+    assert "'tiger/tiger'" in printed and "'other'" in printed
