@@ -108,9 +108,7 @@ def main(cfg) -> None:
               replay=replay, eval_env=eval_env, eval_policy=policy, reward_key=("next", *REWARD),
               title=f"{'PMIC-MADDPG' if cfg.pmic.enabled else 'MADDPG'} on {cfg.env.name}")
 
-    def make_collector():
-        # Built anew after every checkpoint (its first reset draws from the RNG state that
-        # the checkpoint saved), so a resumed run collects exactly what the original did.
+    def make_collector():  # Run.batches builds it anew after every checkpoint, for an exact resume
         return Collector(env, policy_explore, frames_per_batch=cfg.collector.frames_per_batch,
                          total_frames=-1, device=cfg.device, auto_register_policy_transforms=False)
 
@@ -127,12 +125,7 @@ def main(cfg) -> None:
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update
-    collector = make_collector()
-    batches = iter(collector)
-    while not run.done:
-        run.start_batch()
-        data = next(batches)
-        run.frames += data.numel()
+    for data in run.batches(make_collector):
         experiment.anneal_noise(policy_explore[-1], data.numel())  # = .step(frames), without its per-frame loop
         replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         metrics = {}
@@ -143,11 +136,7 @@ def main(cfg) -> None:
                 records.append(update_step(replay, maddpg_step, mi_loss=mi_loss, mi_optim=mi_optim,
                                            pmic_cfg=cfg.pmic, update=run.updates))
             metrics = mean_metrics(records)
-        if run.end_batch(data, metrics):  # a checkpoint was written: collect on from its RNG state
-            collector.shutdown()
-            collector = make_collector()
-            batches = iter(collector)
-    collector.shutdown()
+        run.end_batch(data, metrics)
     run.finish(pmic=cfg.pmic.enabled)
 
 

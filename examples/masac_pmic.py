@@ -96,7 +96,7 @@ def main(cfg) -> None:
               replay=replay, eval_env=eval_env, eval_policy=policy,
               title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}")
 
-    def make_collector():  # anew after every checkpoint: see maddpg_pmic.py
+    def make_collector():  # Run.batches builds it anew after every checkpoint, for an exact resume
         return Collector(env, policy, frames_per_batch=cfg.collector.frames_per_batch,
                          total_frames=-1, device=cfg.device, auto_register_policy_transforms=False)
 
@@ -115,12 +115,7 @@ def main(cfg) -> None:
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update
-    collector = make_collector()
-    batches = iter(collector)
-    while not run.done:
-        run.start_batch()
-        data = next(batches)
-        run.frames += data.numel()
+    for data in run.batches(make_collector):
         replay.extend(data.reshape(-1))
         metrics = {}
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
@@ -130,11 +125,7 @@ def main(cfg) -> None:
                 records.append(update_step(replay, masac_step, mi_loss=mi_loss, mi_optim=mi_optim,
                                            pmic_cfg=cfg.pmic, update=run.updates))
             metrics = mean_metrics(records)
-        if run.end_batch(data, metrics):
-            collector.shutdown()
-            collector = make_collector()
-            batches = iter(collector)
-    collector.shutdown()
+        run.end_batch(data, metrics)
     run.finish(pmic=cfg.pmic.enabled, num_qvalue_nets=cfg.masac.num_qvalue_nets)
 
 

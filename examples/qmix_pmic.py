@@ -127,7 +127,7 @@ def main(cfg) -> None:
               replay=replay, eval_env=eval_env, eval_policy=policy,
               title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}")
 
-    def make_collector():  # anew after every checkpoint: see maddpg_pmic.py
+    def make_collector():  # Run.batches builds it anew after every checkpoint, for an exact resume
         return Collector(env, policy_explore, frames_per_batch=cfg.collector.frames_per_batch,
                          total_frames=-1, device=cfg.device, auto_register_policy_transforms=False)
 
@@ -142,12 +142,8 @@ def main(cfg) -> None:
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update
-    collector = make_collector()
-    batches = iter(collector)
-    while not run.done:
-        run.start_batch()
-        data = with_team_reward(next(batches))
-        run.frames += data.numel()
+    for data in run.batches(make_collector):
+        data = with_team_reward(data)
         experiment.anneal_noise(policy_explore[1], data.numel())
         replay.extend(data.reshape(-1))
         metrics = {"train/epsilon": float(policy_explore[1].eps)}
@@ -158,11 +154,7 @@ def main(cfg) -> None:
                 records.append(update_step(replay, qmix_step, mi_loss=mi_loss, mi_optim=mi_optim,
                                            pmic_cfg=cfg.pmic, update=run.updates))
             metrics.update(mean_metrics(records))
-        if run.end_batch(data, metrics):
-            collector.shutdown()
-            collector = make_collector()
-            batches = iter(collector)
-    collector.shutdown()
+        run.end_batch(data, metrics)
     run.finish(pmic=cfg.pmic.enabled, mixer=cfg.qmix.mixer)
 
 

@@ -1,32 +1,13 @@
 """examples/maddpg_pmic.py as a user runs it: tiny overrides, a few seconds per run."""
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+from example_runs import ROOT, run_example, summary
 
 pytest.importorskip("hydra")
 pytest.importorskip("vmas")
 
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "maddpg_pmic.py"
-TINY = [
-    "env.num_envs=8",
-    "collector.frames_per_batch=400",
-    "train.batch_size=64",
-    "train.replay_size=10000",
-    "train.warmup_frames=0",
-    "pmic.warmup=0",
-    "pmic.positive_capacity=100",
-    "pmic.negative_capacity=100",
-    "pmic.batch_size=64",
-    "eval.episodes=2",
-    "eval.interval_frames=800",
-    "checkpoint.interval_frames=0",
-    "progress=false",
-]
 # the scalars a run logs (TorchRL's CSVLogger: one <name>.csv of "step,value" rows each)
 ALWAYS = ["eval/random_return", "eval/return", "train/return", "train/loss_actor", "train/loss_value", "perf/fps"]
 WITH_PMIC = ["train/mi_mine", "train/mi_club", "train/loss_mine", "train/loss_club", "train/pmic_bonus",
@@ -34,20 +15,7 @@ WITH_PMIC = ["train/mi_mine", "train/mi_club", "train/loss_mine", "train/loss_cl
 
 
 def run(tmp_path, *overrides, name="run", check=True):
-    run_dir = tmp_path / name
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
-    result = subprocess.run(
-        [sys.executable, str(EXAMPLE), *TINY, *overrides, f"hydra.run.dir={run_dir}"],
-        capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
-    )
-    if check:
-        assert result.returncode == 0, result.stderr[-3000:]
-    return result, run_dir
-
-
-def summary(result) -> dict:
-    line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
-    return dict(item.split("=", 1) for item in line[len("summary: "):].split(" "))
+    return run_example(tmp_path, "maddpg_pmic", *overrides, name=name, check=check)
 
 
 def scalars(run_dir: Path) -> set:

@@ -1,13 +1,11 @@
 """examples/qmix_pmic.py and examples/masac_pmic.py as a user runs them, and their parts in process."""
 import importlib.util
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+from example_runs import ROOT, run_example, summary
 from omegaconf import OmegaConf
 
 pytest.importorskip("hydra")
@@ -19,29 +17,8 @@ from torchrl_pmic.config import MASACPMICConfig, QMIXPMICConfig  # noqa: E402
 from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step  # noqa: E402
 from torchrl_pmic.training import make_envs  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-TINY = ["env.num_envs=8", "collector.frames_per_batch=400", "train.batch_size=64", "train.replay_size=10000",
-        "train.warmup_frames=0", "pmic.warmup=0", "pmic.positive_capacity=100", "pmic.negative_capacity=100",
-        "pmic.batch_size=64", "eval.episodes=2", "eval.interval_frames=800", "checkpoint.interval_frames=0",
-        "progress=false"]
-
-
 def run(tmp_path, example, *overrides, name="run", check=True, tiny=True):
-    run_dir = tmp_path / name
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / f"{example}.py"), *(TINY if tiny else []), *overrides,
-         f"hydra.run.dir={run_dir}"],
-        capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
-    )
-    if check:
-        assert result.returncode == 0, result.stderr[-3000:]
-    return result, run_dir
-
-
-def summary(result) -> dict:
-    line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
-    return dict(item.split("=", 1) for item in line[len("summary: "):].split(" "))
+    return run_example(tmp_path, example, *overrides, name=name, check=check, tiny=tiny)
 
 
 def last_values(run_dir: Path, example: str, names) -> dict:

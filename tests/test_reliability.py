@@ -14,7 +14,10 @@ import torch
 pytest.importorskip("hydra")
 pytest.importorskip("vmas")
 
-from test_example import EXAMPLE, TINY, run  # noqa: E402
+from example_runs import ROOT, TINY  # noqa: E402
+from test_example import run  # noqa: E402
+
+EXAMPLE = ROOT / "examples" / "maddpg_pmic.py"
 
 
 def latest_frames(run_dir: Path) -> int:

@@ -131,6 +131,7 @@ class Run:
         self.bar = tqdm(total=cfg.total_frames, initial=self.frames, unit="frames", disable=not cfg.progress,
                         dynamic_ncols=True)
         self._batch_start = None
+        self._new_collector = False
 
     @property
     def done(self) -> bool:
@@ -160,17 +161,35 @@ class Run:
         experiment.save_checkpoint(self.run_dir / "checkpoints", self.frames, state, self.replay,
                                    keep=self.cfg.checkpoint.keep)
 
-    def start_batch(self) -> None:
-        """Call before collecting a batch: the training clock starts."""
-        self._batch_start = time.perf_counter()
+    def batches(self, make_collector):
+        """The collected batches until ``total_frames``, counted into :attr:`frames` and timed.
 
-    def end_batch(self, data, metrics: dict, *, episode_reward_key=("next", "agents", "episode_reward")) -> bool:
-        """Call after the batch's updates (and after adding ``data.numel()`` to :attr:`frames`).
+        ``make_collector()`` builds the collector; it is built anew after every checkpoint
+        that :meth:`end_batch` writes before the end (its first reset then draws from the
+        RNG state the checkpoint saved), so a resumed run collects exactly what this one
+        does. Call :meth:`end_batch` once per batch.
+        """
+        collector = make_collector()
+        try:
+            iterator = iter(collector)
+            while not self.done:
+                self._batch_start = time.perf_counter()
+                data = next(iterator)
+                self.frames += data.numel()
+                yield data
+                if self._new_collector:
+                    self._new_collector = False
+                    collector.shutdown()
+                    collector = make_collector()
+                    iterator = iter(collector)
+        finally:
+            collector.shutdown()
+
+    def end_batch(self, data, metrics: dict, *, episode_reward_key=("next", "agents", "episode_reward")) -> None:
+        """Call after a batch's updates, with the batch :meth:`batches` gave and the update metrics.
 
         Logs the training return, D+/D- routing, frames/s and ``metrics``; evaluates and
-        checkpoints when due. Returns ``True`` when a checkpoint was written before the end:
-        the example must then build a new collector, so that a resumed run collects
-        exactly what this one does.
+        checkpoints when due (the training clock stops first).
         """
         self.train_seconds += time.perf_counter() - self._batch_start
         metrics = dict(metrics)
@@ -198,8 +217,7 @@ class Run:
         due = last or (cfg.checkpoint.interval_frames and self.frames % cfg.checkpoint.interval_frames < batch_frames)
         if cfg.checkpoint.enabled and due:
             self.save_checkpoint()
-            return not last
-        return False
+            self._new_collector = not last
 
     def finish(self, **extra) -> dict:
         """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary."""
