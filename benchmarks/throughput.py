@@ -26,6 +26,10 @@ one got:
   steps than TorchRL's, so against us). Settings where both sides match exactly need
   frames_per_batch % 25 == 0 and minibatch % epochs == 0, e.g.
   ``--frames-per-batch 5100 --minibatch 1020 --epochs 6`` (one step per 170 frames on both).
+* Replay buffer: TorchRL's script overwrites its ``buffer.memory_size`` with
+  frames_per_batch, so it samples from the last batch only. Ours gets the same size by
+  default (``train.replay_size``); ``--replay-size 1000000`` times our example's own 1e6
+  buffer instead (about 10% slower here: a lazy storage that keeps growing).
 * Networks: TorchRL's script has one switch, ``model.shared_parameters``, for its actors and
   its critic; the default here (true: one shared actor, one centralised critic) is matched
   by our ``model.share_actor_params=true`` (our critic is always one centralised network).
@@ -43,7 +47,8 @@ from the wall-clock time of each whole subprocess. Our example is measured the s
 For reference, two in-process figures from each long run are printed alongside: for
 TorchRL, frames/s between the timestamps of its first and last "Iteration <i>" log lines;
 for ours, the ``fps=`` of its ``summary:`` line (its training loop only). With
-``--repeats N`` everything is run N times and medians are reported.
+``--repeats N`` everything is run N times (the variants in a rotating order) and medians are
+reported, with the ratios of each repeat alone.
 
     python benchmarks/throughput.py                        # defaults: 5100 frames/batch, mb 1020, 6 epochs
     python benchmarks/throughput.py --repeats 3            # medians of 3
@@ -199,6 +204,7 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
         "model.activation=tanh",
         f"model.share_actor_params={'true' if args.torchrl_shared_parameters else 'false'}",
         f"train.batch_size={args.minibatch}",
+        f"train.replay_size={s['replay_size']}",
         f"train.frames_per_update={s['frames_per_update']}",
         "logger.backend=none",
         "eval.interval_frames=0",
@@ -208,6 +214,7 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
         f"pmic.enabled={'true' if pmic else 'false'}",
         f"hydra.run.dir={rundir}",
         "progress=false",  # no tqdm bar
+        *(args.pmic_override if pmic else []),
     ]
     label = f"ours pmic {'on' if pmic else 'off'} {n_iters} it"
     wall, out = run_subprocess(label, [sys.executable, str(EXAMPLE), *overrides], ROOT,
@@ -248,8 +255,12 @@ def settings(args) -> dict:
         target = steps / actual_batch
         frames_per_update = min((d for d in range(1, ours_batch + 1) if ours_batch % d == 0),
                                 key=lambda d: (abs(1 / d - target), d))
+    # TorchRL's script sets its buffer to one collector batch; by default ours gets the same size
+    replay_size = args.replay_size or args.frames_per_batch
+    if replay_size < args.minibatch:
+        raise BenchmarkError(f"--replay-size ({replay_size}) must be at least --minibatch ({args.minibatch})")
     return dict(envs=envs, actual_batch=actual_batch, steps=steps, ours_batch=ours_batch,
-                frames_per_update=frames_per_update)
+                frames_per_update=frames_per_update, replay_size=replay_size)
 
 
 def main(argv=None) -> int:
@@ -264,8 +275,12 @@ def main(argv=None) -> int:
     p.add_argument("--frames-per-update", type=int, default=None,
                    help="our example's train.frames_per_update; must divide our batch (envs * 25). Default: the "
                         "divisor whose cadence is closest to TorchRL's")
+    p.add_argument("--replay-size", type=int, default=None,
+                   help="our train.replay_size. Default: TorchRL's script's buffer, which it sets to "
+                        "frames_per_batch (one batch); 1000000 is our example's default (a lazy 1e6 storage, "
+                        "slower to fill and to sample from)")
     p.add_argument("--iters-a", type=int, default=2, help="collector iterations of the short run")
-    p.add_argument("--iters-b", type=int, default=6, help="collector iterations of the long run")
+    p.add_argument("--iters-b", type=int, default=10, help="collector iterations of the long run")
     p.add_argument("--repeats", type=int, default=1, help="repeat everything; report medians")
     p.add_argument("--skip-ours", action="store_true", help="only run TorchRL's script")
     p.add_argument("--timeout", type=float, default=1800.0, help="seconds allowed per subprocess")
@@ -280,6 +295,8 @@ def main(argv=None) -> int:
                    help="TorchRL's model.shared_parameters. true (default): one actor and one centralised critic, "
                         "the same FLOPs per step as our per-agent actors and single centralised critic; false: "
                         "per-agent actors and three centralised critics (3x the critic work)")
+    p.add_argument("--pmic-override", action="append", default=[], metavar="KEY=VALUE",
+                   help="a Hydra override for the PMIC-on runs only, e.g. pmic.interval=4 (repeatable)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file")
     args = p.parse_args(argv)
@@ -307,11 +324,13 @@ def main(argv=None) -> int:
             + ("one shared actor" if args.torchrl_shared_parameters else "per-agent actors")
             + " + one centralised critic; target actors: torchrl none, ours "
             + ("yes (MADDPG as published)" if args.target_actor else "none (train.target_actor=false)"),
-            f"minibatch: {args.minibatch}",
+            f"minibatch: {args.minibatch}; replay buffer: torchrl {args.frames_per_batch} (its script's "
+            f"buffer.memory_size = frames_per_batch), ours {s['replay_size']} (train.replay_size)",
             f"gradient steps per 1000 frames: torchrl {1000 * s['steps'] / s['actual_batch']:.3f} "
             f"({s['steps']} per batch = {args.epochs} epochs x {args.frames_per_batch // args.minibatch}); "
             f"ours {1000 / s['frames_per_update']:.3f} (one per {s['frames_per_update']} frames, "
             f"{s['ours_batch'] // s['frames_per_update']} per batch)",
+            "PMIC-on overrides: " + (" ".join(args.pmic_override) or "none (the example's defaults)"),
             f"timing: fps = (frames_b - frames_a) / (wall_b - wall_a) over whole subprocesses, "
             f"{args.iters_a} vs {args.iters_b} collector iterations, median of {args.repeats} repeat(s)",
         ]
@@ -325,7 +344,7 @@ def main(argv=None) -> int:
             workdir = Path(tmp)
             for r in range(args.repeats):
                 print(f"repeat {r + 1}/{args.repeats}", flush=True)
-                for v in variants:
+                for v in variants[r % len(variants):] + variants[:r % len(variants)]:  # rotate the order
                     runs = []
                     for n in (args.iters_a, args.iters_b):
                         if v == "torchrl":
@@ -354,6 +373,11 @@ def main(argv=None) -> int:
     if args.repeats > 1:
         for v, x in fps.items():
             lines.append(f"  all repeats, {v}: " + ", ".join(f"{f:.0f}" for f in x))
+        if not args.skip_ours:  # ratios within a repeat: the machine's drift between repeats cancels
+            for label, num, den in (("off / torchrl", "off", "torchrl"), ("time on / off", "off", "on")):
+                paired = [a / b for a, b in zip(fps[num], fps[den])]
+                lines.append(f"  paired ratios, {label}: " + ", ".join(f"{x:.3f}" for x in paired)
+                             + f"  (median {statistics.median(paired):.3f})")
     print()
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -94,12 +94,13 @@ def main(cfg) -> None:
     policy, policy_explore, loss = build_maddpg(env, cfg)
     actor_params = list(loss.actor_network_params.values(True, True))
     critic_params = list(loss.value_network_params.values(True, True))
-    actor_optim = torch.optim.Adam(actor_params, lr=cfg.train.actor_lr)
-    critic_optim = torch.optim.Adam(critic_params, lr=cfg.train.critic_lr)
+    # fused=True: one kernel for all of a network's tensors (on the CPU torch otherwise loops over them)
+    actor_optim = torch.optim.Adam(actor_params, lr=cfg.train.actor_lr, fused=True)
+    critic_optim = torch.optim.Adam(critic_params, lr=cfg.train.critic_lr, fused=True)
     target_updater = SoftUpdate(loss, tau=cfg.train.tau)
     replay, mi_loss = build_replay_and_pmic(env, cfg, action_key=ACTION, reward_key=("next", *REWARD))
     experiment.compact_storage_checkpoints(replay)  # checkpoints hold the filled part only
-    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr) if mi_loss is not None else None
+    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr, fused=True) if mi_loss is not None else None
 
     # ---- logs, evaluation, checkpoints; with resume=, the state of the run we continue
     run = Run(cfg, HydraConfig.get().runtime.output_dir, name="maddpg_pmic",

@@ -82,13 +82,14 @@ def main(cfg) -> None:
     policy, loss = build_masac(env, cfg)
     actor_params = list(loss.actor_network_params.values(True, True))
     critic_params = list(loss.qvalue_network_params.values(True, True))
-    actor_optim = torch.optim.Adam(actor_params, lr=cfg.train.actor_lr)
-    critic_optim = torch.optim.Adam(critic_params, lr=cfg.train.critic_lr)
-    alpha_optim = torch.optim.Adam([loss.log_alpha], lr=cfg.masac.alpha_lr) if not cfg.masac.fixed_alpha else None
+    actor_optim = torch.optim.Adam(actor_params, lr=cfg.train.actor_lr, fused=True)
+    critic_optim = torch.optim.Adam(critic_params, lr=cfg.train.critic_lr, fused=True)
+    alpha_optim = (None if cfg.masac.fixed_alpha
+                   else torch.optim.Adam([loss.log_alpha], lr=cfg.masac.alpha_lr, fused=True))
     target_updater = SoftUpdate(loss, tau=cfg.train.tau)
     replay, mi_loss = build_replay_and_pmic(env, cfg, action_key=ACTION, reward_key=("next", *REWARD))
     experiment.compact_storage_checkpoints(replay)
-    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr) if mi_loss is not None else None
+    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr, fused=True) if mi_loss is not None else None
 
     run = Run(cfg, HydraConfig.get().runtime.output_dir, name="masac_pmic",
               stateful={"policy": policy, "loss": loss, "actor_optim": actor_optim, "critic_optim": critic_optim,

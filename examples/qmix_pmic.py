@@ -114,12 +114,12 @@ def main(cfg) -> None:
 
     # ---- QMIX, the replay buffer and PMIC
     policy, policy_explore, loss, n_actions = build_qmix(env, cfg)
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg.qmix.lr)
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg.qmix.lr, fused=True)
     target_updater = SoftUpdate(loss, tau=cfg.train.tau)
     replay, mi_loss = build_replay_and_pmic(env, cfg, action_key=ONE_HOT, reward_key=("next", "reward"),
                                             action_sizes=[n_actions] * cfg.env.n_agents)
     experiment.compact_storage_checkpoints(replay)
-    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr) if mi_loss is not None else None
+    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=cfg.pmic.lr, fused=True) if mi_loss is not None else None
 
     run = Run(cfg, HydraConfig.get().runtime.output_dir, name="qmix_pmic",
               stateful={"policy": policy_explore, "loss": loss, "optim": optim,
