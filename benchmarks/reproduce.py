@@ -39,17 +39,17 @@ EXPERIMENTS = {
     ),
     "cooperative_navigation": (
         ["env=cooperative_navigation"], {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
-        192_000, "Cooperative Navigation (paper's reward): MADDPG vs PMIC-MADDPG",
+        480_000, "Cooperative Navigation (paper's reward): MADDPG vs PMIC-MADDPG",
     ),
     "predator_prey": (
         ["env=predator_prey"], {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
-        192_000, "Predator-Prey, 3 predators: MADDPG vs PMIC-MADDPG",
+        480_000, "Predator-Prey, 3 predators: MADDPG vs PMIC-MADDPG",
     ),
     "ablations": (
         ["env=cooperative_navigation"],
         {"without_du_pcb": ["pmic.dual_buffer=false"], "minimise_only": ["pmic.alpha=0"],
          "maximise_only": ["pmic.beta=0"]},
-        192_000, "Ablations on Cooperative Navigation: w/o Du-PCB, minimise-only, maximise-only, full",
+        480_000, "Ablations on Cooperative Navigation: w/o Du-PCB, minimise-only, maximise-only, full",
     ),
 }
 #: experiments whose runs an experiment's aggregate includes (the full method and MADDPG, run once)
@@ -110,6 +110,10 @@ def main() -> None:
         if not folder.exists():
             raise SystemExit(f"error: {args.experiment} reuses {folder}: run `python benchmarks/reproduce.py "
                              f"{folder.parent.name}` first (same --frames)")
+        their_frames = json.loads((folder.parent / "experiment.json").read_text())["frames_per_run"]
+        if their_frames != frames:
+            raise SystemExit(f"error: {args.experiment} reuses {folder.parent.name}'s runs, which have "
+                             f"{their_frames} frames per run, not {frames}: rerun one of them with the same --frames")
     subprocess.run([sys.executable, str(ROOT / "benchmarks" / "aggregate.py"), str(out / "runs"), *map(str, reused),
                     "--out", str(out), "--title", title], check=True)
 
