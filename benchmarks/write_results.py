@@ -58,16 +58,21 @@ def interval(row: dict, name: str, digits: int = 2) -> str:
            f"{float(row[name + '_ci_high']):.{digits}f}]"
 
 
+def overlap(ra: dict, rb: dict) -> bool:
+    """Whether two rows' 95 % intervals of the final mean overlap."""
+    return float(ra["final_mean_ci_low"]) <= float(rb["final_mean_ci_high"]) and \
+        float(rb["final_mean_ci_low"]) <= float(ra["final_mean_ci_high"])
+
+
 def verdict(rows: dict[str, dict], a: str, b: str) -> str:
     """Plain words on two configurations' final means and whether their 95 % intervals overlap."""
     if a not in rows or b not in rows:
         return ""
     ra, rb = rows[a], rows[b]
     ma, mb = float(ra["final_mean"]), float(rb["final_mean"])
-    overlap = float(ra["final_mean_ci_low"]) <= float(rb["final_mean_ci_high"]) and \
-        float(rb["final_mean_ci_low"]) <= float(ra["final_mean_ci_high"])
+    overlap_ = overlap(ra, rb)
     order = "higher" if ma > mb else "lower" if ma < mb else "equal"
-    tail = ("the 95 % intervals overlap, so this budget does not separate them" if overlap else
+    tail = ("the 95 % intervals overlap, so this budget does not separate them" if overlap_ else
             "the 95 % intervals do not overlap")
     return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
 
@@ -98,14 +103,12 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
         cells = [label(row["configuration"]), row["seeds"], interval(row, "final_mean"), interval(row, "final_iqm"),
                  *[interval(row, key) for key in extra]]
         lines.append("| " + " | ".join(cells) + " |")
-    randoms = [json.loads(path.read_text()).get("random_return") for path in sorted(folder.glob("runs/*/summary.json"))]
-    randoms = [value for value in randoms if value is not None]
-    if randoms:
-        random_mean = sum(randoms) / len(randoms)
-        above = [label(row["configuration"]) for row in table if float(row["final_mean_ci_low"]) > random_mean]
-        lines += ["", f"A random policy, on each run's evaluation envs: mean return {random_mean:.2f} over the "
-                      f"{len(randoms)} runs. Final return clearly above it (95% interval entirely above): "
-                      f"{', '.join(above) if above else 'none of the configurations'}."]
+    base = random_mean(folder)
+    if base is not None:
+        above = [label(row["configuration"]) for row in table if float(row["final_mean_ci_low"]) > base]
+        lines += ["", f"A random policy, on each run's evaluation envs: mean return {base:.2f} over the "
+                      f"{len(list(folder.glob('runs/*/summary.json')))} runs. Final return clearly above it (95% "
+                      f"interval entirely above): {', '.join(above) if above else 'none of the configurations'}."]
     lines += ["", f"![learning curves]({os.path.relpath(folder / 'curves.png', OUT.parent)})", ""]
     if name in PAPER:
         paper = ", ".join(f"{key} {value}" for key, value in PAPER[name].items())
@@ -123,6 +126,41 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
     if notes:
         lines += [notes, ""]
     return lines
+
+
+def random_mean(folder: Path) -> float | None:
+    """The random policy's mean return over an experiment's runs (each run measures its own)."""
+    values = [json.loads(path.read_text()).get("random_return") for path in sorted(folder.glob("runs/*/summary.json"))]
+    values = [value for value in values if value is not None]
+    return sum(values) / len(values) if values else None
+
+
+def budget_summary(names: list[str]) -> str:
+    """The "Budgets" bullet, from the committed results: frames, wall time, and what separated."""
+    done = [name for name in names if (RESULTS / name / "final.csv").exists()]
+    if not done:
+        return "- **Budgets.** No experiment has been run yet."
+    metas = {name: json.loads((RESULTS / name / "experiment.json").read_text()) for name in done}
+    frames = sorted({meta["frames_per_run"] for meta in metas.values()})
+    wall = sum(meta["wall_seconds"] for meta in metas.values()) / 60
+    above, separated = [], []
+    for name in done:
+        table = read_csv(RESULTS / name / "final.csv")
+        base = random_mean(RESULTS / name)
+        if base is not None:
+            above += [f"{label(row['configuration'])} on {name}" for row in table
+                      if float(row["final_mean_ci_low"]) > base]
+        separated += [f"{label(a['configuration'])} vs {label(b['configuration'])} on {name}"
+                      for i, a in enumerate(table) for b in table[i + 1:] if not overlap(a, b)]
+    text = (f"- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
+            f"{' or '.join(str(f) for f in frames)} frames (the tables above), {wall:.0f} min of wall time for "
+            f"the {len(done)} experiments together on 2 CPU cores. Final returns whose 95% interval lies "
+            f"entirely above the random policy's mean: {', '.join(above) if above else 'none'}. Pairs of "
+            f"configurations whose 95% intervals do not overlap: {', '.join(separated) if separated else 'none'}.")
+    if not separated:
+        text += (" No comparison is separated at these budgets: a statement about the budget, not a refutation "
+                 "of the paper; rerun with `--frames` raised (the commands above) to test the claims.")
+    return text
 
 
 def mi_section() -> list[str]:
@@ -186,7 +224,7 @@ def main(argv: list[str] | None = None) -> None:
         "a Hydra sweep over seeds on hydra-submitit-launcher, aggregated by `benchmarks/aggregate.py` "
         "(mean and IQM with 95% stratified-bootstrap intervals from `rliable`; curves with 95% "
         "percentile-bootstrap bands over seeds). Budgets are far below the paper's (millions of "
-        "steps): these runs show what a few minutes per seed on a 2-core CPU give, not the paper's "
+        "steps): these runs show what minutes per seed on a 2-core CPU give, not the paper's "
         "asymptotic numbers.",
         "",
     ]
@@ -203,12 +241,7 @@ def main(argv: list[str] | None = None) -> None:
     lines += [
         "## Where we differ from the paper, and why",
         "",
-        "- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
-        "the frames of the table above, so that an experiment fits in minutes on 2 CPU cores. At these "
-        "budgets the learning curves have barely left the random policy's level, and no comparison "
-        "between PMIC-MADDPG and MADDPG is separated by its intervals. This is a statement about the "
-        "budget, not a refutation of the paper: rerun with `--frames` raised (the commands above) to test "
-        "the claims.",
+        budget_summary(["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"]),
         "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
         "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
         "settings (`conf/env/wildlife_rescue.yaml`).",

@@ -81,7 +81,7 @@ def build_maddpg(env, cfg):
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg) -> None:
     try:
-        check_config(cfg)
+        check_config(cfg, HydraConfig.get().overrides.task)
     except ValueError as err:
         raise SystemExit(f"error: {err}")
     set_threads(cfg)

@@ -72,7 +72,7 @@ def build_masac(env, cfg):
 def main(cfg) -> None:
     set_threads(cfg)
     try:
-        check_config(cfg)
+        check_config(cfg, HydraConfig.get().overrides.task)
         env, eval_env = make_envs(cfg)
     except (ValueError, RuntimeError) as err:
         raise SystemExit(f"error: {err}")

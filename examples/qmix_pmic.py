@@ -101,7 +101,7 @@ def with_team_reward(data):
 def main(cfg) -> None:
     set_threads(cfg)
     try:
-        check_config(cfg)
+        check_config(cfg, HydraConfig.get().overrides.task)
         env, eval_env = make_envs(cfg, continuous_actions=False)
     except (ValueError, RuntimeError) as err:
         raise SystemExit(f"error: {err}")

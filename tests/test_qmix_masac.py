@@ -1,6 +1,7 @@
 """examples/qmix_pmic.py and examples/masac_pmic.py as a user runs them, and their parts in process."""
 import importlib.util
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -60,12 +61,40 @@ def test_plain_qmix_and_vdn(tmp_path):
     (["env=halfcheetah_6x1"], "error: env=halfcheetah_6x1 has no discrete-action variant, which QMIX needs"),
     (["qmix.mixer=qtran"], "error: qmix.mixer must be qmix or vdn, got 'qtran'"),
     (["qmix.eps_end=0.5", "qmix.eps_init=0.2"], "error: need 0 <= qmix.eps_end <= qmix.eps_init <= 1"),
+    (["train.actor_lr=0.01"], "error: train.actor_lr=0.01: this example does not read train.actor_lr "
+                              "(QMIX's learning rate is qmix.lr)"),
 ])
 def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
     result, _ = run(tmp_path, "qmix_pmic", *overrides, check=False, tiny=False)
     assert result.returncode != 0
     assert message in result.stderr
     assert len([line for line in result.stderr.splitlines() if line.startswith("error:")]) == 1
+
+
+@pytest.mark.parametrize("schema, override, refused", [
+    ("MADDPGPMICConfig", "exploration.sigma_init=0.3", False),
+    ("MADDPGPMICConfig", "train.actor_lr=0.01", False),
+    ("QMIXPMICConfig", "exploration.sigma_init=0.3", True),
+    ("QMIXPMICConfig", "+exploration.sigma_end=0.1", True),
+    ("QMIXPMICConfig", "model.share_actor_params=true", True),
+    ("QMIXPMICConfig", "train.critic_lr=0.01", True),
+    ("QMIXPMICConfig", "train.gamma=0.9", False),
+    ("MASACPMICConfig", "exploration.annealing_frames=10", True),
+    ("MASACPMICConfig", "train.target_actor=false", True),
+    ("MASACPMICConfig", "train.actor_lr=0.01", False),
+])
+def test_options_an_example_does_not_read_are_refused(schema, override, refused):
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic import config
+
+    cfg = OmegaConf.structured(getattr(config, schema))
+    if not refused:
+        config.check_config(cfg, [override])
+        return
+    key = override.split("=")[0].lstrip("+")
+    with pytest.raises(ValueError, match=f"^{re.escape(override)}: this example does not read {re.escape(key)} "):
+        config.check_config(cfg, [override])
 
 
 def test_smac_weights_follow_the_map():

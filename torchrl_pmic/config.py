@@ -187,17 +187,59 @@ def register_configs() -> None:
     cs.store(group="logger", name="logger_schema", node=LoggerConfig, package="logger")
 
 
-def check_config(cfg) -> None:
+#: Shared options an example does not read, with what it reads instead. The schemas share
+#: their nodes (and conf/env/ sets some of these for MADDPG), so they exist in every
+#: config; setting one on the command line of the wrong example is refused.
+UNUSED_OPTIONS = {
+    "qmix": {
+        "train.actor_lr": "QMIX's learning rate is qmix.lr",
+        "train.critic_lr": "QMIX's learning rate is qmix.lr",
+        "train.target_actor": "QMIX has no actor (its target network is always on)",
+        "model.share_actor_params": "QMIX's agents always share one Q-network",
+        "exploration": "QMIX explores epsilon-greedily: qmix.eps_init, qmix.eps_end, qmix.eps_annealing_frames",
+    },
+    "masac": {
+        "train.target_actor": "SAC has no target actor",
+        "exploration": "MASAC explores with its stochastic policy (masac.alpha_init, masac.fixed_alpha)",
+    },
+}
+
+
+def check_config(cfg, overrides=()) -> None:
     """Refuses what the schema's types allow but the run cannot use.
+
+    Args:
+        cfg: the composed config.
+        overrides (list of str, optional): the command line's overrides
+            (``HydraConfig.get().overrides.task``); one that sets an option this
+            example does not read (:data:`UNUSED_OPTIONS`) is refused.
 
     Raises:
         ValueError: one line naming the option, what was expected and what came.
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> cfg = OmegaConf.structured(QMIXPMICConfig)
+        >>> check_config(cfg, overrides=["qmix.lr=0.001"])
+        >>> check_config(cfg, overrides=["train.actor_lr=0.001"])
+        Traceback (most recent call last):
+        ...
+        ValueError: train.actor_lr=0.001: this example does not read train.actor_lr (QMIX's learning rate is qmix.lr)
     """
     from torchrl_pmic.envs import ENVS
 
     def need(ok: bool, message: str) -> None:
         if not ok:
             raise ValueError(message)
+
+    for node, unused in UNUSED_OPTIONS.items():
+        if node not in cfg:
+            continue
+        for override in overrides:
+            key = override.split("=", 1)[0].lstrip("+~")
+            for option, instead in unused.items():
+                need(key != option and not key.startswith(option + "."),
+                     f"{override}: this example does not read {key} ({instead})")
 
     need(cfg.env.name in ENVS, f"env.name must be one of {sorted(ENVS)}, got {cfg.env.name!r}")
     for name in ("env.num_envs", "env.max_steps", "env.n_agents", "collector.frames_per_batch",
