@@ -154,7 +154,7 @@ def budget_summary(names: list[str]) -> str:
                       for i, a in enumerate(table) for b in table[i + 1:] if not overlap(a, b)]
     text = (f"- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
             f"{' or '.join(str(f) for f in frames)} frames (the tables above), {wall:.0f} min of wall time for "
-            f"the {len(done)} experiments together on 2 CPU cores. Final returns whose 95% interval lies "
+            f"{len(done)} experiment{'s' if len(done) != 1 else ''} together on 2 CPU cores. Final returns whose 95% interval lies "
             f"entirely above the random policy's mean: {', '.join(above) if above else 'none'}. Pairs of "
             f"configurations whose 95% intervals do not overlap: {', '.join(separated) if separated else 'none'}.")
     if not separated:

@@ -20,14 +20,15 @@ def _aggregate():
     return module
 
 
-def _fake_run(folder: Path, overrides: list[str], returns: list[float], **final) -> None:
+def _fake_run(folder: Path, overrides: list[str], returns: list[float], random_return=None, **final) -> None:
     """A run folder as the examples write it: overrides, the eval curve every 100 frames, the summary."""
     (folder / ".hydra").mkdir(parents=True)
     (folder / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in overrides))
     scalars = folder / "logs" / "maddpg_pmic" / "scalars" / "eval"
     scalars.mkdir(parents=True)
     (scalars / "return.csv").write_text("".join(f"{100 * i},{value}\n" for i, value in enumerate(returns)))
-    summary = {"final_eval_return": returns[-1], **{f"final_eval_{key}": value for key, value in final.items()}}
+    summary = {"final_eval_return": returns[-1], "random_return": random_return,
+               **{f"final_eval_{key}": value for key, value in final.items()}}
     (folder / "summary.json").write_text(json.dumps(summary))
 
 
@@ -119,3 +120,22 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     assert "PMIC-MADDPG's final mean (2.00) is higher than MADDPG's (1.00)" in text
     assert "Not yet run: `python benchmarks/reproduce.py wildlife_rescue`" in text
     assert "![learning curves](../results/cooperative_navigation/curves.png)" in text
+    assert "these sweeps give each run 300 frames (the tables above), 1 min of wall time for 1 experiment " in text
+    assert "Pairs of configurations whose 95% intervals do not overlap: none. No comparison is separated" in text
+
+    # a second experiment whose configurations are separated, both above the random policy's 0
+    pp_sweep = results / "predator_prey" / "runs"  # where reproduce.py keeps the run data
+    for seed in range(5):
+        _fake_run(pp_sweep / str(seed), [f"seed={seed}", "pmic.enabled=False"], [0.0, 1.0], random_return=0.0)
+        _fake_run(pp_sweep / str(5 + seed), [f"seed={seed}", "pmic.enabled=True"], [0.0, 5.0], random_return=0.0)
+    _aggregate().main([str(pp_sweep), "--out", str(results / "predator_prey")])
+    (results / "predator_prey" / "experiment.json").write_text(json.dumps({
+        "frames_per_run": 600, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 120.0,
+        "commands": ["python benchmarks/reproduce.py predator_prey"]}))
+    write_results.main(["--results", str(results), "--out", str(page)])
+    text = page.read_text()
+    assert "each run 300 or 600 frames (the tables above), 3 min of wall time for 2 experiments " in text
+    assert ("entirely above the random policy's mean: MADDPG on predator_prey, PMIC-MADDPG on predator_prey. "
+            in text)
+    assert "do not overlap: MADDPG vs PMIC-MADDPG on predator_prey." in text
+    assert "No comparison is separated" not in text
