@@ -6,11 +6,13 @@
     python benchmarks/reproduce.py ablations                # cooperative navigation: w/o Du-PCB, alpha=0, beta=0
                                                             # (with cooperative_navigation's runs as the full method)
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
+    python benchmarks/reproduce.py EXPERIMENT --copy-only   # re-copy and re-aggregate runs already made
 
 Each experiment runs ``examples/maddpg_pmic.py -m ...`` once per group of configurations
 (``hydra/launcher=local`` by default: every job at once, one torch thread each; ``slurm``
 sends the same jobs to a cluster), into ``outputs/reproduce/<experiment>/<group>``. It then
-copies each run's overrides, summary and evaluation CSVs into
+copies each run's config, overrides, summary, evaluation CSVs and training return and
+PMIC-bonus CSVs into
 ``benchmarks/results/<experiment>/runs/`` (the committed run data) and writes the
 aggregate there with ``benchmarks/aggregate.py`` (curves, final table with intervals).
 ``benchmarks/write_results.py`` turns every aggregate into ``docs/RESULTS.md``.
@@ -56,19 +58,36 @@ EXPERIMENTS = {
 REUSE = {"ablations": ["cooperative_navigation"]}
 
 
+#: training logs kept besides the evaluation CSVs: the return and PMIC's bonus (the reward's two parts)
+KEPT_TRAIN_LOGS = ("return.csv", "pmic_bonus.csv")
+
+
 def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
-    """Copies every run's overrides, summary and eval CSVs; returns how many runs it copied."""
+    """Copies every run's config, overrides, summary, eval CSVs and :data:`KEPT_TRAIN_LOGS`;
+    returns how many runs it copied."""
     runs = sorted((p.parent for p in sweep.glob("*/summary.json")), key=lambda p: int(p.name))
     for i, run in enumerate(runs):
         target = destination / f"{offset + i:03d}"
         (target / ".hydra").mkdir(parents=True, exist_ok=True)
-        shutil.copy(run / ".hydra" / "overrides.yaml", target / ".hydra" / "overrides.yaml")
+        for name in ("overrides.yaml", "config.yaml"):
+            shutil.copy(run / ".hydra" / name, target / ".hydra" / name)
         shutil.copy(run / "summary.json", target / "summary.json")
-        for csv_file in run.glob("logs/*/scalars/eval/*.csv"):
+        kept = [*run.glob("logs/*/scalars/eval/*.csv"),
+                *(path for name in KEPT_TRAIN_LOGS for path in run.glob(f"logs/*/scalars/train/{name}"))]
+        for csv_file in kept:
             relative = csv_file.relative_to(run)
             (target / relative.parent).mkdir(parents=True, exist_ok=True)
             shutil.copy(csv_file, target / relative)
     return len(runs)
+
+
+def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float) -> None:
+    (out / "experiment.json").write_text(json.dumps({
+        "experiment": args.experiment, "title": title, "frames_per_run": frames, "seeds": args.seeds,
+        "launcher": args.launcher, "runs": runs, "wall_seconds": round(wall, 1),
+        "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
+        "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"],
+    }, indent=2) + "\n")
 
 
 def main() -> None:
@@ -78,17 +97,29 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None, help="frames per run (default: the experiment's)")
     parser.add_argument("--launcher", default="local", choices=["local", "slurm"])
     parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run")
+    parser.add_argument("--copy-only", action="store_true",
+                        help="run nothing: copy the run data of the sweeps already under outputs/reproduce/ "
+                             "again and re-aggregate (experiment.json is kept as it is)")
     args = parser.parse_args()
     fixed, groups, default_frames, title = EXPERIMENTS[args.experiment]
     frames = args.frames or default_frames
     eval_every = frames // 10
     out = RESULTS / args.experiment
+    if args.copy_only:
+        missing = [group for group in groups if not (ROOT / "outputs" / "reproduce" / args.experiment / group).is_dir()]
+        if missing or not (out / "experiment.json").exists():
+            raise SystemExit(f"error: --copy-only: no earlier run of {args.experiment} to copy (missing: "
+                             f"{', '.join(missing) or 'experiment.json'}); run the experiment first")
+        frames = json.loads((out / "experiment.json").read_text())["frames_per_run"]
     if (out / "runs").exists():
         shutil.rmtree(out / "runs")
     copied = 0
     started = time.time()
     for group, overrides in groups.items():
         sweep = ROOT / "outputs" / "reproduce" / args.experiment / group
+        if args.copy_only:
+            copied += keep_run_data(sweep, out / "runs", copied)
+            continue
         if sweep.exists():
             shutil.rmtree(sweep)
         command = [sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), "-m", f"seed={args.seeds}",
@@ -99,12 +130,10 @@ def main() -> None:
         subprocess.run(command, check=True, cwd=ROOT)
         copied += keep_run_data(sweep, out / "runs", copied)
     wall = time.time() - started
-    (out / "experiment.json").write_text(json.dumps({
-        "experiment": args.experiment, "title": title, "frames_per_run": frames, "seeds": args.seeds,
-        "launcher": args.launcher, "runs": copied, "wall_seconds": round(wall, 1),
-        "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
-        "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"],
-    }, indent=2) + "\n")
+    if args.copy_only:
+        print(f"copied the data of {copied} runs into {out / 'runs'}")
+    else:
+        write_experiment_json(out, args, frames, title, copied, wall)
     reused = [RESULTS / name / "runs" for name in REUSE.get(args.experiment, [])]
     for folder in reused:
         if not folder.exists():

@@ -3,7 +3,7 @@
     python benchmarks/write_results.py
 
 Reads ``benchmarks/results/<experiment>/`` (``experiment.json``, ``final.csv``,
-``curves.png``, and for Wildlife Rescue ``mi_by_behaviour.csv``) as written by
+``curves.png``, the runs' kept ``train/`` CSVs, and for Wildlife Rescue ``mi_by_behaviour.csv``) as written by
 ``benchmarks/reproduce.py`` and ``benchmarks/wildlife_mi.py``, and
 ``benchmarks/results/time-table.csv`` from ``benchmarks/time_table.py``. The paper's
 figures are those of ``../shared/REFERENCE-NOTES.md`` (read off the authors' plots), kept
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import json
 import os
 from pathlib import Path
@@ -123,9 +124,86 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
     if name == "wildlife_rescue":
         comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
     lines += [f"Ours: {text}" for text in comparisons if text] + [""]
+    lines += shaping_table(name)
     if notes:
         lines += [notes, ""]
     return lines
+
+
+def _module(name: str):
+    """A sibling script (``benchmarks/<name>.py``) as a module."""
+    spec = importlib.util.spec_from_file_location(f"{name}_for_results", Path(__file__).resolve().parent / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _window_mean(path: Path, fraction: float = 0.2) -> float | None:
+    """Mean of a logged scalar (``frames,value`` rows) over the last ``fraction`` of its frames."""
+    if not path.exists():
+        return None
+    rows = [(float(frames), float(value)) for frames, value in csv.reader(path.open())]
+    if not rows:
+        return None
+    start = (1 - fraction) * rows[-1][0]
+    values = [value for frames, value in rows if frames >= start]
+    return sum(values) / len(values)
+
+
+def shaping_rows(name: str) -> list[tuple[str, int, float, float]]:
+    """``(configuration, seeds, bonus per episode, training return)`` per PMIC configuration, over
+    the last fifth of training: the bonus's mean per step (on the sampled batches) times the
+    episode length, and the training return per episode (each run's kept ``train/`` CSVs)."""
+    from omegaconf import OmegaConf
+
+    reused = _module("reproduce").REUSE.get(name, [])
+    folders = [RESULTS / name / "runs"] + [RESULTS / other / "runs" for other in reused]
+    if not all(folder.exists() for folder in folders):
+        return []
+    rows = []
+    for configuration, runs in _module("aggregate").collect(*folders).items():
+        bonus, returns = [], []
+        for run in runs:
+            scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
+            config = run["dir"] / ".hydra" / "config.yaml"
+            if scalars is None or not config.exists() or not OmegaConf.load(config).pmic.enabled:
+                continue
+            per_step, ret = _window_mean(scalars / "pmic_bonus.csv"), _window_mean(scalars / "return.csv")
+            if per_step is not None and ret is not None:
+                bonus.append(per_step * OmegaConf.load(config).env.max_steps)
+                returns.append(ret)
+        if bonus:
+            rows.append((configuration, len(bonus), sum(bonus) / len(bonus), sum(returns) / len(returns)))
+    return rows
+
+
+def shaping_table(name: str) -> list[str]:
+    rows = shaping_rows(name)
+    if not rows:
+        return []
+    return ["The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
+            "the sampled batches, per step, times the episode length) and the training return per episode "
+            "(from each run's `train/pmic_bonus.csv` and `train/return.csv`):", "",
+            "| configuration | seeds | PMIC bonus per episode | training return |", "|---|---|---|---|",
+            *(f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} |" for c, n, bonus, ret in rows), ""]
+
+
+def shaping_summary(names: list[str]) -> str:
+    """The "Shaping scale" bullet: where PMIC's bonus outweighs the task's return."""
+    rows = [(name, c, bonus, ret) for name in names for c, _, bonus, ret in shaping_rows(name)]
+    heavy = [row for row in rows if abs(row[2]) > abs(row[3])]
+    if not rows:
+        return ""
+    if not heavy:
+        return ("- **Shaping scale.** In every PMIC configuration the task's return outweighs PMIC's bonus over "
+                "the last fifth of training (tables above).")
+    listed = ", ".join(f"{label(c)} on {name} ({bonus:.1f} against {ret:.1f})" for name, c, bonus, ret in heavy)
+    return ("- **Shaping scale.** Where PMIC's bonus per episode outweighs the training return over the last fifth "
+            f"of training: {listed}. There the critic learns mostly the mutual-information terms, not the task: "
+            "the paper's alpha and beta were chosen on its own runs (millions of steps, larger returns), and at "
+            "our budgets the return is still small. "
+            "This is the likeliest reason PMIC-MADDPG trails MADDPG where it does; smaller `pmic.beta` "
+            "(or `pmic.alpha`) for these tasks is the first thing to try.")
 
 
 def random_mean(folder: Path) -> float | None:
@@ -242,6 +320,7 @@ def main(argv: list[str] | None = None) -> None:
         "## Where we differ from the paper, and why",
         "",
         budget_summary(["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"]),
+        *filter(None, [shaping_summary(["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"])]),
         "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
         "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
         "settings (`conf/env/wildlife_rescue.yaml`).",

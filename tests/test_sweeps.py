@@ -128,6 +128,13 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     for seed in range(5):
         _fake_run(pp_sweep / str(seed), [f"seed={seed}", "pmic.enabled=False"], [0.0, 1.0], random_return=0.0)
         _fake_run(pp_sweep / str(5 + seed), [f"seed={seed}", "pmic.enabled=True"], [0.0, 5.0], random_return=0.0)
+        # PMIC's training logs: a bonus of -1 per step late in training (-2 early), 25-step episodes
+        run = pp_sweep / str(5 + seed)
+        (run / ".hydra" / "config.yaml").write_text("pmic:\n  enabled: true\nenv:\n  max_steps: 25\n")
+        train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
+        train.mkdir(parents=True)
+        (train / "pmic_bonus.csv").write_text("0,-2.0\n50,-2.0\n90,-1.0\n100,-1.0\n")
+        (train / "return.csv").write_text("0,0.0\n100,4.0\n")
     _aggregate().main([str(pp_sweep), "--out", str(results / "predator_prey")])
     (results / "predator_prey" / "experiment.json").write_text(json.dumps({
         "frames_per_run": 600, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 120.0,
@@ -139,3 +146,6 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
             in text)
     assert "do not overlap: MADDPG vs PMIC-MADDPG on predator_prey." in text
     assert "No comparison is separated" not in text
+    assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 |" in text  # last fifth: frames >= 80
+    assert "outweighs the training return over the last fifth of training: PMIC-MADDPG on predator_prey " \
+           "(-25.0 against 4.0)." in text
