@@ -1,7 +1,7 @@
 - seed=0
 - env=cooperative_navigation
 - pmic.beta=0
-- total_frames=192000
-- eval.interval_frames=19200
+- total_frames=480000
+- eval.interval_frames=48000
 - checkpoint.interval_frames=0
 - progress=False
