@@ -91,7 +91,7 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
         f"- Budget: {meta['frames_per_run']} frames per run, seeds {meta['seeds']} "
         f"({meta['runs']} runs), launcher `{meta['launcher']}`; wall time {meta['wall_seconds'] / 60:.1f} min on "
         f"{meta.get('machine', 'this machine')}.",
-        f"- Data: `benchmarks/results/{name}/runs/` (each run's overrides, summary and evaluation CSVs); "
+        f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs and training return and bonus CSVs); "
         f"aggregate: `final.csv`, `curves.csv`.",
         "",
     ]
