@@ -91,8 +91,8 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
         f"- Budget: {meta['frames_per_run']} frames per run, seeds {meta['seeds']} "
         f"({meta['runs']} runs), launcher `{meta['launcher']}`; wall time {meta['wall_seconds'] / 60:.1f} min on "
         f"{meta.get('machine', 'this machine')}.",
-        f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs and training return and bonus CSVs); "
-        f"aggregate: `final.csv`, `curves.csv`.",
+        f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs "
+        f"and training return and bonus CSVs); aggregate: `final.csv`, `curves.csv`.",
         "",
     ]
     extra = [key for key in table[0] if key not in ("configuration", "seeds") and not key.startswith("final_")
