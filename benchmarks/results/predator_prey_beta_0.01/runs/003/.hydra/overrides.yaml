@@ -1,0 +1,7 @@
+- seed=3
+- env=predator_prey
+- pmic.beta=0.01
+- total_frames=480000
+- eval.interval_frames=48000
+- checkpoint.interval_frames=0
+- progress=False
