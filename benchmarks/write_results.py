@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import importlib.util
 import json
 import os
@@ -30,6 +31,8 @@ PAPER = {
     "predator_prey": {"MADDPG": 31, "PMIC-MADDPG": 42},
     "time_table": {"MADDPG s/1000 steps": 24.43, "PMIC-MADDPG s/1000 steps": 30.96},
 }
+#: the experiments of benchmarks/reproduce.py, in the order of the page
+EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"]
 LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "pmic.beta=0": "maximise-only (beta=0)",
           "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB"}
 SCALE_NOTES = {
@@ -78,7 +81,7 @@ def verdict(rows: dict[str, dict], a: str, b: str) -> str:
     return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
 
 
-def experiment_section(name: str, heading: str, notes: str) -> list[str]:
+def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[str]:
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
     if not (folder / "final.csv").exists():
@@ -124,12 +127,13 @@ def experiment_section(name: str, heading: str, notes: str) -> list[str]:
     if name == "wildlife_rescue":
         comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
     lines += [f"Ours: {text}" for text in comparisons if text] + [""]
-    lines += shaping_table(name)
+    lines += shaping_table(list(shaping))
     if notes:
         lines += [notes, ""]
     return lines
 
 
+@functools.cache
 def _module(name: str):
     """A sibling script (``benchmarks/<name>.py``) as a module."""
     spec = importlib.util.spec_from_file_location(f"{name}_for_results", Path(__file__).resolve().parent / f"{name}.py")
@@ -165,20 +169,20 @@ def shaping_rows(name: str) -> list[tuple[str, int, float, float]]:
         bonus, returns = [], []
         for run in runs:
             scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
-            config = run["dir"] / ".hydra" / "config.yaml"
-            if scalars is None or not config.exists() or not OmegaConf.load(config).pmic.enabled:
+            config_file = run["dir"] / ".hydra" / "config.yaml"
+            config = OmegaConf.load(config_file) if config_file.exists() else None
+            if scalars is None or config is None or not config.pmic.enabled:
                 continue
             per_step, ret = _window_mean(scalars / "pmic_bonus.csv"), _window_mean(scalars / "return.csv")
             if per_step is not None and ret is not None:
-                bonus.append(per_step * OmegaConf.load(config).env.max_steps)
+                bonus.append(per_step * config.env.max_steps)
                 returns.append(ret)
         if bonus:
             rows.append((configuration, len(bonus), sum(bonus) / len(bonus), sum(returns) / len(returns)))
     return rows
 
 
-def shaping_table(name: str) -> list[str]:
-    rows = shaping_rows(name)
+def shaping_table(rows: list[tuple[str, int, float, float]]) -> list[str]:
     if not rows:
         return []
     return ["The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
@@ -188,9 +192,10 @@ def shaping_table(name: str) -> list[str]:
             *(f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} |" for c, n, bonus, ret in rows), ""]
 
 
-def shaping_summary(names: list[str]) -> str:
-    """The "Shaping scale" bullet: where PMIC's bonus outweighs the task's return."""
-    rows = [(name, c, bonus, ret) for name in names for c, _, bonus, ret in shaping_rows(name)]
+def shaping_summary(shaping: dict[str, list[tuple[str, int, float, float]]]) -> str:
+    """The "Shaping scale" bullet (from :func:`shaping_rows` per experiment): where PMIC's bonus
+    outweighs the task's return."""
+    rows = [(name, c, bonus, ret) for name, experiment in shaping.items() for c, _, bonus, ret in experiment]
     heavy = [row for row in rows if abs(row[2]) > abs(row[3])]
     if not rows:
         return ""
@@ -232,9 +237,10 @@ def budget_summary(names: list[str]) -> str:
                       for i, a in enumerate(table) for b in table[i + 1:] if not overlap(a, b)]
     text = (f"- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
             f"{' or '.join(str(f) for f in frames)} frames (the tables above), {wall:.0f} min of wall time for "
-            f"{len(done)} experiment{'s' if len(done) != 1 else ''} together on 2 CPU cores. Final returns whose 95% interval lies "
-            f"entirely above the random policy's mean: {', '.join(above) if above else 'none'}. Pairs of "
-            f"configurations whose 95% intervals do not overlap: {', '.join(separated) if separated else 'none'}.")
+            f"{len(done)} experiment{'s' if len(done) != 1 else ''} together on 2 CPU cores. Final returns whose "
+            f"95% interval lies entirely above the random policy's mean: {', '.join(above) if above else 'none'}. "
+            f"Pairs of configurations whose 95% intervals do not overlap: "
+            f"{', '.join(separated) if separated else 'none'}.")
     if not separated:
         text += (" No comparison is separated at these budgets: a statement about the budget, not a refutation "
                  "of the paper; rerun with `--frames` raised (the commands above) to test the claims.")
@@ -306,21 +312,24 @@ def main(argv: list[str] | None = None) -> None:
         "asymptotic numbers.",
         "",
     ]
+    shaping = {name: shaping_rows(name) for name in EXPERIMENTS}
     lines += experiment_section(
         "wildlife_rescue", "Wildlife Rescue (the paper's Fig. 1c and 1e)",
         "Joint-behaviour columns: the fraction of each run's final evaluation episodes (32 deterministic "
         "episodes) that ended tiger/tiger, deer/deer, cat/cat or otherwise, mean over seeds [95% CI]. The "
-        "paper reports PMIC-MADDPG reaching tiger/tiger most often and MADDPG settling on safer behaviours.")
+        "paper reports PMIC-MADDPG reaching tiger/tiger most often and MADDPG settling on safer behaviours.",
+        shaping["wildlife_rescue"])
     lines += mi_section()
-    lines += experiment_section("cooperative_navigation", "Cooperative Navigation", "")
-    lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "")
-    lines += experiment_section("ablations", "Ablations on Cooperative Navigation", "")
+    lines += experiment_section("cooperative_navigation", "Cooperative Navigation", "",
+                                shaping["cooperative_navigation"])
+    lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
+    lines += experiment_section("ablations", "Ablations on Cooperative Navigation", "", shaping["ablations"])
     lines += time_section()
     lines += [
         "## Where we differ from the paper, and why",
         "",
-        budget_summary(["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"]),
-        *filter(None, [shaping_summary(["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"])]),
+        budget_summary(EXPERIMENTS),
+        *filter(None, [shaping_summary(shaping)]),
         "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
         "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
         "settings (`conf/env/wildlife_rescue.yaml`).",

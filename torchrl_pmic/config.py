@@ -232,11 +232,13 @@ def check_config(cfg, overrides=()) -> None:
         if not ok:
             raise ValueError(message)
 
-    for node, unused in UNUSED_OPTIONS.items():
-        if node not in cfg:
-            continue
-        for override in overrides:
-            key = override.split("=", 1)[0].lstrip("+~")
+    unused = {option: instead for node, options in UNUSED_OPTIONS.items() if node in cfg
+              for option, instead in options.items()}
+    if unused and overrides:
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        for override, parsed in zip(overrides, OverridesParser.create().parse_overrides(list(overrides))):
+            key = parsed.key_or_group
             for option, instead in unused.items():
                 need(key != option and not key.startswith(option + "."),
                      f"{override}: this example does not read {key} ({instead})")
