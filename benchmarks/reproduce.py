@@ -3,9 +3,12 @@
     python benchmarks/reproduce.py wildlife_rescue          # MADDPG, PMIC-MADDPG, maximise-only
     python benchmarks/reproduce.py cooperative_navigation   # MADDPG vs PMIC-MADDPG
     python benchmarks/reproduce.py predator_prey            # 3 predators, MADDPG vs PMIC-MADDPG
+    python benchmarks/reproduce.py exploration              # MADDPG on predator-prey with Gaussian noise, beside
+                                                            # predator_prey's runs (OU noise, the default)
     python benchmarks/reproduce.py ablations                # cooperative navigation: w/o Du-PCB, alpha=0, beta=0
                                                             # (with cooperative_navigation's runs as the full method)
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
+    python benchmarks/reproduce.py wildlife_rescue --groups maddpg_and_pmic   # some of its groups only
     python benchmarks/reproduce.py EXPERIMENT --copy-only   # re-copy and re-aggregate runs already made
 
 Each experiment runs ``examples/maddpg_pmic.py -m ...`` once per group of configurations
@@ -47,6 +50,11 @@ EXPERIMENTS = {
         ["env=predator_prey"], {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
         480_000, "Predator-Prey, 3 predators: MADDPG vs PMIC-MADDPG",
     ),
+    "exploration": (
+        ["env=predator_prey", "pmic.enabled=false"],
+        {"maddpg_gaussian": ["exploration.noise=gaussian", "exploration.annealing_frames=500000"]},
+        480_000, "Predator-Prey, 3 predators, MADDPG: OU noise (the authors', default) vs Gaussian 0.5 -> 0.05",
+    ),
     "ablations": (
         ["env=cooperative_navigation"],
         {"without_du_pcb": ["pmic.dual_buffer=false"], "minimise_only": ["pmic.alpha=0"],
@@ -55,11 +63,13 @@ EXPERIMENTS = {
     ),
 }
 #: experiments whose runs an experiment's aggregate includes (the full method and MADDPG, run once)
-REUSE = {"ablations": ["cooperative_navigation"]}
+REUSE = {"ablations": ["cooperative_navigation"], "exploration": ["predator_prey"]}
 
 
-#: training logs kept besides the evaluation CSVs: the return and PMIC's bonus (the reward's two parts)
-KEPT_TRAIN_LOGS = ("return.csv", "pmic_bonus.csv")
+#: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts), the estimates
+#: and CLUB's log-variance
+KEPT_TRAIN_LOGS = ("return.csv", "pmic_bonus.csv", "pmic_bonus_per_episode.csv", "mi_mine.csv", "mi_club.csv",
+                   "club_log_var.csv")
 
 
 def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
@@ -81,12 +91,24 @@ def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
     return len(runs)
 
 
-def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float) -> None:
+def code_commit() -> str:
+    """The commit the runs were made with (``+dirty`` when the work tree had uncommitted changes)."""
+    def git(*argv):
+        return subprocess.run(["git", *argv], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    commit = git("rev-parse", "HEAD") or "unknown"
+    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float,
+                          commit: str) -> None:
     (out / "experiment.json").write_text(json.dumps({
         "experiment": args.experiment, "title": title, "frames_per_run": frames, "seeds": args.seeds,
-        "launcher": args.launcher, "runs": runs, "wall_seconds": round(wall, 1),
+        "launcher": args.launcher, "groups": args.groups.split(",") if args.groups else None,
+        "runs": runs, "wall_seconds": round(wall, 1),
         "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
-        "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"],
+        "commit": commit,
+        "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"
+                     + (f" --groups {args.groups}" if args.groups else "")],
     }, indent=2) + "\n")
 
 
@@ -97,11 +119,19 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None, help="frames per run (default: the experiment's)")
     parser.add_argument("--launcher", default="local", choices=["local", "slurm"])
     parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run")
+    parser.add_argument("--groups", default=None,
+                        help="comma-separated groups of the experiment to run (default: all of them)")
     parser.add_argument("--copy-only", action="store_true",
                         help="run nothing: copy the run data of the sweeps already under outputs/reproduce/ "
                              "again and re-aggregate (experiment.json is kept as it is)")
     args = parser.parse_args()
     fixed, groups, default_frames, title = EXPERIMENTS[args.experiment]
+    if args.groups is not None:
+        chosen = args.groups.split(",")
+        unknown = sorted(set(chosen) - set(groups))
+        if unknown:
+            raise SystemExit(f"error: --groups: {args.experiment} has the groups {sorted(groups)}, got {unknown}")
+        groups = {group: groups[group] for group in chosen}
     frames = args.frames or default_frames
     eval_every = frames // 10
     out = RESULTS / args.experiment
@@ -114,7 +144,7 @@ def main() -> None:
     if (out / "runs").exists():
         shutil.rmtree(out / "runs")
     copied = 0
-    started = time.time()
+    started, commit = time.time(), code_commit()
     for group, overrides in groups.items():
         sweep = ROOT / "outputs" / "reproduce" / args.experiment / group
         if args.copy_only:
@@ -133,7 +163,7 @@ def main() -> None:
     if args.copy_only:
         print(f"copied the data of {copied} runs into {out / 'runs'}")
     else:
-        write_experiment_json(out, args, frames, title, copied, wall)
+        write_experiment_json(out, args, frames, title, copied, wall, commit)
     reused = [RESULTS / name / "runs" for name in REUSE.get(args.experiment, [])]
     for folder in reused:
         if not folder.exists():

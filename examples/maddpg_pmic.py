@@ -28,14 +28,15 @@ from hydra.core.hydra_config import HydraConfig
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
-from torchrl.modules import AdditiveGaussianModule, ProbabilisticActor, TanhDelta, ValueOperator
+from torchrl.modules import (AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ProbabilisticActor, TanhDelta,
+                             ValueOperator)
 from torchrl.modules.models.multiagent import MultiAgentMLP
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from torchrl_pmic import experiment
 from torchrl_pmic.config import check_config, register_configs
 from torchrl_pmic.recipe import build_replay_and_pmic, update_step
-from torchrl_pmic.training import Run, make_envs, mean_metrics, set_threads
+from torchrl_pmic.training import Run, clip_grad_norm_per_agent, make_envs, mean_metrics, set_threads
 
 register_configs()
 
@@ -62,12 +63,7 @@ def build_maddpg(env, cfg):
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=False,
     )
-    exploration = AdditiveGaussianModule(
-        spec=env.full_action_spec_unbatched, action_key=ACTION, device=cfg.device,
-        sigma_init=cfg.exploration.sigma_init, sigma_end=cfg.exploration.sigma_end,
-        annealing_num_steps=cfg.exploration.annealing_frames,
-    )
-    policy_explore = TensorDictSequential(policy, exploration)
+    policy_explore = TensorDictSequential(policy, build_exploration(env, cfg))
     critic_net = MultiAgentMLP(obs_dim + action_dim, 1, n_agents, centralized=True, share_params=True, **mlp)
     critic = ValueOperator(critic_net, in_keys=[OBSERVATION, ACTION], out_keys=[("agents", "state_action_value")])
     loss = DDPGLoss(actor_network=policy, value_network=critic, delay_actor=cfg.train.target_actor,
@@ -76,6 +72,27 @@ def build_maddpg(env, cfg):
                   done=("agents", "done"), terminated=("agents", "terminated"))
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.train.gamma)
     return policy, policy_explore, loss
+
+
+def build_exploration(env, cfg):
+    """The exploration noise added to the actions (annealed by the training loop, per frame).
+
+    ``exploration.noise=ou`` (default, the authors' schedule): an Ornstein-Uhlenbeck process
+    per agent and env (theta 0.15, sigma 0.2, dt 1), reset at every episode start (the env's
+    ``InitTracker``), scaled by 0.3 annealed linearly to 0. ``gaussian``: N(0, sigma) per
+    action, sigma annealed linearly. Either way the action is then clamped to its bounds.
+    """
+    spec, explore = env.full_action_spec_unbatched, cfg.exploration
+    if explore.noise == "ou":
+        return OrnsteinUhlenbeckProcessModule(  # it adds its own entries to the spec: give it a copy
+            spec=spec.clone(), action_key=ACTION, device=cfg.device, eps_init=explore.ou_scale_init,
+            eps_end=explore.ou_scale_end, annealing_num_steps=explore.annealing_frames,
+            theta=explore.ou_theta, sigma=explore.ou_sigma, dt=1.0,
+        )
+    return AdditiveGaussianModule(
+        spec=spec, action_key=ACTION, device=cfg.device, sigma_init=explore.sigma_init,
+        sigma_end=explore.sigma_end, annealing_num_steps=explore.annealing_frames,
+    )
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
@@ -117,8 +134,13 @@ def main(cfg) -> None:
         losses = loss(batch)
         # DDPGLoss detaches the critic inside the actor loss: one backward serves both
         (losses["loss_actor"] + losses["loss_value"]).backward()
-        for params, optim in ((critic_params, critic_optim), (actor_params, actor_optim)):
-            torch.nn.utils.clip_grad_norm_(params, cfg.train.max_grad_norm)
+        # the gradient norm is clipped per network, as the authors do: the critic, then each actor
+        torch.nn.utils.clip_grad_norm_(critic_params, cfg.train.max_grad_norm)
+        if cfg.model.share_actor_params:
+            torch.nn.utils.clip_grad_norm_(actor_params, cfg.train.max_grad_norm)
+        else:  # MultiAgentMLP stacks the agents' actors along the first dim of every parameter
+            clip_grad_norm_per_agent(actor_params, cfg.train.max_grad_norm)
+        for optim in (critic_optim, actor_optim):
             optim.step()
             optim.zero_grad()
         target_updater.step()

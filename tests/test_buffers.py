@@ -71,6 +71,20 @@ def test_moving_mean_joins_after_min_window_episodes():
     assert stored_returns(rb.negative)[-1] == 14.0
 
 
+def test_window_smaller_than_min_window_episodes_applies_from_the_tenth_episode():
+    # M = 5 < 10: the mean of the last five joins the threshold once ten episodes finished.
+    rb = make_rb(positive=100, negative=100, window=5)
+    rb.extend(episodes_batch([0.0] * 8 + [-4.0]))  # 9 episodes: R_low alone (0 entered D+ first)
+    assert rb.threshold == 0.0
+    rb.extend(episodes_batch([8.0]))  # the 10th episode: 8 > 0 -> D+
+    assert math.isclose(rb.moving_mean_return, (0 + 0 + 0 - 4 + 8) / 5)
+    assert rb.threshold == 0.8  # max(R_low=0, mean of the last five)
+    rb.extend(episodes_batch([0.5]))  # above R_low=0 but not above the moving mean 0.8
+    assert stored_returns(rb.negative)[-1] == 0.5
+    rb.extend(episodes_batch([1.0]))  # beats the mean of 0, 0, -4, 8, 0.5 = 0.9
+    assert 1.0 in rb.positive.writer.returns()
+
+
 def test_positive_evicts_lowest_and_minimum_never_falls():
     rb = make_rb(positive=8, negative=100)  # two 4-step episodes fit
     minima = []

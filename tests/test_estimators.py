@@ -107,14 +107,16 @@ def _set_weights(linear, weight, bias):
         linear.bias.copy_(torch.tensor(bias, dtype=torch.float64))
 
 
-def _encode_by_hand(x, w1, b1, w2, b2):
+def _encode_by_hand(x, w1, b1, w2, b2, activated=True):
     hidden = [leaky_relu(sum(w * xi for w, xi in zip(row, x)) + b) for row, b in zip(w1, b1)]
-    return [sum(w * h for w, h in zip(row, hidden)) + b for row, b in zip(w2, b2)]
+    out = [sum(w * h for w, h in zip(row, hidden)) + b for row, b in zip(w2, b2)]
+    return [leaky_relu(o) for o in out] if activated else out
 
 
+@pytest.mark.parametrize("activated", [True, False])
 @pytest.mark.parametrize("bound", ["jsd", "dv"])
-def test_mine_with_fixed_weights_by_hand(bound):
-    mine = MINE(2, 1, hidden_dim=2, embed_dim=2, bound=bound).double()
+def test_mine_with_fixed_weights_by_hand(bound, activated):
+    mine = MINE(2, 1, hidden_dim=2, embed_dim=2, bound=bound, activate_embeddings=activated).double()
     s_params = ([[1.0, -0.5], [0.3, 0.8]], [0.1, -0.2], [[0.7, -1.2], [0.4, 0.9]], [0.0, 0.3])
     u_params = ([[1.5], [-0.6]], [0.2, 0.1], [[-0.3, 0.5], [1.1, 0.2]], [0.05, -0.1])
     for (w1, b1, w2, b2), encoder in ((s_params, mine.state_encoder), (u_params, mine.action_encoder)):
@@ -122,8 +124,9 @@ def test_mine_with_fixed_weights_by_hand(bound):
         _set_weights(encoder[2], w2, b2)
     states = [[0.5, -1.0], [1.2, 0.3], [-0.4, 0.8]]
     actions = [[0.7], [-1.1], [0.2]]
-    e_s = [_encode_by_hand(s, *s_params) for s in states]
-    e_u = [_encode_by_hand(u, *u_params) for u in actions]
+    e_s = [_encode_by_hand(s, *s_params, activated=activated) for s in states]
+    e_u = [_encode_by_hand(u, *u_params, activated=activated) for u in actions]
+    assert activated or min(min(e) for e in e_s + e_u) < 0  # the weights reach the negative side
     table = [[sum(a * b for a, b in zip(e_s[i], e_u[j])) for j in range(3)] for i in range(3)]
 
     state = torch.tensor(states, dtype=torch.float64)
@@ -162,6 +165,71 @@ def test_club_closed_form_matches_naive():
     expected, joint = _naive_club(club, state, action)
     torch.testing.assert_close(club(state, action), expected)
     torch.testing.assert_close(club.log_likelihood(state, action), joint)
+
+
+def _near_deterministic_actions(n, generator):
+    """s ~ N(0, I_8); u = tanh(s[:6] + 0.01 noise), in [-1, 1]^6."""
+    state = torch.randn(n, 8, generator=generator)
+    return state, torch.tanh(state[:, :6] + 0.01 * torch.randn(n, 6, generator=generator))
+
+
+def _trained_club(log_var_bound):
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    club = CLUB(8, 6, log_var_bound=log_var_bound) if log_var_bound else CLUB(8, 6)
+    optim = torch.optim.Adam(club.parameters(), lr=1e-3)
+    for _ in range(500):
+        loss = -club.log_likelihood(*_near_deterministic_actions(256, generator)).mean()
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+    return club
+
+
+def test_club_default_log_var_floor_caps_the_bound_on_near_deterministic_actions():
+    """With the authors' range the variance stays >= e^-1, so at a good fit the mean bound is at
+    most e * sum_d Var(u_d); the old range (5) lets it grow e^4 times past that."""
+    state, action = _near_deterministic_actions(1024, torch.Generator().manual_seed(1))
+    cap = math.e * action.var(0).sum().item()
+    club = _trained_club(None)
+    with torch.no_grad():
+        _, log_var = club.gaussian_params(state)
+        value = club(state, action).mean().item()
+    assert club.log_var_bound == 1.0
+    assert log_var.min() >= -1.0 and log_var.mean() < -0.9  # the fit pushes it to its floor
+    assert 0.5 * cap < value <= 1.03 * cap
+    wide_club = _trained_club(5.0)
+    with torch.no_grad():
+        wide = wide_club(state, action).mean().item()
+    assert wide > 10 * cap
+
+
+def test_mine_activated_embeddings_stay_less_negative_far_from_the_data():
+    """Trained alike on the same data, MINE with the authors' post-activation embeddings gives
+    markedly less negative per-sample values than the linear-output encoder on inputs x5."""
+
+    def batch(n, generator):
+        state = torch.randn(n, 8, generator=generator)
+        noise = 0.1 * torch.randn(n, 3, generator=generator)
+        return state, torch.tanh(0.5 * state[:, :4] @ torch.ones(4, 3) + noise)
+
+    probe_state, probe_action = batch(512, torch.Generator().manual_seed(99))
+    for seed in range(3):
+        far = {}
+        for activated in (True, False):
+            torch.manual_seed(seed)
+            generator = torch.Generator().manual_seed(seed)
+            mine = MINE(8, 3, activate_embeddings=activated)
+            optim = torch.optim.Adam(mine.parameters(), lr=1e-3)
+            for _ in range(300):
+                loss = -mine(*batch(256, generator)).mean()
+                optim.zero_grad()
+                loss.backward()
+                optim.step()
+            with torch.no_grad():
+                assert mine(probe_state, probe_action).mean() > 0.5  # both fit the data
+                far[activated] = mine(5 * probe_state, 5 * probe_action).mean().item()
+        assert far[False] < far[True] < 0 and far[True] > 0.5 * far[False], far
 
 
 def test_club_log_var_is_bounded():
@@ -290,9 +358,11 @@ def test_constructor_validation():
 def test_architecture():
     mine = MINE(5, 3, hidden_dim=16, embed_dim=8)
     for encoder, in_dim in ((mine.state_encoder, 5), (mine.action_encoder, 3)):
-        first, act, last = encoder
+        first, act, last, out_act = encoder  # the authors' post-activation embeddings
         assert (first.in_features, first.out_features, last.out_features) == (in_dim, 16, 8)
-        assert isinstance(act, nn.LeakyReLU)
+        assert isinstance(act, nn.LeakyReLU) and isinstance(out_act, nn.LeakyReLU)
+    linear = MINE(5, 3, activate_embeddings=False)
+    assert [type(layer) for layer in linear.state_encoder] == [nn.Linear, nn.LeakyReLU, nn.Linear]
     club = CLUB(5, 3)
     assert club.mean_net[0].out_features == club.log_var_net[0].out_features == 32
     assert CategoricalCLUB(5, [2, 3]).logits_net[-1].out_features == 5

@@ -11,7 +11,7 @@ pytest.importorskip("vmas")
 # the scalars a run logs (TorchRL's CSVLogger: one <name>.csv of "step,value" rows each)
 ALWAYS = ["eval/random_return", "eval/return", "train/return", "train/loss_actor", "train/loss_value", "perf/fps"]
 WITH_PMIC = ["train/mi_mine", "train/mi_club", "train/loss_mine", "train/loss_club", "train/pmic_bonus",
-             "pmic/threshold", "pmic/positive_min_return", "pmic/positive_size", "pmic/negative_size"]
+             "train/club_log_var", "train/pmic_bonus_per_episode", "pmic/threshold", "pmic/positive_min_return", "pmic/positive_size", "pmic/negative_size"]
 
 
 def run(tmp_path, *overrides, name="run", check=True):
@@ -36,9 +36,45 @@ def test_default_env_with_pmic_writes_logs_curve_and_summary(tmp_path):
     assert (run_dir / "checkpoints" / "latest").exists()
 
 
+def csv_rows(run_dir: Path, name: str) -> dict[int, float]:
+    rows = (run_dir / "logs/maddpg_pmic/scalars" / f"{name}.csv").read_text().splitlines()
+    return {int(step): float(value) for step, value in (row.split(",") for row in rows)}
+
+
+def png_width(path: Path) -> int:
+    return int.from_bytes(path.read_bytes()[16:20], "big")
+
+
+def test_summary_sets_the_bonus_per_episode_beside_the_training_return(tmp_path):
+    # 5 batches of 400 frames: the last fifth of training is the batch ending at frame 2000
+    result, run_dir = run(tmp_path, "total_frames=2000", "pmic.beta=100000")
+    info = summary(result)
+    bonus, per_step = csv_rows(run_dir, "train/pmic_bonus_per_episode"), csv_rows(run_dir, "train/pmic_bonus")
+    assert bonus[2000] == pytest.approx(25 * per_step[2000])  # env.max_steps = 25
+    assert float(info["pmic_bonus_per_episode_last_fifth"]) == pytest.approx(bonus[2000], abs=1e-4)
+    train_return = csv_rows(run_dir, "train/return")[2000]
+    assert float(info["train_return_per_episode_last_fifth"]) == pytest.approx(train_return, abs=1e-4)
+    # beta = 1e5 makes CLUB's term dwarf the task: one line says so and names the weights
+    assert abs(bonus[2000]) > abs(train_return)
+    notes = [line for line in result.stdout.splitlines() if line.startswith("note: ")]
+    assert len(notes) == 1 and "pmic.alpha" in notes[0] and "pmic.beta" in notes[0]
+    assert png_width(run_dir / "learning_curve.png") == 2 * 720  # evaluation, then the reward's two parts
+
+
+def test_exploration_noise_options(tmp_path):
+    result, run_dir = run(tmp_path, "total_frames=800", "exploration.noise=gaussian", name="gaussian")
+    assert summary(result)["frames"] == "800"
+    result, _ = run(tmp_path, "total_frames=800", "exploration.noise=uniform", name="bad", check=False)
+    assert result.returncode != 0 and "exploration.noise must be ou or gaussian, got 'uniform'" in result.stderr
+
+
 def test_plain_maddpg_baseline(tmp_path):
     result, run_dir = run(tmp_path, "total_frames=800", "pmic.enabled=false")
-    assert summary(result)["pmic"] == "False"
+    info = summary(result)
+    assert info["pmic"] == "False" and "pmic_bonus_per_episode_last_fifth" not in info
+    assert float(info["train_return_per_episode_last_fifth"]) == pytest.approx(
+        csv_rows(run_dir, "train/return")[800], abs=1e-4)
+    assert "note: " not in result.stdout and png_width(run_dir / "learning_curve.png") == 720
     assert set(ALWAYS) <= scalars(run_dir)
     assert not any(name.startswith("pmic/") or "mine" in name for name in scalars(run_dir))
 

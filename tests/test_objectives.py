@@ -236,12 +236,12 @@ def test_dual_loss_returns_all_keys_and_skips_none():
         assert sub.tensor_keys.state == ("agents", "observation")
     positive, negative = agents_batch(), agents_batch()
     out = loss_fn(positive, negative)
-    assert set(out.keys()) == {"loss_mine", "mi_mine", "loss_club", "mi_club"}
+    assert set(out.keys()) == {"loss_mine", "mi_mine", "loss_club", "mi_club", "club_log_var"}
     assert all(torch.isfinite(value) for value in out.values())
     (out["loss_mine"] + out["loss_club"]).backward()
     assert all(p.grad is not None for p in loss_fn.parameters())
 
-    assert set(loss_fn(None, negative).keys()) == {"loss_club", "mi_club"}
+    assert set(loss_fn(None, negative).keys()) == {"loss_club", "mi_club", "club_log_var"}
     assert set(loss_fn(positive_td=positive, negative_td=None).keys()) == {"loss_mine", "mi_mine"}
     with pytest.raises(ValueError, match="at least one"):
         loss_fn(None, None)
@@ -253,7 +253,7 @@ def test_dual_loss_matches_the_single_losses():
     positive, negative = flat_batch(), flat_batch()
     out = DualMILoss(mine, club)(positive, negative)
     torch.testing.assert_close(out.select("loss_mine", "mi_mine"), MINELoss(mine)(positive))
-    torch.testing.assert_close(out.select("loss_club", "mi_club"), CLUBLoss(club)(negative))
+    torch.testing.assert_close(out.select("loss_club", "mi_club", "club_log_var"), CLUBLoss(club)(negative))
 
 
 # ---------------------------------------------------------------- learning on correlated Gaussians
@@ -269,11 +269,15 @@ def true_mi(dim, rho):
     return -dim / 2 * math.log(1 - rho**2)
 
 
+#: a log-variance range wide enough for the ground-truth Gaussians' conditional variances
+WIDE = 5.0
+
+
 def train_and_estimate(loss_fn, dim, rho, *, steps=300, batch=256, lr=1e-3, seed=0):
     """Trains on fresh samples each step; returns the MI estimate on a large fresh batch."""
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
-    loss_key, mi_key = loss_fn.out_keys
+    loss_key, mi_key = loss_fn.out_keys[:2]
     optim = torch.optim.Adam(loss_fn.parameters(), lr=lr)
     for _ in range(steps):
         loss = loss_fn(gaussian_batch(batch, dim, rho, generator))[loss_key]
@@ -292,7 +296,8 @@ def test_dv_mine_is_close_below_truth_at_small_mi():
 
 @pytest.mark.parametrize("rho", [0.5, 0.8])
 def test_club_is_above_truth(rho):
-    estimate = train_and_estimate(CLUBLoss(CLUB(2, 2)), 2, rho, lr=3e-3)
+    # p(u|s) has variance 1 - rho^2 (0.36 at rho = 0.8, below the default floor e^-1): widen the range
+    estimate = train_and_estimate(CLUBLoss(CLUB(2, 2, log_var_bound=WIDE)), 2, rho, lr=3e-3)
     assert estimate > true_mi(2, rho) - 0.05
     # With the exact conditional q(u|s) = p(u|s), CLUB equals dim * rho^2 / (1 - rho^2).
     assert estimate == pytest.approx(2 * rho**2 / (1 - rho**2), rel=0.15)
@@ -317,6 +322,7 @@ def test_bounds_bracket_truth_in_higher_dimension(seed):
     lower = train_and_estimate(
         MINELoss(MINE(dim, dim, bound="dv")), dim, rho, steps=3000, batch=512, lr=2e-3, seed=seed
     )
-    upper = train_and_estimate(CLUBLoss(CLUB(dim, dim)), dim, rho, steps=1000, lr=3e-3, seed=seed)
+    upper = train_and_estimate(CLUBLoss(CLUB(dim, dim, log_var_bound=WIDE)), dim, rho, steps=1000, lr=3e-3,
+                               seed=seed)
     assert truth - 0.25 < lower < truth + 0.05
     assert upper > truth - 0.05

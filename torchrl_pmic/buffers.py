@@ -27,7 +27,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
       whose return is strictly greater than :attr:`threshold`
       ``= max(R_low, R_bar)`` goes there, where ``R_low`` is the lowest return in
       D+ and ``R_bar`` the mean return of the last ``window`` finished episodes
-      (used once ``min_window_episodes`` exist). When D+ is full, the
+      (used once ``min_window_episodes`` episodes have finished in all, whatever
+      ``window`` is). When D+ is full, the
       lowest-return episodes are evicted (:class:`~torchrl_pmic.writers.TopReturnWriter`),
       so its minimum return never falls.
     - :attr:`negative` (D-): every other finished episode, first in first out.
@@ -173,11 +174,13 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     def threshold(self) -> float:
         """``max(R_low, R_bar)``: an episode must beat it strictly to enter D+.
 
-        ``R_bar`` counts once ``min_window_episodes`` episodes were routed; with
-        an empty D+ and too few episodes the threshold is ``-inf``.
+        ``R_bar`` (the mean of the last ``window`` returns) counts once
+        ``min_window_episodes`` episodes were routed in all, also when ``window``
+        is smaller than that; with an empty D+ and too few episodes the
+        threshold is ``-inf``.
         """
         threshold = self.positive.writer.min_return()
-        if len(self._returns) >= self.min_window_episodes:
+        if self._episodes_routed >= self.min_window_episodes:
             threshold = max(threshold, self.moving_mean_return)
         return threshold
 

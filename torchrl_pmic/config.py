@@ -52,21 +52,32 @@ class TrainConfig:
 
 @dataclass
 class ExplorationConfig:
-    sigma_init: float = 0.5  # Gaussian noise on the actions, annealed linearly
+    # ou (the authors' code): an Ornstein-Uhlenbeck process per agent (theta, sigma, dt 1, reset
+    # every episode) scaled by ou_scale_init -> ou_scale_end; gaussian: N(0, sigma) per agent,
+    # sigma_init -> sigma_end. Both anneal linearly over annealing_frames (625k: the authors'
+    # 25,000 episodes of 25 steps).
+    noise: str = "ou"  # ou | gaussian
+    annealing_frames: int = 625_000
+    ou_theta: float = 0.15
+    ou_sigma: float = 0.2
+    ou_scale_init: float = 0.3
+    ou_scale_end: float = 0.0
+    sigma_init: float = 0.5  # gaussian only
     sigma_end: float = 0.05
-    annealing_frames: int = 500_000
 
 
 @dataclass
 class MINEConfig:
     bound: str = "jsd"  # jsd (the paper's Eq. 7) | dv
-    hidden: int = 64
+    hidden: int = 64  # the paper: 64 on MPE, 100 on MA-MuJoCo (hidden and embedding width)
+    activate_embeddings: bool = True  # the authors' Leaky ReLU on the embeddings; false: linear output
     marginals: Optional[int] = None  # None: every other sample of the batch
 
 
 @dataclass
 class CLUBConfig:
     hidden: int = 32
+    log_var_bound: float = 1.0  # log-variance in (-b, b); 1.0 is the authors' plain tanh
 
 
 @dataclass
@@ -280,6 +291,16 @@ def check_config(cfg, overrides=()) -> None:
     need(cfg.model.activation in ("relu", "tanh"),
          f"model.activation must be relu or tanh, got {cfg.model.activation!r}")
     need(cfg.pmic.mine.bound in ("jsd", "dv"), f"pmic.mine.bound must be jsd or dv, got {cfg.pmic.mine.bound!r}")
+    need(cfg.pmic.club.log_var_bound > 0,
+         f"pmic.club.log_var_bound must be > 0, got {cfg.pmic.club.log_var_bound}")
+    exploration = cfg.exploration
+    need(exploration.noise in ("ou", "gaussian"),
+         f"exploration.noise must be ou or gaussian, got {exploration.noise!r}")
+    need(exploration.annealing_frames >= 1,
+         f"exploration.annealing_frames must be >= 1, got {exploration.annealing_frames}")
+    for init, end in (("ou_scale_init", "ou_scale_end"), ("sigma_init", "sigma_end")):
+        need(0 <= exploration[end] <= exploration[init],
+             f"need 0 <= exploration.{end} <= exploration.{init}, got {exploration[end]} and {exploration[init]}")
     need(cfg.logger.backend in ("csv", "wandb", "tensorboard", "none"),
          f"logger.backend must be csv, wandb, tensorboard or none, got {cfg.logger.backend!r}")
     need(cfg.logger.mode in ("offline", "online"), f"logger.mode must be offline or online, got {cfg.logger.mode!r}")

@@ -34,8 +34,12 @@ __all__ = [
 _LOG2 = math.log(2.0)
 
 
-def _mlp(in_dim: int, hidden_dim: int, out_dim: int, activation: type[nn.Module]) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(in_dim, hidden_dim), activation(), nn.Linear(hidden_dim, out_dim))
+def _mlp(in_dim: int, hidden_dim: int, out_dim: int, activation: type[nn.Module], *,
+         activate_output: bool = False) -> nn.Sequential:
+    layers = [nn.Linear(in_dim, hidden_dim), activation(), nn.Linear(hidden_dim, out_dim)]
+    if activate_output:
+        layers.append(activation())
+    return nn.Sequential(*layers)
 
 
 def _check_positive_int(name: str, value) -> int:
@@ -200,9 +204,11 @@ class MINE(nn.Module):
     """MINE lower bound of :math:`I(s; u)` with a separable critic.
 
     The critic is ``T(s, u) = <E_s(s), E_u(u)>`` where each encoder is two fully
-    connected layers with a Leaky ReLU in between (PMIC, appendix "Process of
-    training MINE and CLUB"). On a batch, ``(s_i, u_i)`` are the joint samples and
-    ``(s_i, u_j), j != i`` the product-of-marginals samples.
+    connected layers with Leaky ReLUs (PMIC, appendix "Process of training MINE
+    and CLUB"). By default the activation also ends each encoder, as in the
+    authors' code: post-activation embeddings keep ``T`` from going far negative
+    on inputs the critic never saw. On a batch, ``(s_i, u_i)`` are the joint
+    samples and ``(s_i, u_j), j != i`` the product-of-marginals samples.
 
     Args:
         state_dim (int): size of the (joint) state ``s``.
@@ -217,6 +223,10 @@ class MINE(nn.Module):
             Defaults to ``"jsd"``.
         activation (type, optional): activation class used inside the encoders.
             Defaults to :class:`torch.nn.LeakyReLU`.
+        activate_embeddings (bool, optional): apply ``activation`` to the
+            encoders' outputs too (the authors' code). ``False`` ends each encoder
+            in a linear layer, whose embeddings, and so ``T``, are unbounded in
+            both directions. Defaults to ``True``.
         marginals (int, optional): how many marginal samples each joint sample is
             compared with. ``None`` (default, the authors' choice): every other
             sample of the batch, ``O(B^2)``. An int ``K``: the batch is cut into
@@ -254,6 +264,7 @@ class MINE(nn.Module):
         embed_dim: int = 64,
         bound: str = "jsd",
         activation: type[nn.Module] = nn.LeakyReLU,
+        activate_embeddings: bool = True,
         marginals: int | None = None,
     ):
         super().__init__()
@@ -265,8 +276,10 @@ class MINE(nn.Module):
         _check_positive_int("hidden_dim", hidden_dim)
         _check_positive_int("embed_dim", embed_dim)
         self.bound = bound
-        self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation)
-        self.action_encoder = _mlp(action_dim, hidden_dim, embed_dim, activation)
+        self.activate_embeddings = bool(activate_embeddings)
+        encoder = dict(activation=activation, activate_output=self.activate_embeddings)
+        self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, **encoder)
+        self.action_encoder = _mlp(action_dim, hidden_dim, embed_dim, **encoder)
 
     def _embed(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
         _check_input("state", state, self.state_dim)
@@ -347,7 +360,11 @@ class CLUB(nn.Module):
         hidden_dim (int, optional): hidden width of the mean and log-variance
             heads. Defaults to ``32``.
         log_var_bound (float, optional): the log-variance is squashed into
-            ``[-log_var_bound, log_var_bound]`` by a scaled tanh. Defaults to ``5.0``.
+            ``(-log_var_bound, log_var_bound)`` by a scaled tanh. Defaults to ``1.0``,
+            the authors' plain ``tanh``: the variance never falls below ``e^-1``,
+            which caps the per-sample value (it scales as ``1 / variance``) at a
+            few nats for actions in ``[-1, 1]``. A wider range lets the variance
+            follow annealed exploration noise down and the bound grow without limit.
         activation (type, optional): activation class used inside the heads.
             Defaults to :class:`torch.nn.LeakyReLU`.
 
@@ -361,7 +378,7 @@ class CLUB(nn.Module):
         >>> club(state, action).shape
         torch.Size([32])
         >>> mean, log_var = club.gaussian_params(state)
-        >>> bool(log_var.abs().max() < 5.0)
+        >>> bool(log_var.abs().max() < 1.0)
         True
     """
 
@@ -371,7 +388,7 @@ class CLUB(nn.Module):
         action_dim: int,
         *,
         hidden_dim: int = 32,
-        log_var_bound: float = 5.0,
+        log_var_bound: float = 1.0,
         activation: type[nn.Module] = nn.LeakyReLU,
     ):
         super().__init__()
@@ -410,18 +427,25 @@ class CLUB(nn.Module):
         mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
         return self._bound(action.reshape(-1, self.action_dim), mean, log_var).reshape(leading)
 
-    def likelihood_and_bound(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+    def likelihood_and_bound(
+        self, state: Tensor, action: Tensor, *, return_log_var: bool = False
+    ) -> tuple[Tensor, ...]:
         """``(log_likelihood(s, u), forward(s, u).detach())`` from one pass of the heads.
 
         What :class:`~torchrl_pmic.objectives.CLUBLoss` needs: the likelihood to train
-        on and the bound to log.
+        on and the bound to log. With ``return_log_var=True`` a third entry holds the
+        detached log-variance, ``[*batch, action_dim]`` (a diagnostic: the bound
+        grows as it falls).
         """
         leading = self._checked(state, action, min_samples=2)
         action = action.reshape(-1, self.action_dim)
         mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
         likelihood = self._log_likelihood(action, mean, log_var)
         bound = self._bound(action, mean.detach(), log_var.detach())
-        return likelihood.reshape(leading), bound.reshape(leading)
+        out = (likelihood.reshape(leading), bound.reshape(leading))
+        if return_log_var:
+            out += (log_var.detach().reshape(*leading, self.action_dim),)
+        return out
 
     @staticmethod
     def _bound(action: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:

@@ -302,14 +302,21 @@ def write_json(path: Path, payload: dict) -> None:
 
 # ---------------------------------------------------------------- plot
 def plot_learning_curve(frames: list[int], returns: list[float], path: Path, *,
-                        title: str, baseline: float | None = None) -> None:
-    """Evaluation return against frames, as a PNG (matplotlib, no display needed)."""
+                        title: str, baseline: float | None = None,
+                        shaping: tuple[list[int], list[float], list[float]] | None = None) -> None:
+    """Evaluation return against frames, as a PNG (matplotlib, no display needed).
+
+    ``shaping=(frames, train_returns, bonuses)`` adds a second panel: the training return
+    per episode and PMIC's bonus per episode, on one axis, so that their scales compare.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    panels = 2 if shaping is not None else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 4), dpi=120, squeeze=False)
+    ax = axes[0, 0]
     ax.plot(frames, returns, marker="o", label="evaluation return")
     if baseline is not None:
         ax.axhline(baseline, color="grey", linestyle="--", label="random policy")
@@ -318,6 +325,17 @@ def plot_learning_curve(frames: list[int], returns: list[float], path: Path, *,
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
+    if shaping is not None:
+        ax = axes[0, 1]
+        shaping_frames, train_returns, bonuses = shaping
+        ax.plot(shaping_frames, train_returns, label="training return per episode")
+        ax.plot(shaping_frames, bonuses, label="PMIC bonus per episode")
+        ax.axhline(0.0, color="grey", linewidth=0.8)
+        ax.set_xlabel("environment frames")
+        ax.set_ylabel("per episode")
+        ax.set_title("the reward's two parts")
+        ax.grid(alpha=0.3)
+        ax.legend()
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

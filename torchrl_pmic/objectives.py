@@ -185,7 +185,10 @@ class CLUBLoss(_EstimatorLoss):
     """Trains a CLUB upper bound of :math:`I(s; u)` by maximum likelihood.
 
     ``"loss_club"`` is ``-mean_i log q(u_i | s_i)`` and ``"mi_club"`` the detached
-    CLUB estimate ``mean_i club(s_i, u_i)``. With a
+    CLUB estimate ``mean_i club(s_i, u_i)``. With a Gaussian
+    :class:`~torchrl_pmic.estimators.CLUB`, ``"club_log_var"`` is the mean
+    log-variance of ``q(u | s)`` over the batch and the action dimensions (the
+    per-sample bound scales as ``exp(-log_var)``: watch it beside ``"mi_club"``). With a
     :class:`~torchrl_pmic.estimators.CategoricalCLUB` the action entry may hold
     integer indices or a one-hot encoding.
 
@@ -205,11 +208,11 @@ class CLUBLoss(_EstimatorLoss):
         ... )
         >>> loss_td = loss_fn(batch)
         >>> sorted(loss_td.keys())
-        ['loss_club', 'mi_club']
+        ['club_log_var', 'loss_club', 'mi_club']
         >>> loss_td["loss_club"].backward()
     """
 
-    out_keys = ["loss_club", "mi_club"]
+    out_keys = ["loss_club", "mi_club", "club_log_var"]
 
     def __init__(self, club: CLUB | CategoricalCLUB):
         super().__init__()
@@ -218,13 +221,19 @@ class CLUBLoss(_EstimatorLoss):
                 f"`club` must be a CLUB or CategoricalCLUB estimator, got {type(club).__name__}."
             )
         self.club = club
+        if isinstance(club, CategoricalCLUB):  # no variance to report
+            self.out_keys = ["loss_club", "mi_club"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         discrete = isinstance(self.club, CategoricalCLUB)  # integer action indices allowed
         state, action = self._read(tensordict, floating_action=not discrete)
-        likelihood, bound = self.club.likelihood_and_bound(state, action)
+        if discrete:
+            likelihood, bound = self.club.likelihood_and_bound(state, action)
+            return TensorDict({"loss_club": -likelihood.mean(), "mi_club": bound.mean()}, batch_size=[])
+        likelihood, bound, log_var = self.club.likelihood_and_bound(state, action, return_log_var=True)
         return TensorDict(
-            {"loss_club": -likelihood.mean(), "mi_club": bound.mean()}, batch_size=[]
+            {"loss_club": -likelihood.mean(), "mi_club": bound.mean(), "club_log_var": log_var.mean()},
+            batch_size=[],
         )
 
 
@@ -257,13 +266,13 @@ class DualMILoss(_EstimatorLoss):
         ...     return TensorDict(data, batch_size=[64])
         >>> loss_td = loss_fn(batch(), batch())
         >>> sorted(loss_td.keys())
-        ['loss_club', 'loss_mine', 'mi_club', 'mi_mine']
+        ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine']
         >>> sum(value for key, value in loss_td.items() if key.startswith("loss_")).backward()
         >>> sorted(loss_fn(None, batch()).keys())
-        ['loss_club', 'mi_club']
+        ['club_log_var', 'loss_club', 'mi_club']
     """
 
-    out_keys = ["loss_mine", "mi_mine", "loss_club", "mi_club"]
+    out_keys = ["loss_mine", "mi_mine", "loss_club", "mi_club", "club_log_var"]
 
     def __init__(self, mine: MINE, club: CLUB | CategoricalCLUB, *, ema_decay: float = 0.99):
         super().__init__()

@@ -58,12 +58,13 @@ def build_replay_and_pmic(env, cfg, *, action_key: NestedKey = ("agents", "actio
     state_dim = env.observation_spec[state_key].shape[env.batch_dims:].numel()
     if action_sizes is None:
         action_dim = env.full_action_spec[action_key].shape[env.batch_dims:].numel()
-        club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden)
+        club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden, log_var_bound=pmic.club.log_var_bound)
     else:
         action_dim = sum(action_sizes)
         club = CategoricalCLUB(state_dim, list(action_sizes), hidden_dim=pmic.club.hidden)
     mine = MINE(state_dim, action_dim, hidden_dim=pmic.mine.hidden, embed_dim=pmic.mine.hidden,
-                bound=pmic.mine.bound, marginals=pmic.mine.marginals)
+                bound=pmic.mine.bound, activate_embeddings=pmic.mine.activate_embeddings,
+                marginals=pmic.mine.marginals)
     if pmic.dual_buffer:
         replay = DualProgressiveReplayBuffer(
             storage=storage, batch_size=cfg.train.batch_size,

@@ -23,7 +23,7 @@ from torchrl_pmic import experiment
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.envs import episode_metrics
 
-__all__ = ["Run", "make_envs", "mean_metrics", "set_threads"]
+__all__ = ["Run", "clip_grad_norm_per_agent", "make_envs", "mean_metrics", "set_threads"]
 
 
 def set_threads(cfg) -> int:
@@ -54,6 +54,34 @@ def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float
     return {f"{prefix}{key}": sums[key] / counts[key] for key in sums}
 
 
+def clip_grad_norm_per_agent(params, max_norm: float) -> None:
+    """Clips the gradient norm of each agent's network on its own, in place.
+
+    ``params`` are the parameters of networks stacked along their first dimension (one
+    entry per agent), as ``MultiAgentMLP(share_params=False)`` keeps them: agent ``a``'s
+    norm is taken over ``p.grad[a]`` of every parameter ``p``, like
+    ``torch.nn.utils.clip_grad_norm_`` applied to each agent's network separately.
+
+    Examples:
+        >>> import torch
+        >>> weight = torch.zeros(2, 3, requires_grad=True)
+        >>> weight.grad = torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])
+        >>> clip_grad_norm_per_agent([weight], max_norm=1.0)
+        >>> weight.grad
+        tensor([[0.6000, 0.8000, 0.0000],
+                [0.3000, 0.4000, 0.0000]])
+    """
+    import torch
+
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return
+    squared = sum(g.pow(2).reshape(g.shape[0], -1).sum(-1) for g in grads)
+    scale = (max_norm / (squared.sqrt() + 1e-6)).clamp(max=1.0)
+    for grad in grads:
+        grad.mul_(scale.view(-1, *([1] * (grad.ndim - 1))))
+
+
 def make_envs(cfg, **kwargs):
     """The training env (``cfg.env.num_envs`` vectorised, with the agents' episode return
     summed into ``("agents", "episode_reward")``) and the evaluation env (one episode per
@@ -63,7 +91,7 @@ def make_envs(cfg, **kwargs):
         cfg: the example's config (``seed``, ``device``, ``env``, ``eval`` nodes).
         **kwargs: passed to both factories on top of ``cfg.env`` (e.g. ``continuous_actions``).
     """
-    from torchrl.envs import RewardSum
+    from torchrl.envs import InitTracker, RewardSum
 
     from torchrl_pmic.envs import make_env
 
@@ -73,6 +101,7 @@ def make_envs(cfg, **kwargs):
         env_kwargs["map"] = cfg.env.map
     env = make_env(cfg.env.name, num_envs=cfg.env.num_envs, seed=cfg.seed, **env_kwargs)
     env.append_transform(RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]))
+    env.append_transform(InitTracker())  # "is_init": the OU exploration noise restarts with each episode
     eval_env = make_env(cfg.env.name, num_envs=cfg.eval.episodes, seed=cfg.seed + 10_000, **env_kwargs)
     return env, eval_env
 
@@ -96,6 +125,8 @@ class Run:
 
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
+        shaping_history (list): ``[frames, training return per episode, PMIC bonus per
+            episode or None]`` per batch that finished episodes (the summary's last fifth).
     """
 
     def __init__(self, cfg, run_dir: Path, *, name: str, stateful: dict, replay, eval_env, eval_policy,
@@ -106,6 +137,7 @@ class Run:
         self.frames = self.updates = 0
         self.train_seconds = 0.0
         self.eval_history: list[list[float]] = []
+        self.shaping_history: list[list] = []
         self.final_eval: dict[str, float] = {}
         self.random_return = None
         logger_state = None
@@ -117,6 +149,7 @@ class Run:
                     module.load_state_dict(state[key])
             self.frames, self.updates, self.train_seconds = state["frames"], state["updates"], state["train_seconds"]
             self.eval_history, self.random_return = state["eval_history"], state["random_return"]
+            self.shaping_history = state.get("shaping_history", [])
             logger_state = state["logger"]
             experiment.restore_rng(state["rng"])
         self.logger = experiment.make_logger(cfg.logger.backend, self.run_dir, name, project=cfg.logger.project,
@@ -154,7 +187,8 @@ class Run:
             "run_dir": str(self.run_dir), "frames": self.frames, "updates": self.updates,
             "train_seconds": self.train_seconds,
             **{key: module.state_dict() if module is not None else None for key, module in self.stateful.items()},
-            "eval_history": self.eval_history, "random_return": self.random_return,
+            "eval_history": self.eval_history, "shaping_history": self.shaping_history,
+            "random_return": self.random_return,
             "logger": self.logger.state_dict() if self.logger is not None else None,
             "rng": experiment.capture_rng(),
         }
@@ -189,14 +223,21 @@ class Run:
         """Call after a batch's updates, with the batch :meth:`batches` gave and the update metrics.
 
         Logs the training return, D+/D- routing, frames/s and ``metrics``; evaluates and
-        checkpoints when due (the training clock stops first).
+        checkpoints when due (the training clock stops first). With PMIC's
+        ``train/pmic_bonus`` (the mean bonus per sampled transition) in ``metrics``, it
+        also logs ``train/pmic_bonus_per_episode``: that mean times ``env.max_steps``, in
+        the units of ``train/return`` (both per agent, summed over an episode).
         """
         self.train_seconds += time.perf_counter() - self._batch_start
         metrics = dict(metrics)
+        if "train/pmic_bonus" in metrics:
+            metrics["train/pmic_bonus_per_episode"] = float(metrics["train/pmic_bonus"]) * self.cfg.env.max_steps
         done = data["next", "done"].squeeze(-1)
         if done.any():
             episode_reward = data[episode_reward_key]
             metrics["train/return"] = episode_reward.reshape(*done.shape, -1).mean(-1)[done].mean()
+            self.shaping_history.append([self.frames, float(metrics["train/return"]),
+                                         metrics.get("train/pmic_bonus_per_episode")])
         if isinstance(self.replay, DualProgressiveReplayBuffer):
             stats = self.replay.routing_stats()
             metrics.update({f"pmic/{key}": value for key, value in stats.items() if value == value})
@@ -223,20 +264,37 @@ class Run:
         """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary."""
         self.bar.close()
         history = self.eval_history
+        shaping = [row for row in self.shaping_history if row[2] is not None]
         if history:
+            panel = tuple(map(list, zip(*shaping))) if shaping else None
             experiment.plot_learning_curve([f for f, _ in history], [r for _, r in history],
                                            self.run_dir / "learning_curve.png", title=self.title,
-                                           baseline=self.random_return)
+                                           baseline=self.random_return, shaping=panel)
+        last_fifth = [row for row in self.shaping_history if row[0] > 0.8 * self.frames]
+        train_return = _mean([row[1] for row in last_fifth])
+        bonus = _mean([row[2] for row in last_fifth if row[2] is not None])
         summary = {
             "frames": self.frames, "train_seconds": round(self.train_seconds, 3),
             "fps": round(self.frames / max(self.train_seconds, 1e-9), 1),
             "final_eval_return": history[-1][1] if history else None,
             "best_eval_return": max(r for _, r in history) if history else None,
-            "random_return": self.random_return, **extra, "env": self.cfg.env.name, "run_dir": str(self.run_dir),
+            "random_return": self.random_return,
+            "train_return_per_episode_last_fifth": train_return,
+            **({"pmic_bonus_per_episode_last_fifth": bonus} if bonus is not None else {}),
+            **extra, "env": self.cfg.env.name, "run_dir": str(self.run_dir),
             **{f"final_eval_{name}": round(value, 4) for name, value in self.final_eval.items()},
         }
         experiment.write_json(self.run_dir / "summary.json", summary)
         if self.logger is not None and hasattr(self.logger.experiment, "finish"):
             self.logger.experiment.finish()  # wandb
         print("summary: " + " ".join(f"{key}={value}" for key, value in summary.items()))
+        if bonus is not None and train_return is not None and abs(bonus) > abs(train_return):
+            print(f"note: over the last fifth of training PMIC's bonus per episode ({bonus}) outweighs the "
+                  f"training return per episode ({train_return}): the shaping is the task, not a nudge; "
+                  f"pmic.alpha and pmic.beta weigh its two terms (at small budgets this is expected, also "
+                  f"with the authors' code).")
         return summary
+
+
+def _mean(values: list[float]) -> float | None:
+    return round(sum(values) / len(values), 4) if values else None

@@ -28,6 +28,8 @@ pmic:
   negative_capacity: 5000
   segment_length: 50
   batch_size: 100
+  mine:
+    hidden: 100  # the paper: MINE encoders of 100 units on MA-MuJoCo
 eval:
   episodes: 1
   interval_frames: 50000
