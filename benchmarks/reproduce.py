@@ -91,12 +91,17 @@ def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
     return len(runs)
 
 
+#: what a run executes: a commit that changes none of these leaves the runs' code as it was
+CODE_PATHS = ("torchrl_pmic", "examples", "conf")
+
+
 def code_commit() -> str:
-    """The commit the runs were made with (``+dirty`` when the work tree had uncommitted changes)."""
+    """The last commit that changed the code the runs execute (:data:`CODE_PATHS`), with
+    ``+dirty`` when those paths had uncommitted changes."""
     def git(*argv):
         return subprocess.run(["git", *argv], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    commit = git("rev-parse", "HEAD") or "unknown"
-    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+    commit = git("log", "-1", "--format=%H", "--", *CODE_PATHS) or "unknown"
+    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS) else "")
 
 
 def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float,

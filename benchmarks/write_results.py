@@ -31,10 +31,18 @@ PAPER = {
     "predator_prey": {"MADDPG": 31, "PMIC-MADDPG": 42},
     "time_table": {"MADDPG s/1000 steps": 24.43, "PMIC-MADDPG s/1000 steps": 30.96},
 }
+#: The authors' code on its MPE predator-prey with 3 predators (seed 1): its mean CLUB per sample on the
+#: sampled batches, in nats, at these environment steps (measured with a log of its no-grad CLUB term; the
+#: figures of the project's issue on estimator scale). Their bonus per 25-step episode is about
+#: -beta * 25 * CLUB (their MINE term, about 0.3 nats times alpha = 0.01, is below 0.1 per episode).
+AUTHORS_CLUB_PREDATOR_PREY = {50_000: 0.26, 75_000: 0.72, 100_000: 0.93, 150_000: 1.26, 200_000: 1.48,
+                              300_000: 2.26, 400_000: 3.43, 450_000: 3.54}
 #: the experiments of benchmarks/reproduce.py, in the order of the page
-EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "ablations"]
+EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "exploration", "ablations"]
 LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "pmic.beta=0": "maximise-only (beta=0)",
-          "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB"}
+          "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB",
+          "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=false":
+              "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"}
 SCALE_NOTES = {
     "cooperative_navigation": (
         "Scale: our `cooperative_navigation` return is the paper's team reward summed over the 25 steps. "
@@ -96,6 +104,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         f"{meta.get('machine', 'this machine')}.",
         f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs "
         f"and training return and bonus CSVs); aggregate: `final.csv`, `curves.csv`.",
+        *filter(None, [defaults_line(folder, meta)]),
         "",
     ]
     extra = [key for key in table[0] if key not in ("configuration", "seeds") and not key.startswith("final_")
@@ -126,8 +135,13 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
                        for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0", "pmic.enabled=False")]
     if name == "wildlife_rescue":
         comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
+    if name == "exploration":
+        gaussian = next((key for key in rows if "exploration.noise=gaussian" in key), None)
+        comparisons = [verdict(rows, "pmic.enabled=False", gaussian)] if gaussian else []
     lines += [f"Ours: {text}" for text in comparisons if text] + [""]
     lines += shaping_table(list(shaping))
+    if name == "predator_prey":
+        lines += authors_scale_table(folder)
     if notes:
         lines += [notes, ""]
     return lines
@@ -154,48 +168,96 @@ def _window_mean(path: Path, fraction: float = 0.2) -> float | None:
     return sum(values) / len(values)
 
 
-def shaping_rows(name: str) -> list[tuple[str, int, float, float]]:
-    """``(configuration, seeds, bonus per episode, training return)`` per PMIC configuration, over
-    the last fifth of training: the bonus's mean per step (on the sampled batches) times the
-    episode length, and the training return per episode (each run's kept ``train/`` CSVs)."""
-    from omegaconf import OmegaConf
+def _same_code(name: str, other: str) -> bool:
+    """Whether two experiments' runs were made at the same commit (their ``experiment.json``)."""
+    commits = [json.loads(path.read_text()).get("commit") if path.exists() else None
+               for path in (RESULTS / name / "experiment.json", RESULTS / other / "experiment.json")]
+    return commits[0] == commits[1]
 
-    reused = _module("reproduce").REUSE.get(name, [])
+
+def shaping_rows(name: str) -> list[tuple]:
+    """``(configuration, seeds, bonus per episode, training return, CLUB log-variance, MINE on D+,
+    CLUB on D-)`` per PMIC configuration, over the last fifth of training, mean over seeds: the
+    bonus's mean per step (on the sampled batches) times the episode length, the training return
+    per episode, and the estimators' logs (``None`` where a run did not log them). Runs of a reused
+    experiment count only when made at the same commit."""
+    reused = [other for other in _module("reproduce").REUSE.get(name, []) if _same_code(name, other)]
     folders = [RESULTS / name / "runs"] + [RESULTS / other / "runs" for other in reused]
     if not all(folder.exists() for folder in folders):
         return []
     rows = []
     for configuration, runs in _module("aggregate").collect(*folders).items():
-        bonus, returns = [], []
+        values = {key: [] for key in ("bonus", "return", "club_log_var", "mi_mine", "mi_club")}
         for run in runs:
             scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
-            config_file = run["dir"] / ".hydra" / "config.yaml"
-            config = OmegaConf.load(config_file) if config_file.exists() else None
+            config = _config(run["dir"])
             if scalars is None or config is None or not config.pmic.enabled:
                 continue
             per_step, ret = _window_mean(scalars / "pmic_bonus.csv"), _window_mean(scalars / "return.csv")
-            if per_step is not None and ret is not None:
-                bonus.append(per_step * config.env.max_steps)
-                returns.append(ret)
-        if bonus:
-            rows.append((configuration, len(bonus), sum(bonus) / len(bonus), sum(returns) / len(returns)))
+            if per_step is None or ret is None:
+                continue
+            values["bonus"].append(per_step * config.env.max_steps)
+            values["return"].append(ret)
+            for key in ("club_log_var", "mi_mine", "mi_club"):
+                value = _window_mean(scalars / f"{key}.csv")
+                if value is not None:
+                    values[key].append(value)
+        if values["bonus"]:
+            means = {key: sum(v) / len(v) if v else None for key, v in values.items()}
+            rows.append((configuration, len(values["bonus"]), means["bonus"], means["return"],
+                         means["club_log_var"], means["mi_mine"], means["mi_club"]))
     return rows
 
 
-def shaping_table(rows: list[tuple[str, int, float, float]]) -> list[str]:
+def shaping_table(rows: list[tuple]) -> list[str]:
     if not rows:
         return []
+
+    def cell(value):
+        return "n/a" if value is None else f"{value:.2f}"
+
     return ["The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
             "the sampled batches, per step, times the episode length) and the training return per episode "
-            "(from each run's `train/pmic_bonus.csv` and `train/return.csv`):", "",
-            "| configuration | seeds | PMIC bonus per episode | training return |", "|---|---|---|---|",
-            *(f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} |" for c, n, bonus, ret in rows), ""]
+            "(from each run's `train/pmic_bonus.csv` and `train/return.csv`), with the estimators beside them: "
+            "CLUB's mean log-variance and the two estimates per sample on their own buffers (`train/club_log_var`, "
+            "`train/mi_mine` on D+, `train/mi_club` on D-; n/a: runs made before these were logged):", "",
+            "| configuration | seeds | PMIC bonus per episode | training return | CLUB log-variance | "
+            "MINE (D+) | CLUB (D-) |", "|---|---|---|---|---|---|---|",
+            *(f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} | {cell(lv)} | {cell(mine)} | {cell(club)} |"
+              for c, n, bonus, ret, lv, mine, club in rows), ""]
 
 
-def shaping_summary(shaping: dict[str, list[tuple[str, int, float, float]]]) -> str:
+def log_var_section(names: list[str]) -> list[str]:
+    """CLUB's mean log-variance (on D- batches) at fifths of training, mean over each experiment's PMIC runs."""
+    fractions = (0.2, 0.4, 0.6, 0.8, 1.0)
+    table = []
+    for name in names:
+        runs = [run for run in sorted((RESULTS / name / "runs").glob("*"))
+                if (run / "logs/maddpg_pmic/scalars/train/club_log_var.csv").exists()]
+        if not runs:
+            continue
+        meta = json.loads((RESULTS / name / "experiment.json").read_text())
+        frames, batch = meta["frames_per_run"], _config(runs[0]).collector.frames_per_batch
+        cells = []
+        for fraction in fractions:
+            values = [v for v in (_nearest(run / "logs/maddpg_pmic/scalars/train/club_log_var.csv",
+                                           int(fraction * frames), batch) for run in runs) if v is not None]
+            cells.append(f"{sum(values) / len(values):.3f}" if values else "n/a")
+        table.append(f"| {name} | {len(runs)} | " + " | ".join(cells) + " |")
+    if not table:
+        return []
+    return ["## CLUB's log-variance over training", "",
+            "The mean log-variance of CLUB's q(u|s) on its D- batches (`train/club_log_var`), mean over the PMIC "
+            "runs, at fifths of each run. The authors' range is (-1, 1): at -1 the variance has reached its "
+            "floor e^-1, and CLUB's per-sample value can no longer grow as the exploration noise anneals.", "",
+            "| experiment | runs | " + " | ".join(f"{int(100 * f)} %" for f in fractions) + " |",
+            "|---|---|" + "---|" * len(fractions), *table, ""]
+
+
+def shaping_summary(shaping: dict[str, list[tuple]]) -> str:
     """The "Shaping scale" bullet (from :func:`shaping_rows` per experiment): where PMIC's bonus
     outweighs the task's return."""
-    rows = [(name, c, bonus, ret) for name, experiment in shaping.items() for c, _, bonus, ret in experiment]
+    rows = [(name, row[0], row[2], row[3]) for name, experiment in shaping.items() for row in experiment]
     heavy = [row for row in rows if abs(row[2]) > abs(row[3])]
     if not rows:
         return ""
@@ -209,6 +271,79 @@ def shaping_summary(shaping: dict[str, list[tuple[str, int, float, float]]]) -> 
             "our budgets the return is still small. "
             "This is the likeliest reason PMIC-MADDPG trails MADDPG where it does; smaller `pmic.beta` "
             "(or `pmic.alpha`) for these tasks is the first thing to try.")
+
+
+def _config(run_dir: Path):
+    from omegaconf import OmegaConf
+
+    path = run_dir / ".hydra" / "config.yaml"
+    return OmegaConf.load(path) if path.exists() else None
+
+
+def defaults_line(folder: Path, meta: dict) -> str:
+    """Which estimator and exploration defaults an experiment's runs had (read from a run's config;
+    runs made before an option existed had its old behaviour)."""
+    from omegaconf import OmegaConf
+
+    config = next((c for c in map(_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
+    if config is None or OmegaConf.select(config, "exploration") is None:
+        return ""
+    bound = OmegaConf.select(config, "pmic.club.log_var_bound", default=None)
+    embeddings = OmegaConf.select(config, "pmic.mine.activate_embeddings", default=None)
+    explore = config.exploration
+    if OmegaConf.select(config, "exploration.noise", default="gaussian") == "ou":
+        noise = (f"OU noise (theta {explore.ou_theta}, sigma {explore.ou_sigma}) scaled {explore.ou_scale_init} -> "
+                 f"{explore.ou_scale_end} over {explore.annealing_frames} frames")
+    else:
+        noise = f"Gaussian noise {explore.sigma_init} -> {explore.sigma_end} over {explore.annealing_frames} frames"
+    if bound is None:  # made before the estimator-scale options existed: the old behaviour
+        made, bound, embeddings = "the old defaults, before the estimator-scale fixes", 5.0, False
+    else:
+        made = "the defaults of their commit"
+    return (f"- Settings ({made}; commit {meta.get('commit', 'not recorded')}): CLUB log-variance in "
+            f"(-{bound}, {bound}), MINE embeddings {'post-activation' if embeddings else 'linear'}, "
+            f"{noise}, tau {config.train.tau}.")
+
+
+def _nearest(path: Path, frames: int, tolerance: int) -> float | None:
+    """The logged value nearest to ``frames`` (within ``tolerance``) of a ``frames,value`` CSV."""
+    if not path.exists():
+        return None
+    rows = [(abs(float(f) - frames), float(v)) for f, v in csv.reader(path.open())]
+    near = [row for row in rows if row[0] <= tolerance]
+    return min(near)[1] if near else None
+
+
+def authors_scale_table(folder: Path) -> list[str]:
+    """Our PMIC bonus per episode against the authors' code's at the same frames (predator-prey 3)."""
+    runs = [run for run in sorted((folder / "runs").glob("*")) if (config := _config(run)) is not None
+            and config.pmic.enabled and (run / "logs/maddpg_pmic/scalars/train/pmic_bonus_per_episode.csv").exists()]
+    if not runs:
+        return []
+    configs = [_config(run) for run in runs]
+    beta, steps = configs[0].pmic.beta, configs[0].env.max_steps
+    batch = configs[0].collector.frames_per_batch
+    lines = ["PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with 3 predators "
+             "(seed 1): mean CLUB per sample on the sampled batches; their bonus per episode about "
+             f"-beta x {steps} x CLUB (beta = {beta}). Ours: the bonus per episode (`train/pmic_bonus_per_episode`, "
+             f"the batch nearest to those frames, within {batch}), and CLUB on D- (`train/mi_club`), mean "
+             f"[min, max] over the {len(runs)} PMIC runs. Target: ours at most twice theirs.", "",
+             "| frames | authors' CLUB / sample | authors' bonus / episode | our CLUB / sample (D-) | "
+             "our bonus / episode | ratio | within 2x |", "|---|---|---|---|---|---|---|"]
+    for frames, club in AUTHORS_CLUB_PREDATOR_PREY.items():
+        theirs = -beta * steps * club
+        scalars = [run / "logs/maddpg_pmic/scalars/train" for run in runs]
+        ours = [v for v in (_nearest(s / "pmic_bonus_per_episode.csv", frames, batch) for s in scalars) if v is not None]
+        our_club = [v for v in (_nearest(s / "mi_club.csv", frames, batch) for s in scalars) if v is not None]
+        if not ours:
+            continue
+        mean = sum(ours) / len(ours)
+        club_cell = (f"{sum(our_club) / len(our_club):.2f} [{min(our_club):.2f}, {max(our_club):.2f}]"
+                     if our_club else "n/a")
+        ratio = mean / theirs
+        lines.append(f"| {frames} | {club:.2f} | {theirs:.2f} | {club_cell} | {mean:.2f} [{min(ours):.2f}, "
+                     f"{max(ours):.2f}] | {ratio:.2f} | {'yes' if abs(ratio) <= 2 else 'no'} |")
+    return lines + [""]
 
 
 def random_mean(folder: Path) -> float | None:
@@ -323,7 +458,18 @@ def main(argv: list[str] | None = None) -> None:
     lines += experiment_section("cooperative_navigation", "Cooperative Navigation", "",
                                 shaping["cooperative_navigation"])
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
-    lines += experiment_section("ablations", "Ablations on Cooperative Navigation", "", shaping["ablations"])
+    lines += experiment_section(
+        "exploration", "MADDPG's exploration noise on Predator-Prey, 3 predators",
+        "The paper does not say how MADDPG explores; the authors' code uses one OU process scaled 0.3 -> 0 over "
+        "25,000 episodes, which is our default (`exploration.noise=ou`). This table sets MADDPG with it (the "
+        "predator_prey experiment's runs) beside MADDPG with the Gaussian schedule the project used before "
+        "(`exploration.noise=gaussian exploration.annealing_frames=500000`).", shaping["exploration"])
+    lines += experiment_section(
+        "ablations", "Ablations on Cooperative Navigation",
+        "These ablations ran before the estimator-scale fixes (settings line above) and have not been rerun on "
+        "the new defaults yet; their full-method and MADDPG rows are those of that older Cooperative Navigation "
+        "sweep (its final table, kept in `final.csv`).", shaping["ablations"])
+    lines += log_var_section(["wildlife_rescue", "cooperative_navigation", "predator_prey"])
     lines += time_section()
     lines += [
         "## Where we differ from the paper, and why",

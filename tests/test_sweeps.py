@@ -130,11 +130,16 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         _fake_run(pp_sweep / str(5 + seed), [f"seed={seed}", "pmic.enabled=True"], [0.0, 5.0], random_return=0.0)
         # PMIC's training logs: a bonus of -1 per step late in training (-2 early), 25-step episodes
         run = pp_sweep / str(5 + seed)
-        (run / ".hydra" / "config.yaml").write_text("pmic:\n  enabled: true\nenv:\n  max_steps: 25\n")
+        (run / ".hydra" / "config.yaml").write_text(
+            "pmic:\n  enabled: true\n  beta: 0.1\nenv:\n  max_steps: 25\ncollector:\n  frames_per_batch: 3200\n")
         train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
         train.mkdir(parents=True)
         (train / "pmic_bonus.csv").write_text("0,-2.0\n50,-2.0\n90,-1.0\n100,-1.0\n")
         (train / "return.csv").write_text("0,0.0\n100,4.0\n")
+        (train / "club_log_var.csv").write_text("0,0.0\n100,-0.5\n600,-0.9\n")  # last fifth: frames >= 480
+        # against the authors' at the same frames: -0.1 * 25 * 0.26 = -0.65 at 50k, -2.325 at 100k
+        (train / "pmic_bonus_per_episode.csv").write_text(f"48000,{-1.0 - 0.1 * seed}\n99200,-2.0\n")
+        (train / "mi_club.csv").write_text("48000,0.5\n99200,0.8\n")
     _aggregate().main([str(pp_sweep), "--out", str(results / "predator_prey")])
     (results / "predator_prey" / "experiment.json").write_text(json.dumps({
         "frames_per_run": 600, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 120.0,
@@ -146,6 +151,11 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
             in text)
     assert "do not overlap: MADDPG vs PMIC-MADDPG on predator_prey." in text
     assert "No comparison is separated" not in text
-    assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 |" in text  # last fifth: frames >= 80
+    assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 | -0.90 | n/a | 0.80 |" in text  # last fifth of each CSV
+    assert "| 50000 | 0.26 | -0.65 | 0.50 [0.50, 0.50] | -1.20 [-1.40, -1.00] | 1.85 | yes |" in text
+    assert "| 100000 | 0.93 | -2.33 | 0.80 [0.80, 0.80] | -2.00 [-2.00, -2.00] | 0.86 | yes |" in text
+    assert "| 75000 |" not in text  # no batch of ours within 3200 frames of it
+    # CLUB's log-variance at fifths of the 600 frames: the logged value nearest to 120, 240, ... 600
+    assert "| predator_prey | 5 | -0.500 | -0.500 | -0.900 | -0.900 | -0.900 |" in text
     assert "outweighs the training return over the last fifth of training: PMIC-MADDPG on predator_prey " \
            "(-25.0 against 4.0)." in text
