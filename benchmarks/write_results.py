@@ -254,23 +254,44 @@ def log_var_section(names: list[str]) -> list[str]:
             "|---|---|" + "---|" * len(fractions), *table, ""]
 
 
+def current_defaults(name: str) -> bool:
+    """Whether an experiment's runs were made with the estimator-scale options (CLUB's log-variance
+    range, MINE's embedding activation, the exploration noise) in their config."""
+    from omegaconf import OmegaConf
+
+    config = next((c for c in map(_config, sorted((RESULTS / name / "runs").glob("*"))) if c is not None), None)
+    return config is not None and OmegaConf.select(config, "pmic.club.log_var_bound", default=None) is not None
+
+
 def shaping_summary(shaping: dict[str, list[tuple]]) -> str:
     """The "Shaping scale" bullet (from :func:`shaping_rows` per experiment): where PMIC's bonus
-    outweighs the task's return."""
+    outweighs the task's return, told apart by the defaults the runs had."""
     rows = [(name, row[0], row[2], row[3]) for name, experiment in shaping.items() for row in experiment]
-    heavy = [row for row in rows if abs(row[2]) > abs(row[3])]
     if not rows:
         return ""
+    heavy = [row for row in rows if abs(row[2]) > abs(row[3])]
     if not heavy:
         return ("- **Shaping scale.** In every PMIC configuration the task's return outweighs PMIC's bonus over "
                 "the last fifth of training (tables above).")
-    listed = ", ".join(f"{label(c)} on {name} ({bonus:.1f} against {ret:.1f})" for name, c, bonus, ret in heavy)
-    return ("- **Shaping scale.** Where PMIC's bonus per episode outweighs the training return over the last fifth "
-            f"of training: {listed}. There the critic learns mostly the mutual-information terms, not the task: "
-            "the paper's alpha and beta were chosen on its own runs (millions of steps, larger returns), and at "
-            "our budgets the return is still small. "
-            "This is the likeliest reason PMIC-MADDPG trails MADDPG where it does; smaller `pmic.beta` "
-            "(or `pmic.alpha`) for these tasks is the first thing to try.")
+
+    def listed(group):
+        return ", ".join(f"{label(c)} on {name} ({bonus:.1f} against {ret:.1f})" for name, c, bonus, ret in group)
+
+    old = [row for row in heavy if not current_defaults(row[0])]
+    new = [row for row in heavy if current_defaults(row[0])]
+    text = ("- **Shaping scale.** Where PMIC's bonus per episode outweighs the training return over the last "
+            "fifth of training:")
+    if old:
+        text += (f" with the old defaults, {listed(old)}: there CLUB's log-variance range of (-5, 5) let its "
+                 "variance follow the annealed exploration noise down and its per-sample value grow with "
+                 "1/variance, far past the authors' bonus (the Predator-Prey 3 table sets the current defaults "
+                 "beside theirs); these runs wait for a rerun on the current defaults.")
+    if new:
+        text += (f"{' With' if old else ' with'} the current defaults, {listed(new)}: at these budgets the task's "
+                 "return is still small, and the authors' own bonus per episode exceeds their training return at "
+                 "the same frames (their code on Predator-Prey 3); `pmic.alpha` and `pmic.beta` weigh the two "
+                 "terms.")
+    return text
 
 
 def _config(run_dir: Path):
@@ -405,6 +426,11 @@ def mi_section() -> list[str]:
               "behaviours the PMIC policies reached); the scripted full-force trajectories lie outside the state-action region it was "
               "trained on, where its critic extrapolates (hence large negative lower bounds). Read this "
               "table as a check of the pipeline, not as a reproduction of Fig. 1d.", ""]
+    if not current_defaults("wildlife_rescue"):
+        lines[-1:-1] = ["These runs' MINE had linear-output encoders (the old default). The default now ends each "
+                        "encoder in the Leaky ReLU, as the authors' code does, which keeps the critic from going far "
+                        "negative off its training data (`tests/test_estimators.py` measures it on inputs scaled "
+                        "x5); a rerun of this table waits for the Wildlife Rescue rerun.", ""]
     return lines
 
 
