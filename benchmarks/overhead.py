@@ -35,9 +35,11 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 from torchrl.collectors import Collector
+from torchrl.envs import InitTracker
 from torchrl.objectives import SoftUpdate
 
 from torchrl_pmic.config import MADDPGPMICConfig
+from torchrl_pmic.training import clip_grad_norm_per_agent
 from torchrl_pmic.envs import make_env
 from torchrl_pmic.recipe import build_replay_and_pmic
 
@@ -93,6 +95,7 @@ class Variant:
             cfg.pmic.mine.marginals = pmic["marginals"]
         self.env = make_env("vmas_simple_spread", num_envs=num_envs, seed=seed, n_agents=N_AGENTS,
                             max_steps=MAX_STEPS)
+        self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         _, explore, self.loss = EXAMPLE.build_maddpg(self.env, cfg)
         self.updater = SoftUpdate(self.loss, tau=cfg.train.tau)
         self.actor_params = list(self.loss.actor_network_params.values(True, True))
@@ -145,8 +148,10 @@ class Variant:
         losses = self.loss(batch)
         # DDPGLoss detaches the critic inside the actor loss, so one backward serves both
         (losses["loss_value"] + losses["loss_actor"]).backward()
-        for params, optim in ((self.critic_params, self.critic_optim), (self.actor_params, self.actor_optim)):
-            torch.nn.utils.clip_grad_norm_(params, 0.5)
+        # as the example: the critic's norm, then each agent's actor on its own
+        torch.nn.utils.clip_grad_norm_(self.critic_params, 0.5)
+        clip_grad_norm_per_agent(self.actor_params, 0.5)
+        for optim in (self.critic_optim, self.actor_optim):
             optim.step()
             optim.zero_grad()
         self.updater.step()

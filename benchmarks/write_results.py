@@ -41,7 +41,7 @@ AUTHORS_CLUB_PREDATOR_PREY = {50_000: 0.26, 75_000: 0.72, 100_000: 0.93, 150_000
 EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "exploration", "ablations"]
 LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "pmic.beta=0": "maximise-only (beta=0)",
           "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB",
-          "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=false":
+          "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=False":
               "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"}
 SCALE_NOTES = {
     "cooperative_navigation": (
@@ -489,7 +489,8 @@ def main(argv: list[str] | None = None) -> None:
         "The paper does not say how MADDPG explores; the authors' code uses one OU process scaled 0.3 -> 0 over "
         "25,000 episodes, which is our default (`exploration.noise=ou`). This table sets MADDPG with it (the "
         "predator_prey experiment's runs) beside MADDPG with the Gaussian schedule the project used before "
-        "(`exploration.noise=gaussian exploration.annealing_frames=500000`).", shaping["exploration"])
+        "(`exploration.noise=gaussian exploration.annealing_frames=500000`, 3 seeds; the settings line above is "
+        "theirs).", shaping["exploration"])
     lines += experiment_section(
         "ablations", "Ablations on Cooperative Navigation",
         "These ablations ran before the estimator-scale fixes (settings line above) and have not been rerun on "

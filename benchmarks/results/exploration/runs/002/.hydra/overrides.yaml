@@ -1,0 +1,9 @@
+- seed=2
+- env=predator_prey
+- pmic.enabled=False
+- exploration.noise=gaussian
+- exploration.annealing_frames=500000
+- total_frames=480000
+- eval.interval_frames=48000
+- checkpoint.interval_frames=0
+- progress=False
