@@ -1,7 +1,7 @@
 seed: 0
 device: cpu
 threads: null
-total_frames: 480000
+total_frames: 240000
 resume: null
 progress: false
 env:
@@ -31,9 +31,14 @@ train:
   max_grad_norm: 0.5
   target_actor: true
 exploration:
+  noise: ou
+  annealing_frames: 625000
+  ou_theta: 0.15
+  ou_sigma: 0.2
+  ou_scale_init: 0.3
+  ou_scale_end: 0.0
   sigma_init: 0.5
   sigma_end: 0.05
-  annealing_frames: 500000
 pmic:
   enabled: false
   alpha: 0.0001
@@ -50,11 +55,13 @@ pmic:
   mine:
     bound: jsd
     hidden: 64
+    activate_embeddings: true
     marginals: null
   club:
     hidden: 32
+    log_var_bound: 1.0
 eval:
-  interval_frames: 48000
+  interval_frames: 24000
   episodes: 32
 logger:
   backend: csv
