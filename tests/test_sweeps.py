@@ -157,5 +157,6 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     assert "| 75000 |" not in text  # no batch of ours within 3200 frames of it
     # CLUB's log-variance at fifths of the 600 frames: the logged value nearest to 120, 240, ... 600
     assert "| predator_prey | 5 | -0.500 | -0.500 | -0.900 | -0.900 | -0.900 |" in text
-    assert "outweighs the training return over the last fifth of training: PMIC-MADDPG on predator_prey " \
-           "(-25.0 against 4.0)." in text
+    # these fake runs' configs have no log_var_bound: made with the old defaults, and said so
+    assert "outweighs the training return over the last fifth of training: with the old defaults, PMIC-MADDPG " \
+           "on predator_prey (-25.0 against 4.0): there CLUB's log-variance range of (-5, 5)" in text
