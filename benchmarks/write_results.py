@@ -259,7 +259,7 @@ def current_defaults(name: str) -> bool:
     range, MINE's embedding activation, the exploration noise) in their config."""
     from omegaconf import OmegaConf
 
-    config = next((c for c in map(_config, sorted((RESULTS / name / "runs").glob("*"))) if c is not None), None)
+    config = _first_config(RESULTS / name)
     return config is not None and OmegaConf.select(config, "pmic.club.log_var_bound", default=None) is not None
 
 
@@ -301,12 +301,17 @@ def _config(run_dir: Path):
     return OmegaConf.load(path) if path.exists() else None
 
 
+def _first_config(folder: Path):
+    """The config of an experiment's first kept run (``None`` without one)."""
+    return next((c for c in map(_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
+
+
 def defaults_line(folder: Path, meta: dict) -> str:
     """Which estimator and exploration defaults an experiment's runs had (read from a run's config;
     runs made before an option existed had its old behaviour)."""
     from omegaconf import OmegaConf
 
-    config = next((c for c in map(_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
+    config = _first_config(folder)
     if config is None or OmegaConf.select(config, "exploration") is None:
         return ""
     bound = OmegaConf.select(config, "pmic.club.log_var_bound", default=None)
@@ -337,13 +342,13 @@ def _nearest(path: Path, frames: int, tolerance: int) -> float | None:
 
 def authors_scale_table(folder: Path) -> list[str]:
     """Our PMIC bonus per episode against the authors' code's at the same frames (predator-prey 3)."""
-    runs = [run for run in sorted((folder / "runs").glob("*")) if (config := _config(run)) is not None
-            and config.pmic.enabled and (run / "logs/maddpg_pmic/scalars/train/pmic_bonus_per_episode.csv").exists()]
+    configs = {run: _config(run) for run in sorted((folder / "runs").glob("*"))}
+    runs = [run for run, config in configs.items() if config is not None and config.pmic.enabled
+            and (run / "logs/maddpg_pmic/scalars/train/pmic_bonus_per_episode.csv").exists()]
     if not runs:
         return []
-    configs = [_config(run) for run in runs]
-    beta, steps = configs[0].pmic.beta, configs[0].env.max_steps
-    batch = configs[0].collector.frames_per_batch
+    first = configs[runs[0]]
+    beta, steps, batch = first.pmic.beta, first.env.max_steps, first.collector.frames_per_batch
     lines = ["PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with 3 predators "
              "(seed 1): mean CLUB per sample on the sampled batches; their bonus per episode about "
              f"-beta x {steps} x CLUB (beta = {beta}). Ours: the bonus per episode (`train/pmic_bonus_per_episode`, "

@@ -227,14 +227,11 @@ class CLUBLoss(_EstimatorLoss):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         discrete = isinstance(self.club, CategoricalCLUB)  # integer action indices allowed
         state, action = self._read(tensordict, floating_action=not discrete)
-        if discrete:
-            likelihood, bound = self.club.likelihood_and_bound(state, action)
-            return TensorDict({"loss_club": -likelihood.mean(), "mi_club": bound.mean()}, batch_size=[])
-        likelihood, bound, log_var = self.club.likelihood_and_bound(state, action, return_log_var=True)
-        return TensorDict(
-            {"loss_club": -likelihood.mean(), "mi_club": bound.mean(), "club_log_var": log_var.mean()},
-            batch_size=[],
-        )
+        terms = self.club.likelihood_and_bound(state, action, **({} if discrete else {"return_log_var": True}))
+        out = {"loss_club": -terms[0].mean(), "mi_club": terms[1].mean()}
+        if not discrete:
+            out["club_log_var"] = terms[2].mean()
+        return TensorDict(out, batch_size=[])
 
 
 class DualMILoss(_EstimatorLoss):
