@@ -24,24 +24,20 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import importlib.util
-import subprocess
-import sys
 import time
 from collections import defaultdict
 from contextlib import contextmanager
-from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
 from torchrl.collectors import Collector
 from torchrl.envs import InitTracker
-from torchrl.objectives import SoftUpdate
 
-from torchrl_pmic.config import MADDPGPMICConfig
-from torchrl_pmic.training import clip_grad_norm_per_agent
 from torchrl_pmic.envs import make_env
-from torchrl_pmic.recipe import build_replay_and_pmic
+from torchrl_pmic.experiments.config import MADDPGExperimentConfig
+from torchrl_pmic.experiments.maddpg import build_maddpg
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+from torchrl_pmic.experiments.timing import example_seconds
 
 N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
 
@@ -61,31 +57,19 @@ class Timer:
         self.counts[name] += 1
 
 
-def load_example():
-    """examples/maddpg_pmic.py as a module: the benchmark times the example's own MADDPG."""
-    path = Path(__file__).resolve().parents[1] / "examples" / "maddpg_pmic.py"
-    spec = importlib.util.spec_from_file_location("maddpg_pmic_example", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-EXAMPLE = load_example()
-
-
 class Variant:
-    """One training setup: the example's MADDPG, plus PMIC when ``pmic`` is a dict of options.
+    """One training setup: the examples' MADDPG (``build_maddpg``), plus PMIC when ``pmic`` is a dict of options.
 
     PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
     for every other sample) and ``estimator_keys`` (whether D+ and D- keep only the
     state and action entries). Everything else is the example's default config
-    (``torchrl_pmic.config``), whose cadence is the authors'.
+    (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
     """
 
     def __init__(self, pmic: dict | None, num_envs: int, seed: int):
         torch.manual_seed(seed)
         self.pmic = pmic is not None
-        cfg = OmegaConf.structured(MADDPGPMICConfig)
+        cfg = OmegaConf.structured(MADDPGExperimentConfig)
         cfg.seed, cfg.env.num_envs = seed, num_envs
         cfg.collector.frames_per_batch = num_envs * MAX_STEPS
         cfg.train.batch_size, cfg.train.frames_per_update = BATCH, FRAMES_PER_UPDATE
@@ -96,19 +80,15 @@ class Variant:
         self.env = make_env("vmas_simple_spread", num_envs=num_envs, seed=seed, n_agents=N_AGENTS,
                             max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
-        _, explore, self.loss = EXAMPLE.build_maddpg(self.env, cfg)
-        self.updater = SoftUpdate(self.loss, tau=cfg.train.tau)
-        self.actor_params = list(self.loss.actor_network_params.values(True, True))
-        self.critic_params = list(self.loss.value_network_params.values(True, True))
-        self.actor_optim = torch.optim.Adam(self.actor_params, lr=cfg.train.actor_lr)
-        self.critic_optim = torch.optim.Adam(self.critic_params, lr=cfg.train.critic_lr)
-        self.rb, self.mi_loss = build_replay_and_pmic(self.env, cfg)
+        self.maddpg = build_maddpg(self.env, cfg)
+        self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
         if self.pmic:
+            self.mi_loss, self.transform = pmic_parts.mi_loss, pmic_parts.transform
             if not pmic["estimator_keys"]:
                 self.rb.estimator_keys = None  # D+ and D- keep every entry
             self.mine_optim = torch.optim.Adam(self.mi_loss.mine_loss.parameters(), lr=cfg.pmic.lr)
             self.club_optim = torch.optim.Adam(self.mi_loss.club_loss.parameters(), lr=cfg.pmic.lr)
-        self.collector = Collector(self.env, explore, frames_per_batch=cfg.collector.frames_per_batch,
+        self.collector = Collector(self.env, self.maddpg.policy_explore, frames_per_batch=cfg.collector.frames_per_batch,
                                    total_frames=-1, auto_register_policy_transforms=False)
         self.updates_per_batch = cfg.collector.frames_per_batch // FRAMES_PER_UPDATE
         self._batches = iter(self.collector)
@@ -129,7 +109,7 @@ class Variant:
                 with timer("sample (pmic: + transform)" if self.pmic else "sample"):
                     batch = self.rb.sample()
                 with timer("maddpg update"):
-                    self._maddpg_update(batch)
+                    self.maddpg.update(batch)
         return frames
 
     def _estimator_update(self, timer):
@@ -143,18 +123,6 @@ class Variant:
             out["loss_club"].backward()
             self.club_optim.step()
             self.club_optim.zero_grad()
-
-    def _maddpg_update(self, batch):
-        losses = self.loss(batch)
-        # DDPGLoss detaches the critic inside the actor loss, so one backward serves both
-        (losses["loss_value"] + losses["loss_actor"]).backward()
-        # as the example: the critic's norm, then each agent's actor on its own
-        torch.nn.utils.clip_grad_norm_(self.critic_params, 0.5)
-        clip_grad_norm_per_agent(self.actor_params, 0.5)
-        for optim in (self.critic_optim, self.actor_optim):
-            optim.step()
-            optim.zero_grad()
-        self.updater.step()
 
     def close(self):
         self.collector.shutdown()
@@ -191,7 +159,7 @@ def main():
     }
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
-        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.rb._transform[0].active):
+        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
             variant.run(1, warmup_timer, train=False)
     timers = {name: Timer() for name in variants}
     frames = dict.fromkeys(variants, 0)
@@ -241,21 +209,6 @@ def main():
         )
     if args.examples:
         time_examples(args.examples, args.example_frames, args.repeats, args.seed)
-
-
-def example_seconds(example: str, pmic: bool, frames: int, seed: int, overrides: tuple[str, ...] = ()) -> float:
-    """One run of ``examples/<example>_pmic.py`` (VMAS simple_spread unless ``overrides`` say
-    otherwise) without evaluation, checkpoints or logger; its own training seconds."""
-    script = Path(__file__).resolve().parents[1] / "examples" / f"{example}_pmic.py"
-    out = Path("outputs") / "overhead" / f"{example}-{'pmic' if pmic else 'plain'}"
-    command = [sys.executable, str(script), f"pmic.enabled={str(pmic).lower()}", f"total_frames={frames}",
-               f"seed={seed}", "eval.interval_frames=0", "checkpoint.enabled=false", "logger=none",
-               "progress=false", f"hydra.run.dir={out}", *overrides]
-    result = subprocess.run(command, capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        raise SystemExit(f"{' '.join(command)} failed:\n{result.stderr[-2000:]}")
-    line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
-    return float(dict(item.split("=", 1) for item in line.split()[1:])["train_seconds"])
 
 
 def time_examples(examples: list[str], frames: int, repeats: int, seed: int) -> None:

@@ -296,7 +296,7 @@ def main(argv=None) -> int:
                         "the same FLOPs per step as our per-agent actors and single centralised critic; false: "
                         "per-agent actors and three centralised critics (3x the critic work)")
     p.add_argument("--pmic-override", action="append", default=[], metavar="KEY=VALUE",
-                   help="a Hydra override for the PMIC-on runs only, e.g. pmic.interval=4 (repeatable)")
+                   help="a Hydra override for the PMIC-on runs only, e.g. pmic.estimator_interval=4 (repeatable)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file")
     args = p.parse_args(argv)

@@ -15,13 +15,11 @@ from __future__ import annotations
 import argparse
 import csv
 import statistics
-import sys
 from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from overhead import example_seconds  # noqa: E402
+from torchrl_pmic.experiments.timing import example_seconds
 
 ENVS = {"vmas_simple_spread": 64_000, "halfcheetah_6x1": 10_000}  # env -> frames per run
 

@@ -21,11 +21,11 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from torchrl_pmic.config import MADDPGPMICConfig
+from torchrl_pmic import joint_entry
 from torchrl_pmic.envs import make_env
-from torchrl_pmic.experiment import latest_checkpoint
-from torchrl_pmic.objectives import joint_entry
-from torchrl_pmic.recipe import build_replay_and_pmic
+from torchrl_pmic.experiments.checkpoint import latest_checkpoint
+from torchrl_pmic.experiments.config import load_run_config
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
 #: behaviour -> (agent 0's target, agent 1's target); 0 tiger, 1 deer, 2 cat, None: stays put
 BEHAVIOURS = {"tiger/tiger": (0, 0), "deer/deer": (1, 1), "cat/cat": (2, 2), "deer/cat": (1, 2),
@@ -64,9 +64,9 @@ def pmic_runs(sweep: Path) -> list[Path]:
 
 
 def estimates(run: Path, data: dict, batches: int, batch_size: int, generator: torch.Generator) -> dict:
-    cfg = OmegaConf.merge(OmegaConf.structured(MADDPGPMICConfig), OmegaConf.load(run / ".hydra" / "config.yaml"))
+    cfg = load_run_config(run)
     env = next(iter(data.values()))[1]
-    _, mi_loss = build_replay_and_pmic(env, cfg)
+    mi_loss = build_replay_and_pmic(env, cfg)[1].mi_loss
     state = torch.load(latest_checkpoint(run / "checkpoints") / "state.pt", weights_only=True)
     mi_loss.load_state_dict(state["mi_loss"])
     mine, club = mi_loss.mine_loss.mine, mi_loss.club_loss.club

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import functools
-import importlib.util
 import json
 import os
 from pathlib import Path
+
+from torchrl_pmic.experiments.aggregate import collect
+from torchrl_pmic.experiments.paper import REUSE
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -147,15 +148,6 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
     return lines
 
 
-@functools.cache
-def _module(name: str):
-    """A sibling script (``benchmarks/<name>.py``) as a module."""
-    spec = importlib.util.spec_from_file_location(f"{name}_for_results", Path(__file__).resolve().parent / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _window_mean(path: Path, fraction: float = 0.2) -> float | None:
     """Mean of a logged scalar (``frames,value`` rows) over the last ``fraction`` of its frames."""
     if not path.exists():
@@ -181,12 +173,12 @@ def shaping_rows(name: str) -> list[tuple]:
     bonus's mean per step (on the sampled batches) times the episode length, the training return
     per episode, and the estimators' logs (``None`` where a run did not log them). Runs of a reused
     experiment count only when made at the same commit."""
-    reused = [other for other in _module("reproduce").REUSE.get(name, []) if _same_code(name, other)]
+    reused = [other for other in REUSE.get(name, []) if _same_code(name, other)]
     folders = [RESULTS / name / "runs"] + [RESULTS / other / "runs" for other in reused]
     if not all(folder.exists() for folder in folders):
         return []
     rows = []
-    for configuration, runs in _module("aggregate").collect(*folders).items():
+    for configuration, runs in collect(*folders).items():
         values = {key: [] for key in ("bonus", "return", "club_log_var", "mi_mine", "mi_club")}
         for run in runs:
             scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
@@ -510,7 +502,7 @@ def main(argv: list[str] | None = None) -> None:
         *filter(None, [shaping_summary(shaping)]),
         "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
         "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
-        "settings (`conf/env/wildlife_rescue.yaml`).",
+        "settings (`conf/env/wildlife_rescue.yaml`, `conf/actor_critic/wildlife_rescue.yaml`).",
         "- **Reward scales** differ where noted under each experiment.",
         "- **The time table** is measured on this machine, the paper's on its own; compare the ratios.",
         "",

@@ -1,8 +1,9 @@
 # PMIC-MADDPG (examples/maddpg_pmic.py). Every key is checked against the schema in
-# torchrl_pmic/config.py: a mistyped override is refused before anything runs.
+# torchrl_pmic/experiments/config.py: a mistyped override is refused before anything runs.
 defaults:
   - maddpg_pmic_schema
   - env: vmas_simple_spread
+  - optional actor_critic: ${env}  # conf/actor_critic/<env>.yaml: settings only actor-critic examples read
   - logger: csv
   - _self_
 

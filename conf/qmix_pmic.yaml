@@ -1,5 +1,5 @@
 # PMIC-QMIX (examples/qmix_pmic.py). The env/ and logger/ groups are the MADDPG example's;
-# every key is checked against the schema in torchrl_pmic/config.py.
+# every key is checked against the schema in torchrl_pmic/experiments/config.py.
 defaults:
   - qmix_pmic_schema
   - env: vmas_simple_spread

@@ -3,7 +3,6 @@ critic) + DualProgressiveReplayBuffer + PMICRewardTransform + DualMILoss."""
 import pytest
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage
 from torchrl.envs import check_env_specs
@@ -12,7 +11,6 @@ from torchrl.modules.models.multiagent import MultiAgentMLP
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
-
 from torchrl_pmic.envs import make_env
 
 vmas = pytest.importorskip("vmas")

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from example_runs import ROOT, run_example, summary
+from example_runs import run_example, summary
 
 pytest.importorskip("hydra")
 pytest.importorskip("vmas")
@@ -123,7 +123,7 @@ def test_mamujoco_halfcheetah_with_segments(tmp_path):
         ("pmic.beta=0", {"train/loss_mine"}, {"train/loss_club"}),
         ("pmic.dual_buffer=false", {"train/loss_mine", "train/loss_club"}, {"pmic/threshold"}),
         ("pmic.mine.bound=dv", {"train/loss_mine", "train/loss_club"}, set()),
-        ("pmic.interval=3", {"train/loss_mine", "train/loss_club"}, set()),
+        ("pmic.estimator_interval=3", {"train/loss_mine", "train/loss_club"}, set()),
     ],
 )
 def test_ablation_switches(tmp_path, ablation, present, absent):
@@ -141,12 +141,20 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
         ("train.batch_size=20000", "error: train.batch_size (20000) must not exceed the replay capacity"),
         ("collector.frames_per_batch=300", "error: collector.frames_per_batch (300) must be a multiple of"),
         ("threads=0", "error: threads must be >= 1 or null, got 0"),
+        ("total_frames=100", "error: total_frames (100) must be at least one collector batch "
+                             "(collector.frames_per_batch=400)"),
+        ("resume=no_such_run", "error: resume='no_such_run' holds no checkpoint"),
+        ("pmic.warmup=0", "error: pmic.warmup is now pmic.warmup_transitions; set pmic.warmup_transitions=0 instead"),
+        ("pmic.interval=2", "error: pmic.interval is now pmic.estimator_interval"),
     ],
 )
 def test_bad_options_are_refused_with_one_clear_line(tmp_path, override, message):
     result, _ = run(tmp_path, override, check=False)
     assert result.returncode != 0
     assert message in result.stderr
+    if message.startswith("error:"):  # ours: one line, no traceback
+        assert "Traceback" not in result.stderr
+        assert len([line for line in result.stderr.splitlines() if line.startswith("error:")]) == 1
 
 
 def test_resume_continues_exactly(tmp_path):

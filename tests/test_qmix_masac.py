@@ -1,5 +1,4 @@
 """examples/qmix_pmic.py and examples/masac_pmic.py as a user runs them, and their parts in process."""
-import importlib.util
 import math
 import re
 from pathlib import Path
@@ -14,9 +13,12 @@ pytest.importorskip("vmas")
 
 from torchrl.collectors import Collector  # noqa: E402
 
-from torchrl_pmic.config import MASACPMICConfig, QMIXPMICConfig  # noqa: E402
-from torchrl_pmic.recipe import build_replay_and_pmic, estimator_step  # noqa: E402
-from torchrl_pmic.training import make_envs  # noqa: E402
+from torchrl_pmic.experiments.config import MASACExperimentConfig, QMIXExperimentConfig  # noqa: E402
+from torchrl_pmic.experiments.environments import make_envs  # noqa: E402
+from torchrl_pmic.experiments.masac import build_masac  # noqa: E402
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic  # noqa: E402
+from torchrl_pmic.experiments.qmix import ACTION_ONE_HOT, build_qmix, with_team_reward  # noqa: E402
+
 
 def run(tmp_path, example, *overrides, name="run", check=True, tiny=True):
     return run_example(tmp_path, example, *overrides, name=name, check=check, tiny=tiny)
@@ -61,8 +63,6 @@ def test_plain_qmix_and_vdn(tmp_path):
     (["env=halfcheetah_6x1"], "error: env=halfcheetah_6x1 has no discrete-action variant, which QMIX needs"),
     (["qmix.mixer=qtran"], "error: qmix.mixer must be qmix or vdn, got 'qtran'"),
     (["qmix.eps_end=0.5", "qmix.eps_init=0.2"], "error: need 0 <= qmix.eps_end <= qmix.eps_init <= 1"),
-    (["train.actor_lr=0.01"], "error: train.actor_lr=0.01: this example does not read train.actor_lr "
-                              "(QMIX's learning rate is qmix.lr)"),
 ])
 def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
     result, _ = run(tmp_path, "qmix_pmic", *overrides, check=False, tiny=False)
@@ -71,36 +71,56 @@ def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
     assert len([line for line in result.stderr.splitlines() if line.startswith("error:")]) == 1
 
 
-@pytest.mark.parametrize("schema, override, refused", [
-    ("MADDPGPMICConfig", "exploration.sigma_init=0.3", False),
-    ("MADDPGPMICConfig", "train.actor_lr=0.01", False),
-    ("QMIXPMICConfig", "exploration.sigma_init=0.3", True),
-    ("QMIXPMICConfig", "+exploration.sigma_end=0.1", True),
-    ("QMIXPMICConfig", "model.share_actor_params=true", True),
-    ("QMIXPMICConfig", "train.critic_lr=0.01", True),
-    ("QMIXPMICConfig", "train.gamma=0.9", False),
-    ("MASACPMICConfig", "exploration.annealing_frames=10", True),
-    ("MASACPMICConfig", "train.target_actor=false", True),
-    ("MASACPMICConfig", "train.actor_lr=0.01", False),
+@pytest.mark.parametrize("config_name, override, refused", [
+    ("config", "exploration.sigma_init=0.3", False),
+    ("config", "train.actor_lr=0.01", False),
+    ("qmix_pmic", "exploration.sigma_init=0.3", True),
+    ("qmix_pmic", "+exploration.sigma_end=0.1", True),
+    ("qmix_pmic", "model.share_actor_params=true", True),
+    ("qmix_pmic", "train.critic_lr=0.01", True),
+    ("qmix_pmic", "train.gamma=0.9", False),
+    ("qmix_pmic", "env=wildlife_rescue", False),  # its actor lr lives in conf/actor_critic/, which QMIX skips
+    ("masac_pmic", "exploration.annealing_frames=10", True),
+    ("masac_pmic", "train.target_actor=false", True),
+    ("masac_pmic", "train.actor_lr=0.01", False),
 ])
-def test_options_an_example_does_not_read_are_refused(schema, override, refused):
-    from omegaconf import OmegaConf
+def test_options_an_example_does_not_have_are_refused(config_name, override, refused):
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import ConfigCompositionException
 
-    from torchrl_pmic import config
+    from torchrl_pmic.experiments.config import check_config, register_configs
 
-    cfg = OmegaConf.structured(getattr(config, schema))
-    if not refused:
-        config.check_config(cfg, [override])
-        return
-    key = override.split("=")[0].lstrip("+")
-    with pytest.raises(ValueError, match=f"^{re.escape(override)}: this example does not read {re.escape(key)} "):
-        config.check_config(cfg, [override])
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        if not refused:
+            check_config(compose(config_name, overrides=[override]))
+            return
+        key = override.split("=")[0].lstrip("+")
+        if override.startswith("+"):  # Hydra adds the key; the example's check refuses it
+            with pytest.raises(ValueError, match=f"^{re.escape(key.split('.')[0])}: this example has no such option"):
+                check_config(compose(config_name, overrides=[override]))
+            return
+        with pytest.raises(ConfigCompositionException, match=re.escape(key)):
+            compose(config_name, overrides=[override])
+
+
+def test_actor_critic_settings_follow_the_env():
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_pmic.experiments.config import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        assert compose("config", overrides=["env=wildlife_rescue"]).train.actor_lr == 0.001
+        assert compose("masac_pmic", overrides=["env=wildlife_rescue"]).train.actor_lr == 0.001
+        assert compose("config", overrides=["env=predator_prey"]).train.actor_lr == 0.0001
+        assert "actor_lr" not in compose("qmix_pmic", overrides=["env=wildlife_rescue"]).train
 
 
 def test_smac_weights_follow_the_map():
     from hydra import compose, initialize_config_dir
 
-    from torchrl_pmic.config import register_configs
+    from torchrl_pmic.experiments.config import register_configs
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -111,17 +131,10 @@ def test_smac_weights_follow_the_map():
             assert (cfg.pmic.positive_capacity, cfg.pmic.negative_capacity, cfg.pmic.batch_size) == (500, 3000, 128)
 
 
-def _load(example: str):
-    spec = importlib.util.spec_from_file_location(f"{example}_under_test", ROOT / "examples" / f"{example}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _tiny_cfg(schema):
     cfg = OmegaConf.structured(schema)
     cfg.env.num_envs, cfg.collector.frames_per_batch = 4, 200
-    cfg.train.batch_size, cfg.pmic.batch_size, cfg.pmic.warmup = 64, 64, 0
+    cfg.train.batch_size, cfg.pmic.batch_size, cfg.pmic.warmup_transitions = 64, 64, 0
     cfg.pmic.positive_capacity = cfg.pmic.negative_capacity = 100
     cfg.train.replay_size, cfg.eval.episodes = 2000, 2
     return cfg
@@ -133,35 +146,32 @@ def _changed(module, before: dict) -> bool:
 
 def test_qmix_parts_train_the_q_network_and_both_estimators():
     torch.manual_seed(0)
-    example = _load("qmix_pmic")
-    cfg = _tiny_cfg(QMIXPMICConfig)
+    cfg = _tiny_cfg(QMIXExperimentConfig)
     env, _ = make_envs(cfg, continuous_actions=False)
-    policy, explore, loss, n_actions = example.build_qmix(env, cfg)
-    replay, mi_loss = build_replay_and_pmic(env, cfg, action_key=example.ONE_HOT, reward_key=("next", "reward"),
-                                            action_sizes=[n_actions] * cfg.env.n_agents)
+    qmix = build_qmix(env, cfg)
+    loss = qmix.loss
+    replay, pmic = build_replay_and_pmic(env, cfg, action_key=ACTION_ONE_HOT, reward_key=("next", "reward"),
+                                         action_sizes=[qmix.n_actions] * cfg.env.n_agents)
+    mi_loss = pmic.mi_loss
     assert type(mi_loss.club_loss.club).__name__ == "CategoricalCLUB"
-    collector = Collector(env, explore, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False)
-    data = example.with_team_reward(next(iter(collector)))
+    collector = Collector(env, qmix.policy_explore, frames_per_batch=400, total_frames=-1,
+                          auto_register_policy_transforms=False)
+    data = with_team_reward(next(iter(collector)))
     collector.shutdown()
     one_hot = data["agents", "action_one_hot"]
     assert torch.equal(one_hot.argmax(-1), data["agents", "action"]) and one_hot.sum(-1).eq(1).all()
     torch.testing.assert_close(data["next", "reward"], data["next", "agents", "reward"].mean(-2))
     replay.extend(data.reshape(-1))
     assert len(replay.positive) > 0 and len(replay.negative) > 0
-    optim = torch.optim.Adam(loss.parameters(), lr=1e-3)
-    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=1e-3)
     before_q = {n: p.detach().clone() for n, p in loss.named_parameters()}
     before_mi = {n: p.detach().clone() for n, p in mi_loss.named_parameters()}
     for _ in range(3):
-        out = estimator_step(replay, mi_loss, mi_optim, cfg.pmic)
+        out = pmic.estimator_step()
         assert all(torch.isfinite(v).all() for v in out.values()) and {"loss_mine", "loss_club"} <= set(out)
         batch = replay.sample()
         assert "pmic_reward" in batch["next"].keys()
-        losses = loss(batch)
+        losses = qmix.update(batch)
         assert torch.isfinite(losses["loss"])
-        losses["loss"].backward()
-        optim.step()
-        optim.zero_grad()
     assert _changed(mi_loss, before_mi)
     q_params = {n: p for n, p in loss.named_parameters() if "target" not in n}
     assert any(not torch.equal(p, before_q[n]) for n, p in q_params.items())
@@ -192,28 +202,24 @@ def test_plain_masac(tmp_path):
 
 def test_masac_parts_train_actor_critic_and_estimators():
     torch.manual_seed(0)
-    example = _load("masac_pmic")
-    cfg = _tiny_cfg(MASACPMICConfig)
+    cfg = _tiny_cfg(MASACExperimentConfig)
     cfg.masac.num_qvalue_nets = 1
     env, _ = make_envs(cfg)
-    policy, loss = example.build_masac(env, cfg)
+    masac = build_masac(env, cfg)
+    loss = masac.loss
     assert loss.num_qvalue_nets == 1
-    replay, mi_loss = build_replay_and_pmic(env, cfg)
-    collector = Collector(env, policy, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False)
+    replay, pmic = build_replay_and_pmic(env, cfg)
+    mi_loss = pmic.mi_loss
+    collector = Collector(env, masac.policy, frames_per_batch=400, total_frames=-1,
+                          auto_register_policy_transforms=False)
     replay.extend(next(iter(collector)).reshape(-1))
     collector.shutdown()
-    optim = torch.optim.Adam(loss.parameters(), lr=1e-3)
-    mi_optim = torch.optim.Adam(mi_loss.parameters(), lr=1e-3)
     before = {n: p.detach().clone() for n, p in loss.named_parameters()}
     before_mi = {n: p.detach().clone() for n, p in mi_loss.named_parameters()}
     for _ in range(3):
-        estimator_step(replay, mi_loss, mi_optim, cfg.pmic)
-        losses = loss(replay.sample())
-        total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
-        assert torch.isfinite(total)
-        total.backward()
-        optim.step()
-        optim.zero_grad()
+        pmic.estimator_step()
+        losses = masac.update(replay.sample())
+        assert torch.isfinite(losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"])
     assert _changed(mi_loss, before_mi)
     for part in ("actor_network_params", "qvalue_network_params"):
         assert any(not torch.equal(p, before[n]) for n, p in loss.named_parameters() if n.startswith(part))

@@ -61,17 +61,17 @@ SAVER = textwrap.dedent(
     import sys, time, torch
     from tensordict import TensorDict
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-    from torchrl_pmic import experiment
+    from torchrl_pmic.experiments import checkpoint
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(200_000))
-    experiment.compact_storage_checkpoints(rb)
+    checkpoint.compact_storage_checkpoints(rb)
     rb.extend(TensorDict({"x": torch.randn(200_000, 64)}, [200_000]))
     frames = 1
     start = time.perf_counter()
-    experiment.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=2)
+    checkpoint.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=2)
     print("first", time.perf_counter() - start, flush=True)
     while True:
         frames += 1
-        experiment.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=2)
+        checkpoint.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=2)
     """
 )
 
@@ -79,7 +79,7 @@ SAVER = textwrap.dedent(
 def test_a_kill_while_saving_leaves_a_loadable_latest_checkpoint(tmp_path):
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from torchrl_pmic import experiment
+    from torchrl_pmic.experiments import checkpoint
 
     interrupted = 0
     for attempt, fraction in enumerate((0.2, 0.5, 0.8, 1.3)):
@@ -95,8 +95,8 @@ def test_a_kill_while_saving_leaves_a_loadable_latest_checkpoint(tmp_path):
         process.wait()
         interrupted += any(directory.glob(".tmp-*"))  # the kill landed inside a save
         buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(200_000))
-        experiment.compact_storage_checkpoints(buffer)
-        state = experiment.load_checkpoint(directory, buffer)
+        checkpoint.compact_storage_checkpoints(buffer)
+        state = checkpoint.load_checkpoint(directory, buffer)
         assert state["frames"] >= 1 and len(buffer) == 200_000
     assert interrupted, "no kill landed inside a save: the test proved nothing"
 

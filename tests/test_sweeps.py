@@ -1,6 +1,5 @@
-"""Seed sweeps through hydra-submitit-launcher, and benchmarks/aggregate.py on runs with known answers."""
+"""Seed sweeps through hydra-submitit-launcher, the aggregate and the results page on runs with known answers."""
 import csv
-import importlib.util
 import json
 import os
 import subprocess
@@ -14,10 +13,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _aggregate():
-    spec = importlib.util.spec_from_file_location("aggregate_under_test", ROOT / "benchmarks" / "aggregate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    from torchrl_pmic.experiments import aggregate
+
+    return aggregate
+
+
+def write_results(*argv) -> None:
+    """``python benchmarks/write_results.py ARGV`` as a user runs it."""
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "write_results.py"), *argv],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
 
 
 def _fake_run(folder: Path, overrides: list[str], returns: list[float], random_return=None, **final) -> None:
@@ -87,7 +92,7 @@ def test_a_local_sweep_of_two_seeds_runs_and_aggregates(tmp_path):
     command = [
         sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), "-m", "seed=0,1", "hydra/launcher=local",
         "env.num_envs=4", "collector.frames_per_batch=200", "train.batch_size=64", "train.replay_size=2000",
-        "train.warmup_frames=0", "pmic.warmup=0", "pmic.positive_capacity=100", "pmic.negative_capacity=100",
+        "train.warmup_frames=0", "pmic.warmup_transitions=0", "pmic.positive_capacity=100", "pmic.negative_capacity=100",
         "pmic.batch_size=64", "eval.episodes=2", "eval.interval_frames=200", "checkpoint.enabled=false",
         "total_frames=400", f"hydra.sweep.dir={sweep_dir}",
     ]
@@ -104,9 +109,6 @@ def test_a_local_sweep_of_two_seeds_runs_and_aggregates(tmp_path):
 
 
 def test_results_page_is_written_from_the_files(sweep, tmp_path):
-    spec = importlib.util.spec_from_file_location("write_results_under_test", ROOT / "benchmarks" / "write_results.py")
-    write_results = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(write_results)
     results = tmp_path / "results"
     experiment = results / "cooperative_navigation"
     _aggregate().main([str(sweep), "--out", str(experiment)])
@@ -114,7 +116,7 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         "frames_per_run": 300, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 60.0,
         "commands": ["python benchmarks/reproduce.py cooperative_navigation"]}))
     page = tmp_path / "docs" / "RESULTS.md"
-    write_results.main(["--results", str(results), "--out", str(page)])
+    write_results("--results", str(results), "--out", str(page))
     text = page.read_text()
     assert "| PMIC-MADDPG | 5 | 2.00 [" in text and "| MADDPG | 5 | 1.00 [1.00, 1.00]" in text
     assert "PMIC-MADDPG's final mean (2.00) is higher than MADDPG's (1.00)" in text
@@ -144,7 +146,7 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     (results / "predator_prey" / "experiment.json").write_text(json.dumps({
         "frames_per_run": 600, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 120.0,
         "commands": ["python benchmarks/reproduce.py predator_prey"]}))
-    write_results.main(["--results", str(results), "--out", str(page)])
+    write_results("--results", str(results), "--out", str(page))
     text = page.read_text()
     assert "each run 300 or 600 frames (the tables above), 3 min of wall time for 2 experiments " in text
     assert ("entirely above the random policy's mean: MADDPG on predator_prey, PMIC-MADDPG on predator_prey. "

@@ -17,8 +17,6 @@ model:
 train:
   batch_size: 100
   frames_per_update: 1
-  actor_lr: 0.0001
-  critic_lr: 0.001
   gamma: 0.99
   tau: 0.002
 pmic:
@@ -30,6 +28,7 @@ pmic:
   batch_size: 100
   mine:
     hidden: 100  # the paper: MINE encoders of 100 units on MA-MuJoCo
+    embed_dim: 100
 eval:
   episodes: 1
   interval_frames: 50000

@@ -6,8 +6,7 @@
 # transitions; alpha and beta from its table ("Wildlife Rescue", PMIC-MADDPG).
 # Where this file departs from the paper's MPE settings (measured with MADDPG, 288k frames, seed 0, on
 # draft layouts of the scenario: the cat 0.29 from the start instead of 0.36, or all animals further):
-# - actor lr 1e-3, not the 1e-2 the appendix gives for Wildlife Rescue: at 1e-2 the evaluation
-#   return swung between +2.6 and -26 and ended at -25;
+# - actor lr 1e-3 (conf/actor_critic/wildlife_rescue.yaml: the examples with an actor read it);
 # - gamma 0.99, not 0.95: the only reward comes at step 60, and 0.95^60 = 0.05;
 # - one update per 20 frames, not per 100: with 1 per 100 (2880 updates) and with gamma 0.95
 #   or 0.99 MADDPG settled on catching nothing (return 0); with 1 per 20 it reached deer/deer
@@ -21,7 +20,6 @@ collector:
   frames_per_batch: 4800
 train:
   replay_size: 300000
-  actor_lr: 0.001
   gamma: 0.99
   frames_per_update: 20
 pmic:

@@ -9,7 +9,7 @@ Adding an environment is one factory function registered here plus one
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, TransformedEnv
 

@@ -19,11 +19,12 @@ from pathlib import Path
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from torchrl_pmic import experiment
-from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.envs import episode_metrics
+from torchrl_pmic.experiments import checkpoint, logging
+from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
+from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
-__all__ = ["Run", "clip_grad_norm_per_agent", "make_envs", "mean_metrics", "set_threads"]
+__all__ = ["Run", "mean_metrics", "set_threads"]
 
 
 def set_threads(cfg) -> int:
@@ -54,58 +55,6 @@ def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float
     return {f"{prefix}{key}": sums[key] / counts[key] for key in sums}
 
 
-def clip_grad_norm_per_agent(params, max_norm: float) -> None:
-    """Clips the gradient norm of each agent's network on its own, in place.
-
-    ``params`` are the parameters of networks stacked along their first dimension (one
-    entry per agent), as ``MultiAgentMLP(share_params=False)`` keeps them: agent ``a``'s
-    norm is taken over ``p.grad[a]`` of every parameter ``p``, like
-    ``torch.nn.utils.clip_grad_norm_`` applied to each agent's network separately.
-
-    Examples:
-        >>> import torch
-        >>> weight = torch.zeros(2, 3, requires_grad=True)
-        >>> weight.grad = torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])
-        >>> clip_grad_norm_per_agent([weight], max_norm=1.0)
-        >>> weight.grad
-        tensor([[0.6000, 0.8000, 0.0000],
-                [0.3000, 0.4000, 0.0000]])
-    """
-    import torch
-
-    grads = [p.grad for p in params if p.grad is not None]
-    if not grads:
-        return
-    squared = sum(g.pow(2).reshape(g.shape[0], -1).sum(-1) for g in grads)
-    scale = (max_norm / (squared.sqrt() + 1e-6)).clamp(max=1.0)
-    for grad in grads:
-        grad.mul_(scale.view(-1, *([1] * (grad.ndim - 1))))
-
-
-def make_envs(cfg, **kwargs):
-    """The training env (``cfg.env.num_envs`` vectorised, with the agents' episode return
-    summed into ``("agents", "episode_reward")``) and the evaluation env (one episode per
-    env, ``cfg.eval.episodes`` of them, its own seed).
-
-    Args:
-        cfg: the example's config (``seed``, ``device``, ``env``, ``eval`` nodes).
-        **kwargs: passed to both factories on top of ``cfg.env`` (e.g. ``continuous_actions``).
-    """
-    from torchrl.envs import InitTracker, RewardSum
-
-    from torchrl_pmic.envs import make_env
-
-    env_kwargs = dict(n_agents=cfg.env.n_agents, max_steps=cfg.env.max_steps, device=cfg.device,
-                      **cfg.env.kwargs, **kwargs)
-    if cfg.env.map is not None:
-        env_kwargs["map"] = cfg.env.map
-    env = make_env(cfg.env.name, num_envs=cfg.env.num_envs, seed=cfg.seed, **env_kwargs)
-    env.append_transform(RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]))
-    env.append_transform(InitTracker())  # "is_init": the OU exploration noise restarts with each episode
-    eval_env = make_env(cfg.env.name, num_envs=cfg.eval.episodes, seed=cfg.seed + 10_000, **env_kwargs)
-    return env, eval_env
-
-
 class Run:
     """One training run's state and bookkeeping.
 
@@ -122,6 +71,8 @@ class Run:
         eval_policy: the deterministic policy to evaluate.
         reward_key (NestedKey): the per-agent reward the returns are summed from.
         title (str): the learning curve's title.
+        pmic (PMIC, optional): PMIC's parts (:class:`~torchrl_pmic.experiments.pmic.PMIC`),
+            whose routing statistics are logged as ``pmic/*``; ``None`` with PMIC off.
 
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
@@ -130,8 +81,8 @@ class Run:
     """
 
     def __init__(self, cfg, run_dir: Path, *, name: str, stateful: dict, replay, eval_env, eval_policy,
-                 reward_key=("next", "agents", "reward"), title: str):
-        self.cfg, self.run_dir, self.name, self.title = cfg, Path(run_dir), name, title
+                 reward_key=("next", "agents", "reward"), title: str, pmic=None):
+        self.cfg, self.run_dir, self.name, self.title, self.pmic = cfg, Path(run_dir), name, title, pmic
         self.stateful, self.replay = stateful, replay
         self.eval_env, self.eval_policy, self.reward_key = eval_env, eval_policy, reward_key
         self.frames = self.updates = 0
@@ -142,7 +93,7 @@ class Run:
         self.random_return = None
         logger_state = None
         if cfg.resume:
-            state = experiment.load_checkpoint(cfg.resume, replay)
+            state = checkpoint.load_checkpoint(cfg.resume, replay)
             self.run_dir = Path(state["run_dir"])
             for key, module in stateful.items():
                 if module is not None:
@@ -151,13 +102,13 @@ class Run:
             self.eval_history, self.random_return = state["eval_history"], state["random_return"]
             self.shaping_history = state.get("shaping_history", [])
             logger_state = state["logger"]
-            experiment.restore_rng(state["rng"])
-        self.logger = experiment.make_logger(cfg.logger.backend, self.run_dir, name, project=cfg.logger.project,
+            restore_rng(state["rng"])
+        self.logger = logging.make_logger(cfg.logger.backend, self.run_dir, name, project=cfg.logger.project,
                                              mode=cfg.logger.mode, state=logger_state)
         if self.logger is not None and logger_state is None:
-            self.logger.log_hparams(experiment.flat_hparams(OmegaConf.to_container(cfg, resolve=True)))
+            self.logger.log_hparams(logging.flat_hparams(OmegaConf.to_container(cfg, resolve=True)))
         if self.random_return is None:
-            self.random_return = experiment.evaluate(eval_env, None, cfg.env.max_steps, reward_key=reward_key)
+            self.random_return = evaluate(eval_env, None, cfg.env.max_steps, reward_key=reward_key)
             self.log({"eval/random_return": self.random_return}, 0)
             if cfg.eval.interval_frames:
                 self.evaluate()
@@ -176,7 +127,7 @@ class Run:
                 self.logger.log_scalar(name, float(value), step=self.frames if step is None else step)
 
     def evaluate(self) -> None:
-        result = experiment.evaluate_episodes(self.eval_env, self.eval_policy, self.cfg.env.max_steps,
+        result = evaluate_episodes(self.eval_env, self.eval_policy, self.cfg.env.max_steps,
                                               reward_key=self.reward_key, metrics=episode_metrics(self.cfg.env.name))
         self.eval_history.append([self.frames, result["return"]])
         self.log({f"eval/{name}": value for name, value in result.items() if value == value})
@@ -190,9 +141,9 @@ class Run:
             "eval_history": self.eval_history, "shaping_history": self.shaping_history,
             "random_return": self.random_return,
             "logger": self.logger.state_dict() if self.logger is not None else None,
-            "rng": experiment.capture_rng(),
+            "rng": capture_rng(),
         }
-        experiment.save_checkpoint(self.run_dir / "checkpoints", self.frames, state, self.replay,
+        checkpoint.save_checkpoint(self.run_dir / "checkpoints", self.frames, state, self.replay,
                                    keep=self.cfg.checkpoint.keep)
 
     def batches(self, make_collector):
@@ -238,9 +189,8 @@ class Run:
             metrics["train/return"] = episode_reward.reshape(*done.shape, -1).mean(-1)[done].mean()
             self.shaping_history.append([self.frames, float(metrics["train/return"]),
                                          metrics.get("train/pmic_bonus_per_episode")])
-        if isinstance(self.replay, DualProgressiveReplayBuffer):
-            stats = self.replay.routing_stats()
-            metrics.update({f"pmic/{key}": value for key, value in stats.items() if value == value})
+        if self.pmic is not None:
+            metrics.update({f"pmic/{key}": value for key, value in self.pmic.routing_stats().items()})
         metrics["perf/fps"] = self.frames / max(self.train_seconds, 1e-9)
         self.log(metrics)
         self.bar.update(data.numel())
@@ -267,7 +217,7 @@ class Run:
         shaping = [row for row in self.shaping_history if row[2] is not None]
         if history:
             panel = tuple(map(list, zip(*shaping))) if shaping else None
-            experiment.plot_learning_curve([f for f, _ in history], [r for _, r in history],
+            logging.plot_learning_curve([f for f, _ in history], [r for _, r in history],
                                            self.run_dir / "learning_curve.png", title=self.title,
                                            baseline=self.random_return, shaping=panel)
         last_fifth = [row for row in self.shaping_history if row[0] > 0.8 * self.frames]
@@ -284,7 +234,7 @@ class Run:
             **extra, "env": self.cfg.env.name, "run_dir": str(self.run_dir),
             **{f"final_eval_{name}": round(value, 4) for name, value in self.final_eval.items()},
         }
-        experiment.write_json(self.run_dir / "summary.json", summary)
+        logging.write_json(self.run_dir / "summary.json", summary)
         if self.logger is not None and hasattr(self.logger.experiment, "finish"):
             self.logger.experiment.finish()  # wandb
         print("summary: " + " ".join(f"{key}={value}" for key, value in summary.items()))

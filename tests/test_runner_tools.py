@@ -1,4 +1,4 @@
-"""torchrl_pmic.experiment: checkpoints, RNG capture, the curve."""
+"""The runner's tools (torchrl_pmic.experiments): checkpoints, RNG capture, the curve, the noise schedule."""
 import random
 
 import pytest
@@ -6,12 +6,12 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from torchrl_pmic import experiment
+from torchrl_pmic.experiments import checkpoint, exploration, logging, rng
 
 
 def filled_buffer(n=37, capacity=10_000):
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), batch_size=8)
-    experiment.compact_storage_checkpoints(rb)
+    checkpoint.compact_storage_checkpoints(rb)
     rb.extend(TensorDict({"obs": torch.randn(n, 3), "next": {"r": torch.randn(n, 1)}}, [n]))
     return rb
 
@@ -19,12 +19,12 @@ def filled_buffer(n=37, capacity=10_000):
 def test_checkpoint_round_trip_holds_only_the_filled_part(tmp_path):
     rb = filled_buffer()
     state = {"frames": 37, "weights": torch.arange(4.0), "nested": {"a": [1, 2.5]}}
-    path = experiment.save_checkpoint(tmp_path / "ckpt", 37, state, rb)
+    path = checkpoint.save_checkpoint(tmp_path / "ckpt", 37, state, rb)
     size = sum(f.stat().st_size for f in (path / "replay").rglob("*") if f.is_file())
     assert size < 100_000  # the capacity (10 000 rows) is not written
     fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(10_000), batch_size=8)
-    experiment.compact_storage_checkpoints(fresh)
-    loaded = experiment.load_checkpoint(tmp_path / "ckpt", fresh)
+    checkpoint.compact_storage_checkpoints(fresh)
+    loaded = checkpoint.load_checkpoint(tmp_path / "ckpt", fresh)
     assert loaded["frames"] == 37 and torch.equal(loaded["weights"], state["weights"])
     assert len(fresh) == 37
     assert (fresh.storage[:37] == rb.storage[:37]).all()
@@ -35,38 +35,38 @@ def test_checkpoint_round_trip_holds_only_the_filled_part(tmp_path):
 def test_checkpoints_are_kept_and_latest_points_at_the_newest(tmp_path):
     rb = filled_buffer()
     for frames in (10, 20, 30):
-        experiment.save_checkpoint(tmp_path, frames, {"frames": frames}, rb, keep=2)
+        checkpoint.save_checkpoint(tmp_path, frames, {"frames": frames}, rb, keep=2)
     kept = sorted(p.name for p in tmp_path.glob("frames_*"))
     assert kept == ["frames_000000000020", "frames_000000000030"]
-    assert experiment.latest_checkpoint(tmp_path).name == "frames_000000000030"
+    assert checkpoint.latest_checkpoint(tmp_path).name == "frames_000000000030"
     assert not list(tmp_path.glob(".tmp-*"))
 
 
 def test_corrupt_checkpoint_names_the_file(tmp_path):
     rb = filled_buffer()
-    path = experiment.save_checkpoint(tmp_path, 1, {"frames": 1}, rb)
+    path = checkpoint.save_checkpoint(tmp_path, 1, {"frames": 1}, rb)
     (path / "state.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(RuntimeError, match="state.pt"):
-        experiment.load_checkpoint(path, filled_buffer())
+        checkpoint.load_checkpoint(path, filled_buffer())
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
-        experiment.latest_checkpoint(tmp_path / "nowhere")
+        checkpoint.latest_checkpoint(tmp_path / "nowhere")
 
 
 def test_rng_capture_restores_every_stream():
-    state = experiment.capture_rng()
+    state = rng.capture_rng()
     first = (torch.rand(3), random.random())
-    experiment.restore_rng(state)
+    rng.restore_rng(state)
     assert torch.equal(torch.rand(3), first[0]) and random.random() == first[1]
     # what an isolated block draws does not move the streams
-    experiment.restore_rng(state)
-    with experiment.isolated_rng():
+    rng.restore_rng(state)
+    with rng.isolated_rng():
         torch.rand(100), random.random()
     assert torch.equal(torch.rand(3), first[0]) and random.random() == first[1]
 
 
 def test_learning_curve_png(tmp_path):
     pytest.importorskip("matplotlib")
-    experiment.plot_learning_curve([0, 10, 20], [-3.0, -2.0, -1.5], tmp_path / "c.png", title="t", baseline=-3.5)
+    logging.plot_learning_curve([0, 10, 20], [-3.0, -2.0, -1.5], tmp_path / "c.png", title="t", baseline=-3.5)
     assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -79,7 +79,7 @@ def test_anneal_noise_matches_torchrl_step():
                     for _ in range(2))
     done = 0
     for frames in (300, 300, 600):  # the last call hits the floor
-        experiment.anneal_noise(ours, frames)
+        exploration.anneal_noise(ours, frames)
         theirs.step(frames)
         done += frames
         assert float(ours.sigma) == pytest.approx(max(0.1, 1.0 - done * 0.9 / 1000), abs=1e-6)
@@ -101,9 +101,9 @@ def test_a_tampered_pickle_in_a_checkpoint_is_refused_before_it_runs(tmp_path):
     import pickle
 
     rb = filled_buffer()
-    path = experiment.save_checkpoint(tmp_path, 1, {"frames": 1}, rb)
+    path = checkpoint.save_checkpoint(tmp_path, 1, {"frames": 1}, rb)
     marker = tmp_path / "payload-ran"
     (path / "replay" / "prefetch.pkl").write_bytes(pickle.dumps(_Payload(str(marker))))
     with pytest.raises(RuntimeError, match="prefetch.pkl"):
-        experiment.load_checkpoint(path, filled_buffer())
+        checkpoint.load_checkpoint(path, filled_buffer())
     assert not marker.exists()

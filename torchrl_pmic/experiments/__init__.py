@@ -1,0 +1,19 @@
+"""The experiment runner: what the examples and benchmarks run PMIC with (Hydra, logs, checkpoints).
+
+The plugin (``torchrl_pmic``: buffers, estimators, losses, transform) needs none of this;
+this wing is how this repository trains with it. One module per role:
+
+- :mod:`~torchrl_pmic.experiments.config`: the examples' configs, each node validating itself;
+- :mod:`~torchrl_pmic.experiments.environments`: the training and evaluation envs, the collector;
+- :mod:`~torchrl_pmic.experiments.maddpg`, :mod:`~torchrl_pmic.experiments.qmix`,
+  :mod:`~torchrl_pmic.experiments.masac`: the algorithms from TorchRL's parts and their update step;
+- :mod:`~torchrl_pmic.experiments.pmic`: PMIC's parts built from the config and their owner, :class:`PMIC`;
+- :mod:`~torchrl_pmic.experiments.run`: :class:`Run`, the bookkeeping around a training loop;
+- :mod:`~torchrl_pmic.experiments.checkpoint`, :mod:`~torchrl_pmic.experiments.rng`,
+  :mod:`~torchrl_pmic.experiments.evaluation`, :mod:`~torchrl_pmic.experiments.logging`,
+  :mod:`~torchrl_pmic.experiments.exploration`, :mod:`~torchrl_pmic.experiments.networks`: Run's tools
+  and the algorithms' shared pieces;
+- :mod:`~torchrl_pmic.experiments.paper`: the paper's experiments, as ``benchmarks/reproduce.py`` runs them.
+
+Nothing is imported here: ``import torchrl_pmic.experiments.maddpg`` loads what MADDPG needs only.
+"""

@@ -1,0 +1,175 @@
+"""PMIC in a training run: its parts built from the config, held by one owner, and its step.
+
+Every example (MADDPG, QMIX, MASAC) builds PMIC the same way; only the keys differ
+(QMIX's team reward sits at ``("next", "reward")`` and its estimators read a one-hot
+joint action). :class:`PMIC` holds the replay, the reward transform, the estimators'
+loss and optimiser; an example calls :meth:`PMIC.estimator_step` every
+``pmic.estimator_interval`` updates and reads :meth:`PMIC.bonus` off each shaped batch.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from torchrl_pmic.buffers import DualProgressiveReplayBuffer
+from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
+from torchrl_pmic.experiments.checkpoint import compact_storage_checkpoints
+from torchrl_pmic.experiments.networks import adam
+from torchrl_pmic.objectives import DualMILoss
+from torchrl_pmic.transforms import PMICRewardTransform
+
+__all__ = ["PMIC", "build_replay_and_pmic", "state_key_of"]
+
+
+def state_key_of(env) -> NestedKey:
+    """PMIC's ``s``: the env's global ``"state"`` where it has one, else every agent's observation."""
+    return "state" if "state" in env.observation_spec.keys() else ("agents", "observation")
+
+
+def build_replay_and_pmic(env, cfg, *, action_key: NestedKey = ("agents", "action"),
+                          reward_key: NestedKey = ("next", "agents", "reward"),
+                          action_sizes: list[int] | None = None):
+    """The replay buffer D and, with ``cfg.pmic.enabled``, D+/D-, MINE, CLUB and the reward transform.
+
+    Args:
+        env (EnvBase): the training env (for the entry sizes).
+        cfg: the example's config (``train``, ``pmic`` and ``device`` nodes).
+        action_key (NestedKey): the joint action the estimators read (a floating entry).
+        reward_key (NestedKey): the reward PMIC routes by and shapes.
+        action_sizes (list of int, optional): the number of actions of each agent, for
+            discrete actions: CLUB is then :class:`~torchrl_pmic.CategoricalCLUB` and
+            ``action_key`` holds the concatenated one-hot actions.
+
+    Returns:
+        ``(replay, pmic)``: D, whose checkpoints hold only its filled part, and a
+        :class:`PMIC`; ``pmic`` is ``None`` with PMIC off (``replay`` is then a plain
+        :class:`~torchrl.data.TensorDictReplayBuffer`).
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> from torchrl_pmic.envs import make_env
+        >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
+        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
+        >>> replay, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg)
+        >>> type(replay).__name__, type(pmic.mi_loss).__name__, pmic.replay is replay
+        ('DualProgressiveReplayBuffer', 'DualMILoss', True)
+    """
+    replay, pmic = _build(env, cfg, action_key, reward_key, action_sizes)
+    compact_storage_checkpoints(replay)  # checkpoints hold the filled part only
+    return replay, pmic
+
+
+def _build(env, cfg, action_key, reward_key, action_sizes):
+    storage = LazyTensorStorage(cfg.train.replay_size, device=cfg.device)
+    pmic = cfg.pmic
+    if not pmic.enabled:
+        return TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size), None
+    state_key = state_key_of(env)
+    state_dim = env.observation_spec[state_key].shape[env.batch_dims:].numel()
+    if action_sizes is None:
+        action_dim = env.full_action_spec[action_key].shape[env.batch_dims:].numel()
+        club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden, log_var_bound=pmic.club.log_var_bound)
+    else:
+        action_dim = sum(action_sizes)
+        club = CategoricalCLUB(state_dim, list(action_sizes), hidden_dim=pmic.club.hidden)
+    mine = MINE(state_dim, action_dim, hidden_dim=pmic.mine.hidden, embed_dim=pmic.mine.embed_dim,
+                bound=pmic.mine.bound, activate_embeddings=pmic.mine.activate_embeddings,
+                marginals=pmic.mine.marginals)
+    if pmic.dual_buffer:
+        replay = DualProgressiveReplayBuffer(
+            storage=storage, batch_size=cfg.train.batch_size,
+            positive_capacity=pmic.positive_capacity, negative_capacity=pmic.negative_capacity,
+            window=pmic.window, segment_length=pmic.segment_length,
+            reward_key=reward_key, done_key=("next", "done"),
+            positive_batch_size=pmic.batch_size, negative_batch_size=pmic.batch_size,
+            estimator_keys=[state_key, action_key],
+        )
+    else:  # "w/o Du-PCB": one ordinary buffer feeds both estimators
+        replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
+    transform = PMICRewardTransform(mine, club, alpha=pmic.alpha, beta=pmic.beta, state_key=state_key,
+                                    action_key=action_key, reward_key=reward_key, warmup=pmic.warmup_transitions)
+    replay.append_transform(transform)
+    mi_loss = DualMILoss(mine, club)
+    mi_loss.set_keys(state=state_key, action=action_key)
+    return replay, PMIC(replay, transform, mi_loss, adam(mi_loss.parameters(), pmic.lr),
+                        estimator_interval=pmic.estimator_interval)
+
+
+class PMIC:
+    """PMIC's parts in one training run, and the estimators' step.
+
+    Args:
+        replay: the replay D: a :class:`~torchrl_pmic.DualProgressiveReplayBuffer` (MINE
+            trains on its D+, CLUB on its D-) or, for the "w/o Du-PCB" ablation, an ordinary
+            replay buffer both estimators train on.
+        transform (PMICRewardTransform): the reward transform on ``replay``; its ``alpha``
+            and ``beta`` decide which estimator trains (a weight of 0 stops that side), its
+            ``bonus_key`` is where :meth:`bonus` reads.
+        mi_loss (DualMILoss): MINE's and CLUB's losses, on the transform's estimators.
+        optimizer (torch.optim.Optimizer): the estimators' optimiser.
+
+    Keyword Args:
+        estimator_interval (int): the estimators train every this many updates. Defaults to 1.
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> from torchrl_pmic.envs import make_env
+        >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
+        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
+        >>> env = make_env("vmas_simple_spread", num_envs=4)
+        >>> replay, pmic = build_replay_and_pmic(env, cfg)
+        >>> pmic.transform.beta = 0.0  # from now on CLUB no longer trains
+        >>> replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))  # doctest: +ELLIPSIS
+        tensor(...)
+        >>> sorted(pmic.estimator_step())  # one episode in: D+ holds it, D- is empty
+        ['loss_mine', 'mi_mine']
+    """
+
+    def __init__(self, replay, transform: PMICRewardTransform, mi_loss: DualMILoss,
+                 optimizer: torch.optim.Optimizer, *, estimator_interval: int = 1) -> None:
+        self.replay, self.transform, self.mi_loss, self.optimizer = replay, transform, mi_loss, optimizer
+        self.estimator_interval = estimator_interval
+
+    def due(self, update: int) -> bool:
+        """Whether the estimators train before update number ``update`` (counted from 1)."""
+        return update % self.estimator_interval == 0
+
+    def estimator_step(self) -> dict:
+        """One MINE step on D+ and one CLUB step on D- (both on D itself without Du-PCB).
+
+        A side is skipped when the transform's weight for it is 0 (the ablations) or its
+        buffer holds fewer than two transitions. Returns the detached losses and estimates.
+        """
+        if isinstance(self.replay, DualProgressiveReplayBuffer):
+            positive, negative = self.replay.positive, self.replay.negative
+        else:
+            positive = negative = self.replay
+        out = {}
+        if self.transform.alpha > 0 and len(positive) >= 2:
+            out.update(self.mi_loss.mine_loss(positive.sample()))
+        if self.transform.beta > 0 and len(negative) >= 2:
+            out.update(self.mi_loss.club_loss(negative.sample()))
+        if out:
+            sum(value for key, value in out.items() if key.startswith("loss_")).backward()
+            self.optimizer.step()
+            self.optimizer.zero_grad()
+        return {key: value.detach() for key, value in out.items()}
+
+    def bonus(self, batch: TensorDictBase) -> torch.Tensor:
+        """The mean bonus the transform added to a sampled batch's reward (detached)."""
+        return batch.get(self.transform.bonus_key).mean().detach()
+
+    def routing_stats(self) -> dict[str, float]:
+        """D+/D-'s routing statistics (:meth:`~torchrl_pmic.DualProgressiveReplayBuffer.routing_stats`),
+        without those not defined yet; none without Du-PCB."""
+        if not isinstance(self.replay, DualProgressiveReplayBuffer):
+            return {}
+        return {key: value for key, value in self.replay.routing_stats().items() if value == value}
+
+    def checkpoint_entries(self) -> dict:
+        """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
+        return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
+
+
