@@ -1,7 +1,8 @@
 """torchrl-pmic: PMIC (Progressive Mutual Information Collaboration) for TorchRL."""
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
+from torchrl_pmic.entries import joint_entry
 from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
-from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss, joint_entry
+from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss
 from torchrl_pmic.transforms import PMICRewardTransform
 from torchrl_pmic.writers import TopReturnWriter
 

@@ -11,6 +11,7 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from torchrl_pmic.entries import missing_entry_error, read_entry, team_reward
 from torchrl_pmic.episodes import EpisodeAssembler, Span
 from torchrl_pmic.writers import TopReturnWriter
 
@@ -218,8 +219,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             return torch.zeros(0, dtype=torch.long)
         flat, spans = self._streams(batch)
         done = self._read(flat, self.done_key, "done").reshape(len(flat), -1).any(-1)
-        team_reward = self._team_reward(flat)
-        plan = self._assembler.plan(self._estimator_view(flat), spans, done, team_reward)
+        team = self._team_reward(flat)
+        plan = self._assembler.plan(self._estimator_view(flat), spans, done, team)
         too_long = [u.length for u in plan.units if u.length > self.positive.writer.capacity]
         if too_long:
             raise ValueError(
@@ -238,10 +239,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             return flat
         missing = [key for key in self.estimator_keys if key not in flat.keys(True)]
         if missing:
-            raise KeyError(
-                f"estimator_keys names {missing}, which the batch lacks; keys present: "
-                f"{sorted(map(str, flat.keys(True, True)))}."
-            )
+            raise missing_entry_error(flat, missing, "the entries D+ and D- keep (estimator_keys)")
         return flat.select(*self.estimator_keys)
 
     def _streams(self, batch: TensorDictBase) -> tuple[TensorDictBase, list[Span]]:
@@ -267,30 +265,16 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         ids = traj.tolist()
         return batch, [Span(("traj", ids[a]), a, b) for a, b in zip(starts[:-1], starts[1:])]
 
-    @staticmethod
-    def _read(td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
-        value = td.get(key, None)
-        if value is None:
-            raise KeyError(
-                f"DualProgressiveReplayBuffer reads the {what} at {key!r}, which the batch "
-                f"lacks; keys present: {sorted(map(str, td.keys(True, True)))}. "
-                f"Set {what}_key=... to the right entry."
-            )
-        return value
+    def _read(self, td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
+        return read_entry(
+            td, key, f"the {what} entry DualProgressiveReplayBuffer routes episodes by",
+            hint=f"Set {what}_key=... to the right entry.",
+        )
 
     def _team_reward(self, flat: TensorDictBase) -> torch.Tensor:
         reward = self._read(flat, self.reward_key, "reward")
-        if callable(self.reward_reduction):
-            team = self.reward_reduction(reward)
-        elif self.reward_reduction == "mean":
-            team = reward.reshape(len(flat), -1).float().mean(-1)
-        else:
-            team = reward.reshape(len(flat), -1).float().sum(-1)
-        if team.shape != (len(flat),):
-            raise ValueError(
-                f"The team reward must have shape [{len(flat)}], got {tuple(team.shape)} "
-                f"from reward_reduction={self.reward_reduction!r}."
-            )
+        # "mean" and "sum" reduce in float32 whatever the reward's dtype, as routing always has
+        team = team_reward(reward, batch_dims=1, reduction=self.reward_reduction, dtype=torch.float32)
         bad = ~torch.isfinite(team)
         if bad.any():
             raise ValueError(

@@ -7,7 +7,7 @@
 likelihood (on negative-buffer batches), and :class:`DualMILoss` does both in
 one call. Every loss reads a ``"state"`` and an ``"action"`` entry (configurable
 with ``set_keys``); multi-agent entries such as ``("agents", "observation")`` are
-flattened into one joint vector per sample by :func:`joint_entry`.
+flattened into one joint vector per sample by :func:`~torchrl_pmic.entries.joint_entry`.
 """
 from __future__ import annotations
 
@@ -20,52 +20,10 @@ from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.objectives.common import LossModule
 
+from torchrl_pmic.entries import joint_entry  # re-exported: it lived here before
 from torchrl_pmic.estimators import CLUB, CategoricalCLUB, MINE
 
 __all__ = ["joint_entry", "MINELoss", "CLUBLoss", "DualMILoss"]
-
-
-def joint_entry(tensordict: TensorDictBase, key: NestedKey, *, floating: bool = True) -> Tensor:
-    """Reads ``key`` and flattens every dimension after the batch dimensions into one.
-
-    A multi-agent entry of shape ``[*batch_size, n_agents, dim]`` becomes the joint
-    ``[*batch_size, n_agents * dim]`` vector; an entry without feature dimensions
-    gets a trailing feature dimension of size 1.
-
-    Args:
-        tensordict (TensorDictBase): the data; its ``batch_size`` tells which
-            leading dimensions are batch dimensions.
-        key (NestedKey): the entry to read.
-
-    Keyword Args:
-        floating (bool, optional): if ``True`` (default), the entry must hold
-            floating-point data; pass ``False`` to accept integer action indices.
-
-    Raises:
-        KeyError: if ``key`` is missing (the message lists the keys present).
-        TypeError: if the entry is not a tensor, or not floating point when
-            ``floating=True``.
-
-    Examples:
-        >>> import torch
-        >>> from tensordict import TensorDict
-        >>> td = TensorDict({"agents": {"observation": torch.zeros(8, 3, 18)}}, batch_size=[8])
-        >>> joint_entry(td, ("agents", "observation")).shape
-        torch.Size([8, 54])
-    """
-    value = tensordict.get(key, None)
-    if value is None:
-        raise KeyError(
-            f"Key {key!r} not found in the tensordict. Available keys: "
-            f"{list(tensordict.keys(include_nested=True, leaves_only=True))}."
-        )
-    if not isinstance(value, Tensor):
-        raise TypeError(f"Entry {key!r} must be a tensor, got {type(value).__name__}.")
-    if floating and not value.is_floating_point():
-        raise TypeError(f"Entry {key!r} must hold floating-point data, got dtype {value.dtype}.")
-    if value.ndim == tensordict.batch_dims:
-        return value.unsqueeze(-1)
-    return value.flatten(start_dim=tensordict.batch_dims)
 
 
 class _EstimatorLoss(LossModule):
@@ -100,8 +58,14 @@ class _EstimatorLoss(LossModule):
                 f"got batch_size={tuple(tensordict.batch_size)}."
             )
         # The data may come from actors that carry gradients: only the estimator learns here.
-        state = joint_entry(tensordict, self.tensor_keys.state).detach()
-        action = joint_entry(tensordict, self.tensor_keys.action, floating=floating_action).detach()
+        name = type(self).__name__
+        state = joint_entry(
+            tensordict, self.tensor_keys.state, what=f"the state {name} reads (set_keys(state=...))"
+        ).detach()
+        action = joint_entry(
+            tensordict, self.tensor_keys.action, floating=floating_action,
+            what=f"the action {name} reads (set_keys(action=...))",
+        ).detach()
         return state, action
 
 

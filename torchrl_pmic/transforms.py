@@ -8,7 +8,7 @@ from torch import nn
 from torchrl.data import Unbounded
 from torchrl.envs.transforms import Transform
 
-from torchrl_pmic.objectives import joint_entry
+from torchrl_pmic.entries import joint_entry, read_entry
 
 
 def _strip_next(key: NestedKey) -> NestedKey:
@@ -27,7 +27,7 @@ class PMICRewardTransform(Transform):
     over the reward's per-sample dims) and written to ``bonus_key`` with shape
     ``[*batch, 1]``. ``s`` and ``u`` are read at ``state_key`` and ``action_key``;
     an entry with per-agent dims such as ``("agents", "observation")`` is
-    flattened to the joint vector (see :func:`~torchrl_pmic.objectives.joint_entry`).
+    flattened to the joint vector (see :func:`~torchrl_pmic.entries.joint_entry`).
     MINE and CLUB take the other samples of the batch as marginal samples, so a
     batch needs at least two samples.
 
@@ -157,8 +157,8 @@ class PMICRewardTransform(Transform):
     @torch.no_grad()
     def bonus(self, tensordict: TensorDictBase) -> torch.Tensor:
         """``alpha * MINE(s, u) - beta * CLUB(s, u)`` for every sample: shape ``[*batch]``."""
-        state = joint_entry(tensordict, self.state_key)
-        action = joint_entry(tensordict, self.action_key)
+        state = joint_entry(tensordict, self.state_key, what="the state PMICRewardTransform reads (state_key)")
+        action = joint_entry(tensordict, self.action_key, what="the action PMICRewardTransform reads (action_key)")
         bonus = torch.zeros(tensordict.batch_size, device=state.device)
         if self.alpha:
             bonus = bonus + self.alpha * self.mine(state, action)
@@ -167,12 +167,9 @@ class PMICRewardTransform(Transform):
         return bonus
 
     def _shape(self, source, target, reward_key, bonus_key) -> TensorDictBase:
-        reward = target.get(reward_key, None)
-        if reward is None:
-            raise KeyError(
-                f"PMICRewardTransform shapes the reward at {reward_key!r}, which is missing; "
-                f"keys present: {sorted(map(str, target.keys(True, True)))}."
-            )
+        reward = read_entry(
+            target, reward_key, "the reward PMICRewardTransform shapes", hint="Set reward_key=... to the right entry."
+        )
         if not reward.is_floating_point():
             raise TypeError(
                 f"The reward at {reward_key!r} must be floating point, got {reward.dtype}."

@@ -11,6 +11,8 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data.replay_buffers.writers import Writer
 
+from torchrl_pmic.entries import read_entry
+
 
 class TopReturnWriter(Writer):
     """Keeps the top episodes by return, with the capacity counted in transitions.
@@ -101,12 +103,10 @@ class TopReturnWriter(Writer):
                 f"got batch_size={tuple(data.batch_size)}."
             )
         length = data.shape[0]
-        rank = data.get(self.rank_key, None)
-        if rank is None:
-            raise KeyError(
-                f"TopReturnWriter needs the episode return at {self.rank_key!r}; "
-                f"keys present: {sorted(map(str, data.keys(True, True)))}."
-            )
+        rank = read_entry(
+            data, self.rank_key, "the episode return TopReturnWriter ranks episodes by",
+            hint="Set rank_key=... to the right entry.",
+        )
         episode_return = float(rank.reshape(-1)[0])
         if length > self.capacity:
             raise ValueError(
