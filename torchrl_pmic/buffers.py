@@ -12,7 +12,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_pmic.entries import missing_entry_error, read_entry, team_reward
-from torchrl_pmic.episodes import EpisodeAssembler, Span
+from torchrl_pmic.episodes import EpisodeAssembler, RoutingPlan, stream_spans
 from torchrl_pmic.writers import TopReturnWriter
 
 
@@ -217,7 +217,9 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             )
         if batch.batch_size.numel() == 0:
             return torch.zeros(0, dtype=torch.long)
-        flat, spans = self._streams(batch)
+        flat, spans = stream_spans(batch, traj_key=self.traj_key, env_shape=self._stream_shape)
+        if batch.batch_dims >= 2:
+            self._stream_shape = batch.shape[:-1]
         done = self._read(flat, self.done_key, "done").reshape(len(flat), -1).any(-1)
         team = self._team_reward(flat)
         plan = self._assembler.plan(self._estimator_view(flat), spans, done, team)
@@ -242,29 +244,6 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             raise missing_entry_error(flat, missing, "the entries D+ and D- keep (estimator_keys)")
         return flat.select(*self.estimator_keys)
 
-    def _streams(self, batch: TensorDictBase) -> tuple[TensorDictBase, list[Span]]:
-        """Flattens the batch and says which runs of it belong to which stream."""
-        if batch.batch_dims >= 2:
-            streams = batch.shape[:-1]
-            if self._stream_shape is not None and streams != self._stream_shape:
-                raise ValueError(
-                    f"Collector batches must keep their environment dims: the first batch "
-                    f"had {tuple(self._stream_shape)}, this one has {tuple(streams)}."
-                )
-            self._stream_shape = streams
-            T = batch.shape[-1]
-            flat = batch.reshape(-1)
-            return flat, [Span(s, s * T, (s + 1) * T) for s in range(streams.numel())]
-        traj = batch.get(self.traj_key, None)
-        if traj is None:
-            return batch, [Span("flat", 0, batch.shape[0])]
-        traj = traj.reshape(batch.shape[0], -1)[:, 0]
-        change = torch.ones_like(traj, dtype=torch.bool)
-        change[1:] = traj[1:] != traj[:-1]
-        starts = change.nonzero().squeeze(-1).tolist() + [batch.shape[0]]
-        ids = traj.tolist()
-        return batch, [Span(("traj", ids[a]), a, b) for a, b in zip(starts[:-1], starts[1:])]
-
     def _read(self, td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
         return read_entry(
             td, key, f"the {what} entry DualProgressiveReplayBuffer routes episodes by",
@@ -284,7 +263,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             )
         return team
 
-    def _route(self, plan) -> None:
+    def _route(self, plan: RoutingPlan) -> None:
         negatives = []
         writer = self.positive.writer
         for unit in plan.units:
