@@ -228,22 +228,56 @@ def test_dv_surrogate_gradient():
 # ---------------------------------------------------------------- DualMILoss
 
 
-def test_dual_loss_returns_all_keys_and_skips_none():
+def dual(positive=None, negative=None):
+    """DualMILoss's input: one tensordict, an entry per side given."""
+    sides = {"positive": positive, "negative": negative}
+    return TensorDict({side: td for side, td in sides.items() if td is not None}, batch_size=[])
+
+
+def test_dual_loss_returns_all_keys_and_skips_an_absent_entry():
     torch.manual_seed(0)
     loss_fn = DualMILoss(MINE(12, 6, bound="dv"), CLUB(12, 6))
     loss_fn.set_keys(state=("agents", "observation"), action=("agents", "action"))
     for sub in (loss_fn.mine_loss, loss_fn.club_loss):
         assert sub.tensor_keys.state == ("agents", "observation")
+    assert loss_fn.in_keys == [
+        ("positive", "agents", "observation"), ("positive", "agents", "action"),
+        ("negative", "agents", "observation"), ("negative", "agents", "action"),
+    ]
     positive, negative = agents_batch(), agents_batch()
-    out = loss_fn(positive, negative)
+    out = loss_fn(dual(positive, negative))
     assert set(out.keys()) == {"loss_mine", "mi_mine", "loss_club", "mi_club", "club_log_var"}
     assert all(torch.isfinite(value) for value in out.values())
     (out["loss_mine"] + out["loss_club"]).backward()
     assert all(p.grad is not None for p in loss_fn.parameters())
 
-    assert set(loss_fn(None, negative).keys()) == {"loss_club", "mi_club", "club_log_var"}
-    assert set(loss_fn(positive_td=positive, negative_td=None).keys()) == {"loss_mine", "mi_mine"}
+    assert set(loss_fn(dual(negative=negative)).keys()) == {"loss_club", "mi_club", "club_log_var"}
+    assert set(loss_fn(dual(positive=positive)).keys()) == {"loss_mine", "mi_mine"}
     with pytest.raises(ValueError, match="at least one"):
+        loss_fn(dual())
+    with pytest.raises(TypeError, match="one tensordict"):
+        loss_fn(None)
+
+
+def test_dual_loss_two_batch_call_is_deprecated_and_gives_the_same_losses():
+    mine, club = MINE(6, 2, bound="dv"), CLUB(6, 2)
+    positive, negative = flat_batch(), flat_batch()
+    losses = []
+    for call in ("one", "two"):
+        loss_fn = DualMILoss(mine, club)  # fresh: the DV moving average starts the same
+        if call == "one":
+            losses.append(loss_fn(dual(positive, negative)))
+        else:
+            with pytest.warns(DeprecationWarning, match="TensorDict") as record:
+                losses.append(loss_fn(positive, negative))
+            assert record[0].filename == __file__  # names the caller's line, not torch's
+    torch.testing.assert_close(losses[0], losses[1], rtol=0, atol=0)
+    loss_fn = DualMILoss(mine, club)
+    with pytest.warns(DeprecationWarning):
+        assert set(loss_fn(None, negative).keys()) == {"loss_club", "mi_club", "club_log_var"}
+    with pytest.warns(DeprecationWarning):
+        assert set(loss_fn(positive_td=positive, negative_td=None).keys()) == {"loss_mine", "mi_mine"}
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="at least one"):
         loss_fn(None, None)
 
 
@@ -251,7 +285,7 @@ def test_dual_loss_matches_the_single_losses():
     torch.manual_seed(0)
     mine, club = MINE(6, 2), CLUB(6, 2)
     positive, negative = flat_batch(), flat_batch()
-    out = DualMILoss(mine, club)(positive, negative)
+    out = DualMILoss(mine, club)(dual(positive, negative))
     torch.testing.assert_close(out.select("loss_mine", "mi_mine"), MINELoss(mine)(positive))
     torch.testing.assert_close(out.select("loss_club", "mi_club", "club_log_var"), CLUBLoss(club)(negative))
 

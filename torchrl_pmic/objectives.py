@@ -12,10 +12,14 @@ flattened into one joint vector per sample by :func:`~torchrl_pmic.entries.joint
 from __future__ import annotations
 
 import math
+import sys
+import warnings
 from dataclasses import dataclass
+from types import FrameType
+from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDict, TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torch import Tensor
 from torchrl.objectives.common import LossModule
@@ -24,6 +28,26 @@ from torchrl_pmic.entries import joint_entry  # re-exported: it lived here befor
 from torchrl_pmic.estimators import CLUB, CategoricalCLUB, MINE
 
 __all__ = ["joint_entry", "MINELoss", "CLUBLoss", "DualMILoss"]
+
+
+def _caller_stacklevel() -> int:
+    """The ``stacklevel`` that names the caller's line, past torch's and TorchRL's frames.
+
+    ``nn.Module.__call__`` adds two or three frames (more with hooks) and TorchRL's
+    loss wrapper one: a fixed level would point into torch.
+    """
+    frame: FrameType | None = sys._getframe(1)  # level 1: the function that calls warnings.warn
+    level = 1
+    while frame is not None:
+        module = frame.f_globals.get("__name__", "")
+        if module != __name__ and module.split(".")[0] not in ("torch", "torchrl"):
+            return level
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+#: the default of DualMILoss.forward's arguments, telling "not passed" from ``None``
+_ABSENT: Any = object()
 
 
 class _EstimatorLoss(LossModule):
@@ -203,11 +227,17 @@ class DualMILoss(_EstimatorLoss):
 
     Builds a :class:`MINELoss` (``mine_loss``) and a :class:`CLUBLoss`
     (``club_loss``) from the two estimators. :meth:`set_keys` applies to both.
-    The forward takes the positive and the negative batch and returns
+    The forward takes one tensordict, as every TorchRL loss does, holding the
+    positive batch at ``"positive"`` and the negative batch at ``"negative"``:
+    ``TensorDict({"positive": td_pos, "negative": td_neg}, [])``. It returns
     ``"loss_mine"``/``"mi_mine"`` (positive batch) and
-    ``"loss_club"``/``"mi_club"`` (negative batch); a batch given as ``None``
-    skips its estimator and its keys (e.g. when ``alpha = 0`` or ``beta = 0``).
+    ``"loss_club"``/``"mi_club"`` (negative batch); an absent entry skips its
+    estimator and its keys (e.g. when ``alpha = 0`` or ``beta = 0``).
     Summing the ``"loss_*"`` entries gives the paper's Eq. (11).
+
+    The former call with two batches, ``loss(positive_td, negative_td)`` (either
+    may be ``None``), still works and gives the same losses, with a
+    :class:`DeprecationWarning`; it will be removed in the next release.
 
     Args:
         mine (MINE): the lower-bound estimator.
@@ -225,12 +255,14 @@ class DualMILoss(_EstimatorLoss):
         >>> def batch():
         ...     data = {"state": torch.randn(64, 8), "action": torch.randn(64, 2)}
         ...     return TensorDict(data, batch_size=[64])
-        >>> loss_td = loss_fn(batch(), batch())
+        >>> loss_td = loss_fn(TensorDict({"positive": batch(), "negative": batch()}, []))
         >>> sorted(loss_td.keys())
         ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine']
         >>> sum(value for key, value in loss_td.items() if key.startswith("loss_")).backward()
-        >>> sorted(loss_fn(None, batch()).keys())
+        >>> sorted(loss_fn(TensorDict({"negative": batch()}, [])).keys())
         ['club_log_var', 'loss_club', 'mi_club']
+        >>> loss_fn.in_keys[:2]
+        [('positive', 'state'), ('positive', 'action')]
     """
 
     out_keys = ["loss_mine", "mi_mine", "loss_club", "mi_club", "club_log_var"]
@@ -240,20 +272,62 @@ class DualMILoss(_EstimatorLoss):
         self.mine_loss = MINELoss(mine, ema_decay=ema_decay)
         self.club_loss = CLUBLoss(club)
 
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        """The state and action keys under ``"positive"``, then under ``"negative"``."""
+        keys = (self.tensor_keys.state, self.tensor_keys.action)
+        return [unravel_key((side, key)) for side in ("positive", "negative") for key in keys]
+
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         self.mine_loss.set_keys(**kwargs)
         self.club_loss.set_keys(**kwargs)
 
     def forward(
-        self, positive_td: TensorDictBase | None, negative_td: TensorDictBase | None
+        self,
+        tensordict: TensorDictBase | None = _ABSENT,
+        negative_td: TensorDictBase | None = _ABSENT,
+        *,
+        positive_td: TensorDictBase | None = _ABSENT,
     ) -> TensorDictBase:
-        if positive_td is None and negative_td is None:
-            raise ValueError(
-                "DualMILoss needs at least one of `positive_td` and `negative_td`, got two None."
+        """MINE's loss on ``tensordict["positive"]``, CLUB's on ``tensordict["negative"]``.
+
+        ``negative_td`` and ``positive_td`` belong to the deprecated two-batch call.
+        """
+        if negative_td is _ABSENT and positive_td is _ABSENT:
+            if not isinstance(tensordict, TensorDictBase):
+                raise TypeError(
+                    "DualMILoss takes one tensordict, TensorDict({'positive': td_pos, "
+                    f"'negative': td_neg}}, []), got {type(tensordict).__name__}."
+                )
+            positive, negative = tensordict.get("positive", None), tensordict.get("negative", None)
+            if positive is None and negative is None:
+                raise ValueError(
+                    "DualMILoss needs at least one of the entries 'positive' and 'negative'; "
+                    f"keys present: {list(tensordict.keys())}."
+                )
+        else:
+            if positive_td is not _ABSENT and tensordict is not _ABSENT:
+                raise TypeError("DualMILoss got the positive batch twice (positionally and as positive_td).")
+            warnings.warn(
+                "DualMILoss(positive_td, negative_td) is deprecated and will be removed in the next "
+                "release: pass one tensordict, TensorDict({'positive': td_pos, 'negative': td_neg}, []), "
+                "leaving out the entry of an estimator to skip.",
+                DeprecationWarning,
+                stacklevel=_caller_stacklevel(),
             )
+            positive = tensordict if positive_td is _ABSENT else positive_td
+            positive = None if positive is _ABSENT else positive
+            negative = None if negative_td is _ABSENT else negative_td
+            if positive is None and negative is None:
+                raise ValueError(
+                    "DualMILoss needs at least one of `positive_td` and `negative_td`, got two None."
+                )
+        for side, batch in (("positive", positive), ("negative", negative)):
+            if batch is not None and not isinstance(batch, TensorDictBase):
+                raise TypeError(f"DualMILoss's {side} batch must be a tensordict, got {type(batch).__name__}.")
         out = TensorDict(batch_size=[])
-        if positive_td is not None:
-            out.update(self.mine_loss(positive_td))
-        if negative_td is not None:
-            out.update(self.club_loss(negative_td))
+        if positive is not None:
+            out.update(self.mine_loss(positive))
+        if negative is not None:
+            out.update(self.club_loss(negative))
         return out
