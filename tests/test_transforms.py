@@ -1,4 +1,4 @@
-"""PMICRewardTransform: exact arithmetic, no grad, stored data untouched, warm-up, key errors."""
+"""PMICRewardTransform: exact arithmetic, no grad, stored data untouched, warm-up, keys, key errors."""
 import pytest
 import torch
 from tensordict import TensorDict
@@ -133,7 +133,7 @@ def test_warmup_on_a_dual_buffer():
     )
     t = make_transform(warmup=20)
     rb.append_transform(t)
-    assert t._positive is rb.positive
+    assert t.warmup_source is rb.positive
     rb.extend(_episodes(3))  # 15 transitions in D+: still warming up
     assert not t.active
     assert (rb.sample()["next", "pmic_reward"] == 0).all()
@@ -147,7 +147,72 @@ def test_warmup_attaches_through_constructor_and_compose():
     rb = DualProgressiveReplayBuffer(
         storage=LazyTensorStorage(10), batch_size=2, transform=Compose(t)
     )
-    assert t._positive is rb.positive
+    assert t.warmup_source is rb.positive
+
+
+@pytest.mark.parametrize("how", ["append_compose", "insert", "nested_compose", "chain_append"])
+def test_warmup_source_found_however_the_transform_joins_a_dual_buffer(how):
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), batch_size=2)
+    t = make_transform(warmup=7)
+    if how == "append_compose":
+        rb.append_transform(Compose(t))
+    elif how == "insert":
+        rb.insert_transform(0, t)
+    elif how == "nested_compose":
+        rb.append_transform(Compose(Compose(t)))
+    else:  # TorchRL's own Compose.append, past the buffer's methods
+        rb.transform.append(t)
+    assert t.warmup_source is rb.positive and not t.active
+    assert not hasattr(rb, "_attach_transforms")  # no hook: the transform looks it up
+
+
+def test_warmup_source_argument_wins_and_works_on_any_buffer():
+    source = []  # anything with a len()
+    t = make_transform(warmup=3, warmup_source=source)
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=B)
+    rb.append_transform(t)
+    rb.extend(transitions(100))
+    assert (rb.sample()["next", "pmic_reward"] == 0).all()
+    source.extend(range(3))
+    assert t.active and (rb.sample()["next", "pmic_reward"] != 0).any()
+    dual = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), batch_size=2)
+    own = make_transform(warmup_source=source)
+    dual.append_transform(own)
+    assert own.warmup_source is source  # its own source, not D+
+    with pytest.raises(TypeError, match="len"):
+        make_transform(warmup_source=object())
+
+
+def test_no_warmup_outside_a_dual_buffer():
+    t = make_transform()
+    assert t.warmup_source is None and t.active
+    TensorDictReplayBuffer(storage=LazyTensorStorage(10), transform=Compose(t))
+    assert t.warmup_source is None and t.active
+
+
+# ---------------------------------------------------------------- keys
+
+
+def test_keys_are_one_record():
+    t = make_transform(reward_key=("next", "agents", "reward"), bonus_key=("next", "bonus"))
+    assert t.in_keys == [("agents", "observation"), ("agents", "action"), ("agents", "reward")]
+    assert t.out_keys == [("agents", "reward"), "bonus"]
+    assert (t.reward_key, t.bonus_key) == (("next", "agents", "reward"), ("next", "bonus"))
+    t.set_keys(reward=("next", "reward"), state="state")
+    assert t.reward_key == ("next", "reward") and t.tensor_keys.reward == ("next", "reward")
+    assert t.in_keys == ["state", ("agents", "action"), "reward"] and t.out_keys == ["reward", "bonus"]
+    t.bonus_key = ("next", "pmic_reward")
+    assert t.out_keys[1] == "pmic_reward" and t.tensor_keys.bonus == ("next", "pmic_reward")
+    t.set_keys(state=None, reward=None)  # None: back to the defaults
+    assert t.state_key == "state" and t.reward_key == ("next", "agents", "reward")
+    with pytest.raises(AttributeError, match="set_keys"):
+        t.in_keys = ["state"]
+    with pytest.raises(ValueError, match="observation"):
+        t.set_keys(observation="obs")
+    t.set_keys(state=("agents", "observation"))
+    td = transitions()
+    out = t.clone()(td.clone())  # the keys it names are the keys it reads
+    assert ("next", "pmic_reward") in out.keys(True)
 
 
 def test_missing_or_wrong_keys_give_clear_errors():

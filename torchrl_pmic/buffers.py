@@ -13,6 +13,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_pmic.entries import missing_entry_error, read_entry, team_reward
 from torchrl_pmic.episodes import EpisodeAssembler, RoutingPlan, stream_spans
+from torchrl_pmic.transforms import set_warmup_source
 from torchrl_pmic.writers import TopReturnWriter
 
 
@@ -155,7 +156,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._returns_sum = 0.0  # running, and checkpointed, so that a resume is exact
         self._episodes_routed = 0
         self._stream_shape: torch.Size | None = None
-        self._attach_transforms()
+        # a PMICRewardTransform anywhere in D's transforms reads its warm-up from D+
+        set_warmup_source(self.transform, self.positive)
 
     # ---------------------------------------------------------- properties
     @property
@@ -288,23 +290,6 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._returns.append(episode_return)
         self._returns_sum += episode_return
         self._episodes_routed += 1
-
-    # ---------------------------------------------------------- transforms
-    def _attach_transforms(self) -> None:
-        for transform in self._transform.modules():
-            attach = getattr(transform, "_attach_dual_buffer", None)
-            if attach is not None:
-                attach(self)
-
-    def append_transform(self, transform, *, invert: bool = False):
-        super().append_transform(transform, invert=invert)
-        self._attach_transforms()
-        return self
-
-    def insert_transform(self, index: int, transform, *, invert: bool = False):
-        super().insert_transform(index, transform, invert=invert)
-        self._attach_transforms()
-        return self
 
     # ---------------------------------------------------------- checkpointing
     def _routing_state(self) -> dict[str, Any]:

@@ -1,14 +1,22 @@
 """The PMIC reward: r + alpha * MINE(s, u) - beta * CLUB(s, u), as a TorchRL transform."""
 from __future__ import annotations
 
+from collections.abc import Sequence, Sized
+from typing import NamedTuple
+
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Unbounded
-from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms import Compose, Transform
 
 from torchrl_pmic.entries import joint_entry, read_entry
+
+__all__ = ["PMICRewardTransform", "set_warmup_source"]
+
+#: the attribute of a Compose that set_warmup_source writes and PMICRewardTransform reads
+_WARMUP_SOURCE_ATTR = "pmic_warmup_source"
 
 
 def _strip_next(key: NestedKey) -> NestedKey:
@@ -16,6 +24,69 @@ def _strip_next(key: NestedKey) -> NestedKey:
     if isinstance(key, tuple) and len(key) > 1 and key[0] == "next":
         return key[1:] if len(key) > 2 else key[1]
     return key
+
+
+def _container_of(transform: Transform) -> object:
+    """The Compose (or env) that holds ``transform``, or ``None``.
+
+    TorchRL keeps it as a weakref in ``__dict__["_container"]``; the public
+    ``container`` property skips Composes to reach an env, which a replay
+    buffer's transforms do not have.
+    """
+    ref = transform.__dict__.get("_container")
+    return ref() if ref is not None else None
+
+
+def _needed(estimator: nn.Module | None, name: str, weight: float, estimator_name: str) -> nn.Module:
+    """The estimator a nonzero weight uses (replaced by ``None`` after construction: an error)."""
+    if estimator is None:
+        raise ValueError(f"{name}={weight} needs an estimator, but {estimator_name} is None.")
+    return estimator
+
+
+def _key_property(name: str, doc: str) -> property:
+    """A ``*_key`` attribute that reads and writes one field of ``tensor_keys``."""
+
+    def get(self: PMICRewardTransform) -> NestedKey:
+        return getattr(self.tensor_keys, name)
+
+    def set_(self: PMICRewardTransform, key: NestedKey) -> None:
+        self.set_keys(**{name: key})
+
+    return property(get, set_, doc=doc)
+
+
+def set_warmup_source(transforms: Compose, source: Sized) -> None:
+    """Marks a chain of transforms: every :class:`PMICRewardTransform` in it warms up on ``source``.
+
+    A :class:`PMICRewardTransform` anywhere inside ``transforms`` (nested
+    Composes included, added before or after this call) that was given no
+    ``warmup_source`` of its own keeps its bonus at zero until
+    ``len(source)`` reaches its ``warmup``. A
+    :class:`~torchrl_pmic.DualProgressiveReplayBuffer` marks its own transforms
+    with its positive buffer this way, so ``rb.append_transform(t)`` needs nothing more.
+
+    Args:
+        transforms (Compose): the chain, e.g. a replay buffer's ``rb.transform``.
+        source (Sized): what the warm-up counts, e.g. a replay buffer.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl_pmic import CLUB, MINE, PMICRewardTransform
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+        >>> demonstrations = [0] * 3  # anything with a len()
+        >>> set_warmup_source(rb.transform, demonstrations)
+        >>> t = PMICRewardTransform(MINE(4, 2), CLUB(4, 2), warmup=5)
+        >>> _ = rb.append_transform(t)
+        >>> t.warmup_source is demonstrations, t.active
+        (True, False)
+    """
+    if not isinstance(transforms, Compose):
+        raise TypeError(f"set_warmup_source marks a Compose, got {type(transforms).__name__}.")
+    if not hasattr(source, "__len__"):
+        raise TypeError(f"The warm-up source must have a len(), got {type(source).__name__}.")
+    transforms.__dict__[_WARMUP_SOURCE_ATTR] = source  # not a submodule, even if it is an nn.Module
 
 
 class PMICRewardTransform(Transform):
@@ -28,6 +99,9 @@ class PMICRewardTransform(Transform):
     ``[*batch, 1]``. ``s`` and ``u`` are read at ``state_key`` and ``action_key``;
     an entry with per-agent dims such as ``("agents", "observation")`` is
     flattened to the joint vector (see :func:`~torchrl_pmic.entries.joint_entry`).
+    The four keys are one record, :attr:`tensor_keys` (change them with
+    :meth:`set_keys` or the ``*_key`` attributes); ``in_keys`` and ``out_keys``
+    are derived from it.
     MINE and CLUB take the other samples of the batch as marginal samples, so a
     batch needs at least two samples.
 
@@ -35,16 +109,18 @@ class PMICRewardTransform(Transform):
     sample time on the sampled batch: the bonus always reflects the current
     estimators and the stored data is never modified (the sample is a copy).
     On a :class:`~torchrl_pmic.DualProgressiveReplayBuffer` a warm-up keeps the
-    bonus at zero until the positive buffer holds ``warmup`` transitions; on any
-    other buffer the bonus applies from the first sample. It also works inside a
-    :class:`~torchrl.envs.transforms.Compose`.
+    bonus at zero until the positive buffer holds ``warmup`` transitions (the
+    buffer marks its transforms with :func:`set_warmup_source`, which the
+    transform finds through its TorchRL container, also inside a
+    :class:`~torchrl.envs.transforms.Compose`); on any other buffer the bonus
+    applies from the first sample, unless ``warmup_source`` says what to count.
 
     **On an environment** (``TransformedEnv(env, t)``) it runs at collection time
     on each step: ``s``, ``u`` come from the step's input and the reward from its
     output (the leading ``"next"`` of ``reward_key`` and ``bonus_key`` is
     dropped), the batch is the vectorised environments of that step, the
     bonus is frozen into the collected data with the estimators of that time, and
-    no warm-up applies.
+    no warm-up applies unless ``warmup_source`` is given.
 
     Args:
         mine (nn.Module or None): the lower-bound estimator, ``mine(s, u) -> [*batch]``.
@@ -60,7 +136,12 @@ class PMICRewardTransform(Transform):
         reward_key (NestedKey): the reward to shape. Defaults to ``("next", "agents", "reward")``.
         bonus_key (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
         warmup (int): D+ transitions needed before the bonus switches on (only on a
-            :class:`~torchrl_pmic.DualProgressiveReplayBuffer`). Defaults to 500.
+            :class:`~torchrl_pmic.DualProgressiveReplayBuffer`, or with a
+            ``warmup_source``). Defaults to 500.
+        warmup_source (Sized, optional): what the warm-up counts, wherever the
+            transform runs: the bonus stays zero until ``len(warmup_source) >=
+            warmup``, e.g. ``rb.positive``. ``None`` (default) uses the source
+            of the transform chain it sits in (see :attr:`warmup_source`).
 
     Examples:
         >>> import torch
@@ -83,6 +164,26 @@ class PMICRewardTransform(Transform):
         True
     """
 
+    class _AcceptedKeys(NamedTuple):
+        """The entries the transform reads and writes, in their replay-buffer form.
+
+        ``in_keys`` and ``out_keys`` are derived from them (TorchRL's env
+        convention, without the leading ``"next"``), so the two cannot disagree.
+
+        Attributes:
+            state (NestedKey): the global state. Defaults to ``"state"``.
+            action (NestedKey): the joint action. Defaults to ``"action"``.
+            reward (NestedKey): the reward to shape. Defaults to ``("next", "agents", "reward")``.
+            bonus (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
+        """
+
+        state: NestedKey = "state"
+        action: NestedKey = "action"
+        reward: NestedKey = ("next", "agents", "reward")
+        bonus: NestedKey = ("next", "pmic_reward")
+
+    _warmup_source: Sized | None
+
     def __init__(
         self,
         mine: nn.Module | None,
@@ -95,25 +196,59 @@ class PMICRewardTransform(Transform):
         reward_key: NestedKey = ("next", "agents", "reward"),
         bonus_key: NestedKey = ("next", "pmic_reward"),
         warmup: int = 500,
+        warmup_source: Sized | None = None,
     ) -> None:
-        # in_keys/out_keys follow TorchRL's env-transform convention: the reward and
-        # the bonus are named as in a step's output, without the leading "next".
-        super().__init__(
-            in_keys=[state_key, action_key, _strip_next(reward_key)],
-            out_keys=[_strip_next(reward_key), _strip_next(bonus_key)],
-        )
+        super().__init__()
+        self.tensor_keys = self._AcceptedKeys(state_key, action_key, reward_key, bonus_key)
         self.mine = mine
         self.club = club
-        self.state_key = state_key
-        self.action_key = action_key
-        self.reward_key = reward_key
-        self.bonus_key = bonus_key
         if not isinstance(warmup, int) or warmup < 0:
             raise ValueError(f"warmup must be a non-negative int, got {warmup!r}.")
         self.warmup = warmup
-        self._positive = None
+        self.warmup_source = warmup_source
         self.alpha = alpha
         self.beta = beta
+
+    # ---------------------------------------------------------- keys
+    def set_keys(self, **kwargs: NestedKey | None) -> None:
+        """Sets the entries read and written: ``state``, ``action``, ``reward``, ``bonus``.
+
+        ``None`` restores a key's default, as :meth:`LossModule.set_keys
+        <torchrl.objectives.LossModule.set_keys>` does.
+        """
+        unknown = set(kwargs) - set(self._AcceptedKeys._fields)
+        if unknown:
+            raise ValueError(
+                f"{sorted(unknown)} not accepted: the keys are {list(self._AcceptedKeys._fields)}."
+            )
+        defaults = self._AcceptedKeys()
+        changes = {name: getattr(defaults, name) if key is None else key for name, key in kwargs.items()}
+        self.tensor_keys = self.tensor_keys._replace(**changes)
+
+    state_key = _key_property("state", "The global state's entry (``tensor_keys.state``).")
+    action_key = _key_property("action", "The joint action's entry (``tensor_keys.action``).")
+    reward_key = _key_property("reward", "The reward shaped, replay-buffer form (``tensor_keys.reward``).")
+    bonus_key = _key_property("bonus", "Where the bonus is written, replay-buffer form (``tensor_keys.bonus``).")
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        """``[state_key, action_key, reward_key]``, the reward without its leading ``"next"``."""
+        keys = self.tensor_keys
+        return [unravel_key(keys.state), unravel_key(keys.action), unravel_key(_strip_next(keys.reward))]
+
+    @in_keys.setter
+    def in_keys(self, value: Sequence[NestedKey]) -> None:
+        raise AttributeError("PMICRewardTransform derives in_keys from its keys: use set_keys(...).")
+
+    @property
+    def out_keys(self) -> list[NestedKey]:
+        """``[reward_key, bonus_key]``, without their leading ``"next"``."""
+        keys = self.tensor_keys
+        return [unravel_key(_strip_next(keys.reward)), unravel_key(_strip_next(keys.bonus))]
+
+    @out_keys.setter
+    def out_keys(self, value: Sequence[NestedKey]) -> None:
+        raise AttributeError("PMICRewardTransform derives out_keys from its keys: use set_keys(...).")
 
     # ---------------------------------------------------------- weights
     @property
@@ -135,23 +270,47 @@ class PMICRewardTransform(Transform):
         self._beta = self._check_weight("beta", value, self.club, "club")
 
     @staticmethod
-    def _check_weight(name, value, estimator, estimator_name) -> float:
+    def _check_weight(name: str, value: float, estimator: nn.Module | None, estimator_name: str) -> float:
         value = float(value)
         if not value >= 0.0:  # also refuses nan
             raise ValueError(f"{name} must be >= 0, got {value}.")
-        if value > 0.0 and estimator is None:
-            raise ValueError(f"{name}={value} needs an estimator, but {estimator_name} is None.")
+        if value > 0.0:
+            _needed(estimator, name, value, estimator_name)
         return value
 
     # ---------------------------------------------------------- warm-up
-    def _attach_dual_buffer(self, buffer) -> None:
-        """Called by :class:`~torchrl_pmic.DualProgressiveReplayBuffer` on append."""
-        self._positive = buffer.positive
+    @property
+    def warmup_source(self) -> Sized | None:
+        """What the warm-up counts: ``len(warmup_source)`` transitions switch the bonus on.
+
+        The one given to the constructor (or assigned); otherwise the one that
+        :func:`set_warmup_source` marked on a :class:`~torchrl.envs.transforms.Compose`
+        holding this transform, as a :class:`~torchrl_pmic.DualProgressiveReplayBuffer`
+        marks its transforms with its positive buffer; otherwise ``None`` (no warm-up).
+        """
+        if self._warmup_source is not None:
+            return self._warmup_source
+        chain = _container_of(self)
+        while isinstance(chain, Compose):
+            source = chain.__dict__.get(_WARMUP_SOURCE_ATTR)
+            if source is not None:
+                return source
+            chain = _container_of(chain)
+        return None
+
+    @warmup_source.setter
+    def warmup_source(self, source: Sized | None) -> None:
+        if source is not None and not hasattr(source, "__len__"):
+            raise TypeError(
+                f"warmup_source must have a len() (a replay buffer, say), got {type(source).__name__}."
+            )
+        self.__dict__["_warmup_source"] = source  # not a submodule, even if it is one
 
     @property
     def active(self) -> bool:
         """Whether the bonus is on (the warm-up is over, or there is none)."""
-        return self._positive is None or len(self._positive) >= self.warmup
+        source = self.warmup_source
+        return source is None or len(source) >= self.warmup
 
     # ---------------------------------------------------------- computing
     @torch.no_grad()
@@ -161,12 +320,15 @@ class PMICRewardTransform(Transform):
         action = joint_entry(tensordict, self.action_key, what="the action PMICRewardTransform reads (action_key)")
         bonus = torch.zeros(tensordict.batch_size, device=state.device)
         if self.alpha:
-            bonus = bonus + self.alpha * self.mine(state, action)
+            bonus = bonus + self.alpha * _needed(self.mine, "alpha", self.alpha, "mine")(state, action)
         if self.beta:
-            bonus = bonus - self.beta * self.club(state, action)
+            bonus = bonus - self.beta * _needed(self.club, "beta", self.beta, "club")(state, action)
         return bonus
 
-    def _shape(self, source, target, reward_key, bonus_key) -> TensorDictBase:
+    def _add_bonus(
+        self, source: TensorDictBase, target: TensorDictBase, reward_key: NestedKey, bonus_key: NestedKey
+    ) -> TensorDictBase:
+        """Adds the bonus of ``source``'s states and actions to ``target``'s reward."""
         reward = read_entry(
             target, reward_key, "the reward PMICRewardTransform shapes", hint="Set reward_key=... to the right entry."
         )
@@ -187,13 +349,13 @@ class PMICRewardTransform(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """The replay-buffer path: shape the rewards of a sampled batch."""
-        return self._shape(tensordict, tensordict, self.reward_key, self.bonus_key)
+        return self._add_bonus(tensordict, tensordict, self.reward_key, self.bonus_key)
 
     _call = forward
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         """The environment path: state and action at t, reward of the step's output."""
-        return self._shape(
+        return self._add_bonus(
             tensordict, next_tensordict, _strip_next(self.reward_key), _strip_next(self.bonus_key)
         )
 
