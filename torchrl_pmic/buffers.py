@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, cast
 
 import torch
 from tensordict import TensorDictBase
@@ -166,7 +166,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     @property
     def window(self) -> int:
-        return self._returns.maxlen
+        return cast(int, self._returns.maxlen)  # set in __init__, so never None
 
     @property
     def moving_mean_return(self) -> float:

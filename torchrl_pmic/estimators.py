@@ -277,9 +277,9 @@ class MINE(nn.Module):
         _check_positive_int("embed_dim", embed_dim)
         self.bound = bound
         self.activate_embeddings = bool(activate_embeddings)
-        encoder = dict(activation=activation, activate_output=self.activate_embeddings)
-        self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, **encoder)
-        self.action_encoder = _mlp(action_dim, hidden_dim, embed_dim, **encoder)
+        activate = self.activate_embeddings
+        self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation, activate_output=activate)
+        self.action_encoder = _mlp(action_dim, hidden_dim, embed_dim, activation, activate_output=activate)
 
     def _embed(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
         _check_input("state", state, self.state_dim)
@@ -442,7 +442,7 @@ class CLUB(nn.Module):
         mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
         likelihood = self._log_likelihood(action, mean, log_var)
         bound = self._bound(action, mean.detach(), log_var.detach())
-        out = (likelihood.reshape(leading), bound.reshape(leading))
+        out: tuple[Tensor, ...] = (likelihood.reshape(leading), bound.reshape(leading))
         if return_log_var:
             out += (log_var.detach().reshape(*leading, self.action_dim),)
         return out
@@ -502,6 +502,9 @@ class CategoricalCLUB(nn.Module):
         >>> CategoricalCLUB(6, 5, n_agents=3).action_sizes
         (5, 5, 5)
     """
+
+    _offsets: Tensor  # registered buffers: each agent's first column, and its action count
+    _sizes: Tensor
 
     def __init__(
         self,

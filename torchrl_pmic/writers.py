@@ -64,7 +64,8 @@ class TopReturnWriter(Writer):
         self._heap: list[tuple[float, int, int]] = []  # (return, episode id, length)
         self._next_id = 0
         self._size = 0
-        self._slot_owner: torch.Tensor | None = None
+        # the episode id of every storage slot (-1: free); sized when a storage is registered
+        self._slot_owner = torch.full((0,), -1, dtype=torch.long)
         if self._storage is not None:
             self._slot_owner = torch.full((self._storage.max_size,), -1, dtype=torch.long)
             self._storage._len = 0
