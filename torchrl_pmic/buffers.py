@@ -4,14 +4,16 @@ from __future__ import annotations
 import math
 from collections import deque
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, cast
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from torchrl_pmic.episodes import EpisodeAssembler, Span
+from torchrl_pmic.entries import missing_entry_error, read_entry, team_reward
+from torchrl_pmic.episodes import EpisodeAssembler, RoutingPlan, stream_spans
+from torchrl_pmic.transforms import set_warmup_source
 from torchrl_pmic.writers import TopReturnWriter
 
 
@@ -154,7 +156,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._returns_sum = 0.0  # running, and checkpointed, so that a resume is exact
         self._episodes_routed = 0
         self._stream_shape: torch.Size | None = None
-        self._attach_transforms()
+        # a PMICRewardTransform anywhere in D's transforms reads its warm-up from D+
+        set_warmup_source(self.transform, self.positive)
 
     # ---------------------------------------------------------- properties
     @property
@@ -163,7 +166,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     @property
     def window(self) -> int:
-        return self._returns.maxlen
+        return cast(int, self._returns.maxlen)  # set in __init__, so never None
 
     @property
     def moving_mean_return(self) -> float:
@@ -216,10 +219,12 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             )
         if batch.batch_size.numel() == 0:
             return torch.zeros(0, dtype=torch.long)
-        flat, spans = self._streams(batch)
+        flat, spans = stream_spans(batch, traj_key=self.traj_key, env_shape=self._stream_shape)
+        if batch.batch_dims >= 2:
+            self._stream_shape = batch.shape[:-1]
         done = self._read(flat, self.done_key, "done").reshape(len(flat), -1).any(-1)
-        team_reward = self._team_reward(flat)
-        plan = self._assembler.plan(self._estimator_view(flat), spans, done, team_reward)
+        team = self._team_reward(flat)
+        plan = self._assembler.plan(self._estimator_view(flat), spans, done, team)
         too_long = [u.length for u in plan.units if u.length > self.positive.writer.capacity]
         if too_long:
             raise ValueError(
@@ -238,59 +243,19 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             return flat
         missing = [key for key in self.estimator_keys if key not in flat.keys(True)]
         if missing:
-            raise KeyError(
-                f"estimator_keys names {missing}, which the batch lacks; keys present: "
-                f"{sorted(map(str, flat.keys(True, True)))}."
-            )
+            raise missing_entry_error(flat, missing, "the entries D+ and D- keep (estimator_keys)")
         return flat.select(*self.estimator_keys)
 
-    def _streams(self, batch: TensorDictBase) -> tuple[TensorDictBase, list[Span]]:
-        """Flattens the batch and says which runs of it belong to which stream."""
-        if batch.batch_dims >= 2:
-            streams = batch.shape[:-1]
-            if self._stream_shape is not None and streams != self._stream_shape:
-                raise ValueError(
-                    f"Collector batches must keep their environment dims: the first batch "
-                    f"had {tuple(self._stream_shape)}, this one has {tuple(streams)}."
-                )
-            self._stream_shape = streams
-            T = batch.shape[-1]
-            flat = batch.reshape(-1)
-            return flat, [Span(s, s * T, (s + 1) * T) for s in range(streams.numel())]
-        traj = batch.get(self.traj_key, None)
-        if traj is None:
-            return batch, [Span("flat", 0, batch.shape[0])]
-        traj = traj.reshape(batch.shape[0], -1)[:, 0]
-        change = torch.ones_like(traj, dtype=torch.bool)
-        change[1:] = traj[1:] != traj[:-1]
-        starts = change.nonzero().squeeze(-1).tolist() + [batch.shape[0]]
-        ids = traj.tolist()
-        return batch, [Span(("traj", ids[a]), a, b) for a, b in zip(starts[:-1], starts[1:])]
-
-    @staticmethod
-    def _read(td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
-        value = td.get(key, None)
-        if value is None:
-            raise KeyError(
-                f"DualProgressiveReplayBuffer reads the {what} at {key!r}, which the batch "
-                f"lacks; keys present: {sorted(map(str, td.keys(True, True)))}. "
-                f"Set {what}_key=... to the right entry."
-            )
-        return value
+    def _read(self, td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
+        return read_entry(
+            td, key, f"the {what} entry DualProgressiveReplayBuffer routes episodes by",
+            hint=f"Set {what}_key=... to the right entry.",
+        )
 
     def _team_reward(self, flat: TensorDictBase) -> torch.Tensor:
         reward = self._read(flat, self.reward_key, "reward")
-        if callable(self.reward_reduction):
-            team = self.reward_reduction(reward)
-        elif self.reward_reduction == "mean":
-            team = reward.reshape(len(flat), -1).float().mean(-1)
-        else:
-            team = reward.reshape(len(flat), -1).float().sum(-1)
-        if team.shape != (len(flat),):
-            raise ValueError(
-                f"The team reward must have shape [{len(flat)}], got {tuple(team.shape)} "
-                f"from reward_reduction={self.reward_reduction!r}."
-            )
+        # "mean" and "sum" reduce in float32 whatever the reward's dtype, as routing always has
+        team = team_reward(reward, batch_dims=1, reduction=self.reward_reduction, dtype=torch.float32)
         bad = ~torch.isfinite(team)
         if bad.any():
             raise ValueError(
@@ -300,7 +265,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             )
         return team
 
-    def _route(self, plan) -> None:
+    def _route(self, plan: RoutingPlan) -> None:
         negatives = []
         writer = self.positive.writer
         for unit in plan.units:
@@ -325,23 +290,6 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._returns.append(episode_return)
         self._returns_sum += episode_return
         self._episodes_routed += 1
-
-    # ---------------------------------------------------------- transforms
-    def _attach_transforms(self) -> None:
-        for transform in self._transform.modules():
-            attach = getattr(transform, "_attach_dual_buffer", None)
-            if attach is not None:
-                attach(self)
-
-    def append_transform(self, transform, *, invert: bool = False):
-        super().append_transform(transform, invert=invert)
-        self._attach_transforms()
-        return self
-
-    def insert_transform(self, index: int, transform, *, invert: bool = False):
-        super().insert_transform(index, transform, invert=invert)
-        self._attach_transforms()
-        return self
 
     # ---------------------------------------------------------- checkpointing
     def _routing_state(self) -> dict[str, Any]:
