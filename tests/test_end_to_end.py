@@ -2,6 +2,7 @@
 critic) + DualProgressiveReplayBuffer + PMICRewardTransform + DualMILoss."""
 import pytest
 import torch
+from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage
@@ -80,7 +81,7 @@ def test_maddpg_with_pmic_runs_two_iterations():
     )
     for data in collector:
         rb.extend(data)
-        mi = mi_loss(rb.positive.sample(), rb.negative.sample())
+        mi = mi_loss(TensorDict({"positive": rb.positive.sample(), "negative": rb.negative.sample()}, []))
         (mi["loss_mine"] + mi["loss_club"]).backward()
         mi_optim.step()
         mi_optim.zero_grad()

@@ -7,6 +7,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_pmic.entries import team_reward
 from torchrl_pmic.experiments.rng import isolated_rng
 
 __all__ = ["evaluate", "evaluate_episodes", "team_returns"]
@@ -52,9 +53,6 @@ def evaluate_episodes(env, policy, max_steps: int, reward_key=("next", "agents",
 
 
 def team_returns(rollout: TensorDictBase, reward_key=("next", "agents", "reward")) -> torch.Tensor:
-    """Time sum of the agents' mean reward, per trajectory of a ``[*envs, T]`` rollout."""
-    reward = rollout.get(reward_key)
-    team = reward.reshape(*rollout.batch_size, -1).mean(-1)
-    return team.sum(-1)
-
-
+    """Time sum of the agents' mean reward (:func:`~torchrl_pmic.entries.team_reward`), per
+    trajectory of a ``[*envs, T]`` rollout."""
+    return team_reward(rollout, reward_key).sum(-1)

@@ -9,7 +9,7 @@ loss and optimiser; an example calls :meth:`PMIC.estimator_step` every
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
@@ -146,15 +146,17 @@ class PMIC:
             positive, negative = self.replay.positive, self.replay.negative
         else:
             positive = negative = self.replay
-        out = {}
+        batches = {}
         if self.transform.alpha > 0 and len(positive) >= 2:
-            out.update(self.mi_loss.mine_loss(positive.sample()))
+            batches["positive"] = positive.sample()
         if self.transform.beta > 0 and len(negative) >= 2:
-            out.update(self.mi_loss.club_loss(negative.sample()))
-        if out:
-            sum(value for key, value in out.items() if key.startswith("loss_")).backward()
-            self.optimizer.step()
-            self.optimizer.zero_grad()
+            batches["negative"] = negative.sample()
+        if not batches:
+            return {}
+        out = self.mi_loss(TensorDict(batches, []))
+        sum(value for key, value in out.items() if key.startswith("loss_")).backward()
+        self.optimizer.step()
+        self.optimizer.zero_grad()
         return {key: value.detach() for key, value in out.items()}
 
     def bonus(self, batch: TensorDictBase) -> torch.Tensor:

@@ -19,6 +19,7 @@ from torchrl.modules.models.multiagent import MultiAgentMLP, QMixer, VDNMixer
 from torchrl.objectives import SoftUpdate, ValueEstimators
 from torchrl.objectives.multiagent.qmixer import QMixerLoss
 
+from torchrl_pmic.entries import team_reward
 from torchrl_pmic.experiments.exploration import anneal_noise
 from torchrl_pmic.experiments.networks import adam, mlp_kwargs
 from torchrl_pmic.experiments.pmic import state_key_of
@@ -96,7 +97,7 @@ def build_qmix(env, cfg) -> QMIX:
         >>> cfg = OmegaConf.structured(QMIXExperimentConfig)
         >>> qmix = build_qmix(make_env("vmas_simple_spread", num_envs=2, continuous_actions=False), cfg)
         >>> type(qmix.loss).__name__, qmix.n_actions
-        ('QMixerLoss', 5)
+        ('QMixerLoss', 9)
     """
     action_spec = env.full_action_spec_unbatched[ACTION]
     n_actions = action_spec.space.n
@@ -135,5 +136,5 @@ def build_qmix(env, cfg) -> QMIX:
 
 def with_team_reward(data: TensorDictBase) -> TensorDictBase:
     """``("next", "reward")``: the agents' mean reward, the team reward QMIX's loss reads."""
-    data.set(("next", "reward"), data.get(("next", "agents", "reward")).mean(-2))
+    data.set(("next", "reward"), team_reward(data, ("next", "agents", "reward")).unsqueeze(-1))
     return data

@@ -19,6 +19,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
+from torchrl_pmic.entries import team_reward
 from torchrl_pmic.envs import episode_metrics
 from torchrl_pmic.experiments import checkpoint, logging
 from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
@@ -185,8 +186,7 @@ class Run:
             metrics["train/pmic_bonus_per_episode"] = float(metrics["train/pmic_bonus"]) * self.cfg.env.max_steps
         done = data["next", "done"].squeeze(-1)
         if done.any():
-            episode_reward = data[episode_reward_key]
-            metrics["train/return"] = episode_reward.reshape(*done.shape, -1).mean(-1)[done].mean()
+            metrics["train/return"] = team_reward(data, episode_reward_key)[done].mean()
             self.shaping_history.append([self.frames, float(metrics["train/return"]),
                                          metrics.get("train/pmic_bonus_per_episode")])
         if self.pmic is not None:
