@@ -5,6 +5,7 @@
 
 What it writes, and how runs are grouped: :mod:`torchrl_pmic.experiments.aggregate`.
 """
+
 from torchrl_pmic.experiments.aggregate import main
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ env steps, summed over the batch); MA-MuJoCo and PettingZoo step one env per cal
 untimed warm-up rollout. Run it alone: another PyTorch process on a 2-core machine slows
 both down many times over.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,9 +20,14 @@ import torch
 
 from torchrl_pmic.envs import ENVS, make_env
 
-VMAS = {"vmas_simple_spread": {}, "cooperative_navigation": {}, "predator_prey": {},
-        "predator_prey_24": {"n_agents": 24}, "wildlife_rescue": {"n_agents": 2},
-        "wildlife_rescue_discrete": {"n_agents": 2, "continuous_actions": False}}
+VMAS = {
+    "vmas_simple_spread": {},
+    "cooperative_navigation": {},
+    "predator_prey": {},
+    "predator_prey_24": {"n_agents": 24},
+    "wildlife_rescue": {"n_agents": 2},
+    "wildlife_rescue_discrete": {"n_agents": 2, "continuous_actions": False},
+}
 SINGLE = {"halfcheetah_2x3": {}, "halfcheetah_6x1": {}, "mpe2_simple_spread": {}}
 
 
@@ -46,8 +52,10 @@ def main() -> None:
     parser.add_argument("--envs", nargs="*", default=None, help="a subset of the names below")
     args = parser.parse_args()
     names = args.envs or [*VMAS, *SINGLE]
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; "
-          f"VMAS at {args.num_envs} envs, others at 1 env; median of {args.repeats}")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads; "
+        f"VMAS at {args.num_envs} envs, others at 1 env; median of {args.repeats}"
+    )
     print(f"{'env':28s} {'envs':>5s} {'frames/s':>10s}")
     for name in names:
         if name not in VMAS and name not in SINGLE:
@@ -55,8 +63,10 @@ def main() -> None:
         num_envs = args.num_envs if name in VMAS else 1
         kwargs = VMAS.get(name, SINGLE.get(name))
         steps = args.steps if name in VMAS else 10 * args.steps
-        print(f"{name:28s} {num_envs:5d} {frames_per_second(name, kwargs, num_envs, steps, args.repeats):10.0f}",
-              flush=True)
+        print(
+            f"{name:28s} {num_envs:5d} {frames_per_second(name, kwargs, num_envs, steps, args.repeats):10.0f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

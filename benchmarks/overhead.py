@@ -20,6 +20,7 @@ evaluation, no checkpoints, no logger), timed by their own training clock.
     python benchmarks/overhead.py --examples          # skip (c)
     python benchmarks/overhead.py --example-frames 128000
 """
+
 from __future__ import annotations
 
 import argparse
@@ -77,8 +78,7 @@ class Variant:
         cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
         if self.pmic:
             cfg.pmic.mine.marginals = pmic["marginals"]
-        self.env = make_env("vmas_simple_spread", num_envs=num_envs, seed=seed, n_agents=N_AGENTS,
-                            max_steps=MAX_STEPS)
+        self.env = make_env("vmas_simple_spread", num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)
         self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
@@ -88,8 +88,13 @@ class Variant:
                 self.rb.estimator_keys = None  # D+ and D- keep every entry
             self.mine_optim = torch.optim.Adam(self.mi_loss.mine_loss.parameters(), lr=cfg.pmic.lr)
             self.club_optim = torch.optim.Adam(self.mi_loss.club_loss.parameters(), lr=cfg.pmic.lr)
-        self.collector = Collector(self.env, self.maddpg.policy_explore, frames_per_batch=cfg.collector.frames_per_batch,
-                                   total_frames=-1, auto_register_policy_transforms=False)
+        self.collector = Collector(
+            self.env,
+            self.maddpg.policy_explore,
+            frames_per_batch=cfg.collector.frames_per_batch,
+            total_frames=-1,
+            auto_register_policy_transforms=False,
+        )
         self.updates_per_batch = cfg.collector.frames_per_batch // FRAMES_PER_UPDATE
         self._batches = iter(self.collector)
 
@@ -136,11 +141,18 @@ def main():
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--fast-marginals", type=int, default=64,
+        "--fast-marginals",
+        type=int,
+        default=64,
         help="MINE marginal samples per joint sample in the 'pmic-fast' variant",
     )
-    parser.add_argument("--examples", nargs="*", default=["qmix", "masac"], choices=["qmix", "masac"],
-                        help="(c): the examples to time with PMIC on and off (none: skip)")
+    parser.add_argument(
+        "--examples",
+        nargs="*",
+        default=["qmix", "masac"],
+        choices=["qmix", "masac"],
+        help="(c): the examples to time with PMIC on and off (none: skip)",
+    )
     parser.add_argument("--example-frames", type=int, default=64_000, help="(c): frames per example run")
     parser.add_argument("--repeats", type=int, default=2, help="(c): runs per example and setting")
     args = parser.parse_args()
@@ -153,9 +165,7 @@ def main():
         "maddpg": Variant(None, args.num_envs, args.seed),
         # the package defaults: every other sample of the batch is a marginal sample
         "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed),
-        "pmic-fast": Variant(
-            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed
-        ),
+        "pmic-fast": Variant({"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed),
     }
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
@@ -201,8 +211,13 @@ def main():
     base = timers["maddpg"]
     for name in ("pmic", "pmic-fast"):
         timer, updates = timers[name], timers[name].counts["maddpg update"]
-        routing = timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]
-        transform = timer.seconds["sample (pmic: + transform)"] - base.seconds["sample"] * updates / base.counts["maddpg update"]
+        routing = (
+            timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]
+        )
+        transform = (
+            timer.seconds["sample (pmic: + transform)"]
+            - base.seconds["sample"] * updates / base.counts["maddpg update"]
+        )
         print(
             f"    {name}: routing (its extend - plain extend) {1000 * routing / updates:.2f} ms, "
             f"transform (its sample - plain sample) {1000 * transform / updates:.2f} ms per update"
@@ -212,8 +227,10 @@ def main():
 
 
 def time_examples(examples: list[str], frames: int, repeats: int, seed: int) -> None:
-    print(f"(c) the QMIX and MASAC examples, VMAS simple_spread, their defaults (one update at batch 1024 per "
-          f"100 frames), {frames} frames per run, {repeats} runs each (alternating), median seconds per 1000 frames")
+    print(
+        f"(c) the QMIX and MASAC examples, VMAS simple_spread, their defaults (one update at batch 1024 per "
+        f"100 frames), {frames} frames per run, {repeats} runs each (alternating), median seconds per 1000 frames"
+    )
     for example in examples:
         seconds = {True: [], False: []}
         for _ in range(repeats):
@@ -221,8 +238,10 @@ def time_examples(examples: list[str], frames: int, repeats: int, seed: int) -> 
                 seconds[pmic].append(example_seconds(example, pmic, frames, seed))
         per_1000 = {pmic: 1000 * statistics.median(values) / frames for pmic, values in seconds.items()}
         name = example.upper()
-        print(f"    {name:<6} {per_1000[False]:.3f} s   PMIC-{name} {per_1000[True]:.3f} s   "
-              f"{per_1000[True] / per_1000[False]:.3f}x   (target <= 1.10x)")
+        print(
+            f"    {name:<6} {per_1000[False]:.3f} s   PMIC-{name} {per_1000[True]:.3f} s   "
+            f"{per_1000[True] / per_1000[False]:.3f}x   (target <= 1.10x)"
+        )
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ PMIC-bonus CSVs into
 aggregate there with ``benchmarks/aggregate.py`` (curves, final table with intervals).
 ``benchmarks/write_results.py`` turns every aggregate into ``docs/RESULTS.md``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,11 +39,16 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 
 
-
 #: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts), the estimates
 #: and CLUB's log-variance
-KEPT_TRAIN_LOGS = ("return.csv", "pmic_bonus.csv", "pmic_bonus_per_episode.csv", "mi_mine.csv", "mi_club.csv",
-                   "club_log_var.csv")
+KEPT_TRAIN_LOGS = (
+    "return.csv",
+    "pmic_bonus.csv",
+    "pmic_bonus_per_episode.csv",
+    "mi_mine.csv",
+    "mi_club.csv",
+    "club_log_var.csv",
+)
 
 
 def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
@@ -55,8 +61,10 @@ def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
         for name in ("overrides.yaml", "config.yaml"):
             shutil.copy(run / ".hydra" / name, target / ".hydra" / name)
         shutil.copy(run / "summary.json", target / "summary.json")
-        kept = [*run.glob("logs/*/scalars/eval/*.csv"),
-                *(path for name in KEPT_TRAIN_LOGS for path in run.glob(f"logs/*/scalars/train/{name}"))]
+        kept = [
+            *run.glob("logs/*/scalars/eval/*.csv"),
+            *(path for name in KEPT_TRAIN_LOGS for path in run.glob(f"logs/*/scalars/train/{name}")),
+        ]
         for csv_file in kept:
             relative = csv_file.relative_to(run)
             (target / relative.parent).mkdir(parents=True, exist_ok=True)
@@ -71,23 +79,37 @@ CODE_PATHS = ("torchrl_pmic", "examples", "conf")
 def code_commit() -> str:
     """The last commit that changed the code the runs execute (:data:`CODE_PATHS`), with
     ``+dirty`` when those paths had uncommitted changes."""
+
     def git(*argv):
         return subprocess.run(["git", *argv], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
     commit = git("log", "-1", "--format=%H", "--", *CODE_PATHS) or "unknown"
     return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS) else "")
 
 
-def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float,
-                          commit: str) -> None:
-    (out / "experiment.json").write_text(json.dumps({
-        "experiment": args.experiment, "title": title, "frames_per_run": frames, "seeds": args.seeds,
-        "launcher": args.launcher, "groups": args.groups.split(",") if args.groups else None,
-        "runs": runs, "wall_seconds": round(wall, 1),
-        "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
-        "commit": commit,
-        "commands": [f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"
-                     + (f" --groups {args.groups}" if args.groups else "")],
-    }, indent=2) + "\n")
+def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float, commit: str) -> None:
+    (out / "experiment.json").write_text(
+        json.dumps(
+            {
+                "experiment": args.experiment,
+                "title": title,
+                "frames_per_run": frames,
+                "seeds": args.seeds,
+                "launcher": args.launcher,
+                "groups": args.groups.split(",") if args.groups else None,
+                "runs": runs,
+                "wall_seconds": round(wall, 1),
+                "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
+                "commit": commit,
+                "commands": [
+                    f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"
+                    + (f" --groups {args.groups}" if args.groups else "")
+                ],
+            },
+            indent=2,
+        )
+        + "\n"
+    )
 
 
 def main() -> None:
@@ -97,11 +119,15 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None, help="frames per run (default: the experiment's)")
     parser.add_argument("--launcher", default="local", choices=["local", "slurm"])
     parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run")
-    parser.add_argument("--groups", default=None,
-                        help="comma-separated groups of the experiment to run (default: all of them)")
-    parser.add_argument("--copy-only", action="store_true",
-                        help="run nothing: copy the run data of the sweeps already under outputs/reproduce/ "
-                             "again and re-aggregate (experiment.json is kept as it is)")
+    parser.add_argument(
+        "--groups", default=None, help="comma-separated groups of the experiment to run (default: all of them)"
+    )
+    parser.add_argument(
+        "--copy-only",
+        action="store_true",
+        help="run nothing: copy the run data of the sweeps already under outputs/reproduce/ "
+        "again and re-aggregate (experiment.json is kept as it is)",
+    )
     args = parser.parse_args()
     fixed, groups, default_frames, title = EXPERIMENTS[args.experiment]
     if args.groups is not None:
@@ -116,8 +142,10 @@ def main() -> None:
     if args.copy_only:
         missing = [group for group in groups if not (ROOT / "outputs" / "reproduce" / args.experiment / group).is_dir()]
         if missing or not (out / "experiment.json").exists():
-            raise SystemExit(f"error: --copy-only: no earlier run of {args.experiment} to copy (missing: "
-                             f"{', '.join(missing) or 'experiment.json'}); run the experiment first")
+            raise SystemExit(
+                f"error: --copy-only: no earlier run of {args.experiment} to copy (missing: "
+                f"{', '.join(missing) or 'experiment.json'}); run the experiment first"
+            )
         frames = json.loads((out / "experiment.json").read_text())["frames_per_run"]
     if (out / "runs").exists():
         shutil.rmtree(out / "runs")
@@ -130,10 +158,21 @@ def main() -> None:
             continue
         if sweep.exists():
             shutil.rmtree(sweep)
-        command = [sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), "-m", f"seed={args.seeds}",
-                   *fixed, *overrides, f"total_frames={frames}", f"eval.interval_frames={eval_every}",
-                   "checkpoint.interval_frames=0", "progress=false", f"hydra/launcher={args.launcher}",
-                   f"hydra.sweep.dir={sweep}", *args.extra]
+        command = [
+            sys.executable,
+            str(ROOT / "examples" / "maddpg_pmic.py"),
+            "-m",
+            f"seed={args.seeds}",
+            *fixed,
+            *overrides,
+            f"total_frames={frames}",
+            f"eval.interval_frames={eval_every}",
+            "checkpoint.interval_frames=0",
+            "progress=false",
+            f"hydra/launcher={args.launcher}",
+            f"hydra.sweep.dir={sweep}",
+            *args.extra,
+        ]
         print("$", " ".join(command[1:]), flush=True)
         subprocess.run(command, check=True, cwd=ROOT)
         copied += keep_run_data(sweep, out / "runs", copied)
@@ -145,14 +184,29 @@ def main() -> None:
     reused = [RESULTS / name / "runs" for name in REUSE.get(args.experiment, [])]
     for folder in reused:
         if not folder.exists():
-            raise SystemExit(f"error: {args.experiment} reuses {folder}: run `python benchmarks/reproduce.py "
-                             f"{folder.parent.name}` first (same --frames)")
+            raise SystemExit(
+                f"error: {args.experiment} reuses {folder}: run `python benchmarks/reproduce.py "
+                f"{folder.parent.name}` first (same --frames)"
+            )
         their_frames = json.loads((folder.parent / "experiment.json").read_text())["frames_per_run"]
         if their_frames != frames:
-            raise SystemExit(f"error: {args.experiment} reuses {folder.parent.name}'s runs, which have "
-                             f"{their_frames} frames per run, not {frames}: rerun one of them with the same --frames")
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "aggregate.py"), str(out / "runs"), *map(str, reused),
-                    "--out", str(out), "--title", title], check=True)
+            raise SystemExit(
+                f"error: {args.experiment} reuses {folder.parent.name}'s runs, which have "
+                f"{their_frames} frames per run, not {frames}: rerun one of them with the same --frames"
+            )
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "aggregate.py"),
+            str(out / "runs"),
+            *map(str, reused),
+            "--out",
+            str(out),
+            "--title",
+            title,
+        ],
+        check=True,
+    )
 
 
 if __name__ == "__main__":

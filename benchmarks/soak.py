@@ -5,13 +5,14 @@ Runs ``examples/maddpg_pmic.py`` (VMAS simple_spread, PMIC on) as a subprocess f
 ``--every`` seconds. The replay holds ``--replay-size`` transitions (250k by
 default), so that every buffer is full after the first quarter of the run and the
 rest shows whether memory stays flat; with the example's 1e6 replay, resident
-memory grows for the first million frames as the storage's pages are written. Writes ``benchmarks/results/soak-memory.csv`` (seconds,
-rss_mib) and ``soak-memory.png``, and prints the peak and the growth over the
-second half of the run (once the buffers are full, memory should stay flat).
+memory grows for the first million frames as the storage's pages are written. Writes
+``benchmarks/results/soak-memory.csv`` (seconds, rss_mib) and ``soak-memory.png``, and prints the
+peak and the growth over the second half of the run (once the buffers are full, memory should stay flat).
 
     python benchmarks/soak.py                     # 1M frames, about 6 minutes here
     python benchmarks/soak.py --frames 200000     # a quick look
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,10 +51,17 @@ def main() -> None:
     args = parser.parse_args()
 
     run_dir = Path(tempfile.mkdtemp(prefix="pmic-soak-"))
-    command = [sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), f"total_frames={args.frames}",
-               f"train.replay_size={args.replay_size}",
-               "progress=false", "eval.interval_frames=100000", "checkpoint.interval_frames=0",
-               f"hydra.run.dir={run_dir}", *args.overrides]
+    command = [
+        sys.executable,
+        str(ROOT / "examples" / "maddpg_pmic.py"),
+        f"total_frames={args.frames}",
+        f"train.replay_size={args.replay_size}",
+        "progress=false",
+        "eval.interval_frames=100000",
+        "checkpoint.interval_frames=0",
+        f"hydra.run.dir={run_dir}",
+        *args.overrides,
+    ]
     start = time.monotonic()
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     samples = []
@@ -77,9 +85,11 @@ def main() -> None:
     growth = half[-1][1] - half[0][1]
     full_at = args.replay_size / args.frames  # fraction of the run after which D is full
     print(summary)
-    print(f"{len(samples)} samples over {samples[-1][0]:.0f} s; peak {peak:.0f} MiB; "
-          f"second half: {half[0][1]:.0f} -> {half[-1][1]:.0f} MiB ({growth:+.0f} MiB); "
-          f"the replay is full after about {100 * min(full_at, 1):.0f}% of the frames")
+    print(
+        f"{len(samples)} samples over {samples[-1][0]:.0f} s; peak {peak:.0f} MiB; "
+        f"second half: {half[0][1]:.0f} -> {half[-1][1]:.0f} MiB ({growth:+.0f} MiB); "
+        f"the replay is full after about {100 * min(full_at, 1):.0f}% of the frames"
+    )
 
     import matplotlib
 

@@ -60,6 +60,7 @@ Prints the settings and the frames/s of each variant, plus two ratios:
 ``ours(pmic off) / torchrl`` (target >= 1.0) and ``time ratio pmic on / off``
 (target <= 1.10). The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -108,8 +109,7 @@ def run_subprocess(label: str, cmd: list[str], cwd: Path, env: dict, timeout: fl
     wall = time.perf_counter() - start
     if proc.returncode != 0:
         raise BenchmarkError(
-            f"{label}: exited with status {proc.returncode}\n"
-            f"--- last 30 lines of stderr ---\n{tail(proc.stderr)}"
+            f"{label}: exited with status {proc.returncode}\n--- last 30 lines of stderr ---\n{tail(proc.stderr)}"
         )
     print(f"  [{label}] {wall:.2f} s", flush=True)
     return wall, proc.stdout + "\n" + proc.stderr
@@ -165,8 +165,12 @@ def run_torchrl(args, s: dict, n_iters: int, workdir: Path) -> tuple[int, float,
     confdir = Path(tempfile.mkdtemp(prefix=f"torchrl-{n_iters}it-", dir=workdir))
     OmegaConf.save(cfg, confdir / f"{CONFIG_NAME}.yaml")
     cmd = [
-        sys.executable, str(script),
-        "--config-path", str(confdir), "--config-name", CONFIG_NAME,
+        sys.executable,
+        str(script),
+        "--config-path",
+        str(confdir),
+        "--config-name",
+        CONFIG_NAME,
         f"hydra.run.dir={confdir / 'run'}",  # keep Hydra's outputs/ out of site-packages
     ]
     wall, out = run_subprocess(
@@ -185,7 +189,7 @@ def parse_summary(label: str, out: str) -> dict:
     lines = [line for line in out.splitlines() if line.startswith("summary:")]
     if not lines:
         raise BenchmarkError(f"{label}: no line starting with 'summary:' in its output\n{tail(out)}")
-    fields = dict(tok.split("=", 1) for tok in lines[-1][len("summary:"):].split() if "=" in tok)
+    fields = dict(tok.split("=", 1) for tok in lines[-1][len("summary:") :].split() if "=" in tok)
     for key in ("frames", "train_seconds", "fps"):
         if key not in fields:
             raise BenchmarkError(f"{label}: summary line lacks {key}=: {lines[-1]!r}")
@@ -217,8 +221,9 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
         *(args.pmic_override if pmic else []),
     ]
     label = f"ours pmic {'on' if pmic else 'off'} {n_iters} it"
-    wall, out = run_subprocess(label, [sys.executable, str(EXAMPLE), *overrides], ROOT,
-                               subprocess_env(None, args.threads), args.timeout)
+    wall, out = run_subprocess(
+        label, [sys.executable, str(EXAMPLE), *overrides], ROOT, subprocess_env(None, args.threads), args.timeout
+    )
     summary = parse_summary(label, out)
     return int(summary["frames"]), wall, float(summary["fps"])
 
@@ -226,8 +231,11 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
 def differenced_fps(label: str, a: tuple, b: tuple) -> float:
     (frames_a, wall_a), (frames_b, wall_b) = a[:2], b[:2]
     if frames_b <= frames_a or wall_b <= wall_a:
-        print(f"  warning: {label}: run b ({frames_b} frames, {wall_b:.2f} s) is not longer than run a "
-              f"({frames_a} frames, {wall_a:.2f} s); increase --iters-b", flush=True)
+        print(
+            f"  warning: {label}: run b ({frames_b} frames, {wall_b:.2f} s) is not longer than run a "
+            f"({frames_a} frames, {wall_a:.2f} s); increase --iters-b",
+            flush=True,
+        )
         return math.nan
     return (frames_b - frames_a) / (wall_b - wall_a)
 
@@ -242,8 +250,8 @@ def settings(args) -> dict:
         )
     if not 1 <= args.iters_a < args.iters_b:
         raise BenchmarkError("need 1 <= --iters-a < --iters-b")
-    envs = args.frames_per_batch // MAX_STEPS                       # what maddpg_iddpg.py computes
-    actual_batch = -(-args.frames_per_batch // envs) * envs          # what TorchRL's collector then collects
+    envs = args.frames_per_batch // MAX_STEPS  # what maddpg_iddpg.py computes
+    actual_batch = -(-args.frames_per_batch // envs) * envs  # what TorchRL's collector then collects
     steps = args.epochs * (args.frames_per_batch // args.minibatch)  # gradient steps per collector batch
     # Our example wants whole episodes per batch and a frames_per_update that divides the batch.
     ours_batch = envs * MAX_STEPS
@@ -253,50 +261,88 @@ def settings(args) -> dict:
         frames_per_update = args.frames_per_update
     else:  # the divisor of our batch whose cadence is closest to TorchRL's (ties: more gradient steps)
         target = steps / actual_batch
-        frames_per_update = min((d for d in range(1, ours_batch + 1) if ours_batch % d == 0),
-                                key=lambda d: (abs(1 / d - target), d))
+        frames_per_update = min(
+            (d for d in range(1, ours_batch + 1) if ours_batch % d == 0), key=lambda d: (abs(1 / d - target), d)
+        )
     # TorchRL's script sets its buffer to one collector batch; by default ours gets the same size
     replay_size = args.replay_size or args.frames_per_batch
     if replay_size < args.minibatch:
         raise BenchmarkError(f"--replay-size ({replay_size}) must be at least --minibatch ({args.minibatch})")
-    return dict(envs=envs, actual_batch=actual_batch, steps=steps, ours_batch=ours_batch,
-                frames_per_update=frames_per_update, replay_size=replay_size)
+    return dict(
+        envs=envs,
+        actual_batch=actual_batch,
+        steps=steps,
+        ours_batch=ours_batch,
+        frames_per_update=frames_per_update,
+        replay_size=replay_size,
+    )
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--frames-per-batch", type=int, default=5100,
-                   help="frames per collector batch requested (envs = this // 25)")
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n", 1)[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    p.add_argument(
+        "--frames-per-batch", type=int, default=5100, help="frames per collector batch requested (envs = this // 25)"
+    )
     p.add_argument("--minibatch", type=int, default=1020, help="gradient-step batch size")
-    p.add_argument("--epochs", type=int, default=6,
-                   help="TorchRL's num_epochs: gradient steps per batch = epochs * (frames_per_batch // minibatch); "
-                        "the default gives 30 per 5100 frames, one per 170 frames on both sides")
-    p.add_argument("--frames-per-update", type=int, default=None,
-                   help="our example's train.frames_per_update; must divide our batch (envs * 25). Default: the "
-                        "divisor whose cadence is closest to TorchRL's")
-    p.add_argument("--replay-size", type=int, default=None,
-                   help="our train.replay_size. Default: TorchRL's script's buffer, which it sets to "
-                        "frames_per_batch (one batch); 1000000 is our example's default (a lazy 1e6 storage, "
-                        "slower to fill and to sample from)")
+    p.add_argument(
+        "--epochs",
+        type=int,
+        default=6,
+        help="TorchRL's num_epochs: gradient steps per batch = epochs * (frames_per_batch // minibatch); "
+        "the default gives 30 per 5100 frames, one per 170 frames on both sides",
+    )
+    p.add_argument(
+        "--frames-per-update",
+        type=int,
+        default=None,
+        help="our example's train.frames_per_update; must divide our batch (envs * 25). Default: the "
+        "divisor whose cadence is closest to TorchRL's",
+    )
+    p.add_argument(
+        "--replay-size",
+        type=int,
+        default=None,
+        help="our train.replay_size. Default: TorchRL's script's buffer, which it sets to "
+        "frames_per_batch (one batch); 1000000 is our example's default (a lazy 1e6 storage, "
+        "slower to fill and to sample from)",
+    )
     p.add_argument("--iters-a", type=int, default=2, help="collector iterations of the short run")
     p.add_argument("--iters-b", type=int, default=10, help="collector iterations of the long run")
     p.add_argument("--repeats", type=int, default=1, help="repeat everything; report medians")
     p.add_argument("--skip-ours", action="store_true", help="only run TorchRL's script")
     p.add_argument("--timeout", type=float, default=1800.0, help="seconds allowed per subprocess")
-    p.add_argument("--threads", type=int, default=None,
-                   help="set OMP_NUM_THREADS/MKL_NUM_THREADS for every subprocess (default: inherit)")
-    p.add_argument("--target-actor", type=lambda v: v.lower() in ("1", "true", "yes"), default=False,
-                   metavar="{true,false}",
-                   help="our train.target_actor. false (default): no target actors, as TorchRL's script "
-                        "(the same algorithm on both sides); true: MADDPG as published, our example's default")
-    p.add_argument("--torchrl-shared-parameters", type=lambda v: v.lower() in ("1", "true", "yes"), default=True,
-                   metavar="{true,false}",
-                   help="TorchRL's model.shared_parameters. true (default): one actor and one centralised critic, "
-                        "the same FLOPs per step as our per-agent actors and single centralised critic; false: "
-                        "per-agent actors and three centralised critics (3x the critic work)")
-    p.add_argument("--pmic-override", action="append", default=[], metavar="KEY=VALUE",
-                   help="a Hydra override for the PMIC-on runs only, e.g. pmic.estimator_interval=4 (repeatable)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="set OMP_NUM_THREADS/MKL_NUM_THREADS for every subprocess (default: inherit)",
+    )
+    p.add_argument(
+        "--target-actor",
+        type=lambda v: v.lower() in ("1", "true", "yes"),
+        default=False,
+        metavar="{true,false}",
+        help="our train.target_actor. false (default): no target actors, as TorchRL's script "
+        "(the same algorithm on both sides); true: MADDPG as published, our example's default",
+    )
+    p.add_argument(
+        "--torchrl-shared-parameters",
+        type=lambda v: v.lower() in ("1", "true", "yes"),
+        default=True,
+        metavar="{true,false}",
+        help="TorchRL's model.shared_parameters. true (default): one actor and one centralised critic, "
+        "the same FLOPs per step as our per-agent actors and single centralised critic; false: "
+        "per-agent actors and three centralised critics (3x the critic work)",
+    )
+    p.add_argument(
+        "--pmic-override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a Hydra override for the PMIC-on runs only, e.g. pmic.estimator_interval=4 (repeatable)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file")
     args = p.parse_args(argv)
@@ -318,8 +364,11 @@ def main(argv=None) -> int:
             f"frames per batch: torchrl {s['actual_batch']} ({args.frames_per_batch} requested, rounded up by its "
             f"collector to a multiple of {s['envs']} envs); ours {s['ours_batch']} (whole episodes)",
             f"networks: {HIDDEN}-cell depth-{DEPTH} Tanh MLPs; torchrl "
-            + ("one shared actor + one centralised critic" if args.torchrl_shared_parameters
-               else "per-agent actors + per-agent centralised critics")
+            + (
+                "one shared actor + one centralised critic"
+                if args.torchrl_shared_parameters
+                else "per-agent actors + per-agent centralised critics"
+            )
             + "; ours "
             + ("one shared actor" if args.torchrl_shared_parameters else "per-agent actors")
             + " + one centralised critic; target actors: torchrl none, ours "
@@ -344,7 +393,7 @@ def main(argv=None) -> int:
             workdir = Path(tmp)
             for r in range(args.repeats):
                 print(f"repeat {r + 1}/{args.repeats}", flush=True)
-                for v in variants[r % len(variants):] + variants[:r % len(variants)]:  # rotate the order
+                for v in variants[r % len(variants) :] + variants[: r % len(variants)]:  # rotate the order
                     runs = []
                     for n in (args.iters_a, args.iters_b):
                         if v == "torchrl":
@@ -361,8 +410,9 @@ def main(argv=None) -> int:
     med = {v: statistics.median(x) for v, x in fps.items()}
     own = {v: statistics.median(x) for v, x in own_fps.items()}
     lines = header + ["frames/s (differenced, start-up excluded):"]
-    lines.append(f"  torchrl maddpg_iddpg.py   {med['torchrl']:9.0f}   (from its Iteration-log timestamps: "
-                 f"{own['torchrl']:.0f})")
+    lines.append(
+        f"  torchrl maddpg_iddpg.py   {med['torchrl']:9.0f}   (from its Iteration-log timestamps: {own['torchrl']:.0f})"
+    )
     if args.skip_ours:
         lines.append("  ours (pmic off/on)        skipped (--skip-ours)")
     else:
@@ -376,8 +426,11 @@ def main(argv=None) -> int:
         if not args.skip_ours:  # ratios within a repeat: the machine's drift between repeats cancels
             for label, num, den in (("off / torchrl", "off", "torchrl"), ("time on / off", "off", "on")):
                 paired = [a / b for a, b in zip(fps[num], fps[den])]
-                lines.append(f"  paired ratios, {label}: " + ", ".join(f"{x:.3f}" for x in paired)
-                             + f"  (median {statistics.median(paired):.3f})")
+                lines.append(
+                    f"  paired ratios, {label}: "
+                    + ", ".join(f"{x:.3f}" for x in paired)
+                    + f"  (median {statistics.median(paired):.3f})"
+                )
     print()
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ no evaluation, checkpoint or logger; each run's own training clock is read from 
 Writes ``benchmarks/results/time-table.csv``. The paper (HalfCheetah 6x1): 30.96 s vs 24.43 s
 per 1000 steps, 1.27x. Run it alone on the machine.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,11 +38,21 @@ def main() -> None:
             for pmic in (False, True):
                 seconds[pmic].append(example_seconds("maddpg", pmic, frames, args.seed, (f"env={env}",)))
         plain, pmic = (1000 * statistics.median(seconds[key]) / frames for key in (False, True))
-        rows.append({"env": env, "frames_per_run": frames, "repeats": args.repeats, "torch_threads":
-                     torch.get_num_threads(), "maddpg_s_per_1000": round(plain, 4),
-                     "pmic_maddpg_s_per_1000": round(pmic, 4), "ratio": round(pmic / plain, 3)})
-        print(f"{env:<20} MADDPG {plain:.3f} s   PMIC-MADDPG {pmic:.3f} s per 1000 frames   {pmic / plain:.3f}x",
-              flush=True)
+        rows.append(
+            {
+                "env": env,
+                "frames_per_run": frames,
+                "repeats": args.repeats,
+                "torch_threads": torch.get_num_threads(),
+                "maddpg_s_per_1000": round(plain, 4),
+                "pmic_maddpg_s_per_1000": round(pmic, 4),
+                "ratio": round(pmic / plain, 3),
+            }
+        )
+        print(
+            f"{env:<20} MADDPG {plain:.3f} s   PMIC-MADDPG {pmic:.3f} s per 1000 frames   {pmic / plain:.3f}x",
+            flush=True,
+        )
     with args.out.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()

@@ -11,6 +11,7 @@ and CLUB (upper bound, trained on D-) on their transitions, ``--batches`` batche
 ``mi_by_behaviour.csv`` (mean over runs and 95 % bootstrap interval per behaviour and
 estimator) and ``mi_by_behaviour.png``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,8 +29,13 @@ from torchrl_pmic.experiments.config import load_run_config
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
 #: behaviour -> (agent 0's target, agent 1's target); 0 tiger, 1 deer, 2 cat, None: stays put
-BEHAVIOURS = {"tiger/tiger": (0, 0), "deer/deer": (1, 1), "cat/cat": (2, 2), "deer/cat": (1, 2),
-              "tiger alone": (0, None)}
+BEHAVIOURS = {
+    "tiger/tiger": (0, 0),
+    "deer/deer": (1, 1),
+    "cat/cat": (2, 2),
+    "deer/cat": (1, 2),
+    "tiger alone": (0, None),
+}
 
 
 def scripted_transitions(targets, num_envs: int, seed: int):
@@ -106,8 +112,16 @@ def main() -> None:
         for estimator in ("MINE", "CLUB"):
             values = np.array([run[name][estimator] for run in per_run])
             means = values[rng.integers(0, len(values), size=(2000, len(values)))].mean(axis=1)
-            rows.append({"behaviour": name, "estimator": estimator, "runs": len(values), "mean": float(values.mean()),
-                         "ci_low": float(np.percentile(means, 2.5)), "ci_high": float(np.percentile(means, 97.5))})
+            rows.append(
+                {
+                    "behaviour": name,
+                    "estimator": estimator,
+                    "runs": len(values),
+                    "mean": float(values.mean()),
+                    "ci_low": float(np.percentile(means, 2.5)),
+                    "ci_high": float(np.percentile(means, 97.5)),
+                }
+            )
     args.out.mkdir(parents=True, exist_ok=True)
     with (args.out / "mi_by_behaviour.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
@@ -115,7 +129,9 @@ def main() -> None:
         writer.writerows(rows)
     plot(rows, args.out / "mi_by_behaviour.png")
     for row in rows:
-        print(f"{row['behaviour']:<12} {row['estimator']}: {row['mean']:.3f} [{row['ci_low']:.3f}, {row['ci_high']:.3f}]")
+        print(
+            f"{row['behaviour']:<12} {row['estimator']}: {row['mean']:.3f} [{row['ci_low']:.3f}, {row['ci_high']:.3f}]"
+        )
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -130,7 +146,9 @@ def plot(rows: list[dict], path: Path) -> None:
         mine = [row for row in rows if row["estimator"] == estimator]
         x = np.arange(len(mine)) + (k - 0.5) * width
         means = np.array([row["mean"] for row in mine])
-        errors = np.array([[row["mean"] - row["ci_low"] for row in mine], [row["ci_high"] - row["mean"] for row in mine]])
+        errors = np.array(
+            [[row["mean"] - row["ci_low"] for row in mine], [row["ci_high"] - row["mean"] for row in mine]]
+        )
         ax.bar(x, means, width, yerr=errors, capsize=3, label=f"{estimator} ({'D+' if estimator == 'MINE' else 'D-'})")
     ax.set_xticks(np.arange(len(BEHAVIOURS)), list(BEHAVIOURS))
     ax.set_ylabel("estimate of I(s; u) (nats)")

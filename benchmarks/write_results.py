@@ -10,6 +10,7 @@ figures are those of ``../shared/REFERENCE-NOTES.md`` (read off the authors' plo
 in :data:`PAPER` below with that source. An experiment without results is listed as not
 yet run.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,24 +37,41 @@ PAPER = {
 #: sampled batches, in nats, at these environment steps (measured with a log of its no-grad CLUB term; the
 #: figures of the project's issue on estimator scale). Their bonus per 25-step episode is about
 #: -beta * 25 * CLUB (their MINE term, about 0.3 nats times alpha = 0.01, is below 0.1 per episode).
-AUTHORS_CLUB_PREDATOR_PREY = {50_000: 0.26, 75_000: 0.72, 100_000: 0.93, 150_000: 1.26, 200_000: 1.48,
-                              300_000: 2.26, 400_000: 3.43, 450_000: 3.54}
+AUTHORS_CLUB_PREDATOR_PREY = {
+    50_000: 0.26,
+    75_000: 0.72,
+    100_000: 0.93,
+    150_000: 1.26,
+    200_000: 1.48,
+    300_000: 2.26,
+    400_000: 3.43,
+    450_000: 3.54,
+}
 #: the experiments of benchmarks/reproduce.py, in the order of the page
 EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "exploration", "ablations"]
-LABELS = {"pmic.enabled=False": "MADDPG", "pmic.enabled=True": "PMIC-MADDPG", "pmic.beta=0": "maximise-only (beta=0)",
-          "pmic.alpha=0": "minimise-only (alpha=0)", "pmic.dual_buffer=False": "w/o Du-PCB",
-          "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=False":
-              "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"}
+LABELS = {
+    "pmic.enabled=False": "MADDPG",
+    "pmic.enabled=True": "PMIC-MADDPG",
+    "pmic.beta=0": "maximise-only (beta=0)",
+    "pmic.alpha=0": "minimise-only (alpha=0)",
+    "pmic.dual_buffer=False": "w/o Du-PCB",
+    "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=False": (
+        "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"
+    ),
+}
 SCALE_NOTES = {
     "cooperative_navigation": (
         "Scale: our `cooperative_navigation` return is the paper's team reward summed over the 25 steps. "
         "The authors' -143 and -113 look like a return summed over the three agents "
-        "as well, so the two columns are not on one scale; compare the ordering, not the values."),
+        "as well, so the two columns are not on one scale; compare the ordering, not the values."
+    ),
     "predator_prey": (
         "Scale: +10 per predator-prey contact per step, shared by the team, summed over 25 steps; the authors' "
-        "plot appears to use the same reward."),
+        "plot appears to use the same reward."
+    ),
     "wildlife_rescue": (
-        "Scale: one end-of-episode payment from the paper's matrix; the authors' plot shows the same quantity."),
+        "Scale: one end-of-episode payment from the paper's matrix; the authors' plot shows the same quantity."
+    ),
 }
 
 
@@ -67,14 +85,17 @@ def label(configuration: str) -> str:
 
 
 def interval(row: dict, name: str, digits: int = 2) -> str:
-    return f"{float(row[name]):.{digits}f} [{float(row[name + '_ci_low']):.{digits}f}, " \
-           f"{float(row[name + '_ci_high']):.{digits}f}]"
+    return (
+        f"{float(row[name]):.{digits}f} [{float(row[name + '_ci_low']):.{digits}f}, "
+        f"{float(row[name + '_ci_high']):.{digits}f}]"
+    )
 
 
 def overlap(ra: dict, rb: dict) -> bool:
     """Whether two rows' 95 % intervals of the final mean overlap."""
-    return float(ra["final_mean_ci_low"]) <= float(rb["final_mean_ci_high"]) and \
-        float(rb["final_mean_ci_low"]) <= float(ra["final_mean_ci_high"])
+    return float(ra["final_mean_ci_low"]) <= float(rb["final_mean_ci_high"]) and float(
+        rb["final_mean_ci_low"]
+    ) <= float(ra["final_mean_ci_high"])
 
 
 def verdict(rows: dict[str, dict], a: str, b: str) -> str:
@@ -85,8 +106,11 @@ def verdict(rows: dict[str, dict], a: str, b: str) -> str:
     ma, mb = float(ra["final_mean"]), float(rb["final_mean"])
     overlap_ = overlap(ra, rb)
     order = "higher" if ma > mb else "lower" if ma < mb else "equal"
-    tail = ("the 95 % intervals overlap, so this budget does not separate them" if overlap_ else
-            "the 95 % intervals do not overlap")
+    tail = (
+        "the 95 % intervals overlap, so this budget does not separate them"
+        if overlap_
+        else "the 95 % intervals do not overlap"
+    )
     return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
 
 
@@ -108,21 +132,39 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         *filter(None, [defaults_line(folder, meta)]),
         "",
     ]
-    extra = [key for key in table[0] if key not in ("configuration", "seeds") and not key.startswith("final_")
-             and not key.endswith(("_ci_low", "_ci_high"))]
-    header = ["configuration", "seeds", "final eval return, mean [95% CI]", "IQM [95% CI]",
-              *[f"{key} [95% CI]" for key in extra]]
+    extra = [
+        key
+        for key in table[0]
+        if key not in ("configuration", "seeds")
+        and not key.startswith("final_")
+        and not key.endswith(("_ci_low", "_ci_high"))
+    ]
+    header = [
+        "configuration",
+        "seeds",
+        "final eval return, mean [95% CI]",
+        "IQM [95% CI]",
+        *[f"{key} [95% CI]" for key in extra],
+    ]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in table:
-        cells = [label(row["configuration"]), row["seeds"], interval(row, "final_mean"), interval(row, "final_iqm"),
-                 *[interval(row, key) for key in extra]]
+        cells = [
+            label(row["configuration"]),
+            row["seeds"],
+            interval(row, "final_mean"),
+            interval(row, "final_iqm"),
+            *[interval(row, key) for key in extra],
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     base = random_mean(folder)
     if base is not None:
         above = [label(row["configuration"]) for row in table if float(row["final_mean_ci_low"]) > base]
-        lines += ["", f"A random policy, on each run's evaluation envs: mean return {base:.2f} over the "
-                      f"{len(list(folder.glob('runs/*/summary.json')))} runs. Final return clearly above it (95% "
-                      f"interval entirely above): {', '.join(above) if above else 'none of the configurations'}."]
+        lines += [
+            "",
+            f"A random policy, on each run's evaluation envs: mean return {base:.2f} over the "
+            f"{len(list(folder.glob('runs/*/summary.json')))} runs. Final return clearly above it (95% "
+            f"interval entirely above): {', '.join(above) if above else 'none of the configurations'}.",
+        ]
     lines += ["", f"![learning curves]({os.path.relpath(folder / 'curves.png', OUT.parent)})", ""]
     if name in PAPER:
         paper = ", ".join(f"{key} {value}" for key, value in PAPER[name].items())
@@ -132,8 +174,10 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         lines += [""]
     comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False")]
     if name == "ablations":
-        comparisons = [verdict(rows, "pmic.enabled=True", other)
-                       for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0", "pmic.enabled=False")]
+        comparisons = [
+            verdict(rows, "pmic.enabled=True", other)
+            for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0", "pmic.enabled=False")
+        ]
     if name == "wildlife_rescue":
         comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
     if name == "exploration":
@@ -162,8 +206,10 @@ def _window_mean(path: Path, fraction: float = 0.2) -> float | None:
 
 def _same_code(name: str, other: str) -> bool:
     """Whether two experiments' runs were made at the same commit (their ``experiment.json``)."""
-    commits = [json.loads(path.read_text()).get("commit") if path.exists() else None
-               for path in (RESULTS / name / "experiment.json", RESULTS / other / "experiment.json")]
+    commits = [
+        json.loads(path.read_text()).get("commit") if path.exists() else None
+        for path in (RESULTS / name / "experiment.json", RESULTS / other / "experiment.json")
+    ]
     return commits[0] == commits[1]
 
 
@@ -196,8 +242,17 @@ def shaping_rows(name: str) -> list[tuple]:
                     values[key].append(value)
         if values["bonus"]:
             means = {key: sum(v) / len(v) if v else None for key, v in values.items()}
-            rows.append((configuration, len(values["bonus"]), means["bonus"], means["return"],
-                         means["club_log_var"], means["mi_mine"], means["mi_club"]))
+            rows.append(
+                (
+                    configuration,
+                    len(values["bonus"]),
+                    means["bonus"],
+                    means["return"],
+                    means["club_log_var"],
+                    means["mi_mine"],
+                    means["mi_club"],
+                )
+            )
     return rows
 
 
@@ -208,15 +263,22 @@ def shaping_table(rows: list[tuple]) -> list[str]:
     def cell(value):
         return "n/a" if value is None else f"{value:.2f}"
 
-    return ["The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
-            "the sampled batches, per step, times the episode length) and the training return per episode "
-            "(from each run's `train/pmic_bonus.csv` and `train/return.csv`), with the estimators beside them: "
-            "CLUB's mean log-variance and the two estimates per sample on their own buffers (`train/club_log_var`, "
-            "`train/mi_mine` on D+, `train/mi_club` on D-; n/a: runs made before these were logged):", "",
-            "| configuration | seeds | PMIC bonus per episode | training return | CLUB log-variance | "
-            "MINE (D+) | CLUB (D-) |", "|---|---|---|---|---|---|---|",
-            *(f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} | {cell(lv)} | {cell(mine)} | {cell(club)} |"
-              for c, n, bonus, ret, lv, mine, club in rows), ""]
+    return [
+        "The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
+        "the sampled batches, per step, times the episode length) and the training return per episode "
+        "(from each run's `train/pmic_bonus.csv` and `train/return.csv`), with the estimators beside them: "
+        "CLUB's mean log-variance and the two estimates per sample on their own buffers (`train/club_log_var`, "
+        "`train/mi_mine` on D+, `train/mi_club` on D-; n/a: runs made before these were logged):",
+        "",
+        "| configuration | seeds | PMIC bonus per episode | training return | CLUB log-variance | "
+        "MINE (D+) | CLUB (D-) |",
+        "|---|---|---|---|---|---|---|",
+        *(
+            f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} | {cell(lv)} | {cell(mine)} | {cell(club)} |"
+            for c, n, bonus, ret, lv, mine, club in rows
+        ),
+        "",
+    ]
 
 
 def log_var_section(names: list[str]) -> list[str]:
@@ -224,26 +286,41 @@ def log_var_section(names: list[str]) -> list[str]:
     fractions = (0.2, 0.4, 0.6, 0.8, 1.0)
     table = []
     for name in names:
-        runs = [run for run in sorted((RESULTS / name / "runs").glob("*"))
-                if (run / "logs/maddpg_pmic/scalars/train/club_log_var.csv").exists()]
+        runs = [
+            run
+            for run in sorted((RESULTS / name / "runs").glob("*"))
+            if (run / "logs/maddpg_pmic/scalars/train/club_log_var.csv").exists()
+        ]
         if not runs:
             continue
         meta = json.loads((RESULTS / name / "experiment.json").read_text())
         frames, batch = meta["frames_per_run"], _config(runs[0]).collector.frames_per_batch
         cells = []
         for fraction in fractions:
-            values = [v for v in (_nearest(run / "logs/maddpg_pmic/scalars/train/club_log_var.csv",
-                                           int(fraction * frames), batch) for run in runs) if v is not None]
+            values = [
+                v
+                for v in (
+                    _nearest(run / "logs/maddpg_pmic/scalars/train/club_log_var.csv", int(fraction * frames), batch)
+                    for run in runs
+                )
+                if v is not None
+            ]
             cells.append(f"{sum(values) / len(values):.3f}" if values else "n/a")
         table.append(f"| {name} | {len(runs)} | " + " | ".join(cells) + " |")
     if not table:
         return []
-    return ["## CLUB's log-variance over training", "",
-            "The mean log-variance of CLUB's q(u|s) on its D- batches (`train/club_log_var`), mean over the PMIC "
-            "runs, at fifths of each run. The authors' range is (-1, 1): at -1 the variance has reached its "
-            "floor e^-1, and CLUB's per-sample value can no longer grow as the exploration noise anneals.", "",
-            "| experiment | runs | " + " | ".join(f"{int(100 * f)} %" for f in fractions) + " |",
-            "|---|---|" + "---|" * len(fractions), *table, ""]
+    return [
+        "## CLUB's log-variance over training",
+        "",
+        "The mean log-variance of CLUB's q(u|s) on its D- batches (`train/club_log_var`), mean over the PMIC "
+        "runs, at fifths of each run. The authors' range is (-1, 1): at -1 the variance has reached its "
+        "floor e^-1, and CLUB's per-sample value can no longer grow as the exploration noise anneals.",
+        "",
+        "| experiment | runs | " + " | ".join(f"{int(100 * f)} %" for f in fractions) + " |",
+        "|---|---|" + "---|" * len(fractions),
+        *table,
+        "",
+    ]
 
 
 def current_defaults(name: str) -> bool:
@@ -263,26 +340,34 @@ def shaping_summary(shaping: dict[str, list[tuple]]) -> str:
         return ""
     heavy = [row for row in rows if abs(row[2]) > abs(row[3])]
     if not heavy:
-        return ("- **Shaping scale.** In every PMIC configuration the task's return outweighs PMIC's bonus over "
-                "the last fifth of training (tables above).")
+        return (
+            "- **Shaping scale.** In every PMIC configuration the task's return outweighs PMIC's bonus over "
+            "the last fifth of training (tables above)."
+        )
 
     def listed(group):
         return ", ".join(f"{label(c)} on {name} ({bonus:.1f} against {ret:.1f})" for name, c, bonus, ret in group)
 
     old = [row for row in heavy if not current_defaults(row[0])]
     new = [row for row in heavy if current_defaults(row[0])]
-    text = ("- **Shaping scale.** Where PMIC's bonus per episode outweighs the training return over the last "
-            "fifth of training:")
+    text = (
+        "- **Shaping scale.** Where PMIC's bonus per episode outweighs the training return over the last "
+        "fifth of training:"
+    )
     if old:
-        text += (f" with the old defaults, {listed(old)}: there CLUB's log-variance range of (-5, 5) let its "
-                 "variance follow the annealed exploration noise down and its per-sample value grow with "
-                 "1/variance, far past the authors' bonus (the Predator-Prey 3 table sets the current defaults "
-                 "beside theirs); these runs wait for a rerun on the current defaults.")
+        text += (
+            f" with the old defaults, {listed(old)}: there CLUB's log-variance range of (-5, 5) let its "
+            "variance follow the annealed exploration noise down and its per-sample value grow with "
+            "1/variance, far past the authors' bonus (the Predator-Prey 3 table sets the current defaults "
+            "beside theirs); these runs wait for a rerun on the current defaults."
+        )
     if new:
-        text += (f"{' With' if old else ' with'} the current defaults, {listed(new)}: at these budgets the task's "
-                 "return is still small, and the authors' own bonus per episode exceeds their training return at "
-                 "the same frames (their code on Predator-Prey 3); `pmic.alpha` and `pmic.beta` weigh the two "
-                 "terms.")
+        text += (
+            f"{' With' if old else ' with'} the current defaults, {listed(new)}: at these budgets the task's "
+            "return is still small, and the authors' own bonus per episode exceeds their training return at "
+            "the same frames (their code on Predator-Prey 3); `pmic.alpha` and `pmic.beta` weigh the two "
+            "terms."
+        )
     return text
 
 
@@ -310,17 +395,21 @@ def defaults_line(folder: Path, meta: dict) -> str:
     embeddings = OmegaConf.select(config, "pmic.mine.activate_embeddings", default=None)
     explore = config.exploration
     if OmegaConf.select(config, "exploration.noise", default="gaussian") == "ou":
-        noise = (f"OU noise (theta {explore.ou_theta}, sigma {explore.ou_sigma}) scaled {explore.ou_scale_init} -> "
-                 f"{explore.ou_scale_end} over {explore.annealing_frames} frames")
+        noise = (
+            f"OU noise (theta {explore.ou_theta}, sigma {explore.ou_sigma}) scaled {explore.ou_scale_init} -> "
+            f"{explore.ou_scale_end} over {explore.annealing_frames} frames"
+        )
     else:
         noise = f"Gaussian noise {explore.sigma_init} -> {explore.sigma_end} over {explore.annealing_frames} frames"
     if bound is None:  # made before the estimator-scale options existed: the old behaviour
         made, bound, embeddings = "the old defaults, before the estimator-scale fixes", 5.0, False
     else:
         made = "the defaults of their commit"
-    return (f"- Settings ({made}; commit {meta.get('commit', 'not recorded')}): CLUB log-variance in "
-            f"(-{bound}, {bound}), MINE embeddings {'post-activation' if embeddings else 'linear'}, "
-            f"{noise}, tau {config.train.tau}.")
+    return (
+        f"- Settings ({made}; commit {meta.get('commit', 'not recorded')}): CLUB log-variance in "
+        f"(-{bound}, {bound}), MINE embeddings {'post-activation' if embeddings else 'linear'}, "
+        f"{noise}, tau {config.train.tau}."
+    )
 
 
 def _nearest(path: Path, frames: int, tolerance: int) -> float | None:
@@ -335,32 +424,46 @@ def _nearest(path: Path, frames: int, tolerance: int) -> float | None:
 def authors_scale_table(folder: Path) -> list[str]:
     """Our PMIC bonus per episode against the authors' code's at the same frames (predator-prey 3)."""
     configs = {run: _config(run) for run in sorted((folder / "runs").glob("*"))}
-    runs = [run for run, config in configs.items() if config is not None and config.pmic.enabled
-            and (run / "logs/maddpg_pmic/scalars/train/pmic_bonus_per_episode.csv").exists()]
+    runs = [
+        run
+        for run, config in configs.items()
+        if config is not None
+        and config.pmic.enabled
+        and (run / "logs/maddpg_pmic/scalars/train/pmic_bonus_per_episode.csv").exists()
+    ]
     if not runs:
         return []
     first = configs[runs[0]]
     beta, steps, batch = first.pmic.beta, first.env.max_steps, first.collector.frames_per_batch
-    lines = ["PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with 3 predators "
-             "(seed 1): mean CLUB per sample on the sampled batches; their bonus per episode about "
-             f"-beta x {steps} x CLUB (beta = {beta}). Ours: the bonus per episode (`train/pmic_bonus_per_episode`, "
-             f"the batch nearest to those frames, within {batch}), and CLUB on D- (`train/mi_club`), mean "
-             f"[min, max] over the {len(runs)} PMIC runs. Target: ours at most twice theirs.", "",
-             "| frames | authors' CLUB / sample | authors' bonus / episode | our CLUB / sample (D-) | "
-             "our bonus / episode | ratio | within 2x |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with 3 predators "
+        "(seed 1): mean CLUB per sample on the sampled batches; their bonus per episode about "
+        f"-beta x {steps} x CLUB (beta = {beta}). Ours: the bonus per episode (`train/pmic_bonus_per_episode`, "
+        f"the batch nearest to those frames, within {batch}), and CLUB on D- (`train/mi_club`), mean "
+        f"[min, max] over the {len(runs)} PMIC runs. Target: ours at most twice theirs.",
+        "",
+        "| frames | authors' CLUB / sample | authors' bonus / episode | our CLUB / sample (D-) | "
+        "our bonus / episode | ratio | within 2x |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for frames, club in AUTHORS_CLUB_PREDATOR_PREY.items():
         theirs = -beta * steps * club
         scalars = [run / "logs/maddpg_pmic/scalars/train" for run in runs]
-        ours = [v for v in (_nearest(s / "pmic_bonus_per_episode.csv", frames, batch) for s in scalars) if v is not None]
+        ours = [
+            v for v in (_nearest(s / "pmic_bonus_per_episode.csv", frames, batch) for s in scalars) if v is not None
+        ]
         our_club = [v for v in (_nearest(s / "mi_club.csv", frames, batch) for s in scalars) if v is not None]
         if not ours:
             continue
         mean = sum(ours) / len(ours)
-        club_cell = (f"{sum(our_club) / len(our_club):.2f} [{min(our_club):.2f}, {max(our_club):.2f}]"
-                     if our_club else "n/a")
+        club_cell = (
+            f"{sum(our_club) / len(our_club):.2f} [{min(our_club):.2f}, {max(our_club):.2f}]" if our_club else "n/a"
+        )
         ratio = mean / theirs
-        lines.append(f"| {frames} | {club:.2f} | {theirs:.2f} | {club_cell} | {mean:.2f} [{min(ours):.2f}, "
-                     f"{max(ours):.2f}] | {ratio:.2f} | {'yes' if abs(ratio) <= 2 else 'no'} |")
+        lines.append(
+            f"| {frames} | {club:.2f} | {theirs:.2f} | {club_cell} | {mean:.2f} [{min(ours):.2f}, "
+            f"{max(ours):.2f}] | {ratio:.2f} | {'yes' if abs(ratio) <= 2 else 'no'} |"
+        )
     return lines + [""]
 
 
@@ -384,19 +487,28 @@ def budget_summary(names: list[str]) -> str:
         table = read_csv(RESULTS / name / "final.csv")
         base = random_mean(RESULTS / name)
         if base is not None:
-            above += [f"{label(row['configuration'])} on {name}" for row in table
-                      if float(row["final_mean_ci_low"]) > base]
-        separated += [f"{label(a['configuration'])} vs {label(b['configuration'])} on {name}"
-                      for i, a in enumerate(table) for b in table[i + 1:] if not overlap(a, b)]
-    text = (f"- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
-            f"{' or '.join(str(f) for f in frames)} frames (the tables above), {wall:.0f} min of wall time for "
-            f"{len(done)} experiment{'s' if len(done) != 1 else ''} together on 2 CPU cores. Final returns whose "
-            f"95% interval lies entirely above the random policy's mean: {', '.join(above) if above else 'none'}. "
-            f"Pairs of configurations whose 95% intervals do not overlap: "
-            f"{', '.join(separated) if separated else 'none'}.")
+            above += [
+                f"{label(row['configuration'])} on {name}" for row in table if float(row["final_mean_ci_low"]) > base
+            ]
+        separated += [
+            f"{label(a['configuration'])} vs {label(b['configuration'])} on {name}"
+            for i, a in enumerate(table)
+            for b in table[i + 1 :]
+            if not overlap(a, b)
+        ]
+    text = (
+        f"- **Budgets.** The paper trains for millions of steps with 10 seeds; these sweeps give each run "
+        f"{' or '.join(str(f) for f in frames)} frames (the tables above), {wall:.0f} min of wall time for "
+        f"{len(done)} experiment{'s' if len(done) != 1 else ''} together on 2 CPU cores. Final returns whose "
+        f"95% interval lies entirely above the random policy's mean: {', '.join(above) if above else 'none'}. "
+        f"Pairs of configurations whose 95% intervals do not overlap: "
+        f"{', '.join(separated) if separated else 'none'}."
+    )
     if not separated:
-        text += (" No comparison is separated at these budgets: a statement about the budget, not a refutation "
-                 "of the paper; rerun with `--frames` raised (the commands above) to test the claims.")
+        text += (
+            " No comparison is separated at these budgets: a statement about the budget, not a refutation "
+            "of the paper; rerun with `--frames` raised (the commands above) to test the claims."
+        )
     return text
 
 
@@ -404,30 +516,50 @@ def mi_section() -> list[str]:
     path = RESULTS / "wildlife_rescue" / "mi_by_behaviour.csv"
     lines = ["## What the trained estimators say about each joint behaviour (Fig. 1d in miniature)", ""]
     if not path.exists():
-        return lines + ["Not yet run: `python benchmarks/wildlife_mi.py outputs/reproduce/wildlife_rescue/"
-                        "maddpg_and_pmic --out benchmarks/results/wildlife_rescue`.", ""]
+        return lines + [
+            "Not yet run: `python benchmarks/wildlife_mi.py outputs/reproduce/wildlife_rescue/"
+            "maddpg_and_pmic --out benchmarks/results/wildlife_rescue`.",
+            "",
+        ]
     rows = read_csv(path)
     behaviours = list(dict.fromkeys(row["behaviour"] for row in rows))
-    lines += ["Each PMIC-MADDPG run's final MINE (trained on D+) and CLUB (trained on D-), on transitions of "
-              "scripted joint behaviours (`benchmarks/wildlife_mi.py`); mean over the runs [95% bootstrap CI], nats.",
-              "", "| behaviour | MINE | CLUB |", "|---|---|---|"]
+    lines += [
+        "Each PMIC-MADDPG run's final MINE (trained on D+) and CLUB (trained on D-), on transitions of "
+        "scripted joint behaviours (`benchmarks/wildlife_mi.py`); mean over the runs [95% bootstrap CI], nats.",
+        "",
+        "| behaviour | MINE | CLUB |",
+        "|---|---|---|",
+    ]
     for behaviour in behaviours:
         cells = {row["estimator"]: row for row in rows if row["behaviour"] == behaviour}
-        lines.append(f"| {behaviour} | " + " | ".join(
-            f"{float(cells[e]['mean']):.3f} [{float(cells[e]['ci_low']):.3f}, {float(cells[e]['ci_high']):.3f}]"
-            for e in ("MINE", "CLUB")) + " |")
+        lines.append(
+            f"| {behaviour} | "
+            + " | ".join(
+                f"{float(cells[e]['mean']):.3f} [{float(cells[e]['ci_low']):.3f}, {float(cells[e]['ci_high']):.3f}]"
+                for e in ("MINE", "CLUB")
+            )
+            + " |"
+        )
     picture = os.path.relpath(RESULTS / "wildlife_rescue" / "mi_by_behaviour.png", OUT.parent)
-    lines += ["", f"![MI by behaviour]({picture})", "",
-              "The paper's Fig. 1d shows MINE's estimate highest on the optimal behaviour. Here MINE is "
-              "trained on whatever D+ held at the end of a short run (the table above says which joint "
-              "behaviours the PMIC policies reached); the scripted full-force trajectories lie outside the state-action region it was "
-              "trained on, where its critic extrapolates (hence large negative lower bounds). Read this "
-              "table as a check of the pipeline, not as a reproduction of Fig. 1d.", ""]
+    lines += [
+        "",
+        f"![MI by behaviour]({picture})",
+        "",
+        "The paper's Fig. 1d shows MINE's estimate highest on the optimal behaviour. Here MINE is "
+        "trained on whatever D+ held at the end of a short run (the table above says which joint "
+        "behaviours the PMIC policies reached); the scripted full-force trajectories lie outside the "
+        "state-action region it was trained on, where its critic extrapolates (hence large negative "
+        "lower bounds). Read this table as a check of the pipeline, not as a reproduction of Fig. 1d.",
+        "",
+    ]
     if not current_defaults("wildlife_rescue"):
-        lines[-1:-1] = ["These runs' MINE had linear-output encoders (the old default). The default now ends each "
-                        "encoder in the Leaky ReLU, as the authors' code does, which keeps the critic from going far "
-                        "negative off its training data (`tests/test_estimators.py` measures it on inputs scaled "
-                        "x5); a rerun of this table waits for the Wildlife Rescue rerun.", ""]
+        lines[-1:-1] = [
+            "These runs' MINE had linear-output encoders (the old default). The default now ends each "
+            "encoder in the Leaky ReLU, as the authors' code does, which keeps the critic from going far "
+            "negative off its training data (`tests/test_estimators.py` measures it on inputs scaled "
+            "x5); a rerun of this table waits for the Wildlife Rescue rerun.",
+            "",
+        ]
     return lines
 
 
@@ -438,16 +570,25 @@ def time_section() -> list[str]:
         return lines + ["Not yet run: `python benchmarks/time_table.py`.", ""]
     rows = read_csv(path)
     paper = PAPER["time_table"]
-    lines += ["`python benchmarks/time_table.py` (runs alternate, median of the repeats, each run's own "
-              "training clock; nothing else running):", "",
-              "| env | MADDPG s/1000 | PMIC-MADDPG s/1000 | ratio | frames per run | repeats | torch threads |",
-              "|---|---|---|---|---|---|---|"]
+    lines += [
+        "`python benchmarks/time_table.py` (runs alternate, median of the repeats, each run's own "
+        "training clock; nothing else running):",
+        "",
+        "| env | MADDPG s/1000 | PMIC-MADDPG s/1000 | ratio | frames per run | repeats | torch threads |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for row in rows:
-        lines.append(f"| {row['env']} | {row['maddpg_s_per_1000']} | {row['pmic_maddpg_s_per_1000']} | "
-                     f"{row['ratio']}x | {row['frames_per_run']} | {row['repeats']} | {row['torch_threads']} |")
+        lines.append(
+            f"| {row['env']} | {row['maddpg_s_per_1000']} | {row['pmic_maddpg_s_per_1000']} | "
+            f"{row['ratio']}x | {row['frames_per_run']} | {row['repeats']} | {row['torch_threads']} |"
+        )
     ratio = paper["PMIC-MADDPG s/1000 steps"] / paper["MADDPG s/1000 steps"]
-    lines += ["", f"The paper, HalfCheetah 6x1: MADDPG {paper['MADDPG s/1000 steps']} s, PMIC-MADDPG "
-              f"{paper['PMIC-MADDPG s/1000 steps']} s per 1000 steps ({ratio:.2f}x), on its own hardware.", ""]
+    lines += [
+        "",
+        f"The paper, HalfCheetah 6x1: MADDPG {paper['MADDPG s/1000 steps']} s, PMIC-MADDPG "
+        f"{paper['PMIC-MADDPG s/1000 steps']} s per 1000 steps ({ratio:.2f}x), on its own hardware.",
+        "",
+    ]
     return lines
 
 
@@ -472,27 +613,36 @@ def main(argv: list[str] | None = None) -> None:
     ]
     shaping = {name: shaping_rows(name) for name in EXPERIMENTS}
     lines += experiment_section(
-        "wildlife_rescue", "Wildlife Rescue (the paper's Fig. 1c and 1e)",
+        "wildlife_rescue",
+        "Wildlife Rescue (the paper's Fig. 1c and 1e)",
         "Joint-behaviour columns: the fraction of each run's final evaluation episodes (32 deterministic "
         "episodes) that ended tiger/tiger, deer/deer, cat/cat or otherwise, mean over seeds [95% CI]. The "
         "paper reports PMIC-MADDPG reaching tiger/tiger most often and MADDPG settling on safer behaviours.",
-        shaping["wildlife_rescue"])
+        shaping["wildlife_rescue"],
+    )
     lines += mi_section()
-    lines += experiment_section("cooperative_navigation", "Cooperative Navigation", "",
-                                shaping["cooperative_navigation"])
+    lines += experiment_section(
+        "cooperative_navigation", "Cooperative Navigation", "", shaping["cooperative_navigation"]
+    )
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
     lines += experiment_section(
-        "exploration", "MADDPG's exploration noise on Predator-Prey, 3 predators",
+        "exploration",
+        "MADDPG's exploration noise on Predator-Prey, 3 predators",
         "The paper does not say how MADDPG explores; the authors' code uses one OU process scaled 0.3 -> 0 over "
         "25,000 episodes, which is our default (`exploration.noise=ou`). This table sets MADDPG with it (the "
         "predator_prey experiment's runs) beside MADDPG with the Gaussian schedule the project used before "
         "(`exploration.noise=gaussian exploration.annealing_frames=500000`, 3 seeds; the settings line above is "
-        "theirs).", shaping["exploration"])
+        "theirs).",
+        shaping["exploration"],
+    )
     lines += experiment_section(
-        "ablations", "Ablations on Cooperative Navigation",
+        "ablations",
+        "Ablations on Cooperative Navigation",
         "These ablations ran before the estimator-scale fixes (settings line above) and have not been rerun on "
         "the new defaults yet; their full-method and MADDPG rows are those of that older Cooperative Navigation "
-        "sweep (its final table, kept in `final.csv`).", shaping["ablations"])
+        "sweep (its final table, kept in `final.csv`).",
+        shaping["ablations"],
+    )
     lines += log_var_section(["wildlife_rescue", "cooperative_navigation", "predator_prey"])
     lines += time_section()
     lines += [

@@ -24,6 +24,7 @@ the logs, evaluations, checkpoints and resume. Configs: ``conf/config.yaml`` (sc
 ``torchrl_pmic/experiments/config.py``). A run writes its logs, checkpoints,
 ``learning_curve.png`` and ``summary.json`` into Hydra's run directory.
 """
+
 from __future__ import annotations
 
 import hydra
@@ -52,14 +53,23 @@ def main(cfg) -> None:
 
     # ---- MADDPG, the replay buffer D and PMIC (D+ and D-, MINE and CLUB, the reward transform on D)
     maddpg = build_maddpg(env, cfg)
-    replay, pmic = build_replay_and_pmic(env, cfg, action_key=("agents", "action"),
-                                         reward_key=("next", "agents", "reward"))
+    replay, pmic = build_replay_and_pmic(
+        env, cfg, action_key=("agents", "action"), reward_key=("next", "agents", "reward")
+    )
 
     # ---- logs, evaluation, checkpoints; with resume=, the state of the run we continue
-    run = Run(cfg, HydraConfig.get().runtime.output_dir, name="maddpg_pmic",
-              stateful={**maddpg.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
-              replay=replay, eval_env=eval_env, eval_policy=maddpg.policy, reward_key=("next", "agents", "reward"),
-              title=f"{'PMIC-MADDPG' if cfg.pmic.enabled else 'MADDPG'} on {cfg.env.name}", pmic=pmic)
+    run = Run(
+        cfg,
+        HydraConfig.get().runtime.output_dir,
+        name="maddpg_pmic",
+        stateful={**maddpg.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
+        replay=replay,
+        eval_env=eval_env,
+        eval_policy=maddpg.policy,
+        reward_key=("next", "agents", "reward"),
+        title=f"{'PMIC-MADDPG' if cfg.pmic.enabled else 'MADDPG'} on {cfg.env.name}",
+        pmic=pmic,
+    )
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update

@@ -15,6 +15,7 @@ sampled batches, exactly as in ``maddpg_pmic.py``. MASAC is built in one call
 (``conf/masac_pmic.yaml``, schema ``MASACExperimentConfig``: no ``exploration`` node,
 SAC explores with its stochastic policy).
 """
+
 from __future__ import annotations
 
 import hydra
@@ -40,13 +41,21 @@ def main(cfg) -> None:
 
     # ---- MASAC, the replay buffer D and PMIC
     masac = build_masac(env, cfg)
-    replay, pmic = build_replay_and_pmic(env, cfg, action_key=("agents", "action"),
-                                         reward_key=("next", "agents", "reward"))
+    replay, pmic = build_replay_and_pmic(
+        env, cfg, action_key=("agents", "action"), reward_key=("next", "agents", "reward")
+    )
 
-    run = Run(cfg, HydraConfig.get().runtime.output_dir, name="masac_pmic",
-              stateful={**masac.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
-              replay=replay, eval_env=eval_env, eval_policy=masac.policy,
-              title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}", pmic=pmic)
+    run = Run(
+        cfg,
+        HydraConfig.get().runtime.output_dir,
+        name="masac_pmic",
+        stateful={**masac.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
+        replay=replay,
+        eval_env=eval_env,
+        eval_policy=masac.policy,
+        title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}",
+        pmic=pmic,
+    )
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update

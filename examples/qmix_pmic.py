@@ -20,6 +20,7 @@ built as in the MADDPG example: ``conf/qmix_pmic.yaml`` uses its ``env/`` and
 ``logger/`` groups (schema: ``QMIXExperimentConfig``, which has no ``exploration`` node
 and no ``train.actor_lr``: QMIX's learning rate is ``qmix.lr``).
 """
+
 from __future__ import annotations
 
 import hydra
@@ -46,19 +47,33 @@ def main(cfg) -> None:
         except TypeError as err:  # a factory without a discrete variant (MA-MuJoCo)
             raise ValueError(f"env={cfg.env.name} has no discrete-action variant, which QMIX needs ({err})") from None
         if not isinstance(env.full_action_spec["agents", "action"], Categorical):
-            raise ValueError(f"env={cfg.env.name} has {type(env.full_action_spec['agents', 'action']).__name__} "
-                             f"actions; QMIX needs Categorical (discrete) ones")
+            raise ValueError(
+                f"env={cfg.env.name} has {type(env.full_action_spec['agents', 'action']).__name__} "
+                f"actions; QMIX needs Categorical (discrete) ones"
+            )
     torch.manual_seed(cfg.seed)
 
     # ---- QMIX, the replay buffer D and PMIC (its estimators read the state and the one-hot joint action)
     qmix = build_qmix(env, cfg)
-    replay, pmic = build_replay_and_pmic(env, cfg, action_key=ACTION_ONE_HOT, reward_key=("next", "reward"),
-                                         action_sizes=[qmix.n_actions] * cfg.env.n_agents)
+    replay, pmic = build_replay_and_pmic(
+        env,
+        cfg,
+        action_key=ACTION_ONE_HOT,
+        reward_key=("next", "reward"),
+        action_sizes=[qmix.n_actions] * cfg.env.n_agents,
+    )
 
-    run = Run(cfg, HydraConfig.get().runtime.output_dir, name="qmix_pmic",
-              stateful={**qmix.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
-              replay=replay, eval_env=eval_env, eval_policy=qmix.policy,
-              title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}", pmic=pmic)
+    run = Run(
+        cfg,
+        HydraConfig.get().runtime.output_dir,
+        name="qmix_pmic",
+        stateful={**qmix.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
+        replay=replay,
+        eval_env=eval_env,
+        eval_policy=qmix.policy,
+        title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}",
+        pmic=pmic,
+    )
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update

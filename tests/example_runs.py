@@ -1,4 +1,5 @@
 """Running an example as a user does: a subprocess with tiny overrides, and its summary line."""
+
 import os
 import subprocess
 import sys
@@ -28,9 +29,18 @@ def run_example(tmp_path, example: str, *overrides, name="run", check=True, tiny
     run_dir = tmp_path / name
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}
     result = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / f"{example}.py"), *(TINY if tiny else []), *overrides,
-         f"hydra.run.dir={run_dir}"],
-        capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
+        [
+            sys.executable,
+            str(ROOT / "examples" / f"{example}.py"),
+            *(TINY if tiny else []),
+            *overrides,
+            f"hydra.run.dir={run_dir}",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=tmp_path,
     )
     if check:
         assert result.returncode == 0, result.stderr[-3000:]
@@ -40,4 +50,4 @@ def run_example(tmp_path, example: str, *overrides, name="run", check=True, tiny
 def summary(result) -> dict:
     """The ``summary: key=value ...`` line an example prints last, as a dict of strings."""
     line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
-    return dict(item.split("=", 1) for item in line[len("summary: "):].split(" "))
+    return dict(item.split("=", 1) for item in line[len("summary: ") :].split(" "))

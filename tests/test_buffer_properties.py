@@ -1,4 +1,5 @@
 """Du-PCB against a plain-Python model of the routing rule, on random batches (hypothesis)."""
+
 import math
 
 import pytest
@@ -9,7 +10,8 @@ from torchrl.data import LazyTensorStorage
 from torchrl_pmic import DualProgressiveReplayBuffer
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import assume, given, settings, strategies as st  # noqa: E402
+from hypothesis import assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 WINDOW, MIN_EPISODES = 5, 3
 
@@ -22,14 +24,21 @@ def collector_batches(draw):
         steps = draw(st.integers(0, 6))  # 0: an empty batch
         done = draw(st.lists(st.booleans(), min_size=envs * steps, max_size=envs * steps))
         reward = draw(st.lists(st.integers(-4, 4), min_size=envs * steps, max_size=envs * steps))
-        batches.append((torch.tensor(done).view(envs, steps), torch.tensor(reward, dtype=torch.float32).view(envs, steps)))
+        batches.append(
+            (torch.tensor(done).view(envs, steps), torch.tensor(reward, dtype=torch.float32).view(envs, steps))
+        )
     return batches
 
 
 def as_tensordict(done, reward):
     envs, steps = done.shape
     return TensorDict(
-        {"next": {"done": done.unsqueeze(-1), "agents": {"reward": reward.view(envs, steps, 1, 1).expand(envs, steps, 2, 1).clone()}}},
+        {
+            "next": {
+                "done": done.unsqueeze(-1),
+                "agents": {"reward": reward.view(envs, steps, 1, 1).expand(envs, steps, 2, 1).clone()},
+            }
+        },
         [envs, steps],
     )
 
@@ -62,8 +71,12 @@ def model_routing(batches):
 @given(collector_batches())
 def test_routing_matches_the_rule_and_loses_nothing(batches):
     rb = DualProgressiveReplayBuffer(
-        storage=LazyTensorStorage(10_000), batch_size=4, positive_capacity=1000,
-        negative_capacity=1000, window=WINDOW, min_window_episodes=MIN_EPISODES,
+        storage=LazyTensorStorage(10_000),
+        batch_size=4,
+        positive_capacity=1000,
+        negative_capacity=1000,
+        window=WINDOW,
+        min_window_episodes=MIN_EPISODES,
     )
     given_steps = 0
     for done, reward in batches:

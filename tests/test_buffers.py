@@ -1,4 +1,5 @@
 """Du-PCB routing rules, stitching, segments and checkpoint round trips."""
+
 import math
 
 import pytest

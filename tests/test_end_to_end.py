@@ -1,5 +1,6 @@
 """Smoke test: VMAS simple_spread + TorchRL collector + MADDPG (DDPGLoss, centralised
 critic) + DualProgressiveReplayBuffer + PMICRewardTransform + DualMILoss."""
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -76,7 +77,10 @@ def test_maddpg_with_pmic_runs_two_iterations():
     before = [p.detach().clone() for p in mi_loss.parameters()]
     frames_per_batch = NUM_ENVS * 2 * MAX_STEPS
     collector = Collector(
-        env, explore, frames_per_batch=frames_per_batch, total_frames=2 * frames_per_batch,
+        env,
+        explore,
+        frames_per_batch=frames_per_batch,
+        total_frames=2 * frames_per_batch,
         auto_register_policy_transforms=False,
     )
     for data in collector:
@@ -104,7 +108,9 @@ def test_transform_on_a_vmas_env_passes_check_env_specs():
     env = make_vmas()
     obs_dim = env.observation_spec["agents", "observation"].shape[-1]
     act_dim = env.full_action_spec_unbatched["agents", "action"].shape[-1]
-    t = PMICRewardTransform(MINE(N_AGENTS * obs_dim, N_AGENTS * act_dim), CLUB(N_AGENTS * obs_dim, N_AGENTS * act_dim), **GROUP_KEYS)
+    t = PMICRewardTransform(
+        MINE(N_AGENTS * obs_dim, N_AGENTS * act_dim), CLUB(N_AGENTS * obs_dim, N_AGENTS * act_dim), **GROUP_KEYS
+    )
     env = env.append_transform(t)
     check_env_specs(env)
     rollout = env.rollout(3)

@@ -1,4 +1,5 @@
 """torchrl_pmic.entries: the one missing-key error, joint entries, the one team reward."""
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -10,8 +11,9 @@ from torchrl_pmic.entries import joint_entry, missing_entry_error, read_entry, t
 
 def agents_td(batch=(4,), n_agents=3):
     reward = torch.randn(*batch, n_agents, 1)
-    return TensorDict({"next": {"agents": {"reward": reward}, "done": torch.zeros(*batch, 1, dtype=torch.bool)}},
-                      list(batch))
+    return TensorDict(
+        {"next": {"agents": {"reward": reward}, "done": torch.zeros(*batch, 1, dtype=torch.bool)}}, list(batch)
+    )
 
 
 def test_joint_entry_has_one_home_and_both_old_imports_work():
@@ -51,8 +53,9 @@ def test_team_reward_edge_cases():
     reward = torch.arange(4.0)
     assert torch.equal(team_reward(reward, batch_dims=1), reward)  # no per-sample dims: its own team reward
     assert team_reward(torch.zeros(0, 3, 1), batch_dims=1).shape == (0,)
-    assert torch.equal(team_reward(torch.ones(3, 2, dtype=torch.long), batch_dims=1, dtype=torch.float32),
-                       torch.ones(3))
+    assert torch.equal(
+        team_reward(torch.ones(3, 2, dtype=torch.long), batch_dims=1, dtype=torch.float32), torch.ones(3)
+    )
     assert torch.equal(team_reward(torch.ones(3, 2), batch_dims=1, reduction=lambda r: r.amax(-1)), torch.ones(3))
     with pytest.raises(ValueError, match="batch_dims"):
         team_reward(reward)

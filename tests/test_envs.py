@@ -1,4 +1,5 @@
 """torchrl_pmic.envs: the key contract every environment keeps."""
+
 import pytest
 import torch
 from torchrl.envs import check_env_specs
@@ -8,7 +9,9 @@ from torchrl_pmic.envs import ENVS, make_env
 pytest.importorskip("vmas")
 
 
-@pytest.mark.parametrize("name, num_envs", [("vmas_simple_spread", 4), ("mpe2_simple_spread", 1), ("mpe2_simple_spread", 2)])
+@pytest.mark.parametrize(
+    "name, num_envs", [("vmas_simple_spread", 4), ("mpe2_simple_spread", 1), ("mpe2_simple_spread", 2)]
+)
 def test_group_keys_specs_and_truncation(name, num_envs):
     if name.startswith("mpe2"):
         pytest.importorskip("mpe2")
@@ -54,7 +57,7 @@ def test_cooperative_navigation_pays_the_papers_reward():
     # agents 0 and 1 on the same spot (one colliding pair), agent 2 on landmark 2:
     # landmark 0 at distance 0, landmark 1 at distance sqrt(0.6^2 + 0.6^2) from the pair, not all occupied
     _place(env, agents=[[-0.6, 0.0], [-0.6, 0.0], [0.6, 0.0]], landmarks=landmarks)
-    nearest_to_1 = min(0.6 * 2 ** 0.5, (0.6**2 + 0.6**2) ** 0.5)
+    nearest_to_1 = min(0.6 * 2**0.5, (0.6**2 + 0.6**2) ** 0.5)
     expected = -(0.0 + nearest_to_1 + 0.0) - 1.0
     torch.testing.assert_close(scenario.reward(scenario.world.agents[0]), torch.full((2,), expected))
     # every agent gets the same team reward, and the env reports it under ("agents", "reward")

@@ -7,8 +7,8 @@ from torch import nn
 
 from torchrl_pmic.estimators import (
     CLUB,
-    CategoricalCLUB,
     MINE,
+    CategoricalCLUB,
     dv_per_sample,
     jsd_per_sample,
     marginal_log_mean_exp,
@@ -86,9 +86,7 @@ def test_mine_with_k_marginals_uses_groups_of_k_plus_one(bound):
     joint, marginal = grouped.critic_terms(state, action)
     # groups {0..3}, {4..7}, {8, 9, 0, 1} (the last one wraps around)
     groups = [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 0, 1]]
-    expected = torch.stack(
-        [scores[i, [j for j in g if j != i]] for g in groups for i in g][:10]
-    )
+    expected = torch.stack([scores[i, [j for j in g if j != i]] for g in groups for i in g][:10])
     torch.testing.assert_close(joint, scores.diagonal())
     torch.testing.assert_close(marginal, expected)
     per_sample = jsd_per_sample if bound == "jsd" else dv_per_sample

@@ -1,4 +1,5 @@
 """examples/maddpg_pmic.py as a user runs it: tiny overrides, a few seconds per run."""
+
 from pathlib import Path
 
 import pytest
@@ -10,8 +11,19 @@ pytest.importorskip("vmas")
 
 # the scalars a run logs (TorchRL's CSVLogger: one <name>.csv of "step,value" rows each)
 ALWAYS = ["eval/random_return", "eval/return", "train/return", "train/loss_actor", "train/loss_value", "perf/fps"]
-WITH_PMIC = ["train/mi_mine", "train/mi_club", "train/loss_mine", "train/loss_club", "train/pmic_bonus",
-             "train/club_log_var", "train/pmic_bonus_per_episode", "pmic/threshold", "pmic/positive_min_return", "pmic/positive_size", "pmic/negative_size"]
+WITH_PMIC = [
+    "train/mi_mine",
+    "train/mi_club",
+    "train/loss_mine",
+    "train/loss_club",
+    "train/pmic_bonus",
+    "train/club_log_var",
+    "train/pmic_bonus_per_episode",
+    "pmic/threshold",
+    "pmic/positive_min_return",
+    "pmic/positive_size",
+    "pmic/negative_size",
+]
 
 
 def run(tmp_path, *overrides, name="run", check=True):
@@ -73,7 +85,8 @@ def test_plain_maddpg_baseline(tmp_path):
     info = summary(result)
     assert info["pmic"] == "False" and "pmic_bonus_per_episode_last_fifth" not in info
     assert float(info["train_return_per_episode_last_fifth"]) == pytest.approx(
-        csv_rows(run_dir, "train/return")[800], abs=1e-4)
+        csv_rows(run_dir, "train/return")[800], abs=1e-4
+    )
     assert "note: " not in result.stdout and png_width(run_dir / "learning_curve.png") == 720
     assert set(ALWAYS) <= scalars(run_dir)
     assert not any(name.startswith("pmic/") or "mine" in name for name in scalars(run_dir))
@@ -81,24 +94,40 @@ def test_plain_maddpg_baseline(tmp_path):
 
 def test_pettingzoo_mpe2_env(tmp_path):
     pytest.importorskip("mpe2")
-    result, run_dir = run(tmp_path, "env=mpe2_simple_spread", "env.num_envs=2", "collector.frames_per_batch=100",
-                          "total_frames=400", "eval.interval_frames=400", "train.frames_per_update=50")
+    result, run_dir = run(
+        tmp_path,
+        "env=mpe2_simple_spread",
+        "env.num_envs=2",
+        "collector.frames_per_batch=100",
+        "total_frames=400",
+        "eval.interval_frames=400",
+        "train.frames_per_update=50",
+    )
     assert summary(result)["env"] == "mpe2_simple_spread"
     assert {"train/mi_mine", "train/mi_club"} <= scalars(run_dir)
 
 
-@pytest.mark.parametrize("env_option, name", [("cooperative_navigation", "cooperative_navigation"),
-                                              ("predator_prey_6", "predator_prey")])
+@pytest.mark.parametrize(
+    "env_option, name", [("cooperative_navigation", "cooperative_navigation"), ("predator_prey_6", "predator_prey")]
+)
 def test_the_papers_vmas_envs(tmp_path, env_option, name):
-    result, _ = run(tmp_path, f"env={env_option}", "env.num_envs=8", "collector.frames_per_batch=400",
-                    "total_frames=400")
+    result, _ = run(
+        tmp_path, f"env={env_option}", "env.num_envs=8", "collector.frames_per_batch=400", "total_frames=400"
+    )
     assert summary(result)["env"] == name
 
 
 def test_wildlife_rescue_reports_the_joint_behaviours(tmp_path):
-    result, run_dir = run(tmp_path, "env=wildlife_rescue", "env.num_envs=4", "collector.frames_per_batch=480",
-                          "train.frames_per_update=80", "eval.episodes=4", "eval.interval_frames=480",
-                          "total_frames=480")
+    result, run_dir = run(
+        tmp_path,
+        "env=wildlife_rescue",
+        "env.num_envs=4",
+        "collector.frames_per_batch=480",
+        "train.frames_per_update=80",
+        "eval.episodes=4",
+        "eval.interval_frames=480",
+        "total_frames=480",
+    )
     info = summary(result)
     fractions = [float(info[f"final_eval_{name}"]) for name in ("tiger_tiger", "deer_deer", "cat_cat", "other")]
     assert info["env"] == "wildlife_rescue" and sum(fractions) == pytest.approx(1.0)
@@ -108,9 +137,16 @@ def test_wildlife_rescue_reports_the_joint_behaviours(tmp_path):
 
 def test_mamujoco_halfcheetah_with_segments(tmp_path):
     pytest.importorskip("gymnasium_robotics")
-    result, run_dir = run(tmp_path, "env=halfcheetah_6x1", "env.num_envs=1", "collector.frames_per_batch=1000",
-                          "train.frames_per_update=100", "eval.episodes=1", "eval.interval_frames=1000",
-                          "total_frames=1000")
+    result, run_dir = run(
+        tmp_path,
+        "env=halfcheetah_6x1",
+        "env.num_envs=1",
+        "collector.frames_per_batch=1000",
+        "train.frames_per_update=100",
+        "eval.episodes=1",
+        "eval.interval_frames=1000",
+        "total_frames=1000",
+    )
     assert summary(result)["env"] == "halfcheetah_6x1"
     routed = (run_dir / "logs/maddpg_pmic/scalars/pmic/episodes_routed.csv").read_text().split(",")[-1]
     assert float(routed) == 20  # one 1000-step episode routed as twenty 50-step segments
@@ -141,8 +177,10 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
         ("train.batch_size=20000", "error: train.batch_size (20000) must not exceed the replay capacity"),
         ("collector.frames_per_batch=300", "error: collector.frames_per_batch (300) must be a multiple of"),
         ("threads=0", "error: threads must be >= 1 or null, got 0"),
-        ("total_frames=100", "error: total_frames (100) must be at least one collector batch "
-                             "(collector.frames_per_batch=400)"),
+        (
+            "total_frames=100",
+            "error: total_frames (100) must be at least one collector batch (collector.frames_per_batch=400)",
+        ),
         ("resume=no_such_run", "error: resume='no_such_run' holds no checkpoint"),
         ("pmic.warmup=0", "error: pmic.warmup is now pmic.warmup_transitions; set pmic.warmup_transitions=0 instead"),
         ("pmic.interval=2", "error: pmic.interval is now pmic.estimator_interval"),

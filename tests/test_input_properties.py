@@ -1,12 +1,14 @@
 """Bad or extreme input to the estimators and the transform (hypothesis): finite outputs or clear errors."""
+
 import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_pmic import CLUB, MINE, MINELoss, CLUBLoss, PMICRewardTransform
+from torchrl_pmic import CLUB, MINE, CLUBLoss, MINELoss, PMICRewardTransform
 
 pytest.importorskip("hypothesis")
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st
 
 S, A = 5, 3
 
@@ -50,8 +52,9 @@ def _batch(n=8):
 
 @settings(max_examples=30, deadline=None)
 @given(
-    fault=st.sampled_from(["missing_state", "missing_action", "missing_reward", "int_reward", "int_state",
-                           "wide_state", "narrow_action"]),
+    fault=st.sampled_from(
+        ["missing_state", "missing_action", "missing_reward", "int_reward", "int_state", "wide_state", "narrow_action"]
+    ),
 )
 def test_transform_refuses_bad_input_by_name(fault):
     transform = PMICRewardTransform(MINE(S, A), CLUB(S, A), reward_key=("next", "reward"))

@@ -1,4 +1,5 @@
 """The package's shape: the plugin stands alone, the runner wing is separate, no import cycles."""
+
 import ast
 import subprocess
 import sys
@@ -8,8 +9,21 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "torchrl_pmic"
 WING = "torchrl_pmic.experiments"
 #: what only the runner wing (and the env factories, lazily) may load
-OPTIONAL = ("hydra", "omegaconf", "tqdm", "matplotlib", "wandb", "vmas", "pettingzoo", "mpe2", "mujoco",
-            "gymnasium", "gymnasium_robotics", "submitit", "rliable")
+OPTIONAL = (
+    "hydra",
+    "omegaconf",
+    "tqdm",
+    "matplotlib",
+    "wandb",
+    "vmas",
+    "pettingzoo",
+    "mpe2",
+    "mujoco",
+    "gymnasium",
+    "gymnasium_robotics",
+    "submitit",
+    "rliable",
+)
 
 
 def module_name(path: Path) -> str:
@@ -37,10 +51,12 @@ def package_modules() -> dict[str, Path]:
 
 def test_import_torchrl_pmic_loads_no_optional_dependency_and_not_the_runner():
     # beyond what the parts of torchrl the plugin uses load themselves (tqdm; mujoco where installed)
-    code = ("import sys, torch, tensordict, torchrl.data, torchrl.envs, torchrl.modules, torchrl.objectives; "
-            "before = set(sys.modules); import torchrl_pmic; "
-            f"print(sorted(m for m in set(sys.modules) - before if m.split('.')[0] in {OPTIONAL!r} "
-            f"or m.startswith({WING!r})))")
+    code = (
+        "import sys, torch, tensordict, torchrl.data, torchrl.envs, torchrl.modules, torchrl.objectives; "
+        "before = set(sys.modules); import torchrl_pmic; "
+        f"print(sorted(m for m in set(sys.modules) - before if m.split('.')[0] in {OPTIONAL!r} "
+        f"or m.startswith({WING!r})))"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "[]"
 
@@ -58,13 +74,14 @@ def test_nothing_outside_the_wing_imports_it_or_what_only_it_may_use():
 
 def test_the_package_has_no_import_cycle():
     modules = package_modules()
-    graph = {name: {m for m in imports(path, top_level_only=True) if m in modules} - {name}
-             for name, path in modules.items()}
+    graph = {
+        name: {m for m in imports(path, top_level_only=True) if m in modules} - {name} for name, path in modules.items()
+    }
     done, active = set(), []
 
     def visit(name):
         if name in active:
-            raise AssertionError(f"import cycle: {' -> '.join(active[active.index(name):] + [name])}")
+            raise AssertionError(f"import cycle: {' -> '.join(active[active.index(name) :] + [name])}")
         if name in done:
             return
         active.append(name)
@@ -80,7 +97,11 @@ def test_the_package_has_no_import_cycle():
 def test_benchmarks_and_tests_import_the_package_not_each_other_by_path():
     benchmarks = {path.stem for path in (ROOT / "benchmarks").glob("*.py")}
     modules = package_modules()
-    for path in [*(ROOT / "benchmarks").glob("*.py"), *(ROOT / "tests").glob("*.py"), *(ROOT / "examples").glob("*.py")]:
+    for path in [
+        *(ROOT / "benchmarks").glob("*.py"),
+        *(ROOT / "tests").glob("*.py"),
+        *(ROOT / "examples").glob("*.py"),
+    ]:
         if path == Path(__file__):
             continue
         text = path.read_text()

@@ -7,8 +7,8 @@ from torch import nn
 
 from torchrl_pmic.estimators import (
     CLUB,
-    CategoricalCLUB,
     MINE,
+    CategoricalCLUB,
     dv_per_sample,
     marginal_log_mean_exp,
     split_scores,
@@ -241,8 +241,10 @@ def test_dual_loss_returns_all_keys_and_skips_an_absent_entry():
     for sub in (loss_fn.mine_loss, loss_fn.club_loss):
         assert sub.tensor_keys.state == ("agents", "observation")
     assert loss_fn.in_keys == [
-        ("positive", "agents", "observation"), ("positive", "agents", "action"),
-        ("negative", "agents", "observation"), ("negative", "agents", "action"),
+        ("positive", "agents", "observation"),
+        ("positive", "agents", "action"),
+        ("negative", "agents", "observation"),
+        ("negative", "agents", "action"),
     ]
     positive, negative = agents_batch(), agents_batch()
     out = loss_fn(dual(positive, negative))
@@ -356,7 +358,6 @@ def test_bounds_bracket_truth_in_higher_dimension(seed):
     lower = train_and_estimate(
         MINELoss(MINE(dim, dim, bound="dv")), dim, rho, steps=3000, batch=512, lr=2e-3, seed=seed
     )
-    upper = train_and_estimate(CLUBLoss(CLUB(dim, dim, log_var_bound=WIDE)), dim, rho, steps=1000, lr=3e-3,
-                               seed=seed)
+    upper = train_and_estimate(CLUBLoss(CLUB(dim, dim, log_var_bound=WIDE)), dim, rho, steps=1000, lr=3e-3, seed=seed)
     assert truth - 0.25 < lower < truth + 0.05
     assert upper > truth - 0.05

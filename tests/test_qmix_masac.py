@@ -1,4 +1,5 @@
 """examples/qmix_pmic.py and examples/masac_pmic.py as a user runs them, and their parts in process."""
+
 import math
 import re
 from pathlib import Path
@@ -30,23 +31,48 @@ def last_values(run_dir: Path, example: str, names) -> dict:
 
 
 # ---------------------------------------------------------------- QMIX
-@pytest.mark.parametrize("env_option, extra", [
-    ("vmas_simple_spread", []),
-    ("wildlife_rescue", ["env.num_envs=4", "collector.frames_per_batch=480", "train.frames_per_update=80",
-                         "eval.interval_frames=960"]),
-    ("predator_prey", []),
-    ("mpe2_simple_spread", ["env.num_envs=2", "collector.frames_per_batch=100", "train.frames_per_update=50",
-                            "eval.interval_frames=400"]),
-])
+@pytest.mark.parametrize(
+    "env_option, extra",
+    [
+        ("vmas_simple_spread", []),
+        (
+            "wildlife_rescue",
+            [
+                "env.num_envs=4",
+                "collector.frames_per_batch=480",
+                "train.frames_per_update=80",
+                "eval.interval_frames=960",
+            ],
+        ),
+        ("predator_prey", []),
+        (
+            "mpe2_simple_spread",
+            [
+                "env.num_envs=2",
+                "collector.frames_per_batch=100",
+                "train.frames_per_update=50",
+                "eval.interval_frames=400",
+            ],
+        ),
+    ],
+)
 def test_qmix_runs_on_every_discrete_env_with_finite_losses(tmp_path, env_option, extra):
     if env_option.startswith("mpe2"):
         pytest.importorskip("mpe2")
-    result, run_dir = run(tmp_path, "qmix_pmic", f"env={env_option}", *extra, "total_frames=960"
-                          if env_option == "wildlife_rescue" else "total_frames=800")
+    result, run_dir = run(
+        tmp_path,
+        "qmix_pmic",
+        f"env={env_option}",
+        *extra,
+        "total_frames=960" if env_option == "wildlife_rescue" else "total_frames=800",
+    )
     info = summary(result)
     assert info["pmic"] == "True" and info["mixer"] == "qmix"
-    values = last_values(run_dir, "qmix_pmic", ["train/loss", "train/loss_mine", "train/loss_club",
-                                                "train/mi_club", "train/pmic_bonus", "train/epsilon"])
+    values = last_values(
+        run_dir,
+        "qmix_pmic",
+        ["train/loss", "train/loss_mine", "train/loss_club", "train/mi_club", "train/pmic_bonus", "train/epsilon"],
+    )
     assert all(math.isfinite(v) for v in values.values()), values
     assert 0.05 <= values["train/epsilon"] < 1.0  # annealed from 1
 
@@ -58,12 +84,15 @@ def test_plain_qmix_and_vdn(tmp_path):
     assert not (run_dir / "logs/qmix_pmic/scalars/pmic").exists()
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["env=smacv2", "env.map=3s5z"], "error: env=smacv2 needs StarCraft II and smacv2: "),
-    (["env=halfcheetah_6x1"], "error: env=halfcheetah_6x1 has no discrete-action variant, which QMIX needs"),
-    (["qmix.mixer=qtran"], "error: qmix.mixer must be qmix or vdn, got 'qtran'"),
-    (["qmix.eps_end=0.5", "qmix.eps_init=0.2"], "error: need 0 <= qmix.eps_end <= qmix.eps_init <= 1"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["env=smacv2", "env.map=3s5z"], "error: env=smacv2 needs StarCraft II and smacv2: "),
+        (["env=halfcheetah_6x1"], "error: env=halfcheetah_6x1 has no discrete-action variant, which QMIX needs"),
+        (["qmix.mixer=qtran"], "error: qmix.mixer must be qmix or vdn, got 'qtran'"),
+        (["qmix.eps_end=0.5", "qmix.eps_init=0.2"], "error: need 0 <= qmix.eps_end <= qmix.eps_init <= 1"),
+    ],
+)
 def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
     result, _ = run(tmp_path, "qmix_pmic", *overrides, check=False, tiny=False)
     assert result.returncode != 0
@@ -71,19 +100,22 @@ def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
     assert len([line for line in result.stderr.splitlines() if line.startswith("error:")]) == 1
 
 
-@pytest.mark.parametrize("config_name, override, refused", [
-    ("config", "exploration.sigma_init=0.3", False),
-    ("config", "train.actor_lr=0.01", False),
-    ("qmix_pmic", "exploration.sigma_init=0.3", True),
-    ("qmix_pmic", "+exploration.sigma_end=0.1", True),
-    ("qmix_pmic", "model.share_actor_params=true", True),
-    ("qmix_pmic", "train.critic_lr=0.01", True),
-    ("qmix_pmic", "train.gamma=0.9", False),
-    ("qmix_pmic", "env=wildlife_rescue", False),  # its actor lr lives in conf/actor_critic/, which QMIX skips
-    ("masac_pmic", "exploration.annealing_frames=10", True),
-    ("masac_pmic", "train.target_actor=false", True),
-    ("masac_pmic", "train.actor_lr=0.01", False),
-])
+@pytest.mark.parametrize(
+    "config_name, override, refused",
+    [
+        ("config", "exploration.sigma_init=0.3", False),
+        ("config", "train.actor_lr=0.01", False),
+        ("qmix_pmic", "exploration.sigma_init=0.3", True),
+        ("qmix_pmic", "+exploration.sigma_end=0.1", True),
+        ("qmix_pmic", "model.share_actor_params=true", True),
+        ("qmix_pmic", "train.critic_lr=0.01", True),
+        ("qmix_pmic", "train.gamma=0.9", False),
+        ("qmix_pmic", "env=wildlife_rescue", False),  # its actor lr lives in conf/actor_critic/, which QMIX skips
+        ("masac_pmic", "exploration.annealing_frames=10", True),
+        ("masac_pmic", "train.target_actor=false", True),
+        ("masac_pmic", "train.actor_lr=0.01", False),
+    ],
+)
 def test_options_an_example_does_not_have_are_refused(config_name, override, refused):
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
@@ -124,8 +156,11 @@ def test_smac_weights_follow_the_map():
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        for map_name, (alpha, beta) in (("MMM2", (0.0001, 0.0001)), ("2s3z", (0.001, 0.1)),
-                                        ("10m_vs_11m", (0.01, 0.01))):
+        for map_name, (alpha, beta) in (
+            ("MMM2", (0.0001, 0.0001)),
+            ("2s3z", (0.001, 0.1)),
+            ("10m_vs_11m", (0.01, 0.01)),
+        ):
             cfg = compose("qmix_pmic", overrides=["env=smacv2", f"env.map={map_name}"])
             assert (cfg.pmic.alpha, cfg.pmic.beta) == (alpha, beta)
             assert (cfg.pmic.positive_capacity, cfg.pmic.negative_capacity, cfg.pmic.batch_size) == (500, 3000, 128)
@@ -150,12 +185,18 @@ def test_qmix_parts_train_the_q_network_and_both_estimators():
     env, _ = make_envs(cfg, continuous_actions=False)
     qmix = build_qmix(env, cfg)
     loss = qmix.loss
-    replay, pmic = build_replay_and_pmic(env, cfg, action_key=ACTION_ONE_HOT, reward_key=("next", "reward"),
-                                         action_sizes=[qmix.n_actions] * cfg.env.n_agents)
+    replay, pmic = build_replay_and_pmic(
+        env,
+        cfg,
+        action_key=ACTION_ONE_HOT,
+        reward_key=("next", "reward"),
+        action_sizes=[qmix.n_actions] * cfg.env.n_agents,
+    )
     mi_loss = pmic.mi_loss
     assert type(mi_loss.club_loss.club).__name__ == "CategoricalCLUB"
-    collector = Collector(env, qmix.policy_explore, frames_per_batch=400, total_frames=-1,
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        env, qmix.policy_explore, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False
+    )
     data = with_team_reward(next(iter(collector)))
     collector.shutdown()
     one_hot = data["agents", "action_one_hot"]
@@ -178,19 +219,40 @@ def test_qmix_parts_train_the_q_network_and_both_estimators():
 
 
 # ---------------------------------------------------------------- MASAC
-@pytest.mark.parametrize("env_option, extra", [
-    ("vmas_simple_spread", []),
-    ("wildlife_rescue", ["env.num_envs=4", "collector.frames_per_batch=480", "train.frames_per_update=80",
-                         "eval.interval_frames=960", "masac.num_qvalue_nets=1"]),
-])
+@pytest.mark.parametrize(
+    "env_option, extra",
+    [
+        ("vmas_simple_spread", []),
+        (
+            "wildlife_rescue",
+            [
+                "env.num_envs=4",
+                "collector.frames_per_batch=480",
+                "train.frames_per_update=80",
+                "eval.interval_frames=960",
+                "masac.num_qvalue_nets=1",
+            ],
+        ),
+    ],
+)
 def test_masac_runs_with_finite_losses(tmp_path, env_option, extra):
     total = "total_frames=960" if env_option == "wildlife_rescue" else "total_frames=800"
     result, run_dir = run(tmp_path, "masac_pmic", f"env={env_option}", *extra, total)
     info = summary(result)
     assert info["pmic"] == "True"
     assert info["num_qvalue_nets"] == ("1" if env_option == "wildlife_rescue" else "2")
-    values = last_values(run_dir, "masac_pmic", ["train/loss_actor", "train/loss_qvalue", "train/loss_alpha",
-                                                 "train/alpha", "train/loss_mine", "train/loss_club"])
+    values = last_values(
+        run_dir,
+        "masac_pmic",
+        [
+            "train/loss_actor",
+            "train/loss_qvalue",
+            "train/loss_alpha",
+            "train/alpha",
+            "train/loss_mine",
+            "train/loss_club",
+        ],
+    )
     assert all(math.isfinite(v) for v in values.values()), values
 
 
@@ -210,8 +272,9 @@ def test_masac_parts_train_actor_critic_and_estimators():
     assert loss.num_qvalue_nets == 1
     replay, pmic = build_replay_and_pmic(env, cfg)
     mi_loss = pmic.mi_loss
-    collector = Collector(env, masac.policy, frames_per_batch=400, total_frames=-1,
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        env, masac.policy, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False
+    )
     replay.extend(next(iter(collector)).reshape(-1))
     collector.shutdown()
     before = {n: p.detach().clone() for n, p in loss.named_parameters()}

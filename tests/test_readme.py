@@ -1,4 +1,5 @@
 """The README's "compose it in your own pipeline" example runs as written."""
+
 import re
 from pathlib import Path
 

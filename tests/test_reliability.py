@@ -1,5 +1,6 @@
 """A run that is killed resumes exactly; a kill while saving never breaks the latest checkpoint;
 the same seed gives the same logs."""
+
 import os
 import signal
 import subprocess
@@ -36,7 +37,10 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     process = subprocess.Popen(
         [sys.executable, str(EXAMPLE), *TINY, *schedule, f"hydra.run.dir={killed}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+        cwd=tmp_path,
     )
     deadline = time.monotonic() + 240
     while latest_frames(killed) < 1600 and process.poll() is None and time.monotonic() < deadline:
@@ -84,8 +88,12 @@ def test_a_kill_while_saving_leaves_a_loadable_latest_checkpoint(tmp_path):
     interrupted = 0
     for attempt, fraction in enumerate((0.2, 0.5, 0.8, 1.3)):
         directory = tmp_path / f"ckpt{attempt}"
-        process = subprocess.Popen([sys.executable, "-c", SAVER, str(directory)], stdout=subprocess.PIPE,
-                                   text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        process = subprocess.Popen(
+            [sys.executable, "-c", SAVER, str(directory)],
+            stdout=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "OMP_NUM_THREADS": "1"},
+        )
         line = ""
         while not line.startswith("first"):  # TorchRL logs to stdout too
             line = process.stdout.readline()

@@ -1,4 +1,5 @@
 """The runner's tools (torchrl_pmic.experiments): checkpoints, RNG capture, the curve, the noise schedule."""
+
 import random
 
 import pytest
@@ -75,8 +76,9 @@ def test_anneal_noise_matches_torchrl_step():
     from torchrl.modules import AdditiveGaussianModule
 
     spec = Bounded(-1.0, 1.0, shape=(2,))
-    ours, theirs = (AdditiveGaussianModule(spec, sigma_init=1.0, sigma_end=0.1, annealing_num_steps=1000)
-                    for _ in range(2))
+    ours, theirs = (
+        AdditiveGaussianModule(spec, sigma_init=1.0, sigma_end=0.1, annealing_num_steps=1000) for _ in range(2)
+    )
     done = 0
     for frames in (300, 300, 600):  # the last call hits the floor
         exploration.anneal_noise(ours, frames)

@@ -1,4 +1,5 @@
 """Seed sweeps through hydra-submitit-launcher, the aggregate and the results page on runs with known answers."""
+
 import csv
 import json
 import os
@@ -20,8 +21,12 @@ def _aggregate():
 
 def write_results(*argv) -> None:
     """``python benchmarks/write_results.py ARGV`` as a user runs it."""
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "write_results.py"), *argv],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
 
 
@@ -32,8 +37,11 @@ def _fake_run(folder: Path, overrides: list[str], returns: list[float], random_r
     scalars = folder / "logs" / "maddpg_pmic" / "scalars" / "eval"
     scalars.mkdir(parents=True)
     (scalars / "return.csv").write_text("".join(f"{100 * i},{value}\n" for i, value in enumerate(returns)))
-    summary = {"final_eval_return": returns[-1], "random_return": random_return,
-               **{f"final_eval_{key}": value for key, value in final.items()}}
+    summary = {
+        "final_eval_return": returns[-1],
+        "random_return": random_return,
+        **{f"final_eval_{key}": value for key, value in final.items()},
+    }
     (folder / "summary.json").write_text(json.dumps(summary))
 
 
@@ -41,10 +49,20 @@ def _fake_run(folder: Path, overrides: list[str], returns: list[float], random_r
 def sweep(tmp_path):
     """Two configurations of five seeds: constant curves of 1 (PMIC off), and seeds ending at 0..4 (on)."""
     for seed in range(5):
-        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=False", "hydra/launcher=local", "env=x"],
-                  [0.0, 1.0, 1.0], cat_cat=1.0, other=0.0)
-        _fake_run(tmp_path / str(5 + seed), [f"seed={seed}", "pmic.enabled=True", "env=x"],
-                  [0.0, float(seed), float(seed)], cat_cat=seed / 4, other=1 - seed / 4)
+        _fake_run(
+            tmp_path / str(seed),
+            [f"seed={seed}", "pmic.enabled=False", "hydra/launcher=local", "env=x"],
+            [0.0, 1.0, 1.0],
+            cat_cat=1.0,
+            other=0.0,
+        )
+        _fake_run(
+            tmp_path / str(5 + seed),
+            [f"seed={seed}", "pmic.enabled=True", "env=x"],
+            [0.0, float(seed), float(seed)],
+            cat_cat=seed / 4,
+            other=1 - seed / 4,
+        )
     return tmp_path
 
 
@@ -90,14 +108,29 @@ def test_a_local_sweep_of_two_seeds_runs_and_aggregates(tmp_path):
     pytest.importorskip("rliable")
     sweep_dir = tmp_path / "sweep"
     command = [
-        sys.executable, str(ROOT / "examples" / "maddpg_pmic.py"), "-m", "seed=0,1", "hydra/launcher=local",
-        "env.num_envs=4", "collector.frames_per_batch=200", "train.batch_size=64", "train.replay_size=2000",
-        "train.warmup_frames=0", "pmic.warmup_transitions=0", "pmic.positive_capacity=100", "pmic.negative_capacity=100",
-        "pmic.batch_size=64", "eval.episodes=2", "eval.interval_frames=200", "checkpoint.enabled=false",
-        "total_frames=400", f"hydra.sweep.dir={sweep_dir}",
+        sys.executable,
+        str(ROOT / "examples" / "maddpg_pmic.py"),
+        "-m",
+        "seed=0,1",
+        "hydra/launcher=local",
+        "env.num_envs=4",
+        "collector.frames_per_batch=200",
+        "train.batch_size=64",
+        "train.replay_size=2000",
+        "train.warmup_frames=0",
+        "pmic.warmup_transitions=0",
+        "pmic.positive_capacity=100",
+        "pmic.negative_capacity=100",
+        "pmic.batch_size=64",
+        "eval.episodes=2",
+        "eval.interval_frames=200",
+        "checkpoint.enabled=false",
+        "total_frames=400",
+        f"hydra.sweep.dir={sweep_dir}",
     ]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path,
-                            env={**os.environ, "HYDRA_FULL_ERROR": "1"})
+    result = subprocess.run(
+        command, capture_output=True, text=True, timeout=600, cwd=tmp_path, env={**os.environ, "HYDRA_FULL_ERROR": "1"}
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     summaries = sorted(sweep_dir.glob("*/summary.json"))
     assert len(summaries) == 2
@@ -112,9 +145,18 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     results = tmp_path / "results"
     experiment = results / "cooperative_navigation"
     _aggregate().main([str(sweep), "--out", str(experiment)])
-    (experiment / "experiment.json").write_text(json.dumps({
-        "frames_per_run": 300, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 60.0,
-        "commands": ["python benchmarks/reproduce.py cooperative_navigation"]}))
+    (experiment / "experiment.json").write_text(
+        json.dumps(
+            {
+                "frames_per_run": 300,
+                "seeds": "0,1,2,3,4",
+                "runs": 10,
+                "launcher": "local",
+                "wall_seconds": 60.0,
+                "commands": ["python benchmarks/reproduce.py cooperative_navigation"],
+            }
+        )
+    )
     page = tmp_path / "docs" / "RESULTS.md"
     write_results("--results", str(results), "--out", str(page))
     text = page.read_text()
@@ -133,7 +175,8 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         # PMIC's training logs: a bonus of -1 per step late in training (-2 early), 25-step episodes
         run = pp_sweep / str(5 + seed)
         (run / ".hydra" / "config.yaml").write_text(
-            "pmic:\n  enabled: true\n  beta: 0.1\nenv:\n  max_steps: 25\ncollector:\n  frames_per_batch: 3200\n")
+            "pmic:\n  enabled: true\n  beta: 0.1\nenv:\n  max_steps: 25\ncollector:\n  frames_per_batch: 3200\n"
+        )
         train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
         train.mkdir(parents=True)
         (train / "pmic_bonus.csv").write_text("0,-2.0\n50,-2.0\n90,-1.0\n100,-1.0\n")
@@ -143,14 +186,22 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         (train / "pmic_bonus_per_episode.csv").write_text(f"48000,{-1.0 - 0.1 * seed}\n99200,-2.0\n")
         (train / "mi_club.csv").write_text("48000,0.5\n99200,0.8\n")
     _aggregate().main([str(pp_sweep), "--out", str(results / "predator_prey")])
-    (results / "predator_prey" / "experiment.json").write_text(json.dumps({
-        "frames_per_run": 600, "seeds": "0,1,2,3,4", "runs": 10, "launcher": "local", "wall_seconds": 120.0,
-        "commands": ["python benchmarks/reproduce.py predator_prey"]}))
+    (results / "predator_prey" / "experiment.json").write_text(
+        json.dumps(
+            {
+                "frames_per_run": 600,
+                "seeds": "0,1,2,3,4",
+                "runs": 10,
+                "launcher": "local",
+                "wall_seconds": 120.0,
+                "commands": ["python benchmarks/reproduce.py predator_prey"],
+            }
+        )
+    )
     write_results("--results", str(results), "--out", str(page))
     text = page.read_text()
     assert "each run 300 or 600 frames (the tables above), 3 min of wall time for 2 experiments " in text
-    assert ("entirely above the random policy's mean: MADDPG on predator_prey, PMIC-MADDPG on predator_prey. "
-            in text)
+    assert "entirely above the random policy's mean: MADDPG on predator_prey, PMIC-MADDPG on predator_prey. " in text
     assert "do not overlap: MADDPG vs PMIC-MADDPG on predator_prey." in text
     assert "No comparison is separated" not in text
     assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 | -0.90 | n/a | 0.80 |" in text  # last fifth of each CSV
@@ -160,5 +211,7 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     # CLUB's log-variance at fifths of the 600 frames: the logged value nearest to 120, 240, ... 600
     assert "| predator_prey | 5 | -0.500 | -0.500 | -0.900 | -0.900 | -0.900 |" in text
     # these fake runs' configs have no log_var_bound: made with the old defaults, and said so
-    assert "outweighs the training return over the last fifth of training: with the old defaults, PMIC-MADDPG " \
-           "on predator_prey (-25.0 against 4.0): there CLUB's log-variance range of (-5, 5)" in text
+    assert (
+        "outweighs the training return over the last fifth of training: with the old defaults, PMIC-MADDPG "
+        "on predator_prey (-25.0 against 4.0): there CLUB's log-variance range of (-5, 5)" in text
+    )

@@ -1,4 +1,5 @@
 """PMICRewardTransform: exact arithmetic, no grad, stored data untouched, warm-up, keys, key errors."""
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -50,24 +51,18 @@ def make_transform(alpha=0.5, beta=2.0, **kwargs):
 
 def test_exact_arithmetic_and_bonus_key():
     td = transitions()
-    expected_bonus = 0.5 * td["agents", "observation"].sum((-2, -1)) - 2.0 * td[
-        "agents", "action"
-    ].sum((-2, -1))
+    expected_bonus = 0.5 * td["agents", "observation"].sum((-2, -1)) - 2.0 * td["agents", "action"].sum((-2, -1))
     reward = td["next", "agents", "reward"].clone()
     out = make_transform()(td.clone())
     torch.testing.assert_close(out["next", "pmic_reward"], expected_bonus.unsqueeze(-1))
-    torch.testing.assert_close(
-        out["next", "agents", "reward"], reward + expected_bonus.view(B, 1, 1)
-    )
+    torch.testing.assert_close(out["next", "agents", "reward"], reward + expected_bonus.view(B, 1, 1))
 
 
 def test_team_reward_key():
     td = transitions(reward_key=("next", "reward"))
     t = make_transform(reward_key=("next", "reward"))
     out = t(td.clone())
-    torch.testing.assert_close(
-        out["next", "reward"], td["next", "reward"] + out["next", "pmic_reward"]
-    )
+    torch.testing.assert_close(out["next", "reward"], td["next", "reward"] + out["next", "pmic_reward"])
 
 
 def test_no_grad_reaches_the_estimators():
@@ -82,9 +77,7 @@ def test_alpha_beta_change_during_training_and_zero_weights():
     td = transitions()
     t.alpha, t.beta = 0.0, 1.0
     out = t(td.clone())
-    torch.testing.assert_close(
-        out["next", "pmic_reward"].squeeze(-1), -td["agents", "action"].sum((-2, -1))
-    )
+    torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), -td["agents", "action"].sum((-2, -1)))
     t.beta = 0.0
     assert (t(td.clone())["next", "pmic_reward"] == 0).all()
     with pytest.raises(ValueError, match="alpha must be >= 0"):
@@ -107,9 +100,7 @@ def test_stored_data_unchanged_on_a_replay_buffer():
 
 
 def test_works_inside_compose_on_a_buffer():
-    rb = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(100), batch_size=B, transform=Compose(make_transform())
-    )
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=B, transform=Compose(make_transform()))
     rb.extend(transitions(100))
     sample = rb.sample()
     assert sample["next", "pmic_reward"].shape == (B, 1)
@@ -128,9 +119,7 @@ def _episodes(n_episodes, length=5, offset=0.0):
 
 
 def test_warmup_on_a_dual_buffer():
-    rb = DualProgressiveReplayBuffer(
-        storage=LazyTensorStorage(1000), batch_size=B, positive_capacity=100
-    )
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(1000), batch_size=B, positive_capacity=100)
     t = make_transform(warmup=20)
     rb.append_transform(t)
     assert t.warmup_source is rb.positive
@@ -144,9 +133,7 @@ def test_warmup_on_a_dual_buffer():
 
 def test_warmup_attaches_through_constructor_and_compose():
     t = make_transform(warmup=7)
-    rb = DualProgressiveReplayBuffer(
-        storage=LazyTensorStorage(10), batch_size=2, transform=Compose(t)
-    )
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), batch_size=2, transform=Compose(t))
     assert t.warmup_source is rb.positive
 
 

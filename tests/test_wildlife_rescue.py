@@ -1,4 +1,5 @@
 """Wildlife Rescue: the paper's reward matrix cell by cell, the hold, the episode end, the outcome."""
+
 import itertools
 
 import pytest
@@ -99,7 +100,10 @@ def test_the_partner_can_join_for_hold_steps_after_the_first_catch(animal, delay
     arrivals.setdefault(3 + delay, {})[1] = animal
     steps = play(env, scenario, arrivals)
     second = animal if joined else NOTHING
-    assert torch.equal(steps["next", "agents", "info", "caught"][:, -1, :, 0], torch.tensor([[animal, second]] * 2, dtype=torch.float32))
+    assert torch.equal(
+        steps["next", "agents", "info", "caught"][:, -1, :, 0],
+        torch.tensor([[animal, second]] * 2, dtype=torch.float32),
+    )
     assert steps["next", "agents", "reward"][0, -1, 0].item() == REWARD_MATRIX[animal][second]
 
 
@@ -153,8 +157,10 @@ def _drive(env, scenario, targets, steps=T):
     return last
 
 
-@pytest.mark.parametrize("targets, reward", [((0, 0), 11.0), ((1, 1), 7.0), ((2, 2), 5.0), ((0, None), -30.0),
-                                             ((1, 2), 6.0), ((None, 1), -10.0)])
+@pytest.mark.parametrize(
+    "targets, reward",
+    [((0, 0), 11.0), ((1, 1), 7.0), ((2, 2), 5.0), ((0, None), -30.0), ((1, 2), 6.0), ((None, 1), -10.0)],
+)
 def test_scripted_joint_behaviours_earn_their_cell_by_moving(targets, reward):
     """Actions alone (no teleporting): heading for the animals from the random starts."""
     env, scenario = _env(num_envs=16)

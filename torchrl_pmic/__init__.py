@@ -1,4 +1,5 @@
 """torchrl-pmic: PMIC (Progressive Mutual Information Collaboration) for TorchRL."""
+
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.entries import joint_entry
 from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB

@@ -1,10 +1,12 @@
 """Du-PCB: the main replay buffer D with PMIC's positive and negative buffers."""
+
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Literal, cast
+from typing import Any, Literal, cast
 
 import torch
 from tensordict import TensorDictBase
@@ -127,13 +129,9 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}.")
         if not isinstance(min_window_episodes, int) or min_window_episodes < 1:
-            raise ValueError(
-                f"min_window_episodes must be a positive int, got {min_window_episodes!r}."
-            )
+            raise ValueError(f"min_window_episodes must be a positive int, got {min_window_episodes!r}.")
         if not callable(reward_reduction) and reward_reduction not in ("mean", "sum"):
-            raise ValueError(
-                f"reward_reduction must be 'mean', 'sum' or a callable, got {reward_reduction!r}."
-            )
+            raise ValueError(f"reward_reduction must be 'mean', 'sum' or a callable, got {reward_reduction!r}.")
         super().__init__(**kwargs)
         self.reward_key = reward_key
         self.done_key = done_key
@@ -208,14 +206,11 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         Returns D's write indices, as :meth:`TensorDictReplayBuffer.extend` does.
         """
         if not isinstance(tensordicts, TensorDictBase):
-            raise TypeError(
-                f"{type(self).__name__}.extend takes a TensorDict, got {type(tensordicts).__name__}."
-            )
+            raise TypeError(f"{type(self).__name__}.extend takes a TensorDict, got {type(tensordicts).__name__}.")
         batch = tensordicts
         if batch.batch_dims == 0:
             raise ValueError(
-                "DualProgressiveReplayBuffer.extend needs a batched tensordict "
-                "([envs, T] or [N]), got batch_size=[]."
+                "DualProgressiveReplayBuffer.extend needs a batched tensordict ([envs, T] or [N]), got batch_size=[]."
             )
         if batch.batch_size.numel() == 0:
             return torch.zeros(0, dtype=torch.long)
@@ -248,7 +243,9 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     def _read(self, td: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
         return read_entry(
-            td, key, f"the {what} entry DualProgressiveReplayBuffer routes episodes by",
+            td,
+            key,
+            f"the {what} entry DualProgressiveReplayBuffer routes episodes by",
             hint=f"Set {what}_key=... to the right entry.",
         )
 

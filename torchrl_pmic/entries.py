@@ -5,6 +5,7 @@ missing entry always fails the same way (a :class:`KeyError` naming the key,
 what it is read for and the keys present), a multi-agent entry always becomes
 the same joint vector, and the team reward is defined once.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
@@ -78,9 +79,7 @@ def read_entry(tensordict: TensorDictBase, key: NestedKey, what: str, *, hint: s
     return value
 
 
-def joint_entry(
-    tensordict: TensorDictBase, key: NestedKey, *, floating: bool = True, what: str = "an input"
-) -> Tensor:
+def joint_entry(tensordict: TensorDictBase, key: NestedKey, *, floating: bool = True, what: str = "an input") -> Tensor:
     """Reads ``key`` and flattens every dimension after the batch dimensions into one.
 
     A multi-agent entry of shape ``[*batch_size, n_agents, dim]`` becomes the joint

@@ -8,9 +8,11 @@ ranges into one tensordict, so that routing many units costs a few gathers, not
 one tensordict slice per unit. :func:`stream_spans` flattens a batch and says
 which runs of it are which environment's (or trajectory's) steps.
 """
+
 from __future__ import annotations
 
-from typing import Any, Hashable, NamedTuple
+from collections.abc import Hashable
+from typing import NamedTuple
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -139,21 +141,15 @@ class EpisodeAssembler:
     """
 
     def __init__(self, segment_length: int | None = None) -> None:
-        if segment_length is not None and (
-            not isinstance(segment_length, int) or segment_length < 1
-        ):
-            raise ValueError(
-                f"segment_length must be a positive int or None, got {segment_length!r}."
-            )
+        if segment_length is not None and (not isinstance(segment_length, int) or segment_length < 1):
+            raise ValueError(f"segment_length must be a positive int or None, got {segment_length!r}.")
         self.segment_length = segment_length
         self._tails: TensorDictBase | None = None  # every held step, concatenated
         self._held: dict[Hashable, _PendingSteps] = {}  # stream -> its ranges in _tails
 
     def pending_lengths(self) -> dict[Hashable, int]:
         """Steps held per stream, waiting for their episode (or segment) to end."""
-        return {
-            stream: sum(b - a for a, b in held.ranges) for stream, held in self._held.items()
-        }
+        return {stream: sum(b - a for a, b in held.ranges) for stream, held in self._held.items()}
 
     def plan(
         self,
@@ -171,9 +167,7 @@ class EpisodeAssembler:
         offset = 0 if self._tails is None else len(self._tails)
         data = flat if self._tails is None else torch.cat([self._tails, flat])
         done_at = done.nonzero().squeeze(-1).tolist()
-        cumulative = torch.cat(
-            [torch.zeros(1, dtype=torch.float64), team_reward.to(torch.float64).cumsum(0)]
-        ).tolist()
+        cumulative = torch.cat([torch.zeros(1, dtype=torch.float64), team_reward.to(torch.float64).cumsum(0)]).tolist()
         seg = self.segment_length
         still_held = dict(self._held)
         held_next: dict[Hashable, _PendingSteps] = {}

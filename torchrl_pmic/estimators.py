@@ -12,13 +12,14 @@ matrix (:func:`jsd_per_sample`, :func:`dv_per_sample`,
 :func:`marginal_log_mean_exp`), which the losses in :mod:`torchrl_pmic.objectives`
 reuse.
 """
+
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 
 import torch
-from torch import nn, Tensor
+from torch import Tensor, nn
 from torch.nn import functional as F
 
 __all__ = [
@@ -34,8 +35,9 @@ __all__ = [
 _LOG2 = math.log(2.0)
 
 
-def _mlp(in_dim: int, hidden_dim: int, out_dim: int, activation: type[nn.Module], *,
-         activate_output: bool = False) -> nn.Sequential:
+def _mlp(
+    in_dim: int, hidden_dim: int, out_dim: int, activation: type[nn.Module], *, activate_output: bool = False
+) -> nn.Sequential:
     layers = [nn.Linear(in_dim, hidden_dim), activation(), nn.Linear(hidden_dim, out_dim)]
     if activate_output:
         layers.append(activation())
@@ -79,8 +81,7 @@ def _leading_shape(owner: str, state: Tensor, action: Tensor, min_samples: int) 
 def _check_terms(joint: Tensor, marginal: Tensor, exclude_diagonal: bool) -> None:
     if joint.ndim != 1 or marginal.ndim != 2 or marginal.shape[0] != joint.shape[0]:
         raise ValueError(
-            f"`joint` must be [B] and `marginal` [B, M], got {tuple(joint.shape)} and "
-            f"{tuple(marginal.shape)}."
+            f"`joint` must be [B] and `marginal` [B, M], got {tuple(joint.shape)} and {tuple(marginal.shape)}."
         )
     if exclude_diagonal and marginal.shape[1] != marginal.shape[0]:
         raise ValueError(
@@ -313,8 +314,7 @@ class MINE(nn.Module):
         batch, group = state_embed.shape[0], self.marginals + 1
         if group > batch:
             raise ValueError(
-                f"MINE(marginals={self.marginals}) needs a batch of more than "
-                f"{self.marginals} samples, got {batch}."
+                f"MINE(marginals={self.marginals}) needs a batch of more than {self.marginals} samples, got {batch}."
             )
         # Groups of K + 1 consecutive samples; the last one wraps around to the start.
         n_groups = -(-batch // group)
@@ -521,13 +521,9 @@ class CategoricalCLUB(nn.Module):
                 raise ValueError("`n_agents` is required when `action_sizes` is an int.")
             action_sizes = [action_sizes] * _check_positive_int("n_agents", n_agents)
         elif not isinstance(action_sizes, Sequence) or len(action_sizes) == 0:
-            raise TypeError(
-                f"`action_sizes` must be an int or a non-empty sequence of ints, got {action_sizes!r}."
-            )
+            raise TypeError(f"`action_sizes` must be an int or a non-empty sequence of ints, got {action_sizes!r}.")
         elif n_agents is not None and n_agents != len(action_sizes):
-            raise ValueError(
-                f"`n_agents`={n_agents} does not match len(action_sizes)={len(action_sizes)}."
-            )
+            raise ValueError(f"`n_agents`={n_agents} does not match len(action_sizes)={len(action_sizes)}.")
         self.action_sizes = tuple(_check_positive_int("action_sizes[i]", n) for n in action_sizes)
         self.n_agents = len(self.action_sizes)
         self.action_dim = sum(self.action_sizes)

@@ -9,6 +9,7 @@ one call. Every loss reads a ``"state"`` and an ``"action"`` entry (configurable
 with ``set_keys``); multi-agent entries such as ``("agents", "observation")`` are
 flattened into one joint vector per sample by :func:`~torchrl_pmic.entries.joint_entry`.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,7 +26,7 @@ from torch import Tensor
 from torchrl.objectives.common import LossModule
 
 from torchrl_pmic.entries import joint_entry  # re-exported: it lived here before
-from torchrl_pmic.estimators import CLUB, CategoricalCLUB, MINE
+from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
 
 __all__ = ["joint_entry", "MINELoss", "CLUBLoss", "DualMILoss"]
 
@@ -87,7 +88,9 @@ class _EstimatorLoss(LossModule):
             tensordict, self.tensor_keys.state, what=f"the state {name} reads (set_keys(state=...))"
         ).detach()
         action = joint_entry(
-            tensordict, self.tensor_keys.action, floating=floating_action,
+            tensordict,
+            self.tensor_keys.action,
+            floating=floating_action,
             what=f"the action {name} reads (set_keys(action=...))",
         ).detach()
         return state, action
@@ -205,9 +208,7 @@ class CLUBLoss(_EstimatorLoss):
     def __init__(self, club: CLUB | CategoricalCLUB):
         super().__init__()
         if not isinstance(club, (CLUB, CategoricalCLUB)):
-            raise TypeError(
-                f"`club` must be a CLUB or CategoricalCLUB estimator, got {type(club).__name__}."
-            )
+            raise TypeError(f"`club` must be a CLUB or CategoricalCLUB estimator, got {type(club).__name__}.")
         self.club = club
         if isinstance(club, CategoricalCLUB):  # no variance to report
             self.out_keys = ["loss_club", "mi_club"]
@@ -319,9 +320,7 @@ class DualMILoss(_EstimatorLoss):
             positive = None if positive is _ABSENT else positive
             negative = None if negative_td is _ABSENT else negative_td
             if positive is None and negative is None:
-                raise ValueError(
-                    "DualMILoss needs at least one of `positive_td` and `negative_td`, got two None."
-                )
+                raise ValueError("DualMILoss needs at least one of `positive_td` and `negative_td`, got two None.")
         for side, batch in (("positive", positive), ("negative", negative)):
             if batch is not None and not isinstance(batch, TensorDictBase):
                 raise TypeError(f"DualMILoss's {side} batch must be a tensordict, got {type(batch).__name__}.")

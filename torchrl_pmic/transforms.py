@@ -1,4 +1,5 @@
 """The PMIC reward: r + alpha * MINE(s, u) - beta * CLUB(s, u), as a TorchRL transform."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence, Sized
@@ -218,9 +219,7 @@ class PMICRewardTransform(Transform):
         """
         unknown = set(kwargs) - set(self._AcceptedKeys._fields)
         if unknown:
-            raise ValueError(
-                f"{sorted(unknown)} not accepted: the keys are {list(self._AcceptedKeys._fields)}."
-            )
+            raise ValueError(f"{sorted(unknown)} not accepted: the keys are {list(self._AcceptedKeys._fields)}.")
         defaults = self._AcceptedKeys()
         changes = {name: getattr(defaults, name) if key is None else key for name, key in kwargs.items()}
         self.tensor_keys = self.tensor_keys._replace(**changes)
@@ -301,9 +300,7 @@ class PMICRewardTransform(Transform):
     @warmup_source.setter
     def warmup_source(self, source: Sized | None) -> None:
         if source is not None and not hasattr(source, "__len__"):
-            raise TypeError(
-                f"warmup_source must have a len() (a replay buffer, say), got {type(source).__name__}."
-            )
+            raise TypeError(f"warmup_source must have a len() (a replay buffer, say), got {type(source).__name__}.")
         self.__dict__["_warmup_source"] = source  # not a submodule, even if it is one
 
     @property
@@ -333,9 +330,7 @@ class PMICRewardTransform(Transform):
             target, reward_key, "the reward PMICRewardTransform shapes", hint="Set reward_key=... to the right entry."
         )
         if not reward.is_floating_point():
-            raise TypeError(
-                f"The reward at {reward_key!r} must be floating point, got {reward.dtype}."
-            )
+            raise TypeError(f"The reward at {reward_key!r} must be floating point, got {reward.dtype}.")
         if self.active and (self.alpha or self.beta):
             bonus = self.bonus(source)
         else:
@@ -355,9 +350,7 @@ class PMICRewardTransform(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         """The environment path: state and action at t, reward of the step's output."""
-        return self._add_bonus(
-            tensordict, next_tensordict, _strip_next(self.reward_key), _strip_next(self.bonus_key)
-        )
+        return self._add_bonus(tensordict, next_tensordict, _strip_next(self.reward_key), _strip_next(self.bonus_key))
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         # no step yet, no bonus; the entry exists so that every output matches the specs

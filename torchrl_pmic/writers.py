@@ -1,4 +1,5 @@
 """A replay-buffer writer that keeps the highest-return episodes (PMIC's positive buffer)."""
+
 from __future__ import annotations
 
 import heapq
@@ -72,9 +73,7 @@ class TopReturnWriter(Writer):
 
     def register_storage(self, storage) -> None:
         if storage.ndim != 1:
-            raise ValueError(
-                f"TopReturnWriter needs a one-dimensional storage, got ndim={storage.ndim}."
-            )
+            raise ValueError(f"TopReturnWriter needs a one-dimensional storage, got ndim={storage.ndim}.")
         super().register_storage(storage)
         self._slot_owner = torch.full((storage.max_size,), -1, dtype=torch.long)
 
@@ -105,7 +104,9 @@ class TopReturnWriter(Writer):
             )
         length = data.shape[0]
         rank = read_entry(
-            data, self.rank_key, "the episode return TopReturnWriter ranks episodes by",
+            data,
+            self.rank_key,
+            "the episode return TopReturnWriter ranks episodes by",
             hint="Set rank_key=... to the right entry.",
         )
         episode_return = float(rank.reshape(-1)[0])
@@ -203,6 +204,5 @@ class TopReturnWriter(Writer):
 
     def __repr__(self) -> str:
         return (
-            f"{type(self).__name__}(rank_key={self.rank_key!r}, episodes={len(self._heap)}, "
-            f"transitions={self._size})"
+            f"{type(self).__name__}(rank_key={self.rank_key!r}, episodes={len(self._heap)}, transitions={self._size})"
         )

@@ -7,6 +7,7 @@ Every env has one agent group, ``"agents"``, with ``("agents", "observation")``,
 Adding an environment is one factory function registered here plus one
 ``conf/env/<name>.yaml``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -15,8 +16,15 @@ from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter
 
 from torchrl_pmic.envs.common import GroupDoneTransform
 
-__all__ = ["ENVS", "EPISODE_METRICS", "GroupDoneTransform", "episode_metrics", "make_env", "make_vmas_env",
-           "register_env"]
+__all__ = [
+    "ENVS",
+    "EPISODE_METRICS",
+    "GroupDoneTransform",
+    "episode_metrics",
+    "make_env",
+    "make_vmas_env",
+    "register_env",
+]
 
 ENVS: dict[str, Callable[..., EnvBase]] = {}
 EPISODE_METRICS: dict[str, Callable] = {}
@@ -85,8 +93,7 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
     return ENVS[name](num_envs=num_envs, seed=seed, device=device, **kwargs)
 
 
-def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, continuous_actions=True,
-                  **scenario_kwargs):
+def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, continuous_actions=True, **scenario_kwargs):
     """A VMAS env that keeps this package's contract: truncation at ``max_steps``, group dones.
 
     Args:
@@ -107,8 +114,15 @@ def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, cont
     """
     from torchrl.envs.libs.vmas import VmasEnv
 
-    env = VmasEnv(scenario, num_envs=num_envs, continuous_actions=continuous_actions, seed=seed, device=device,
-                  n_agents=n_agents, **scenario_kwargs)
+    env = VmasEnv(
+        scenario,
+        num_envs=num_envs,
+        continuous_actions=continuous_actions,
+        seed=seed,
+        device=device,
+        n_agents=n_agents,
+        **scenario_kwargs,
+    )
     env = TransformedEnv(env, StepCounter(max_steps))
     env.append_transform(GroupDoneTransform("agents", n_agents=n_agents))
     return env
@@ -121,8 +135,9 @@ def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
     Built without VMAS's own ``max_steps`` (which VMAS reports as ``terminated``);
     :class:`~torchrl.envs.StepCounter` adds the limit as truncation instead.
     """
-    return make_vmas_env("simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
-                 max_steps=max_steps, **scenario)
+    return make_vmas_env(
+        "simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents, max_steps=max_steps, **scenario
+    )
 
 
 @register_env("cooperative_navigation")
@@ -131,8 +146,15 @@ def cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_ste
     :mod:`torchrl_pmic.envs.cooperative_navigation`), on VMAS."""
     from torchrl_pmic.envs.cooperative_navigation import CooperativeNavigation
 
-    return make_vmas_env(CooperativeNavigation(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
-                 max_steps=max_steps, **scenario)
+    return make_vmas_env(
+        CooperativeNavigation(),
+        num_envs=num_envs,
+        seed=seed,
+        device=device,
+        n_agents=n_agents,
+        max_steps=max_steps,
+        **scenario,
+    )
 
 
 @register_env("predator_prey")
@@ -141,8 +163,9 @@ def predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int =
     learning predators, one scripted prey, partial observation, +10 per contact; on VMAS."""
     from torchrl_pmic.envs.predator_prey import PredatorPrey
 
-    return make_vmas_env(PredatorPrey(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
-                         max_steps=max_steps, **scenario)
+    return make_vmas_env(
+        PredatorPrey(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents, max_steps=max_steps, **scenario
+    )
 
 
 @register_env("wildlife_rescue", metrics=_wildlife_behaviours)
@@ -152,8 +175,16 @@ def wildlife_rescue(*, num_envs, seed, device, n_agents: int = 2, max_steps: int
     ``T = max_steps = 60``; on VMAS. The final step is a termination (the game is over)."""
     from torchrl_pmic.envs.wildlife_rescue import WildlifeRescue
 
-    return make_vmas_env(WildlifeRescue(), num_envs=num_envs, seed=seed, device=device, n_agents=n_agents,
-                         max_steps=max_steps, episode_length=max_steps, **scenario)
+    return make_vmas_env(
+        WildlifeRescue(),
+        num_envs=num_envs,
+        seed=seed,
+        device=device,
+        n_agents=n_agents,
+        max_steps=max_steps,
+        episode_length=max_steps,
+        **scenario,
+    )
 
 
 def _halfcheetah(agent_conf, *, num_envs, seed, device, n_agents=None, max_steps: int = 1000, agent_obsk: int = 0):
@@ -162,11 +193,18 @@ def _halfcheetah(agent_conf, *, num_envs, seed, device, n_agents=None, max_steps
     if num_envs == 1:
         env = halfcheetah(agent_conf, seed=seed, device=device, agent_obsk=agent_obsk)
     else:
-        env = SerialEnv(num_envs, [lambda i=i: halfcheetah(agent_conf, seed=seed + i, device=device,
-                                                           agent_obsk=agent_obsk) for i in range(num_envs)])
+        env = SerialEnv(
+            num_envs,
+            [
+                lambda i=i: halfcheetah(agent_conf, seed=seed + i, device=device, agent_obsk=agent_obsk)
+                for i in range(num_envs)
+            ],
+        )
     if n_agents is not None and env.full_action_spec["agents", "action"].shape[-2] != n_agents:
-        raise ValueError(f"HalfCheetah {agent_conf} has {env.full_action_spec['agents', 'action'].shape[-2]} "
-                         f"agents, got n_agents={n_agents}.")
+        raise ValueError(
+            f"HalfCheetah {agent_conf} has {env.full_action_spec['agents', 'action'].shape[-2]} "
+            f"agents, got n_agents={n_agents}."
+        )
     # MaMuJoCo speaks float64; MuJoCo's own limit (1000 steps) is a truncation already, and
     # the counter enforces max_steps too.
     return TransformedEnv(env, Compose(DoubleToFloat(), StepCounter(max_steps)))
@@ -185,8 +223,9 @@ def halfcheetah_6x1(*, num_envs, seed, device, **kwargs):
 
 
 @register_env("mpe2_simple_spread")
-def mpe2_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25,
-                       continuous_actions: bool = True, **kwargs):
+def mpe2_simple_spread(
+    *, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, continuous_actions: bool = True, **kwargs
+):
     """PettingZoo MPE simple_spread (the ``mpe2`` package) through ``PettingZooWrapper``.
 
     One group ``"agents"``; the global ``"state"`` is the env's own. ``num_envs > 1``
@@ -230,8 +269,17 @@ def _starcraft_missing() -> str | None:
 
 
 @register_env("smacv2")
-def smacv2(*, num_envs, seed, device, map: str | None = None, n_agents=None, max_steps=None,
-           continuous_actions: bool = False, **kwargs):
+def smacv2(
+    *,
+    num_envs,
+    seed,
+    device,
+    map: str | None = None,
+    n_agents=None,
+    max_steps=None,
+    continuous_actions: bool = False,
+    **kwargs,
+):
     """SMACv2 through TorchRL's ``SMACv2Env`` (discrete actions, for QMIX).
 
     Needs StarCraft II and the ``smacv2`` package, neither of which installs from PyPI;
@@ -246,8 +294,10 @@ def smacv2(*, num_envs, seed, device, map: str | None = None, n_agents=None, max
     from torchrl.envs.libs.smacv2 import SMACv2Env
 
     if num_envs != 1:
-        env = SerialEnv(num_envs, [lambda i=i: SMACv2Env(map_name=map, seed=seed + i, device=device, **kwargs)
-                                   for i in range(num_envs)])
+        env = SerialEnv(
+            num_envs,
+            [lambda i=i: SMACv2Env(map_name=map, seed=seed + i, device=device, **kwargs) for i in range(num_envs)],
+        )
     else:
         env = SMACv2Env(map_name=map, seed=seed, device=device, **kwargs)
     return TransformedEnv(env, StepCounter())

@@ -1,4 +1,5 @@
 """Pieces every environment factory shares."""
+
 from __future__ import annotations
 
 import torch

@@ -15,6 +15,7 @@ Choices the paper leaves open, kept as scenario parameters:
 - the world, the agents (radius 0.15) and the landmarks are VMAS simple_spread's,
   placed uniformly in [-1, 1]^2 at reset; episodes last ``max_steps`` (25) steps.
 """
+
 from __future__ import annotations
 
 import torch

@@ -10,6 +10,7 @@ keys that ``reset`` did not (``'NoneType' object does not support item
 assignment``); :class:`DropInfos` removes the per-agent infos, which the training
 loop does not use.
 """
+
 from __future__ import annotations
 
 from pettingzoo.utils.wrappers import BaseParallelWrapper
@@ -37,5 +38,6 @@ def halfcheetah(agent_conf: str, *, seed: int, device, agent_obsk: int = 0):
     from torchrl.envs.utils import MarlGroupMapType
 
     env = mamujoco_v1.parallel_env("HalfCheetah", agent_conf, agent_obsk=agent_obsk)
-    return PettingZooWrapper(DropInfos(env), group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
-                             return_state=True, seed=seed, device=device)
+    return PettingZooWrapper(
+        DropInfos(env), group_map=MarlGroupMapType.ALL_IN_ONE_GROUP, return_state=True, seed=seed, device=device
+    )

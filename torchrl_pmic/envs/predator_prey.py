@@ -20,6 +20,7 @@ Scenario kwargs (each a named choice the paper leaves open): ``n_agents`` (preda
 default 3), ``n_landmarks`` (2), ``view_radius`` (0.25), ``contact_reward`` (10.0),
 ``bound`` (1.0).
 """
+
 from __future__ import annotations
 
 import torch
@@ -54,16 +55,31 @@ class PredatorPrey(BaseScenario):
         ScenarioUtils.check_kwargs_consumed(kwargs, warn=False)
         world = World(batch_dim=batch_dim, device=device, x_semidim=None, y_semidim=None)
         for i in range(n_predators):
-            world.add_agent(Agent(name=f"agent_{i}", collide=True, shape=Sphere(radius=0.075),
-                                  u_multiplier=3.0, max_speed=1.0, color=Color.RED))
+            world.add_agent(
+                Agent(
+                    name=f"agent_{i}",
+                    collide=True,
+                    shape=Sphere(radius=0.075),
+                    u_multiplier=3.0,
+                    max_speed=1.0,
+                    color=Color.RED,
+                )
+            )
         bound = self.bound
-        self.prey = Agent(name="prey", collide=True, shape=Sphere(radius=0.05), u_multiplier=4.0,
-                          max_speed=1.3, color=Color.GREEN,
-                          action_script=lambda agent, w: _flee(agent, w, bound))
+        self.prey = Agent(
+            name="prey",
+            collide=True,
+            shape=Sphere(radius=0.05),
+            u_multiplier=4.0,
+            max_speed=1.3,
+            color=Color.GREEN,
+            action_script=lambda agent, w: _flee(agent, w, bound),
+        )
         world.add_agent(self.prey)
         for i in range(n_landmarks):
-            world.add_landmark(Landmark(name=f"landmark_{i}", collide=True, shape=Sphere(radius=0.2),
-                                        color=Color.BLACK))
+            world.add_landmark(
+                Landmark(name=f"landmark_{i}", collide=True, shape=Sphere(radius=0.2), color=Color.BLACK)
+            )
         return world
 
     @property

@@ -54,6 +54,7 @@ both agents to commit, and mis-coordination is punished:
 Actions are continuous forces by default; ``continuous_actions=False`` (a kwarg of
 :func:`torchrl_pmic.envs.make_env`) gives VMAS's five discrete moves, for QMIX.
 """
+
 from __future__ import annotations
 
 import torch
@@ -89,8 +90,9 @@ def joint_behaviour(caught: torch.Tensor) -> torch.Tensor:
     if caught.shape[-1] == 1:
         caught = caught.squeeze(-1)
     if caught.shape[-1] != 2:
-        raise ValueError(f"joint_behaviour expects the two agents' outcomes on the last dimension, got shape "
-                         f"{tuple(caught.shape)}.")
+        raise ValueError(
+            f"joint_behaviour expects the two agents' outcomes on the last dimension, got shape {tuple(caught.shape)}."
+        )
     caught = caught.long()
     same_animal = (caught[..., 0] == caught[..., 1]) & (caught[..., 0] != NOTHING)
     return torch.where(same_animal, caught[..., 0], torch.full_like(caught[..., 0], len(BEHAVIOURS) - 1))
@@ -145,30 +147,42 @@ class WildlifeRescue(BaseScenario):
     def make_world(self, batch_dim: int, device: torch.device, **kwargs):
         n_agents = kwargs.pop("n_agents", 2)
         if n_agents != 2:
-            raise ValueError(f"Wildlife Rescue has exactly 2 agents (its reward matrix is 4x4), got n_agents={n_agents}.")
+            raise ValueError(
+                f"Wildlife Rescue has exactly 2 agents (its reward matrix is 4x4), got n_agents={n_agents}."
+            )
         self.episode_length = kwargs.pop("episode_length", 60)
         self.hold_steps = kwargs.pop("hold_steps", 8)
         self.catch_radius = kwargs.pop("catch_radius", 0.12)
         self.start_position = kwargs.pop("start_position", (0.0, -0.8))
         self.start_spread = kwargs.pop("start_spread", 0.1)
         self.agent_force = kwargs.pop("agent_force", 2.0)
-        positions = {name: kwargs.pop(f"{name}_position", default)
-                     for name, default in zip(ANIMALS, ((0.0, 0.45), (0.45, -0.35), (-0.3, -0.6)))}
+        positions = {
+            name: kwargs.pop(f"{name}_position", default)
+            for name, default in zip(ANIMALS, ((0.0, 0.45), (0.45, -0.35), (-0.3, -0.6)))
+        }
         self.position_jitter = kwargs.pop("position_jitter", 0.1)
         matrix = torch.as_tensor(kwargs.pop("reward_matrix", REWARD_MATRIX), dtype=torch.float32, device=device)
         ScenarioUtils.check_kwargs_consumed(kwargs, warn=False)
         if matrix.shape != (4, 4):
             raise ValueError(f"reward_matrix must be 4x4 (tiger, deer, cat, nothing), got shape {tuple(matrix.shape)}.")
         if self.episode_length < 1 or self.hold_steps < 0:
-            raise ValueError(f"need episode_length >= 1 and hold_steps >= 0, got {self.episode_length} and {self.hold_steps}.")
+            raise ValueError(
+                f"need episode_length >= 1 and hold_steps >= 0, got {self.episode_length} and {self.hold_steps}."
+            )
         self.reward_matrix = matrix
-        self.animal_positions = torch.tensor([positions[name] for name in ANIMALS], dtype=torch.float32,
-                                             device=device)
+        self.animal_positions = torch.tensor([positions[name] for name in ANIMALS], dtype=torch.float32, device=device)
 
         world = World(batch_dim=batch_dim, device=device, x_semidim=1.0, y_semidim=1.0)
         for i in range(n_agents):
-            world.add_agent(Agent(name=f"agent_{i}", collide=False, shape=Sphere(radius=0.05),
-                                  u_multiplier=self.agent_force, color=(Color.BLUE, Color.ORANGE)[i]))
+            world.add_agent(
+                Agent(
+                    name=f"agent_{i}",
+                    collide=False,
+                    shape=Sphere(radius=0.05),
+                    u_multiplier=self.agent_force,
+                    color=(Color.BLUE, Color.ORANGE)[i],
+                )
+            )
         for name, color in zip(ANIMALS, (Color.RED, Color.YELLOW, Color.GREEN)):
             world.add_landmark(Landmark(name=name, collide=False, shape=Sphere(radius=0.06), color=color))
         self.t = torch.zeros(batch_dim, dtype=torch.long, device=device)

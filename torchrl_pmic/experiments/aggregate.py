@@ -21,6 +21,7 @@ Writes into ``--out`` (default: the sweep folder):
   fractions) its mean over seeds with a 95 % bootstrap interval;
 - ``final.md``: the same table in Markdown, also printed.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -90,8 +91,16 @@ def curves(runs: dict[str, list[dict]], rng: np.random.Generator) -> list[dict]:
         for frame in sorted(common):
             values = np.array([run["returns"][run["frames"].tolist().index(frame)] for run in members])
             low, high = bootstrap_mean_interval(values, rng)
-            rows.append({"configuration": config, "frames": frame, "seeds": len(members),
-                         "mean": float(values.mean()), "ci_low": low, "ci_high": high})
+            rows.append(
+                {
+                    "configuration": config,
+                    "frames": frame,
+                    "seeds": len(members),
+                    "mean": float(values.mean()),
+                    "ci_low": low,
+                    "ci_high": high,
+                }
+            )
     return rows
 
 
@@ -109,17 +118,28 @@ def final_table(runs: dict[str, list[dict]], rng: np.random.Generator, seed: int
     points, intervals = rly.get_interval_estimates(scores, aggregates, reps=BOOTSTRAP_SAMPLES)
     table = []
     for config, members in runs.items():
-        row = {"configuration": config, "seeds": len(members),
-               "final_mean": float(points[config][0]), "final_mean_ci_low": float(intervals[config][0, 0]),
-               "final_mean_ci_high": float(intervals[config][1, 0]),
-               "final_iqm": float(points[config][1]), "final_iqm_ci_low": float(intervals[config][0, 1]),
-               "final_iqm_ci_high": float(intervals[config][1, 1])}
-        extra = sorted({key for run in members for key in run["summary"]
-                        if key.startswith("final_eval_") and key != "final_eval_return"})
+        row = {
+            "configuration": config,
+            "seeds": len(members),
+            "final_mean": float(points[config][0]),
+            "final_mean_ci_low": float(intervals[config][0, 0]),
+            "final_mean_ci_high": float(intervals[config][1, 0]),
+            "final_iqm": float(points[config][1]),
+            "final_iqm_ci_low": float(intervals[config][0, 1]),
+            "final_iqm_ci_high": float(intervals[config][1, 1]),
+        }
+        extra = sorted(
+            {
+                key
+                for run in members
+                for key in run["summary"]
+                if key.startswith("final_eval_") and key != "final_eval_return"
+            }
+        )
         for key in extra:
             values = np.array([run["summary"][key] for run in members], dtype=float)
             low, high = bootstrap_mean_interval(values, rng)
-            name = key[len("final_eval_"):]
+            name = key[len("final_eval_") :]
             row.update({name: float(values.mean()), f"{name}_ci_low": low, f"{name}_ci_high": high})
         table.append(row)
     return table
@@ -134,17 +154,27 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def markdown(table: list[dict]) -> str:
-    extra = [key for key in dict.fromkeys(k for row in table for k in row)
-             if key not in ("configuration", "seeds") and not key.startswith("final_") and not key.endswith("_ci_low")
-             and not key.endswith("_ci_high")]
+    extra = [
+        key
+        for key in dict.fromkeys(k for row in table for k in row)
+        if key not in ("configuration", "seeds")
+        and not key.startswith("final_")
+        and not key.endswith("_ci_low")
+        and not key.endswith("_ci_high")
+    ]
     header = ["configuration", "seeds", "final return: mean [95% CI]", "IQM [95% CI]", *extra]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in table:
-        cells = [row["configuration"], str(row["seeds"]),
-                 f"{row['final_mean']:.2f} [{row['final_mean_ci_low']:.2f}, {row['final_mean_ci_high']:.2f}]",
-                 f"{row['final_iqm']:.2f} [{row['final_iqm_ci_low']:.2f}, {row['final_iqm_ci_high']:.2f}]"]
-        cells += [f"{row[key]:.2f} [{row[f'{key}_ci_low']:.2f}, {row[f'{key}_ci_high']:.2f}]" if key in row else "-"
-                  for key in extra]
+        cells = [
+            row["configuration"],
+            str(row["seeds"]),
+            f"{row['final_mean']:.2f} [{row['final_mean_ci_low']:.2f}, {row['final_mean_ci_high']:.2f}]",
+            f"{row['final_iqm']:.2f} [{row['final_iqm_ci_low']:.2f}, {row['final_iqm_ci_high']:.2f}]",
+        ]
+        cells += [
+            f"{row[key]:.2f} [{row[f'{key}_ci_low']:.2f}, {row[f'{key}_ci_high']:.2f}]" if key in row else "-"
+            for key in extra
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -163,8 +193,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
         ax.fill_between(frames, [row["ci_low"] for row in mine], [row["ci_high"] for row in mine], alpha=0.25)
     ax.set_xlabel("frames")
     ax.set_ylabel("evaluation return")
-    ax.text(0.99, 0.99, "mean over seeds, 95% bootstrap band", transform=ax.transAxes, fontsize=7,
-            ha="right", va="top")
+    ax.text(0.99, 0.99, "mean over seeds, 95% bootstrap band", transform=ax.transAxes, fontsize=7, ha="right", va="top")
     ax.set_title(title)
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -1,4 +1,5 @@
 """Atomic checkpoints of a run's state and its replay buffers, and loading them safely."""
+
 from __future__ import annotations
 
 import os

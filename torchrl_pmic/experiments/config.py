@@ -10,6 +10,7 @@ The three examples share :class:`ExperimentConfig` (env, collector, PMIC, evalua
 logger, checkpoints) and add their algorithm's nodes: :class:`MADDPGExperimentConfig`,
 :class:`QMIXExperimentConfig`, :class:`MASACExperimentConfig`.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -19,11 +20,34 @@ from typing import Any, ClassVar, Optional
 
 from hydra.core.config_store import ConfigStore
 
-__all__ = ["ActorCriticModelConfig", "ActorCriticTrainConfig", "CLUBConfig", "CheckpointConfig", "CollectorConfig",
-           "EnvConfig", "EvalConfig", "ExperimentConfig", "ExplorationConfig", "LoggerConfig",
-           "MADDPGExperimentConfig", "MADDPGTrainConfig", "MASACConfig", "MASACExperimentConfig", "MINEConfig",
-           "ModelConfig", "Node", "PMICConfig", "QMIXConfig", "QMIXExperimentConfig", "TrainConfig",
-           "check_config", "errors_as_one_line", "load_run_config", "register_configs", "smac_weight"]
+__all__ = [
+    "ActorCriticModelConfig",
+    "ActorCriticTrainConfig",
+    "CLUBConfig",
+    "CheckpointConfig",
+    "CollectorConfig",
+    "EnvConfig",
+    "EvalConfig",
+    "ExperimentConfig",
+    "ExplorationConfig",
+    "LoggerConfig",
+    "MADDPGExperimentConfig",
+    "MADDPGTrainConfig",
+    "MASACConfig",
+    "MASACExperimentConfig",
+    "MINEConfig",
+    "ModelConfig",
+    "Node",
+    "PMICConfig",
+    "QMIXConfig",
+    "QMIXExperimentConfig",
+    "TrainConfig",
+    "check_config",
+    "errors_as_one_line",
+    "load_run_config",
+    "register_configs",
+    "smac_weight",
+]
 
 
 def _need(ok: bool, message: str) -> None:
@@ -61,8 +85,11 @@ class Node:
         name = (lambda key: f"{path}.{key}") if path else (lambda key: key)
         known = {option.name for option in fields(cls)}
         for key in node:  # Hydra's "+key=value" adds what the schema does not have
-            _need(key in known, f"{name(key)}: this example has no such option (its {path or 'config'} "
-                                f"is {cls.__name__}: {', '.join(sorted(known))})")
+            _need(
+                key in known,
+                f"{name(key)}: this example has no such option (its {path or 'config'} "
+                f"is {cls.__name__}: {', '.join(sorted(known))})",
+            )
         for old, new in cls.RENAMED.items():
             _need(node[old] is None, f"{name(old)} is now {name(new)}; set {name(new)}={node[old]} instead")
         for key in cls.AT_LEAST_ONE:
@@ -109,8 +136,10 @@ class ModelConfig(Node):
 
     @classmethod
     def check_more(cls, node, name) -> None:
-        _need(node.cells is None or (len(node.cells) >= 1 and min(node.cells) >= 1),
-              f"{name('cells')} must be a non-empty list of positive sizes or null, got {node.cells}")
+        _need(
+            node.cells is None or (len(node.cells) >= 1 and min(node.cells) >= 1),
+            f"{name('cells')} must be a non-empty list of positive sizes or null, got {node.cells}",
+        )
 
 
 @dataclass
@@ -142,9 +171,11 @@ class TrainConfig(Node):
     def check_more(cls, node, name) -> None:
         _need(0 < node.gamma <= 1, f"{name('gamma')} must be in (0, 1], got {node.gamma}")
         _need(0 < node.tau <= 1, f"{name('tau')} must be in (0, 1], got {node.tau}")
-        _need(node.batch_size <= node.replay_size,
-              f"{name('batch_size')} ({node.batch_size}) must not exceed the replay capacity "
-              f"{name('replay_size')} ({node.replay_size})")
+        _need(
+            node.batch_size <= node.replay_size,
+            f"{name('batch_size')} ({node.batch_size}) must not exceed the replay capacity "
+            f"{name('replay_size')} ({node.replay_size})",
+        )
 
 
 @dataclass
@@ -173,8 +204,10 @@ class MINEConfig(Node):
 
     @classmethod
     def check_more(cls, node, name) -> None:
-        _need(node.marginals is None or node.marginals >= 1,
-              f"{name('marginals')} must be >= 1 or null, got {node.marginals}")
+        _need(
+            node.marginals is None or node.marginals >= 1,
+            f"{name('marginals')} must be >= 1 or null, got {node.marginals}",
+        )
 
 
 @dataclass
@@ -214,8 +247,10 @@ class PMICConfig(Node):
 
     @classmethod
     def check_more(cls, node, name) -> None:
-        _need(node.segment_length is None or node.segment_length >= 1,
-              f"{name('segment_length')} must be >= 1 or null, got {node.segment_length}")
+        _need(
+            node.segment_length is None or node.segment_length >= 1,
+            f"{name('segment_length')} must be >= 1 or null, got {node.segment_length}",
+        )
 
 
 @dataclass
@@ -268,8 +303,9 @@ class ExplorationConfig(Node):
     @classmethod
     def check_more(cls, node, name) -> None:
         for init, end in (("ou_scale_init", "ou_scale_end"), ("sigma_init", "sigma_end")):
-            _need(0 <= node[end] <= node[init],
-                  f"need 0 <= {name(end)} <= {name(init)}, got {node[end]} and {node[init]}")
+            _need(
+                0 <= node[end] <= node[init], f"need 0 <= {name(end)} <= {name(init)}, got {node[end]} and {node[init]}"
+            )
 
 
 @dataclass
@@ -286,8 +322,10 @@ class QMIXConfig(Node):
 
     @classmethod
     def check_more(cls, node, name) -> None:
-        _need(0 <= node.eps_end <= node.eps_init <= 1,
-              f"need 0 <= {name('eps_end')} <= {name('eps_init')} <= 1, got {node.eps_end} and {node.eps_init}")
+        _need(
+            0 <= node.eps_end <= node.eps_init <= 1,
+            f"need 0 <= {name('eps_end')} <= {name('eps_init')} <= 1, got {node.eps_end} and {node.eps_init}",
+        )
         _need(node.lr > 0, f"{name('lr')} must be > 0, got {node.lr}")
 
 
@@ -331,18 +369,26 @@ class ExperimentConfig(Node):
 
         _need(node.threads is None or node.threads >= 1, f"threads must be >= 1 or null, got {node.threads}")
         fpb, env = node.collector.frames_per_batch, node.env
-        _need(fpb % env.num_envs == 0,
-              f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs ({env.num_envs})")
-        _need(fpb % node.train.frames_per_update == 0,
-              f"collector.frames_per_batch ({fpb}) must be a multiple of train.frames_per_update "
-              f"({node.train.frames_per_update})")
+        _need(
+            fpb % env.num_envs == 0,
+            f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs ({env.num_envs})",
+        )
+        _need(
+            fpb % node.train.frames_per_update == 0,
+            f"collector.frames_per_batch ({fpb}) must be a multiple of train.frames_per_update "
+            f"({node.train.frames_per_update})",
+        )
         episode_frames = env.num_envs * env.max_steps
-        _need(fpb % episode_frames == 0,
-              f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs * env.max_steps "
-              f"({episode_frames}), so that batches (and checkpoints) end on episode boundaries")
-        _need(node.total_frames >= fpb,
-              f"total_frames ({node.total_frames}) must be at least one collector batch "
-              f"(collector.frames_per_batch={fpb}): runs train in whole batches")
+        _need(
+            fpb % episode_frames == 0,
+            f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs * env.max_steps "
+            f"({episode_frames}), so that batches (and checkpoints) end on episode boundaries",
+        )
+        _need(
+            node.total_frames >= fpb,
+            f"total_frames ({node.total_frames}) must be at least one collector batch "
+            f"(collector.frames_per_batch={fpb}): runs train in whole batches",
+        )
         if node.resume is not None:
             try:
                 latest_checkpoint(node.resume)
@@ -454,15 +500,23 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] = None):
 
 
 #: The paper's alpha and beta for PMIC on SMAC (its table "Selection of alpha, beta on SMAC").
-SMAC_WEIGHTS = {"MMM2": (0.0001, 0.0001), "MMM": (0.0001, 0.001), "2s3z": (0.001, 0.1),
-                "3s_vs_5z": (0.001, 0.01), "3s5z": (0.001, 0.01), "10m_vs_11m": (0.01, 0.01)}
+SMAC_WEIGHTS = {
+    "MMM2": (0.0001, 0.0001),
+    "MMM": (0.0001, 0.001),
+    "2s3z": (0.001, 0.1),
+    "3s_vs_5z": (0.001, 0.01),
+    "3s5z": (0.001, 0.01),
+    "10m_vs_11m": (0.01, 0.01),
+}
 
 
 def smac_weight(map_name: str, which: str) -> float:
     """The paper's ``alpha`` or ``beta`` for a SMAC map (the ``smac_weight`` resolver of conf/env/smacv2.yaml)."""
     if map_name not in SMAC_WEIGHTS:
-        raise ValueError(f"env.map: the paper gives alpha and beta for {sorted(SMAC_WEIGHTS)}, got {map_name!r}; "
-                         f"set pmic.alpha and pmic.beta yourself for other maps.")
+        raise ValueError(
+            f"env.map: the paper gives alpha and beta for {sorted(SMAC_WEIGHTS)}, got {map_name!r}; "
+            f"set pmic.alpha and pmic.beta yourself for other maps."
+        )
     return SMAC_WEIGHTS[map_name][("alpha", "beta").index(which)]
 
 

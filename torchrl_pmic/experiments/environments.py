@@ -1,4 +1,5 @@
 """A run's environments and its collector, built from the config's ``env``, ``eval`` and ``collector`` nodes."""
+
 from __future__ import annotations
 
 __all__ = ["make_collector", "make_envs"]
@@ -25,8 +26,9 @@ def make_envs(cfg, **kwargs):
 
     from torchrl_pmic.envs import make_env
 
-    env_kwargs = dict(n_agents=cfg.env.n_agents, max_steps=cfg.env.max_steps, device=cfg.device,
-                      **cfg.env.kwargs, **kwargs)
+    env_kwargs = dict(
+        n_agents=cfg.env.n_agents, max_steps=cfg.env.max_steps, device=cfg.device, **cfg.env.kwargs, **kwargs
+    )
     if cfg.env.map is not None:
         env_kwargs["map"] = cfg.env.map
     env = make_env(cfg.env.name, num_envs=cfg.env.num_envs, seed=cfg.seed, **env_kwargs)
@@ -45,5 +47,11 @@ def make_collector(env, policy, cfg):
     """
     from torchrl.collectors import Collector
 
-    return Collector(env, policy, frames_per_batch=cfg.collector.frames_per_batch, total_frames=-1,
-                     device=cfg.device, auto_register_policy_transforms=False)
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=cfg.collector.frames_per_batch,
+        total_frames=-1,
+        device=cfg.device,
+        auto_register_policy_transforms=False,
+    )

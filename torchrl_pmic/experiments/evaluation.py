@@ -1,4 +1,5 @@
 """The deterministic evaluation: one episode per vectorised env, its team return and the env's metrics."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -24,8 +25,13 @@ def evaluate(env, policy, max_steps: int, reward_key=("next", "agents", "reward"
     return evaluate_episodes(env, policy, max_steps, reward_key)["return"]
 
 
-def evaluate_episodes(env, policy, max_steps: int, reward_key=("next", "agents", "reward"),
-                      metrics: Callable[[TensorDictBase], dict] | None = None) -> dict[str, float]:
+def evaluate_episodes(
+    env,
+    policy,
+    max_steps: int,
+    reward_key=("next", "agents", "reward"),
+    metrics: Callable[[TensorDictBase], dict] | None = None,
+) -> dict[str, float]:
     """:func:`evaluate`, plus the env's own episode metrics.
 
     Args:
@@ -44,8 +50,7 @@ def evaluate_episodes(env, policy, max_steps: int, reward_key=("next", "agents",
         ['cat_cat', 'deer_deer', 'other', 'return', 'tiger_tiger']
     """
     with isolated_rng(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        rollout = env.rollout(max_steps, policy=policy, break_when_any_done=False,
-                              auto_cast_to_device=True)
+        rollout = env.rollout(max_steps, policy=policy, break_when_any_done=False, auto_cast_to_device=True)
     result = {"return": float(team_returns(rollout, reward_key).mean())}
     if metrics is not None:
         result.update({name: float(value) for name, value in metrics(rollout).items()})

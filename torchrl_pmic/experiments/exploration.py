@@ -1,4 +1,5 @@
 """Annealing TorchRL's exploration modules, without their per-frame Python loop."""
+
 from __future__ import annotations
 
 import torch
@@ -17,4 +18,3 @@ def anneal_noise(module, frames: int) -> None:
     start, end, value = (getattr(module, f"{name}{suffix}") for suffix in ("_init", "_end", ""))
     decrement = frames * (start - end) / module.annealing_num_steps
     value.copy_(torch.maximum(torch.as_tensor(end, dtype=value.dtype), value - decrement))
-

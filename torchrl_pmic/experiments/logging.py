@@ -1,4 +1,5 @@
 """A run's outputs: TorchRL's loggers, ``summary.json`` and the learning-curve PNG."""
+
 from __future__ import annotations
 
 import json
@@ -9,8 +10,15 @@ from typing import Any
 __all__ = ["flat_hparams", "make_logger", "plot_learning_curve", "write_json"]
 
 
-def make_logger(backend: str, run_dir: Path, exp_name: str, *, project: str = "torchrl-pmic",
-                mode: str = "offline", state: dict | None = None):
+def make_logger(
+    backend: str,
+    run_dir: Path,
+    exp_name: str,
+    *,
+    project: str = "torchrl-pmic",
+    mode: str = "offline",
+    state: dict | None = None,
+):
     """A TorchRL logger writing under ``run_dir`` (``None`` for ``backend="none"``).
 
     ``csv`` needs no account and no network; ``wandb`` runs offline unless
@@ -24,8 +32,7 @@ def make_logger(backend: str, run_dir: Path, exp_name: str, *, project: str = "t
     kwargs = {}
     if backend == "wandb":
         kwargs["wandb_kwargs"] = {"project": project, "mode": mode, "dir": str(run_dir)}
-    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name,
-                      state_dict=state, **kwargs)
+    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name, state_dict=state, **kwargs)
 
 
 def flat_hparams(cfg: dict, prefix: str = "") -> dict[str, Any]:
@@ -47,9 +54,15 @@ def write_json(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
-def plot_learning_curve(frames: list[int], returns: list[float], path: Path, *,
-                        title: str, baseline: float | None = None,
-                        shaping: tuple[list[int], list[float], list[float]] | None = None) -> None:
+def plot_learning_curve(
+    frames: list[int],
+    returns: list[float],
+    path: Path,
+    *,
+    title: str,
+    baseline: float | None = None,
+    shaping: tuple[list[int], list[float], list[float]] | None = None,
+) -> None:
     """Evaluation return against frames, as a PNG (matplotlib, no display needed).
 
     ``shaping=(frames, train_returns, bonuses)`` adds a second panel: the training return

@@ -5,6 +5,7 @@ centralised critic on every agent's observation and action (``MultiAgentMLP(cent
 ``DDPGLoss`` with target networks, TD(0) and ``SoftUpdate``; the gradient norm is clipped
 per network, as the authors do.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -78,8 +79,12 @@ class MADDPG:
 
     def checkpoint_entries(self) -> dict:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
-        return {"policy": self.policy_explore, "loss": self.loss, "actor_optim": self.actor_optim,
-                "critic_optim": self.critic_optim}
+        return {
+            "policy": self.policy_explore,
+            "loss": self.loss,
+            "actor_optim": self.actor_optim,
+            "critic_optim": self.critic_optim,
+        }
 
 
 def build_maddpg(env, cfg) -> MADDPG:
@@ -99,8 +104,9 @@ def build_maddpg(env, cfg) -> MADDPG:
     action_spec = env.full_action_spec_unbatched[ACTION]
     action_dim = action_spec.shape[-1]
     mlp = mlp_kwargs(cfg.model, cfg.device)
-    actor_net = MultiAgentMLP(obs_dim, action_dim, n_agents, centralized=False,
-                              share_params=cfg.model.share_actor_params, **mlp)
+    actor_net = MultiAgentMLP(
+        obs_dim, action_dim, n_agents, centralized=False, share_params=cfg.model.share_actor_params, **mlp
+    )
     policy = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[OBSERVATION], out_keys=[("agents", "param")]),
         spec=env.full_action_spec_unbatched,
@@ -113,16 +119,22 @@ def build_maddpg(env, cfg) -> MADDPG:
     policy_explore = TensorDictSequential(policy, build_exploration(env, cfg))
     critic_net = MultiAgentMLP(obs_dim + action_dim, 1, n_agents, centralized=True, share_params=True, **mlp)
     critic = ValueOperator(critic_net, in_keys=[OBSERVATION, ACTION], out_keys=[("agents", "state_action_value")])
-    loss = DDPGLoss(actor_network=policy, value_network=critic, delay_actor=cfg.train.target_actor,
-                    delay_value=True)
-    loss.set_keys(state_action_value=("agents", "state_action_value"), reward=REWARD,
-                  done=("agents", "done"), terminated=("agents", "terminated"))
+    loss = DDPGLoss(actor_network=policy, value_network=critic, delay_actor=cfg.train.target_actor, delay_value=True)
+    loss.set_keys(
+        state_action_value=("agents", "state_action_value"),
+        reward=REWARD,
+        done=("agents", "done"),
+        terminated=("agents", "terminated"),
+    )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.train.gamma)
     return MADDPG(
-        policy=policy, policy_explore=policy_explore, loss=loss,
+        policy=policy,
+        policy_explore=policy_explore,
+        loss=loss,
         actor_optim=adam(list(loss.actor_network_params.values(True, True)), cfg.train.actor_lr),
         critic_optim=adam(list(loss.value_network_params.values(True, True)), cfg.train.critic_lr),
-        target_updater=SoftUpdate(loss, tau=cfg.train.tau), max_grad_norm=cfg.train.max_grad_norm,
+        target_updater=SoftUpdate(loss, tau=cfg.train.tau),
+        max_grad_norm=cfg.train.max_grad_norm,
         per_agent_clip=not cfg.model.share_actor_params,
     )
 
@@ -138,13 +150,23 @@ def build_exploration(env, cfg):
     spec, explore = env.full_action_spec_unbatched, cfg.exploration
     if explore.noise == "ou":
         return OrnsteinUhlenbeckProcessModule(  # it adds its own entries to the spec: give it a copy
-            spec=spec.clone(), action_key=ACTION, device=cfg.device, eps_init=explore.ou_scale_init,
-            eps_end=explore.ou_scale_end, annealing_num_steps=explore.annealing_frames,
-            theta=explore.ou_theta, sigma=explore.ou_sigma, dt=1.0,
+            spec=spec.clone(),
+            action_key=ACTION,
+            device=cfg.device,
+            eps_init=explore.ou_scale_init,
+            eps_end=explore.ou_scale_end,
+            annealing_num_steps=explore.annealing_frames,
+            theta=explore.ou_theta,
+            sigma=explore.ou_sigma,
+            dt=1.0,
         )
     return AdditiveGaussianModule(
-        spec=spec, action_key=ACTION, device=cfg.device, sigma_init=explore.sigma_init,
-        sigma_end=explore.sigma_end, annealing_num_steps=explore.annealing_frames,
+        spec=spec,
+        action_key=ACTION,
+        device=cfg.device,
+        sigma_init=explore.sigma_init,
+        sigma_end=explore.sigma_end,
+        annealing_num_steps=explore.annealing_frames,
     )
 
 

@@ -5,6 +5,7 @@ centralised Q critic on every agent's observation and action, ``SACLoss`` with
 ``masac.num_qvalue_nets`` critics (1: the paper's single-Q fix for Wildlife Rescue), a
 learned or fixed entropy temperature, TD(0) and ``SoftUpdate``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,8 +63,13 @@ class MASAC:
 
     def checkpoint_entries(self) -> dict:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
-        return {"policy": self.policy, "loss": self.loss, "actor_optim": self.actor_optim,
-                "critic_optim": self.critic_optim, "alpha_optim": self.alpha_optim}
+        return {
+            "policy": self.policy,
+            "loss": self.loss,
+            "actor_optim": self.actor_optim,
+            "critic_optim": self.critic_optim,
+            "alpha_optim": self.alpha_optim,
+        }
 
 
 def build_masac(env, cfg) -> MASAC:
@@ -84,8 +90,9 @@ def build_masac(env, cfg) -> MASAC:
     action_dim = action_spec.shape[-1]
     mlp = mlp_kwargs(cfg.model, cfg.device)
     actor_net = nn.Sequential(
-        MultiAgentMLP(obs_dim, 2 * action_dim, n_agents, centralized=False,
-                      share_params=cfg.model.share_actor_params, **mlp),
+        MultiAgentMLP(
+            obs_dim, 2 * action_dim, n_agents, centralized=False, share_params=cfg.model.share_actor_params, **mlp
+        ),
         NormalParamExtractor(),
     )
     policy = ProbabilisticActor(
@@ -99,15 +106,29 @@ def build_masac(env, cfg) -> MASAC:
     )
     critic_net = MultiAgentMLP(obs_dim + action_dim, 1, n_agents, centralized=True, share_params=True, **mlp)
     critic = ValueOperator(critic_net, in_keys=[OBSERVATION, ACTION], out_keys=[("agents", "state_action_value")])
-    loss = SACLoss(policy, critic, num_qvalue_nets=cfg.masac.num_qvalue_nets, alpha_init=cfg.masac.alpha_init,
-                   fixed_alpha=cfg.masac.fixed_alpha, action_spec=env.full_action_spec_unbatched, delay_qvalue=True)
-    loss.set_keys(state_action_value=("agents", "state_action_value"), action=ACTION, reward=REWARD,
-                  done=("agents", "done"), terminated=("agents", "terminated"))
+    loss = SACLoss(
+        policy,
+        critic,
+        num_qvalue_nets=cfg.masac.num_qvalue_nets,
+        alpha_init=cfg.masac.alpha_init,
+        fixed_alpha=cfg.masac.fixed_alpha,
+        action_spec=env.full_action_spec_unbatched,
+        delay_qvalue=True,
+    )
+    loss.set_keys(
+        state_action_value=("agents", "state_action_value"),
+        action=ACTION,
+        reward=REWARD,
+        done=("agents", "done"),
+        terminated=("agents", "terminated"),
+    )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.train.gamma)
     return MASAC(
-        policy=policy, loss=loss,
+        policy=policy,
+        loss=loss,
         actor_optim=adam(list(loss.actor_network_params.values(True, True)), cfg.train.actor_lr),
         critic_optim=adam(list(loss.qvalue_network_params.values(True, True)), cfg.train.critic_lr),
         alpha_optim=None if cfg.masac.fixed_alpha else adam([loss.log_alpha], cfg.masac.alpha_lr),
-        target_updater=SoftUpdate(loss, tau=cfg.train.tau), max_grad_norm=cfg.train.max_grad_norm,
+        target_updater=SoftUpdate(loss, tau=cfg.train.tau),
+        max_grad_norm=cfg.train.max_grad_norm,
     )

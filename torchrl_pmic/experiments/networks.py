@@ -1,4 +1,5 @@
 """What every algorithm of the runner builds alike: its MLPs' arguments and its Adam optimisers."""
+
 from __future__ import annotations
 
 from collections.abc import Iterable

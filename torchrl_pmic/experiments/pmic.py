@@ -6,6 +6,7 @@ joint action). :class:`PMIC` holds the replay, the reward transform, the estimat
 loss and optimiser; an example calls :meth:`PMIC.estimator_step` every
 ``pmic.estimator_interval`` updates and reads :meth:`PMIC.bonus` off each shaped batch.
 """
+
 from __future__ import annotations
 
 import torch
@@ -28,9 +29,14 @@ def state_key_of(env) -> NestedKey:
     return "state" if "state" in env.observation_spec.keys() else ("agents", "observation")
 
 
-def build_replay_and_pmic(env, cfg, *, action_key: NestedKey = ("agents", "action"),
-                          reward_key: NestedKey = ("next", "agents", "reward"),
-                          action_sizes: list[int] | None = None):
+def build_replay_and_pmic(
+    env,
+    cfg,
+    *,
+    action_key: NestedKey = ("agents", "action"),
+    reward_key: NestedKey = ("next", "agents", "reward"),
+    action_sizes: list[int] | None = None,
+):
     """The replay buffer D and, with ``cfg.pmic.enabled``, D+/D-, MINE, CLUB and the reward transform.
 
     Args:
@@ -67,34 +73,54 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
     if not pmic.enabled:
         return TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size), None
     state_key = state_key_of(env)
-    state_dim = env.observation_spec[state_key].shape[env.batch_dims:].numel()
+    state_dim = env.observation_spec[state_key].shape[env.batch_dims :].numel()
     if action_sizes is None:
-        action_dim = env.full_action_spec[action_key].shape[env.batch_dims:].numel()
+        action_dim = env.full_action_spec[action_key].shape[env.batch_dims :].numel()
         club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden, log_var_bound=pmic.club.log_var_bound)
     else:
         action_dim = sum(action_sizes)
         club = CategoricalCLUB(state_dim, list(action_sizes), hidden_dim=pmic.club.hidden)
-    mine = MINE(state_dim, action_dim, hidden_dim=pmic.mine.hidden, embed_dim=pmic.mine.embed_dim,
-                bound=pmic.mine.bound, activate_embeddings=pmic.mine.activate_embeddings,
-                marginals=pmic.mine.marginals)
+    mine = MINE(
+        state_dim,
+        action_dim,
+        hidden_dim=pmic.mine.hidden,
+        embed_dim=pmic.mine.embed_dim,
+        bound=pmic.mine.bound,
+        activate_embeddings=pmic.mine.activate_embeddings,
+        marginals=pmic.mine.marginals,
+    )
     if pmic.dual_buffer:
         replay = DualProgressiveReplayBuffer(
-            storage=storage, batch_size=cfg.train.batch_size,
-            positive_capacity=pmic.positive_capacity, negative_capacity=pmic.negative_capacity,
-            window=pmic.window, segment_length=pmic.segment_length,
-            reward_key=reward_key, done_key=("next", "done"),
-            positive_batch_size=pmic.batch_size, negative_batch_size=pmic.batch_size,
+            storage=storage,
+            batch_size=cfg.train.batch_size,
+            positive_capacity=pmic.positive_capacity,
+            negative_capacity=pmic.negative_capacity,
+            window=pmic.window,
+            segment_length=pmic.segment_length,
+            reward_key=reward_key,
+            done_key=("next", "done"),
+            positive_batch_size=pmic.batch_size,
+            negative_batch_size=pmic.batch_size,
             estimator_keys=[state_key, action_key],
         )
     else:  # "w/o Du-PCB": one ordinary buffer feeds both estimators
         replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
-    transform = PMICRewardTransform(mine, club, alpha=pmic.alpha, beta=pmic.beta, state_key=state_key,
-                                    action_key=action_key, reward_key=reward_key, warmup=pmic.warmup_transitions)
+    transform = PMICRewardTransform(
+        mine,
+        club,
+        alpha=pmic.alpha,
+        beta=pmic.beta,
+        state_key=state_key,
+        action_key=action_key,
+        reward_key=reward_key,
+        warmup=pmic.warmup_transitions,
+    )
     replay.append_transform(transform)
     mi_loss = DualMILoss(mine, club)
     mi_loss.set_keys(state=state_key, action=action_key)
-    return replay, PMIC(replay, transform, mi_loss, adam(mi_loss.parameters(), pmic.lr),
-                        estimator_interval=pmic.estimator_interval)
+    return replay, PMIC(
+        replay, transform, mi_loss, adam(mi_loss.parameters(), pmic.lr), estimator_interval=pmic.estimator_interval
+    )
 
 
 class PMIC:
@@ -127,8 +153,15 @@ class PMIC:
         ['loss_mine', 'mi_mine']
     """
 
-    def __init__(self, replay, transform: PMICRewardTransform, mi_loss: DualMILoss,
-                 optimizer: torch.optim.Optimizer, *, estimator_interval: int = 1) -> None:
+    def __init__(
+        self,
+        replay,
+        transform: PMICRewardTransform,
+        mi_loss: DualMILoss,
+        optimizer: torch.optim.Optimizer,
+        *,
+        estimator_interval: int = 1,
+    ) -> None:
         self.replay, self.transform, self.mi_loss, self.optimizer = replay, transform, mi_loss, optimizer
         self.estimator_interval = estimator_interval
 
@@ -173,5 +206,3 @@ class PMIC:
     def checkpoint_entries(self) -> dict:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
         return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
-
-

@@ -6,6 +6,7 @@ estimators read follows), a mixer (``QMixer`` on the global state, or ``VDNMixer
 ``QMixerLoss`` with a target network (TD(0), ``SoftUpdate``) on the team reward
 ``("next", "reward")``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -102,36 +103,71 @@ def build_qmix(env, cfg) -> QMIX:
     action_spec = env.full_action_spec_unbatched[ACTION]
     n_actions = action_spec.space.n
     mask = ("agents", "action_mask") if ("agents", "action_mask") in env.observation_spec.keys(True) else None
-    q_net = MultiAgentMLP(env.observation_spec[OBSERVATION].shape[-1], n_actions, cfg.env.n_agents,
-                          centralized=False, share_params=True, **mlp_kwargs(cfg.model, cfg.device))
+    q_net = MultiAgentMLP(
+        env.observation_spec[OBSERVATION].shape[-1],
+        n_actions,
+        cfg.env.n_agents,
+        centralized=False,
+        share_params=True,
+        **mlp_kwargs(cfg.model, cfg.device),
+    )
     policy = SafeSequential(
         TensorDictModule(q_net, in_keys=[OBSERVATION], out_keys=[("agents", "action_value")]),
-        QValueModule(action_value_key=("agents", "action_value"), action_mask_key=mask,
-                     out_keys=[ACTION, ("agents", "action_value"), ("agents", "chosen_action_value")],
-                     spec=env.full_action_spec_unbatched, action_space=None),
+        QValueModule(
+            action_value_key=("agents", "action_value"),
+            action_mask_key=mask,
+            out_keys=[ACTION, ("agents", "action_value"), ("agents", "chosen_action_value")],
+            spec=env.full_action_spec_unbatched,
+            action_space=None,
+        ),
     )
-    explore = EGreedyModule(env.full_action_spec_unbatched, eps_init=cfg.qmix.eps_init, eps_end=cfg.qmix.eps_end,
-                            annealing_num_steps=cfg.qmix.eps_annealing_frames, action_key=ACTION,
-                            action_mask_key=mask, device=cfg.device)
+    explore = EGreedyModule(
+        env.full_action_spec_unbatched,
+        eps_init=cfg.qmix.eps_init,
+        eps_end=cfg.qmix.eps_end,
+        annealing_num_steps=cfg.qmix.eps_annealing_frames,
+        action_key=ACTION,
+        action_mask_key=mask,
+        device=cfg.device,
+    )
     one_hot = TensorDictModule(OneHotAction(n_actions), in_keys=[ACTION], out_keys=[ACTION_ONE_HOT])
     policy_explore = TensorDictSequential(policy, explore, one_hot)
 
     state_key = state_key_of(env)
     if cfg.qmix.mixer == "qmix":
         mixer = TensorDictModule(
-            QMixer(state_shape=env.observation_spec_unbatched[state_key].shape,
-                   mixing_embed_dim=cfg.qmix.mixing_embed_dim, n_agents=cfg.env.n_agents, device=cfg.device),
-            in_keys=[("agents", "chosen_action_value"), state_key], out_keys=["chosen_action_value"])
+            QMixer(
+                state_shape=env.observation_spec_unbatched[state_key].shape,
+                mixing_embed_dim=cfg.qmix.mixing_embed_dim,
+                n_agents=cfg.env.n_agents,
+                device=cfg.device,
+            ),
+            in_keys=[("agents", "chosen_action_value"), state_key],
+            out_keys=["chosen_action_value"],
+        )
     else:
-        mixer = TensorDictModule(VDNMixer(n_agents=cfg.env.n_agents, device=cfg.device),
-                                 in_keys=[("agents", "chosen_action_value")], out_keys=["chosen_action_value"])
+        mixer = TensorDictModule(
+            VDNMixer(n_agents=cfg.env.n_agents, device=cfg.device),
+            in_keys=[("agents", "chosen_action_value")],
+            out_keys=["chosen_action_value"],
+        )
     loss = QMixerLoss(policy, mixer, delay_value=True, action_space=action_spec)
-    loss.set_keys(action_value=("agents", "action_value"), local_value=("agents", "chosen_action_value"),
-                  global_value="chosen_action_value", action=ACTION)
+    loss.set_keys(
+        action_value=("agents", "action_value"),
+        local_value=("agents", "chosen_action_value"),
+        global_value="chosen_action_value",
+        action=ACTION,
+    )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.train.gamma)
-    return QMIX(policy=policy, policy_explore=policy_explore, loss=loss, optim=adam(loss.parameters(), cfg.qmix.lr),
-                target_updater=SoftUpdate(loss, tau=cfg.train.tau), max_grad_norm=cfg.train.max_grad_norm,
-                n_actions=n_actions)
+    return QMIX(
+        policy=policy,
+        policy_explore=policy_explore,
+        loss=loss,
+        optim=adam(loss.parameters(), cfg.qmix.lr),
+        target_updater=SoftUpdate(loss, tau=cfg.train.tau),
+        max_grad_norm=cfg.train.max_grad_norm,
+        n_actions=n_actions,
+    )
 
 
 def with_team_reward(data: TensorDictBase) -> TensorDictBase:

@@ -1,4 +1,5 @@
 """Every RNG state a training loop draws from, captured and restored (VMAS's own included)."""
+
 from __future__ import annotations
 
 import random
@@ -78,4 +79,3 @@ def isolated_rng():
         yield
     finally:
         restore_rng(state)
-

@@ -11,6 +11,7 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
 - atomic checkpoints every ``checkpoint.interval_frames`` and at the end;
 - the tqdm bar, the learning-curve PNG, ``summary.json`` and the ``summary:`` line.
 """
+
 from __future__ import annotations
 
 import time
@@ -81,8 +82,20 @@ class Run:
             episode or None]`` per batch that finished episodes (the summary's last fifth).
     """
 
-    def __init__(self, cfg, run_dir: Path, *, name: str, stateful: dict, replay, eval_env, eval_policy,
-                 reward_key=("next", "agents", "reward"), title: str, pmic=None):
+    def __init__(
+        self,
+        cfg,
+        run_dir: Path,
+        *,
+        name: str,
+        stateful: dict,
+        replay,
+        eval_env,
+        eval_policy,
+        reward_key=("next", "agents", "reward"),
+        title: str,
+        pmic=None,
+    ):
         self.cfg, self.run_dir, self.name, self.title, self.pmic = cfg, Path(run_dir), name, title, pmic
         self.stateful, self.replay = stateful, replay
         self.eval_env, self.eval_policy, self.reward_key = eval_env, eval_policy, reward_key
@@ -104,8 +117,9 @@ class Run:
             self.shaping_history = state.get("shaping_history", [])
             logger_state = state["logger"]
             restore_rng(state["rng"])
-        self.logger = logging.make_logger(cfg.logger.backend, self.run_dir, name, project=cfg.logger.project,
-                                             mode=cfg.logger.mode, state=logger_state)
+        self.logger = logging.make_logger(
+            cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
+        )
         if self.logger is not None and logger_state is None:
             self.logger.log_hparams(logging.flat_hparams(OmegaConf.to_container(cfg, resolve=True)))
         if self.random_return is None:
@@ -113,8 +127,9 @@ class Run:
             self.log({"eval/random_return": self.random_return}, 0)
             if cfg.eval.interval_frames:
                 self.evaluate()
-        self.bar = tqdm(total=cfg.total_frames, initial=self.frames, unit="frames", disable=not cfg.progress,
-                        dynamic_ncols=True)
+        self.bar = tqdm(
+            total=cfg.total_frames, initial=self.frames, unit="frames", disable=not cfg.progress, dynamic_ncols=True
+        )
         self._batch_start = None
         self._new_collector = False
 
@@ -128,24 +143,33 @@ class Run:
                 self.logger.log_scalar(name, float(value), step=self.frames if step is None else step)
 
     def evaluate(self) -> None:
-        result = evaluate_episodes(self.eval_env, self.eval_policy, self.cfg.env.max_steps,
-                                              reward_key=self.reward_key, metrics=episode_metrics(self.cfg.env.name))
+        result = evaluate_episodes(
+            self.eval_env,
+            self.eval_policy,
+            self.cfg.env.max_steps,
+            reward_key=self.reward_key,
+            metrics=episode_metrics(self.cfg.env.name),
+        )
         self.eval_history.append([self.frames, result["return"]])
         self.log({f"eval/{name}": value for name, value in result.items() if value == value})
         self.final_eval = {name: value for name, value in result.items() if name != "return"}
 
     def save_checkpoint(self) -> None:
         state = {
-            "run_dir": str(self.run_dir), "frames": self.frames, "updates": self.updates,
+            "run_dir": str(self.run_dir),
+            "frames": self.frames,
+            "updates": self.updates,
             "train_seconds": self.train_seconds,
             **{key: module.state_dict() if module is not None else None for key, module in self.stateful.items()},
-            "eval_history": self.eval_history, "shaping_history": self.shaping_history,
+            "eval_history": self.eval_history,
+            "shaping_history": self.shaping_history,
             "random_return": self.random_return,
             "logger": self.logger.state_dict() if self.logger is not None else None,
             "rng": capture_rng(),
         }
-        checkpoint.save_checkpoint(self.run_dir / "checkpoints", self.frames, state, self.replay,
-                                   keep=self.cfg.checkpoint.keep)
+        checkpoint.save_checkpoint(
+            self.run_dir / "checkpoints", self.frames, state, self.replay, keep=self.cfg.checkpoint.keep
+        )
 
     def batches(self, make_collector):
         """The collected batches until ``total_frames``, counted into :attr:`frames` and timed.
@@ -187,8 +211,9 @@ class Run:
         done = data["next", "done"].squeeze(-1)
         if done.any():
             metrics["train/return"] = team_reward(data, episode_reward_key)[done].mean()
-            self.shaping_history.append([self.frames, float(metrics["train/return"]),
-                                         metrics.get("train/pmic_bonus_per_episode")])
+            self.shaping_history.append(
+                [self.frames, float(metrics["train/return"]), metrics.get("train/pmic_bonus_per_episode")]
+            )
         if self.pmic is not None:
             metrics.update({f"pmic/{key}": value for key, value in self.pmic.routing_stats().items()})
         metrics["perf/fps"] = self.frames / max(self.train_seconds, 1e-9)
@@ -217,21 +242,29 @@ class Run:
         shaping = [row for row in self.shaping_history if row[2] is not None]
         if history:
             panel = tuple(map(list, zip(*shaping))) if shaping else None
-            logging.plot_learning_curve([f for f, _ in history], [r for _, r in history],
-                                           self.run_dir / "learning_curve.png", title=self.title,
-                                           baseline=self.random_return, shaping=panel)
+            logging.plot_learning_curve(
+                [f for f, _ in history],
+                [r for _, r in history],
+                self.run_dir / "learning_curve.png",
+                title=self.title,
+                baseline=self.random_return,
+                shaping=panel,
+            )
         last_fifth = [row for row in self.shaping_history if row[0] > 0.8 * self.frames]
         train_return = _mean([row[1] for row in last_fifth])
         bonus = _mean([row[2] for row in last_fifth if row[2] is not None])
         summary = {
-            "frames": self.frames, "train_seconds": round(self.train_seconds, 3),
+            "frames": self.frames,
+            "train_seconds": round(self.train_seconds, 3),
             "fps": round(self.frames / max(self.train_seconds, 1e-9), 1),
             "final_eval_return": history[-1][1] if history else None,
             "best_eval_return": max(r for _, r in history) if history else None,
             "random_return": self.random_return,
             "train_return_per_episode_last_fifth": train_return,
             **({"pmic_bonus_per_episode_last_fifth": bonus} if bonus is not None else {}),
-            **extra, "env": self.cfg.env.name, "run_dir": str(self.run_dir),
+            **extra,
+            "env": self.cfg.env.name,
+            "run_dir": str(self.run_dir),
             **{f"final_eval_{name}": round(value, 4) for name, value in self.final_eval.items()},
         }
         logging.write_json(self.run_dir / "summary.json", summary)
@@ -239,10 +272,12 @@ class Run:
             self.logger.experiment.finish()  # wandb
         print("summary: " + " ".join(f"{key}={value}" for key, value in summary.items()))
         if bonus is not None and train_return is not None and abs(bonus) > abs(train_return):
-            print(f"note: over the last fifth of training PMIC's bonus per episode ({bonus}) outweighs the "
-                  f"training return per episode ({train_return}): the shaping is the task, not a nudge; "
-                  f"pmic.alpha and pmic.beta weigh its two terms (at small budgets this is expected, also "
-                  f"with the authors' code).")
+            print(
+                f"note: over the last fifth of training PMIC's bonus per episode ({bonus}) outweighs the "
+                f"training return per episode ({train_return}): the shaping is the task, not a nudge; "
+                f"pmic.alpha and pmic.beta weigh its two terms (at small budgets this is expected, also "
+                f"with the authors' code)."
+            )
         return summary
 
 
