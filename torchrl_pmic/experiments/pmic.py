@@ -144,12 +144,17 @@ class PMIC:
         >>> from torchrl_pmic.envs import make_env
         >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
         >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        >>> env = make_env("vmas_simple_spread", num_envs=4)
+        >>> cfg.pmic.positive_capacity = 50  # two 25-step episodes
+        >>> env = make_env("vmas_simple_spread", num_envs=16)
         >>> replay, pmic = build_replay_and_pmic(env, cfg)
-        >>> pmic.transform.beta = 0.0  # from now on CLUB no longer trains
         >>> replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))  # doctest: +ELLIPSIS
         tensor(...)
-        >>> sorted(pmic.estimator_step())  # one episode in: D+ holds it, D- is empty
+        >>> len(replay.positive), len(replay.negative) > 0  # D+ holds the best two episodes
+        (50, True)
+        >>> sorted(pmic.estimator_step())
+        ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine']
+        >>> pmic.transform.beta = 0.0  # no CLUB term in the reward: CLUB stops training too
+        >>> sorted(pmic.estimator_step())
         ['loss_mine', 'mi_mine']
     """
 
