@@ -31,9 +31,14 @@ train:
   max_grad_norm: 0.5
   target_actor: true
 exploration:
+  noise: ou
+  annealing_frames: 625000
+  ou_theta: 0.15
+  ou_sigma: 0.2
+  ou_scale_init: 0.3
+  ou_scale_end: 0.0
   sigma_init: 0.5
   sigma_end: 0.05
-  annealing_frames: 500000
 pmic:
   enabled: true
   alpha: 0.001
@@ -50,9 +55,11 @@ pmic:
   mine:
     bound: jsd
     hidden: 64
+    activate_embeddings: true
     marginals: null
   club:
     hidden: 32
+    log_var_bound: 1.0
 eval:
   interval_frames: 19200
   episodes: 32

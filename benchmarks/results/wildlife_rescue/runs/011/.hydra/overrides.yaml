@@ -1,7 +1,0 @@
-- seed=1
-- env=wildlife_rescue
-- pmic.beta=0
-- total_frames=192000
-- eval.interval_frames=19200
-- checkpoint.interval_frames=0
-- progress=False
