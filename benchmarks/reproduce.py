@@ -52,7 +52,7 @@ KEPT_TRAIN_LOGS = (
 
 
 def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
-    """Copies every run's config, overrides, summary, eval CSVs and :data:`KEPT_TRAIN_LOGS`;
+    """Copies every run's config, overrides, summary, eval CSVs, routing CSVs and :data:`KEPT_TRAIN_LOGS`;
     returns how many runs it copied."""
     runs = sorted((p.parent for p in sweep.glob("*/summary.json")), key=lambda p: int(p.name))
     for i, run in enumerate(runs):
@@ -64,6 +64,7 @@ def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
         kept = [
             *run.glob("logs/*/scalars/eval/*.csv"),
             *(path for name in KEPT_TRAIN_LOGS for path in run.glob(f"logs/*/scalars/train/{name}")),
+            *run.glob("logs/*/scalars/pmic/*.csv"),  # D+/D- routing: sizes, threshold, returns
         ]
         for csv_file in kept:
             relative = csv_file.relative_to(run)

@@ -371,6 +371,70 @@ def shaping_summary(shaping: dict[str, list[tuple]]) -> str:
     return text
 
 
+def _last_value(path: Path) -> float | None:
+    rows = [row for row in csv.reader(path.open()) if row] if path.exists() else []
+    return float(rows[-1][1]) if rows else None
+
+
+def idle_lines(name: str) -> list[str]:
+    """A note on the configurations whose every final evaluation episode ended in none of the joint
+    behaviours (``other`` = 1 in every run) with a return of exactly 0: they learned to do nothing."""
+    path = RESULTS / name / "final.csv"
+    rows = read_csv(path) if path.exists() else []
+    idle = [
+        row["configuration"]
+        for row in rows
+        if "other" in row
+        and float(row["other_ci_low"]) == 1.0
+        and float(row["final_mean_ci_low"]) == float(row["final_mean_ci_high"]) == 0.0
+    ]
+    if not idle:
+        return []
+    return [
+        f"- **Nothing rescued**: every final evaluation episode of every {', '.join(map(label, idle))} run ended "
+        "in none of the joint behaviours (`other` = 1.00) with a return of exactly 0: the policy learned to "
+        "stay out of trouble. Where that lies above the random policy's mean, it is because random play is "
+        "sometimes penalised, not because a rescue was learned.",
+        "",
+    ]
+
+
+def warmup_lines(name: str) -> list[str]:
+    """A note on the PMIC runs whose bonus never switched on (D+ stayed below the warm-up),
+    from their logged bonus and routing CSVs; nothing when every run's bonus switched on."""
+    silent, total = [], 0
+    for run in sorted((RESULTS / name / "runs").glob("*")):
+        config = _config(run)
+        bonus = next(run.glob("logs/*/scalars/train/pmic_bonus.csv"), None)
+        if config is None or not config.pmic.enabled or bonus is None:
+            continue
+        total += 1
+        values = [float(v) for _, v in csv.reader(bonus.open())]
+        if any(values):
+            continue
+        scalars = bonus.parent.parent / "pmic"
+        silent.append((_last_value(scalars / "positive_size.csv"), _last_value(scalars / "positive_min_return.csv")))
+    if not silent:
+        return []
+    warmup = _warmup_of(_config(next((RESULTS / name / "runs").glob("*"))))
+    sizes = ", ".join(f"{size:.0f}" if size is not None else "not logged" for size, _ in silent)
+    lows = ", ".join(f"{low:g}" if low is not None else "not logged" for _, low in silent)
+    return [
+        f"- **The bonus never switched on in {len(silent)} of the {total} PMIC runs**: their logged bonus is 0 "
+        f"throughout. D+ ended with {sizes} transitions, below the warm-up of {warmup} transitions "
+        f"(`pmic.warmup_transitions`), its lowest return being {lows}. D+ admits only episodes whose return "
+        "strictly beats its lowest one (and the moving mean), as in the paper and the authors' code: with an "
+        "end-of-episode reward that is 0 in most episodes, D+ stops growing once its lowest return is 0 or "
+        "above, a few episodes into the run, and PMIC-MADDPG then trains as plain MADDPG.",
+        "",
+    ]
+
+
+def _warmup_of(config) -> int:
+    """The D+ warm-up of a run's config, under today's name or the former ``pmic.warmup``."""
+    return config.pmic.get("warmup_transitions", config.pmic.get("warmup"))
+
+
 def _config(run_dir: Path):
     from omegaconf import OmegaConf
 
@@ -620,6 +684,7 @@ def main(argv: list[str] | None = None) -> None:
         "paper reports PMIC-MADDPG reaching tiger/tiger most often and MADDPG settling on safer behaviours.",
         shaping["wildlife_rescue"],
     )
+    lines += idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
     lines += mi_section()
     lines += experiment_section(
         "cooperative_navigation", "Cooperative Navigation", "", shaping["cooperative_navigation"]

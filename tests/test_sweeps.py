@@ -215,3 +215,53 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         "outweighs the training return over the last fifth of training: with the old defaults, PMIC-MADDPG "
         "on predator_prey (-25.0 against 4.0): there CLUB's log-variance range of (-5, 5)" in text
     )
+
+
+def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_path):
+    pytest.importorskip("rliable")
+    results = tmp_path / "results"
+    runs = results / "wildlife_rescue" / "runs"
+    for seed in range(3):
+        _fake_run(
+            runs / str(seed),
+            [f"seed={seed}", "pmic.enabled=False"],
+            [0.0, -1.0],
+            random_return=-1.0,
+            cat_cat=0.5,
+            other=0.5,
+        )
+        run = runs / str(3 + seed)
+        _fake_run(run, [f"seed={seed}", "pmic.enabled=True"], [0.0, 0.0], random_return=-1.0, cat_cat=0.0, other=1.0)
+        (run / ".hydra" / "config.yaml").write_text(
+            "pmic:\n  enabled: true\n  warmup_transitions: 500\nenv:\n  max_steps: 60\n"
+        )
+        train, routing = (run / "logs" / "maddpg_pmic" / "scalars" / part for part in ("train", "pmic"))
+        train.mkdir(parents=True)
+        routing.mkdir(parents=True)
+        bonus = "0,0.0\n100,0.0\n" if seed < 2 else "0,0.0\n100,-0.5\n"  # the third run's bonus switched on
+        (train / "pmic_bonus.csv").write_text(bonus)
+        (routing / "positive_size.csv").write_text(f"100,{60 * (seed + 1)}.0\n")
+        (routing / "positive_min_return.csv").write_text(f"100,{6 - 6 * seed}.0\n")
+    _aggregate().main([str(runs), "--out", str(results / "wildlife_rescue")])
+    (results / "wildlife_rescue" / "experiment.json").write_text(
+        json.dumps(
+            {
+                "frames_per_run": 100,
+                "seeds": "0,1,2",
+                "runs": 6,
+                "launcher": "local",
+                "wall_seconds": 60.0,
+                "commands": ["python benchmarks/reproduce.py wildlife_rescue"],
+            }
+        )
+    )
+    page = tmp_path / "RESULTS.md"
+    write_results("--results", str(results), "--out", str(page))
+    text = page.read_text()
+    assert (
+        "- **The bonus never switched on in 2 of the 3 PMIC runs**: their logged bonus is 0 throughout. "
+        "D+ ended with 60, 120 transitions, below the warm-up of 500 transitions" in text
+    )
+    assert "its lowest return being 6, 0." in text
+    assert "- **Nothing rescued**: every final evaluation episode of every PMIC-MADDPG run ended" in text
+    assert "every MADDPG run" not in text
