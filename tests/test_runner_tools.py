@@ -109,3 +109,29 @@ def test_a_tampered_pickle_in_a_checkpoint_is_refused_before_it_runs(tmp_path):
     with pytest.raises(RuntimeError, match="prefetch.pkl"):
         checkpoint.load_checkpoint(path, filled_buffer())
     assert not marker.exists()
+
+
+def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint():
+    pytest.importorskip("vmas")
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.envs import make_env
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config
+    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+
+    cfg = OmegaConf.structured(MADDPGExperimentConfig)
+    cfg.pmic.scale_free, cfg.pmic.warmup_transitions, cfg.train.batch_size = True, 0, 64
+    check_config(cfg)
+    env = make_env("vmas_simple_spread", num_envs=4)
+    replay, pmic = build_replay_and_pmic(env, cfg)
+    assert pmic.transform.scale_free and set(pmic.checkpoint_entries()) == {"mi_loss", "mi_optim", "pmic_scales"}
+    replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))
+    replay.sample()
+    saved = pmic.checkpoint_entries()["pmic_scales"].state_dict()
+    assert int(saved["mine.updates"]) == 1 and float(saved["club.m2"]) > 0
+    _, fresh = build_replay_and_pmic(env, cfg)
+    fresh.checkpoint_entries()["pmic_scales"].load_state_dict(saved)
+    assert float(fresh.transform.club_scale.value) == float(pmic.transform.club_scale.value)
+    cfg.pmic.scale_momentum = 1.0
+    with pytest.raises(ValueError, match=r"pmic.scale_momentum must be in \[0, 1\), got 1.0"):
+        check_config(cfg)

@@ -236,3 +236,38 @@ def test_real_estimators_on_a_buffer_batch():
         td["agents", "observation"].reshape(B, -1), td["agents", "action"].reshape(B, -1)
     ) - 0.1 * t.club(td["agents", "observation"].reshape(B, -1), td["agents", "action"].reshape(B, -1))
     torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.detach())
+
+
+def test_scale_free_divides_each_term_by_its_running_rms_exactly():
+    transform = make_transform(alpha=0.5, beta=2.0, scale_free=True, scale_momentum=0.9)
+    first, second = transitions(), transitions()
+    m2 = {"mine": 0.0, "club": 0.0}
+    for step, td in enumerate((first, second), start=1):
+        mine = td["agents", "observation"].sum((-2, -1)).double()
+        club = td["agents", "action"].sum((-2, -1)).double()
+        rms = {}
+        for name, values in (("mine", mine), ("club", club)):  # the bias-corrected average, by hand
+            m2[name] = 0.9 * m2[name] + 0.1 * float(values.pow(2).mean())
+            rms[name] = (m2[name] / (1 - 0.9**step)) ** 0.5
+        expected = 0.5 * mine / rms["mine"] - 2.0 * club / rms["club"]
+        out = transform(td.clone())
+        torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.float(), rtol=1e-5, atol=1e-6)
+    # the first batch's terms have an RMS of exactly alpha and beta: the weights are in reward units
+    fresh = make_transform(alpha=0.5, beta=2.0, scale_free=True)
+    fresh.beta = 0.0
+    assert float(fresh(first.clone())["next", "pmic_reward"].pow(2).mean().sqrt()) == pytest.approx(0.5, rel=1e-5)
+
+
+def test_scale_free_state_is_in_the_state_dict_and_off_by_default():
+    on = make_transform(scale_free=True)
+    on(transitions())
+    assert {"mine_scale.m2", "mine_scale.updates", "club_scale.m2", "club_scale.updates"} <= set(on.state_dict())
+    restored = make_transform(scale_free=True)
+    restored.load_state_dict(on.state_dict())
+    td = transitions()
+    torch.testing.assert_close(restored(td.clone())["next", "pmic_reward"], on(td.clone())["next", "pmic_reward"])
+    off = make_transform()
+    assert not any("scale" in key and "m2" in key for key in off.state_dict())
+    assert "scale_free" not in repr(off) and "scale_free=True" in repr(on)
+    with pytest.raises(ValueError, match=r"momentum must be in \[0, 1\), got 1.0"):
+        make_transform(scale_free=True, scale_momentum=1.0)

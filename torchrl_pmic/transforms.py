@@ -13,6 +13,7 @@ from torchrl.data import Unbounded
 from torchrl.envs.transforms import Compose, Transform
 
 from torchrl_pmic.entries import joint_entry, read_entry
+from torchrl_pmic.scaling import RunningRMS
 
 __all__ = ["PMICRewardTransform", "set_warmup_source"]
 
@@ -143,6 +144,13 @@ class PMICRewardTransform(Transform):
             transform runs: the bonus stays zero until ``len(warmup_source) >=
             warmup``, e.g. ``rb.positive``. ``None`` (default) uses the source
             of the transform chain it sits in (see :attr:`warmup_source`).
+        scale_free (bool): divide each term by the running root-mean-square of its
+            per-sample values (:class:`~torchrl_pmic.scaling.RunningRMS`, updated on
+            every batch the bonus is computed for), so that ``alpha`` and ``beta`` set
+            each term's typical size per step in reward units, whatever the
+            estimators' scale: ``alpha * MINE / rms(MINE) - beta * CLUB / rms(CLUB)``.
+            A departure from the paper and the authors' code, off by default.
+        scale_momentum (float): the running RMS's decay per batch. Defaults to 0.99.
 
     Examples:
         >>> import torch
@@ -198,6 +206,8 @@ class PMICRewardTransform(Transform):
         bonus_key: NestedKey = ("next", "pmic_reward"),
         warmup: int = 500,
         warmup_source: Sized | None = None,
+        scale_free: bool = False,
+        scale_momentum: float = 0.99,
     ) -> None:
         super().__init__()
         self.tensor_keys = self._AcceptedKeys(state_key, action_key, reward_key, bonus_key)
@@ -209,6 +219,10 @@ class PMICRewardTransform(Transform):
         self.warmup_source = warmup_source
         self.alpha = alpha
         self.beta = beta
+        self.scale_free = bool(scale_free)
+        # the running scales exist only when used, so that the default's state_dict is as it was
+        self.mine_scale = RunningRMS(scale_momentum) if self.scale_free else None
+        self.club_scale = RunningRMS(scale_momentum) if self.scale_free else None
 
     # ---------------------------------------------------------- keys
     def set_keys(self, **kwargs: NestedKey | None) -> None:
@@ -312,15 +326,24 @@ class PMICRewardTransform(Transform):
     # ---------------------------------------------------------- computing
     @torch.no_grad()
     def bonus(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """``alpha * MINE(s, u) - beta * CLUB(s, u)`` for every sample: shape ``[*batch]``."""
+        """``alpha * MINE(s, u) - beta * CLUB(s, u)`` for every sample: shape ``[*batch]``
+        (each term over its running RMS with ``scale_free``, which this call updates)."""
         state = joint_entry(tensordict, self.state_key, what="the state PMICRewardTransform reads (state_key)")
         action = joint_entry(tensordict, self.action_key, what="the action PMICRewardTransform reads (action_key)")
         bonus = torch.zeros(tensordict.batch_size, device=state.device)
         if self.alpha:
-            bonus = bonus + self.alpha * _needed(self.mine, "alpha", self.alpha, "mine")(state, action)
+            mine = _needed(self.mine, "alpha", self.alpha, "mine")(state, action)
+            bonus = bonus + self.alpha * self._scaled(mine, self.mine_scale)
         if self.beta:
-            bonus = bonus - self.beta * _needed(self.club, "beta", self.beta, "club")(state, action)
+            club = _needed(self.club, "beta", self.beta, "club")(state, action)
+            bonus = bonus - self.beta * self._scaled(club, self.club_scale)
         return bonus
+
+    @staticmethod
+    def _scaled(values: torch.Tensor, scale: RunningRMS | None) -> torch.Tensor:
+        if scale is None:
+            return values
+        return values / scale.update(values).to(values).clamp_min(1e-8)
 
     def _add_bonus(
         self, source: TensorDictBase, target: TensorDictBase, reward_key: NestedKey, bonus_key: NestedKey
@@ -370,5 +393,6 @@ class PMICRewardTransform(Transform):
         return (
             f"{type(self).__name__}(alpha={self.alpha}, beta={self.beta}, "
             f"state_key={self.state_key!r}, action_key={self.action_key!r}, "
-            f"reward_key={self.reward_key!r}, bonus_key={self.bonus_key!r}, warmup={self.warmup})"
+            f"reward_key={self.reward_key!r}, bonus_key={self.bonus_key!r}, warmup={self.warmup}"
+            + (", scale_free=True)" if self.scale_free else ")")
         )

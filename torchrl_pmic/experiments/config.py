@@ -236,6 +236,8 @@ class PMICConfig(Node):
     estimator_interval: int = 1  # k: the estimators train every k updates of the algorithm
     lr: float = 1e-4
     batch_size: int = 1024  # estimator batch, drawn with replacement
+    scale_free: bool = False  # each MI term over its running RMS (a departure: alpha, beta in reward units)
+    scale_momentum: float = 0.99  # the running RMS's decay per sampled batch
     mine: MINEConfig = field(default_factory=MINEConfig)
     club: CLUBConfig = field(default_factory=CLUBConfig)
     warmup: Optional[int] = None  # renamed warmup_transitions
@@ -247,6 +249,10 @@ class PMICConfig(Node):
 
     @classmethod
     def check_more(cls, node, name) -> None:
+        _need(
+            0 <= node.scale_momentum < 1,
+            f"{name('scale_momentum')} must be in [0, 1), got {node.scale_momentum}",
+        )
         _need(
             node.segment_length is None or node.segment_length >= 1,
             f"{name('segment_length')} must be >= 1 or null, got {node.segment_length}",

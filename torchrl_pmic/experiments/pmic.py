@@ -12,6 +12,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
+from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
@@ -114,6 +115,8 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         action_key=action_key,
         reward_key=reward_key,
         warmup=pmic.warmup_transitions,
+        scale_free=pmic.scale_free,
+        scale_momentum=pmic.scale_momentum,
     )
     replay.append_transform(transform)
     mi_loss = DualMILoss(mine, club)
@@ -210,4 +213,9 @@ class PMIC:
 
     def checkpoint_entries(self) -> dict:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
-        return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
+        entries = {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
+        if self.transform.scale_free:  # the terms' running scales
+            entries["pmic_scales"] = nn.ModuleDict(
+                {"mine": self.transform.mine_scale, "club": self.transform.club_scale}
+            )
+        return entries
