@@ -1,7 +1,7 @@
 seed: 1
 device: cpu
 threads: null
-total_frames: 240000
+total_frames: 480000
 resume: null
 progress: false
 env:
@@ -61,7 +61,7 @@ pmic:
     hidden: 32
     log_var_bound: 1.0
 eval:
-  interval_frames: 24000
+  interval_frames: 48000
   episodes: 32
 logger:
   backend: csv

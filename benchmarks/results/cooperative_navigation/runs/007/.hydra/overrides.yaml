@@ -1,7 +1,7 @@
 - seed=3
 - env=cooperative_navigation
 - pmic.enabled=False
-- total_frames=240000
-- eval.interval_frames=24000
+- total_frames=480000
+- eval.interval_frames=48000
 - checkpoint.interval_frames=0
 - progress=False
