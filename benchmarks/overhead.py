@@ -163,8 +163,10 @@ def main():
 
     variants = {
         "maddpg": Variant(None, args.num_envs, args.seed),
-        # the package defaults: every other sample of the batch is a marginal sample
+        # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
         "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed),
+        # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
+        "pmic-example": Variant({"marginals": None, "estimator_keys": True}, args.num_envs, args.seed),
         "pmic-fast": Variant({"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed),
     }
     warmup_timer = Timer()
@@ -188,28 +190,29 @@ def main():
         f"{FRAMES_PER_UPDATE} frames, {frames['maddpg']} timed frames per variant, torch threads "
         f"{torch.get_num_threads()}"
     )
-    print("pmic: package defaults (MINE marginals = every other sample, D+/D- keep every entry)")
+    print("pmic: the plugin's defaults (MINE marginals = every other sample, D+/D- keep every entry)")
+    print("pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action)")
     print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("(a) seconds per 1000 frames")
     for name in variants:
         ratio = per_1000[name] / per_1000["maddpg"]
         print(
-            f"    {name:<10} {per_1000[name]:.3f} s   ({frames[name] / elapsed[name]:6.0f} frames/s)"
+            f"    {name:<12} {per_1000[name]:.3f} s   ({frames[name] / elapsed[name]:6.0f} frames/s)"
             f"   {ratio:.3f}x maddpg"
         )
     print("    (paper, HalfCheetah 6x1: 30.96 s / 24.43 s = 1.27x; target <= 1.10x)")
     print("(b) per update (ms), mean over the timed run")
     rows = sorted({row for timer in timers.values() for row in timer.seconds})
-    print(f"    {'section':<28}" + "".join(f"{name:>11}" for name in variants))
+    print(f"    {'section':<28}" + "".join(f"{name:>13}" for name in variants))
     for row in rows:
         cells = []
         for name in variants:
             updates = timers[name].counts["maddpg update"]
             seconds = timers[name].seconds.get(row)
-            cells.append(f"{1000 * seconds / updates:11.2f}" if seconds is not None else f"{'-':>11}")
+            cells.append(f"{1000 * seconds / updates:13.2f}" if seconds is not None else f"{'-':>13}")
         print(f"    {row:<28}" + "".join(cells))
     base = timers["maddpg"]
-    for name in ("pmic", "pmic-fast"):
+    for name in ("pmic", "pmic-example", "pmic-fast"):
         timer, updates = timers[name], timers[name].counts["maddpg update"]
         routing = (
             timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]
