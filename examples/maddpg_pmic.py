@@ -58,18 +58,19 @@ def main(cfg) -> None:
     )
 
     # ---- logs, evaluation, checkpoints; with resume=, the state of the run we continue
-    run = Run(
-        cfg,
-        HydraConfig.get().runtime.output_dir,
-        name="maddpg_pmic",
-        stateful={**maddpg.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
-        replay=replay,
-        eval_env=eval_env,
-        eval_policy=maddpg.policy,
-        reward_key=("next", "agents", "reward"),
-        title=f"{'PMIC-MADDPG' if cfg.pmic.enabled else 'MADDPG'} on {cfg.env.name}",
-        pmic=pmic,
-    )
+    with errors_as_one_line(ValueError, RuntimeError):  # e.g. resume= a checkpoint made with other options
+        run = Run(
+            cfg,
+            HydraConfig.get().runtime.output_dir,
+            name="maddpg_pmic",
+            stateful={**maddpg.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
+            replay=replay,
+            eval_env=eval_env,
+            eval_policy=maddpg.policy,
+            reward_key=("next", "agents", "reward"),
+            title=f"{'PMIC-MADDPG' if cfg.pmic.enabled else 'MADDPG'} on {cfg.env.name}",
+            pmic=pmic,
+        )
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update

@@ -45,17 +45,18 @@ def main(cfg) -> None:
         env, cfg, action_key=("agents", "action"), reward_key=("next", "agents", "reward")
     )
 
-    run = Run(
-        cfg,
-        HydraConfig.get().runtime.output_dir,
-        name="masac_pmic",
-        stateful={**masac.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
-        replay=replay,
-        eval_env=eval_env,
-        eval_policy=masac.policy,
-        title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}",
-        pmic=pmic,
-    )
+    with errors_as_one_line(ValueError, RuntimeError):  # e.g. resume= a checkpoint made with other options
+        run = Run(
+            cfg,
+            HydraConfig.get().runtime.output_dir,
+            name="masac_pmic",
+            stateful={**masac.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
+            replay=replay,
+            eval_env=eval_env,
+            eval_policy=masac.policy,
+            title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}",
+            pmic=pmic,
+        )
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update

@@ -63,17 +63,18 @@ def main(cfg) -> None:
         action_sizes=[qmix.n_actions] * cfg.env.n_agents,
     )
 
-    run = Run(
-        cfg,
-        HydraConfig.get().runtime.output_dir,
-        name="qmix_pmic",
-        stateful={**qmix.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
-        replay=replay,
-        eval_env=eval_env,
-        eval_policy=qmix.policy,
-        title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}",
-        pmic=pmic,
-    )
+    with errors_as_one_line(ValueError, RuntimeError):  # e.g. resume= a checkpoint made with other options
+        run = Run(
+            cfg,
+            HydraConfig.get().runtime.output_dir,
+            name="qmix_pmic",
+            stateful={**qmix.checkpoint_entries(), **(pmic.checkpoint_entries() if pmic is not None else {})},
+            replay=replay,
+            eval_env=eval_env,
+            eval_policy=qmix.policy,
+            title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}",
+            pmic=pmic,
+        )
 
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update

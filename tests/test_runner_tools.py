@@ -111,7 +111,7 @@ def test_a_tampered_pickle_in_a_checkpoint_is_refused_before_it_runs(tmp_path):
     assert not marker.exists()
 
 
-def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint():
+def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint(tmp_path):
     pytest.importorskip("vmas")
     from omegaconf import OmegaConf
 
@@ -121,17 +121,46 @@ def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint():
 
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
     cfg.pmic.scale_free, cfg.pmic.warmup_transitions, cfg.train.batch_size = True, 0, 64
+    cfg.train.replay_size, cfg.pmic.positive_capacity = 10_000, 50  # D+ full: the rest goes to D-
     check_config(cfg)
-    env = make_env("vmas_simple_spread", num_envs=4)
+    env = make_env("vmas_simple_spread", num_envs=16)
     replay, pmic = build_replay_and_pmic(env, cfg)
-    assert pmic.transform.scale_free and set(pmic.checkpoint_entries()) == {"mi_loss", "mi_optim", "pmic_scales"}
+    assert pmic.transform.scale_free
     replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))
     replay.sample()
-    saved = pmic.checkpoint_entries()["pmic_scales"].state_dict()
-    assert int(saved["mine.updates"]) == 1 and float(saved["club.m2"]) > 0
-    _, fresh = build_replay_and_pmic(env, cfg)
-    fresh.checkpoint_entries()["pmic_scales"].load_state_dict(saved)
+    assert int(pmic.transform.mine_scale.updates) == 1 and float(pmic.transform.club_scale.m2) > 0
+    # the running scales are saved with the replay the transform sits on
+    path = checkpoint.save_checkpoint(tmp_path, 100, {"frames": 100}, replay)
+    fresh_replay, fresh = build_replay_and_pmic(env, cfg)
+    checkpoint.load_checkpoint(path, fresh_replay)
     assert float(fresh.transform.club_scale.value) == float(pmic.transform.club_scale.value)
     cfg.pmic.scale_momentum = 1.0
     with pytest.raises(ValueError, match=r"pmic.scale_momentum must be in \[0, 1\), got 1.0"):
         check_config(cfg)
+
+
+def test_check_config_needs_an_example_config_and_old_runs_read_on_todays_schema(tmp_path):
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.experiments.config import (
+        MADDPGExperimentConfig,
+        QMIXExperimentConfig,
+        check_config,
+        load_run_config,
+    )
+
+    with pytest.raises(TypeError, match="check_config needs a structured config of an example's config class"):
+        check_config(OmegaConf.create({"pmic": {"window": -5}}))
+    # a QMIX run made when the examples shared MADDPG's schema, before the renames and embed_dim
+    saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
+    pmic = saved["pmic"]
+    pmic["warmup"], pmic["interval"] = pmic.pop("warmup_transitions") + 7, pmic.pop("estimator_interval") + 2
+    del pmic["mine"]["embed_dim"]
+    pmic["mine"]["hidden"] = 100
+    saved["qmix"] = {"mixer": "vdn"}
+    (tmp_path / ".hydra").mkdir()
+    OmegaConf.save(OmegaConf.create(saved), tmp_path / ".hydra" / "config.yaml")
+    cfg = load_run_config(tmp_path, QMIXExperimentConfig)
+    assert (cfg.pmic.warmup_transitions, cfg.pmic.estimator_interval, cfg.pmic.mine.embed_dim) == (507, 3, 100)
+    assert cfg.qmix.mixer == "vdn" and "exploration" not in cfg and "actor_lr" not in cfg.train
+    check_config(cfg)

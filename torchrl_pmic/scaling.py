@@ -37,15 +37,18 @@ class RunningRMS(nn.Module):
         if not 0.0 <= momentum < 1.0:
             raise ValueError(f"momentum must be in [0, 1), got {momentum}.")
         self.momentum = momentum
-        self.register_buffer("m2", torch.zeros((), dtype=torch.float64))
+        self.register_buffer("m2", torch.zeros(()))
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
 
     @torch.no_grad()
     def update(self, values: Tensor) -> Tensor:
-        """Folds in ``values`` (any shape, at least one element); returns the RMS, a float32 scalar."""
+        """Folds in ``values`` (any shape, at least one element); returns the RMS, a scalar on
+        ``values``' device (the state follows the values there)."""
         if values.numel() == 0:
             raise ValueError("RunningRMS.update needs at least one value, got an empty tensor.")
-        square = values.detach().double().pow(2).mean()
+        if self.m2.device != values.device:
+            self.to(values.device)
+        square = values.detach().float().pow(2).mean()
         if not torch.isfinite(square):
             raise ValueError(f"RunningRMS.update got non-finite values (mean square {float(square)}).")
         self.m2.mul_(self.momentum).add_((1.0 - self.momentum) * square)
@@ -56,6 +59,6 @@ class RunningRMS(nn.Module):
     def value(self) -> Tensor:
         """The current RMS (``nan`` before the first update)."""
         if int(self.updates) == 0:
-            return torch.tensor(float("nan"))
+            return torch.tensor(float("nan"), device=self.m2.device)
         correction = 1.0 - self.momentum ** int(self.updates)
-        return (self.m2 / correction).sqrt().float()
+        return (self.m2 / correction).sqrt()

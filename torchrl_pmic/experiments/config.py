@@ -85,10 +85,11 @@ class Node:
         name = (lambda key: f"{path}.{key}") if path else (lambda key: key)
         known = {option.name for option in fields(cls)}
         for key in node:  # Hydra's "+key=value" adds what the schema does not have
+            current = sorted(known - set(cls.RENAMED))
             _need(
                 key in known,
                 f"{name(key)}: this example has no such option (its {path or 'config'} "
-                f"is {cls.__name__}: {', '.join(sorted(known))})",
+                f"is {cls.__name__}: {', '.join(current)})",
             )
         for old, new in cls.RENAMED.items():
             _need(node[old] is None, f"{name(old)} is now {name(new)}; set {name(new)}={node[old]} instead")
@@ -450,6 +451,14 @@ def check_config(cfg) -> None:
         ...
         ValueError: qmix.mixer must be qmix or vdn, got 'qtran'
     """
+    from omegaconf import OmegaConf
+
+    schema = OmegaConf.get_type(cfg)
+    if not (isinstance(schema, type) and issubclass(schema, ExperimentConfig)):
+        raise TypeError(
+            "check_config needs a structured config of an example's config class (e.g. "
+            f"OmegaConf.structured(MADDPGExperimentConfig), or what Hydra composes), got one of type {schema!r}"
+        )
     for path, node, schema in _nodes(cfg, ""):
         schema.check(node, path)
 
@@ -480,9 +489,10 @@ def errors_as_one_line(*errors: type[Exception]) -> Iterator[None]:
 def load_run_config(run_dir, schema: type[ExperimentConfig] = None):
     """A finished run's config (``<run_dir>/.hydra/config.yaml``) on today's schema.
 
-    Runs made before an option was renamed are read with its new name, and runs made
-    before ``pmic.mine.embed_dim`` existed get their MINE's embedding width, which was
-    ``pmic.mine.hidden``.
+    Runs made before an option was renamed are read with its new name, runs made before
+    ``pmic.mine.embed_dim`` existed get their MINE's embedding width, which was
+    ``pmic.mine.hidden``, and options the schema no longer has (those the examples shared
+    before each had its own config, such as QMIX's ``exploration``) are left out.
 
     Args:
         run_dir (str or Path): the run's directory.
@@ -502,7 +512,24 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] = None):
                     pmic[new] = pmic.pop(old)
             if "mine" in pmic and "embed_dim" not in pmic.mine:
                 pmic.mine.embed_dim = pmic.mine.get("hidden", MINEConfig.hidden)
-    return OmegaConf.merge(OmegaConf.structured(schema or MADDPGExperimentConfig), saved)
+    base = OmegaConf.structured(schema or MADDPGExperimentConfig)
+    return OmegaConf.merge(base, _known_only(saved, base))
+
+
+def _known_only(saved, base):
+    """``saved`` without the keys ``base`` lacks (options a former, shared schema had), recursively."""
+    from omegaconf import DictConfig, OmegaConf
+
+    kept = {}
+    for key, value in saved.items():
+        if key not in base:
+            continue
+        kept[key] = (
+            _known_only(value, base[key])
+            if isinstance(value, DictConfig) and isinstance(base[key], DictConfig)
+            else value
+        )
+    return OmegaConf.create(kept)
 
 
 #: The paper's alpha and beta for PMIC on SMAC (its table "Selection of alpha, beta on SMAC").

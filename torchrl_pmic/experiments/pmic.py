@@ -12,7 +12,6 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
-from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
@@ -213,9 +212,5 @@ class PMIC:
 
     def checkpoint_entries(self) -> dict:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
-        entries = {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
-        if self.transform.scale_free:  # the terms' running scales
-            entries["pmic_scales"] = nn.ModuleDict(
-                {"mine": self.transform.mine_scale, "club": self.transform.club_scale}
-            )
-        return entries
+        # the transform (its running scales with pmic.scale_free) is saved with the replay it sits on
+        return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}

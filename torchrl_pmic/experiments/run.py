@@ -110,8 +110,15 @@ class Run:
             state = checkpoint.load_checkpoint(cfg.resume, replay)
             self.run_dir = Path(state["run_dir"])
             for key, module in stateful.items():
-                if module is not None:
-                    module.load_state_dict(state[key])
+                if module is None:
+                    continue
+                if state.get(key) is None:
+                    raise ValueError(
+                        f"resume={cfg.resume!r}: its checkpoint holds no {key!r}, which this run has: it was "
+                        f"made with other options (pmic.enabled, pmic.scale_free, ...); resume with the "
+                        f"options it was made with"
+                    )
+                module.load_state_dict(state[key])
             self.frames, self.updates, self.train_seconds = state["frames"], state["updates"], state["train_seconds"]
             self.eval_history, self.random_return = state["eval_history"], state["random_return"]
             self.shaping_history = state.get("shaping_history", [])
