@@ -82,6 +82,7 @@ class Variant:
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)
         self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
+        self.pmic_parts, self.one_step = pmic_parts, bool(pmic and pmic.get("one_step"))
         if self.pmic:
             self.mi_loss, self.transform = pmic_parts.mi_loss, pmic_parts.transform
             if not pmic["estimator_keys"]:
@@ -118,6 +119,10 @@ class Variant:
         return frames
 
     def _estimator_update(self, timer):
+        if self.one_step:  # what the example runs: one DualMILoss call, one fused Adam step
+            with timer("estimators (one step)"):
+                self.pmic_parts.estimator_step()
+            return
         with timer("mine update on D+"):
             out = self.mi_loss.mine_loss(self.rb.positive.sample())
             out["loss_mine"].backward()
@@ -166,7 +171,10 @@ def main():
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
         "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed),
         # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
-        "pmic-example": Variant({"marginals": None, "estimator_keys": True}, args.num_envs, args.seed),
+        # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
+        "pmic-example": Variant(
+            {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed
+        ),
         "pmic-fast": Variant({"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed),
     }
     warmup_timer = Timer()
@@ -191,7 +199,10 @@ def main():
         f"{torch.get_num_threads()}"
     )
     print("pmic: the plugin's defaults (MINE marginals = every other sample, D+/D- keep every entry)")
-    print("pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action)")
+    print(
+        "pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action) "
+        "and its estimator step (one DualMILoss call, one fused Adam step)"
+    )
     print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("(a) seconds per 1000 frames")
     for name in variants:
