@@ -413,12 +413,18 @@ def warmup_lines(name: str) -> list[str]:
         if any(values):
             continue
         scalars = bonus.parent.parent / "pmic"
-        silent.append((_last_value(scalars / "positive_size.csv"), _last_value(scalars / "positive_min_return.csv")))
+        silent.append(
+            (
+                _last_value(scalars / "positive_size.csv"),
+                _last_value(scalars / "positive_min_return.csv"),
+                _warmup_of(config),
+            )
+        )
     if not silent:
         return []
-    warmup = _warmup_of(_config(next((RESULTS / name / "runs").glob("*"))))
-    sizes = ", ".join(f"{size:.0f}" if size is not None else "not logged" for size, _ in silent)
-    lows = ", ".join(f"{low:g}" if low is not None else "not logged" for _, low in silent)
+    warmup = " or ".join(sorted({f"{row[2]}" for row in silent}))
+    sizes = ", ".join(f"{size:.0f}" if size is not None else "not logged" for size, _, _ in silent)
+    lows = ", ".join(f"{low:g}" if low is not None else "not logged" for _, low, _ in silent)
     return [
         f"- **The bonus never switched on in {len(silent)} of the {total} PMIC runs**: their logged bonus is 0 "
         f"throughout. D+ ended with {sizes} transitions, below the warm-up of {warmup} transitions "

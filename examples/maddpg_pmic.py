@@ -58,7 +58,7 @@ def main(cfg) -> None:
     )
 
     # ---- logs, evaluation, checkpoints; with resume=, the state of the run we continue
-    with errors_as_one_line(ValueError, RuntimeError):  # e.g. resume= a checkpoint made with other options
+    with errors_as_one_line():  # e.g. resume= a checkpoint made with other options
         run = Run(
             cfg,
             HydraConfig.get().runtime.output_dir,

@@ -45,7 +45,7 @@ def main(cfg) -> None:
         env, cfg, action_key=("agents", "action"), reward_key=("next", "agents", "reward")
     )
 
-    with errors_as_one_line(ValueError, RuntimeError):  # e.g. resume= a checkpoint made with other options
+    with errors_as_one_line():  # e.g. resume= a checkpoint made with other options
         run = Run(
             cfg,
             HydraConfig.get().runtime.output_dir,

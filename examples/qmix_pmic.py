@@ -63,7 +63,7 @@ def main(cfg) -> None:
         action_sizes=[qmix.n_actions] * cfg.env.n_agents,
     )
 
-    with errors_as_one_line(ValueError, RuntimeError):  # e.g. resume= a checkpoint made with other options
+    with errors_as_one_line():  # e.g. resume= a checkpoint made with other options
         run = Run(
             cfg,
             HydraConfig.get().runtime.output_dir,

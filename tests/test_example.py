@@ -213,6 +213,7 @@ def test_resume_continues_exactly(tmp_path):
     # resuming with options that need state the checkpoint lacks: one error line
     refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.scale_free=true", name="x", check=False)
     assert refused.returncode != 0 and "Traceback" not in refused.stderr
-    assert "error: Cannot read the replay buffers of checkpoint" in refused.stderr and "club_scale" in refused.stderr
+    assert f"error: resume={str(first)!r}: Cannot read the replay buffers of checkpoint" in refused.stderr
+    assert "club_scale" in refused.stderr
     refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.enabled=false", name="y", check=False)
     assert refused.returncode != 0 and "Traceback" not in refused.stderr

@@ -84,8 +84,8 @@ class Node:
         """Raises ``ValueError`` naming the option (``path.field``), what was expected and what came."""
         name = (lambda key: f"{path}.{key}") if path else (lambda key: key)
         known = {option.name for option in fields(cls)}
+        current = sorted(known - set(cls.RENAMED))
         for key in node:  # Hydra's "+key=value" adds what the schema does not have
-            current = sorted(known - set(cls.RENAMED))
             _need(
                 key in known,
                 f"{name(key)}: this example has no such option (its {path or 'config'} "

@@ -76,6 +76,10 @@ class Run:
         pmic (PMIC, optional): PMIC's parts (:class:`~torchrl_pmic.experiments.pmic.PMIC`),
             whose routing statistics are logged as ``pmic/*``; ``None`` with PMIC off.
 
+    Raises:
+        ValueError: ``resume=`` names a checkpoint that cannot be read, or one made with other
+            options (a missing entry, or buffers and transforms of another shape).
+
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
         shaping_history (list): ``[frames, training return per episode, PMIC bonus per
@@ -107,7 +111,10 @@ class Run:
         self.random_return = None
         logger_state = None
         if cfg.resume:
-            state = checkpoint.load_checkpoint(cfg.resume, replay)
+            try:
+                state = checkpoint.load_checkpoint(cfg.resume, replay)
+            except RuntimeError as err:  # unreadable, or made with other options (the buffers differ)
+                raise ValueError(f"resume={cfg.resume!r}: {err}") from err
             self.run_dir = Path(state["run_dir"])
             for key, module in stateful.items():
                 if module is None:
