@@ -62,12 +62,13 @@ class Variant:
     """One training setup: the examples' MADDPG (``build_maddpg``), plus PMIC when ``pmic`` is a dict of options.
 
     PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
-    for every other sample) and ``estimator_keys`` (whether D+ and D- keep only the
-    state and action entries). Everything else is the example's default config
+    for every other sample), ``estimator_keys`` (whether D+ and D- keep only the
+    state and action entries), ``one_step`` (the example's one fused estimator step) and
+    ``fused`` (``pmic.mine.fused``, default true). Everything else is the example's default config
     (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
     """
 
-    def __init__(self, pmic: dict | None, num_envs: int, seed: int):
+    def __init__(self, pmic: dict | None, num_envs: int, seed: int, env_name: str = "vmas_simple_spread"):
         torch.manual_seed(seed)
         self.pmic = pmic is not None
         cfg = OmegaConf.structured(MADDPGExperimentConfig)
@@ -78,7 +79,8 @@ class Variant:
         cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
         if self.pmic:
             cfg.pmic.mine.marginals = pmic["marginals"]
-        self.env = make_env("vmas_simple_spread", num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
+            cfg.pmic.mine.fused = pmic.get("fused", True)
+        self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)
         self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
@@ -141,6 +143,12 @@ class Variant:
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=40_000, help="timed frames per variant")
+    parser.add_argument(
+        "--env",
+        default="vmas_simple_spread",
+        choices=["vmas_simple_spread", "predator_prey", "cooperative_navigation"],
+        help="the VMAS task (3 agents, 25-step episodes); predator_prey is the authors' comparison's",
+    )
     parser.add_argument("--num-envs", type=int, default=32, help="vectorised VMAS envs (a batch is 25 steps of each)")
     parser.add_argument("--chunks", type=int, default=10, help="alternations between the variants")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
@@ -167,15 +175,24 @@ def main():
     batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
 
     variants = {
-        "maddpg": Variant(None, args.num_envs, args.seed),
+        "maddpg": Variant(None, args.num_envs, args.seed, args.env),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
-        "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed),
+        "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed, args.env),
         # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
         # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
         "pmic-example": Variant(
-            {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed
+            {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed, args.env
         ),
-        "pmic-fast": Variant({"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed),
+        # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
+        "pmic-unfused": Variant(
+            {"marginals": None, "estimator_keys": True, "one_step": True, "fused": False},
+            args.num_envs,
+            args.seed,
+            args.env,
+        ),
+        "pmic-fast": Variant(
+            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed, args.env
+        ),
     }
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
@@ -194,7 +211,7 @@ def main():
 
     per_1000 = {name: 1000 * elapsed[name] / frames[name] for name in variants}
     print(
-        f"VMAS simple_spread, {N_AGENTS} agents, {args.num_envs} envs, one update at batch {BATCH} per "
+        f"{args.env}, {N_AGENTS} agents, {args.num_envs} envs, one update at batch {BATCH} per "
         f"{FRAMES_PER_UPDATE} frames, {frames['maddpg']} timed frames per variant, torch threads "
         f"{torch.get_num_threads()}"
     )
@@ -203,6 +220,7 @@ def main():
         "pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action) "
         "and its estimator step (one DualMILoss call, one fused Adam step)"
     )
+    print("pmic-unfused: pmic-example with pmic.mine.fused=false (MINE's bound through plain tensor operations)")
     print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("(a) seconds per 1000 frames")
     for name in variants:
@@ -223,7 +241,7 @@ def main():
             cells.append(f"{1000 * seconds / updates:13.2f}" if seconds is not None else f"{'-':>13}")
         print(f"    {row:<28}" + "".join(cells))
     base = timers["maddpg"]
-    for name in ("pmic", "pmic-example", "pmic-fast"):
+    for name in ("pmic", "pmic-example", "pmic-unfused", "pmic-fast"):
         timer, updates = timers[name], timers[name].counts["maddpg update"]
         routing = (
             timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]

@@ -22,6 +22,8 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from torchrl_pmic.all_pairs import jsd_all_pairs
+
 __all__ = [
     "MINE",
     "CLUB",
@@ -236,6 +238,12 @@ class MINE(nn.Module):
             others of its group, ``O(B K)``: still deterministic, much cheaper for
             large batches, with a noisier marginal term. ``K`` must be below the
             batch size at call time.
+        fused (bool, optional): with ``bound="jsd"`` and ``marginals=None``, compute the
+            bound with :func:`~torchrl_pmic.all_pairs.jsd_all_pairs`: the same values and
+            gradients up to floating-point reassociation, in one autograd node instead of
+            a graph over the ``[B, B]`` critic matrix (about half the time of a training
+            step at ``B = 1024`` on a CPU). ``False``: plain tensor operations on
+            :meth:`critic_terms`. Defaults to ``True``.
 
     Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
     ``[*batch, action_dim]``; the batch must hold at least 2 samples. The forward
@@ -267,6 +275,7 @@ class MINE(nn.Module):
         activation: type[nn.Module] = nn.LeakyReLU,
         activate_embeddings: bool = True,
         marginals: int | None = None,
+        fused: bool = True,
     ):
         super().__init__()
         if bound not in self.bounds:
@@ -277,6 +286,9 @@ class MINE(nn.Module):
         _check_positive_int("hidden_dim", hidden_dim)
         _check_positive_int("embed_dim", embed_dim)
         self.bound = bound
+        if not isinstance(fused, bool):
+            raise TypeError(f"`fused` must be a bool, got {type(fused).__name__}.")
+        self.fused = fused
         self.activate_embeddings = bool(activate_embeddings)
         activate = self.activate_embeddings
         self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation, activate_output=activate)
@@ -340,6 +352,8 @@ class MINE(nn.Module):
         return marginal_log_mean_exp(marginal, exclude_diagonal=self.marginals is None)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        if self.fused and self.bound == "jsd" and self.marginals is None:
+            return jsd_all_pairs(*self._embed(state, action)).reshape(state.shape[:-1])
         return self.per_sample(*self.critic_terms(state, action)).reshape(state.shape[:-1])
 
 

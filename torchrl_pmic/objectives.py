@@ -158,11 +158,11 @@ class MINELoss(_EstimatorLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         state, action = self._read(tensordict)
-        joint, marginal = self.mine.critic_terms(state, action)
         if self.mine.bound == "jsd":
-            bound = self.mine.per_sample(joint, marginal).mean()
+            bound = self.mine(state, action).mean()  # with MINE(fused=True), one autograd node over all pairs
             loss = -bound
         else:
+            joint, marginal = self.mine.critic_terms(state, action)
             lme = self.mine.marginal_log_mean_exp(marginal)
             if self.training:
                 self._update_log_ema(lme.detach())

@@ -199,6 +199,7 @@ class MINEConfig(Node):
     embed_dim: int = 64  # the embeddings' width (the paper sets it to the hidden width)
     activate_embeddings: bool = True  # the authors' Leaky ReLU on the embeddings; false: linear output
     marginals: Optional[int] = None  # None: every other sample of the batch
+    fused: bool = True  # all pairs in one autograd node (jsd, marginals=None); false: the plain tensor path
 
     AT_LEAST_ONE = ("hidden", "embed_dim")
     CHOICES = {"bound": ("jsd", "dv")}

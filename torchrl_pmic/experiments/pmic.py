@@ -88,6 +88,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         bound=pmic.mine.bound,
         activate_embeddings=pmic.mine.activate_embeddings,
         marginals=pmic.mine.marginals,
+        fused=pmic.mine.fused,
     )
     if pmic.dual_buffer:
         replay = DualProgressiveReplayBuffer(

@@ -1,0 +1,111 @@
+"""The fused all-pairs Jensen-Shannon bound equals the plain tensor path: values, gradients, losses."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torch.nn import functional as F
+
+from torchrl_pmic.all_pairs import jsd_all_pairs, softplus_row_sums
+from torchrl_pmic.estimators import MINE, jsd_per_sample
+from torchrl_pmic.objectives import MINELoss
+
+
+def _embeddings(batch, dim, scale, dtype=torch.float32, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+    state = (scale * torch.randn(batch, dim, generator=generator, dtype=dtype)).requires_grad_()
+    action = (scale * torch.randn(batch, dim, generator=generator, dtype=dtype)).requires_grad_()
+    return state, action
+
+
+def _plain(state, action):
+    scores = state @ action.T
+    return jsd_per_sample(scores.diagonal(), scores, exclude_diagonal=True)
+
+
+@pytest.mark.parametrize("batch", [2, 7, 1024])
+@pytest.mark.parametrize("scale", [0.1, 1.0, 4.0])  # scores of std ~0.1, ~8, ~130: softplus' linear tail too
+def test_values_and_gradients_match_the_plain_path(batch, scale):
+    state, action = _embeddings(batch, 64, scale, dtype=torch.float64)
+    weights = torch.randn(batch, dtype=torch.float64)  # a loss that weighs the samples unequally
+    fused = jsd_all_pairs(state, action)
+    fused_grads = torch.autograd.grad((weights * fused).sum(), (state, action))
+    plain = _plain(state, action)
+    plain_grads = torch.autograd.grad((weights * plain).sum(), (state, action))
+    torch.testing.assert_close(fused, plain, rtol=1e-10, atol=1e-10)
+    # torch's softplus is exactly linear above 20, so its slope there is 1, not sigmoid(T) = 1 - O(e^-20)
+    for got, expected in zip(fused_grads, plain_grads):
+        torch.testing.assert_close(got, expected, rtol=1e-6, atol=1e-8)
+
+
+def test_float32_at_the_training_batch_matches_within_float_tolerance():
+    state, action = _embeddings(1024, 64, 1.0)
+    fused = jsd_all_pairs(state, action)
+    fused_grads = torch.autograd.grad(fused.mean(), (state, action))
+    plain = _plain(state, action)
+    plain_grads = torch.autograd.grad(plain.mean(), (state, action))
+    torch.testing.assert_close(fused, plain, rtol=1e-5, atol=1e-4)
+    for got, expected in zip(fused_grads, plain_grads):
+        torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-7)
+
+
+def test_row_sums_include_the_diagonal_and_only_one_input_may_need_a_gradient():
+    state, action = _embeddings(5, 3, 1.0)
+    action = action.detach()
+    sums = softplus_row_sums(state, action)
+    torch.testing.assert_close(sums, F.softplus(state @ action.T).sum(-1))
+    (grad_state,) = torch.autograd.grad(sums.sum(), (state,))
+    torch.testing.assert_close(grad_state, torch.sigmoid(state @ action.T) @ action)
+
+
+def test_no_grad_and_inference_mode_give_the_same_values():
+    state, action = _embeddings(16, 8, 1.0)
+    expected = jsd_all_pairs(state, action).detach()
+    with torch.no_grad():
+        torch.testing.assert_close(jsd_all_pairs(state, action), expected)
+    with torch.inference_mode():
+        torch.testing.assert_close(jsd_all_pairs(state, action), expected)
+
+
+def test_shape_errors_name_what_came():
+    with pytest.raises(ValueError, match=r"\[B, D\], got \(4, 3\) and \(4, 2\)"):
+        softplus_row_sums(torch.zeros(4, 3), torch.zeros(4, 2))
+    with pytest.raises(ValueError, match="B >= 2"):
+        jsd_all_pairs(torch.zeros(1, 3), torch.zeros(1, 3))
+
+
+def _twin_mines(**kwargs):
+    torch.manual_seed(0)
+    fused = MINE(42, 6, fused=True, **kwargs)
+    plain = MINE(42, 6, fused=False, **kwargs)
+    plain.load_state_dict(fused.state_dict())
+    return fused, plain
+
+
+def test_mine_loss_and_parameter_gradients_match_with_and_without_fusing():
+    fused, plain = _twin_mines()
+    batch = TensorDict({"state": torch.randn(1024, 42), "action": torch.randn(1024, 6)}, [1024])
+    losses = {}
+    for name, mine in (("fused", fused), ("plain", plain)):
+        loss_fn = MINELoss(mine)
+        loss_fn.set_keys(state="state", action="action")
+        out = loss_fn(batch)
+        out["loss_mine"].backward()
+        losses[name] = out
+    torch.testing.assert_close(losses["fused"]["loss_mine"], losses["plain"]["loss_mine"])
+    torch.testing.assert_close(losses["fused"]["mi_mine"], losses["plain"]["mi_mine"])
+    for (name, p_fused), p_plain in zip(fused.named_parameters(), plain.parameters()):
+        torch.testing.assert_close(p_fused.grad, p_plain.grad, rtol=1e-4, atol=1e-6, msg=name)
+
+
+@pytest.mark.parametrize("kwargs", [{"bound": "dv"}, {"marginals": 8}])
+def test_fusing_applies_only_to_the_all_pairs_jsd_bound(kwargs):
+    fused, plain = _twin_mines(**kwargs)
+    state, action = torch.randn(64, 42), torch.randn(64, 6)
+    assert torch.equal(fused(state, action), plain(state, action))  # the same plain path, bit for bit
+
+
+def test_fused_must_be_a_bool():
+    with pytest.raises(TypeError, match="`fused` must be a bool, got str"):
+        MINE(4, 2, fused="yes")
