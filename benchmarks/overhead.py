@@ -149,7 +149,12 @@ def main():
         choices=["vmas_simple_spread", "predator_prey", "cooperative_navigation"],
         help="the VMAS task (3 agents, 25-step episodes); predator_prey is the authors' comparison's",
     )
-    parser.add_argument("--num-envs", type=int, default=32, help="vectorised VMAS envs (a batch is 25 steps of each)")
+    parser.add_argument(
+        "--num-envs",
+        type=int,
+        default=128,
+        help="vectorised VMAS envs (the example's default; a batch is 25 steps of each)",
+    )
     parser.add_argument("--chunks", type=int, default=10, help="alternations between the variants")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)

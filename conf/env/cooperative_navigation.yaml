@@ -4,7 +4,7 @@
 # alpha and beta: the paper's table ("Cooperative Navigation", PMIC-MADDPG).
 env:
   name: cooperative_navigation
-  num_envs: 32
+  num_envs: 128
   max_steps: 25
   n_agents: 3
 collector:

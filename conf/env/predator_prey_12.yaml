@@ -4,7 +4,7 @@
 # alpha and beta: the paper's table ("Predator Prey (12 Agents)", PMIC-MADDPG).
 env:
   name: predator_prey
-  num_envs: 32
+  num_envs: 128
   max_steps: 25
   n_agents: 12
 collector:

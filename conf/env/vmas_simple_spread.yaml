@@ -3,7 +3,7 @@
 # alpha and beta: the paper's table ("Cooperative Navigation", PMIC-MADDPG).
 env:
   name: vmas_simple_spread
-  num_envs: 32
+  num_envs: 128
   max_steps: 25
   n_agents: 3
 collector:

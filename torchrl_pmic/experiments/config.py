@@ -110,7 +110,7 @@ class Node:
 @dataclass
 class EnvConfig(Node):
     name: str = "vmas_simple_spread"  # a key of torchrl_pmic.envs.ENVS
-    num_envs: int = 32  # vectorised training envs
+    num_envs: int = 128  # vectorised training envs (3200-frame batches: one 25-step episode of each)
     max_steps: int = 25  # episode length (a truncation)
     n_agents: int = 3
     map: Optional[str] = None  # SMAC map (env=smacv2 only), e.g. 3s5z

@@ -20,7 +20,7 @@ def make_envs(cfg, **kwargs):
         >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
         >>> env, eval_env = make_envs(cfg)
         >>> env.batch_size, eval_env.batch_size
-        (torch.Size([32]), torch.Size([32]))
+        (torch.Size([128]), torch.Size([32]))
     """
     from torchrl.envs import InitTracker, RewardSum
 
