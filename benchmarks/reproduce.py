@@ -1,4 +1,4 @@
-"""The paper's experiments, one command each: a Hydra sweep on submitit, then the aggregate.
+"""The paper's experiments, one command each: campaigns of Hydra sweeps on submitit that stop and resume.
 
     python benchmarks/reproduce.py wildlife_rescue          # MADDPG, PMIC-MADDPG, maximise-only
     python benchmarks/reproduce.py cooperative_navigation   # MADDPG vs PMIC-MADDPG
@@ -10,15 +10,25 @@
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
     python benchmarks/reproduce.py wildlife_rescue --groups maddpg_and_pmic   # some of its groups only
     python benchmarks/reproduce.py EXPERIMENT --copy-only   # re-copy and re-aggregate runs already made
+    python benchmarks/reproduce.py predator_prey --frames 4000000 --minutes 110   # a campaign: 110 min at most,
+                                                            # then again (here or in a fresh clone) to go on
+    python benchmarks/reproduce.py predator_prey --status   # per configuration and seed: frames done of N
 
-Each experiment runs ``examples/maddpg_pmic.py -m ...`` once per group of configurations
-(``hydra/launcher=local`` by default: every job at once, one torch thread each; ``slurm``
-sends the same jobs to a cluster), into ``outputs/reproduce/<experiment>/<group>``. It then
-copies each run's config, overrides, summary, evaluation CSVs and training return and
-PMIC-bonus CSVs into
-``benchmarks/results/<experiment>/runs/`` (the committed run data) and writes the
-aggregate there with ``benchmarks/aggregate.py`` (curves, final table with intervals).
-``benchmarks/write_results.py`` turns every aggregate into ``docs/RESULTS.md``.
+An experiment is a campaign: every run is trained to the next frame milestone
+(``--milestone``, every 500k frames, and the run's total), all of them, before any goes
+further, by ``examples/maddpg_pmic.py -m ... total_frames=<milestone> resume=auto``, one
+sweep per group of configurations (``hydra/launcher=local``: every job at once, one torch
+thread each; ``slurm`` sends the same jobs to a cluster), into
+``outputs/reproduce/<experiment>/<group>/<overrides>``. A segment that would not fit in
+what is left of ``--minutes`` (by the group's last frames/s) is not started; with the local
+launcher one that overruns it is stopped, and its runs keep their last milestone's
+checkpoint. Each stop writes every unfinished run's compact resume state into
+``benchmarks/results/<experiment>/resume/`` (commit it: a fresh clone continues from it),
+and every finished run's config, overrides, summary, evaluation CSVs and training return
+and PMIC-bonus CSVs into ``benchmarks/results/<experiment>/runs/`` (the committed run data),
+with the aggregate there (``benchmarks/aggregate.py``: curves, final table with intervals)
+and the campaign's progress in ``experiment.json``. ``benchmarks/write_results.py`` turns
+every aggregate into ``docs/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -28,16 +38,32 @@ import json
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
+from torchrl_pmic.experiments.campaign import (
+    RUN_SUBDIR,
+    PlannedRun,
+    checkpoint_frames,
+    export_compact,
+    folder_bytes,
+    next_milestone,
+    plan_runs,
+    resume_frames,
+    seed_run_dir,
+)
 from torchrl_pmic.experiments.paper import EXPERIMENTS, REUSE
+from torchrl_pmic.experiments.provenance import code_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-
+OUTPUTS = ROOT / "outputs" / "reproduce"
+DEFAULT_MILESTONE = 500_000
+DEFAULT_SEEDS = "0,1,2,3,4"
 
 #: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts), the estimates
 #: and CLUB's log-variance
@@ -49,140 +75,360 @@ KEPT_TRAIN_LOGS = (
     "mi_club.csv",
     "club_log_var.csv",
 )
+#: the options the campaign sets on every run (left out of the runs' directory names)
+CAMPAIGN_KEYS = ("total_frames", "eval.interval_frames", "checkpoint.interval_frames", "progress", "resume")
 
 
-def keep_run_data(sweep: Path, destination: Path, offset: int) -> int:
-    """Copies every run's config, overrides, summary, eval CSVs, routing CSVs and :data:`KEPT_TRAIN_LOGS`;
-    returns how many runs it copied."""
-    runs = sorted((p.parent for p in sweep.glob("*/summary.json")), key=lambda p: int(p.name))
-    for i, run in enumerate(runs):
-        target = destination / f"{offset + i:03d}"
-        (target / ".hydra").mkdir(parents=True, exist_ok=True)
-        for name in ("overrides.yaml", "config.yaml"):
-            shutil.copy(run / ".hydra" / name, target / ".hydra" / name)
-        shutil.copy(run / "summary.json", target / "summary.json")
-        kept = [
-            *run.glob("logs/*/scalars/eval/*.csv"),
-            *(path for name in KEPT_TRAIN_LOGS for path in run.glob(f"logs/*/scalars/train/{name}")),
-            *run.glob("logs/*/scalars/pmic/*.csv"),  # D+/D- routing: sizes, threshold, returns
-        ]
-        for csv_file in kept:
-            relative = csv_file.relative_to(run)
-            (target / relative.parent).mkdir(parents=True, exist_ok=True)
-            shutil.copy(csv_file, target / relative)
-    return len(runs)
+def keep_run_data(run: Path, target: Path) -> None:
+    """Copies a run's config, overrides, summary, eval CSVs, routing CSVs and :data:`KEPT_TRAIN_LOGS`."""
+    shutil.rmtree(target, ignore_errors=True)
+    (target / ".hydra").mkdir(parents=True)
+    for name in ("overrides.yaml", "config.yaml"):
+        shutil.copy(run / ".hydra" / name, target / ".hydra" / name)
+    shutil.copy(run / "summary.json", target / "summary.json")
+    kept = [
+        *run.glob("logs/*/scalars/eval/*.csv"),
+        *(path for name in KEPT_TRAIN_LOGS for path in run.glob(f"logs/*/scalars/train/{name}")),
+        *run.glob("logs/*/scalars/pmic/*.csv"),  # D+/D- routing: sizes, threshold, returns
+    ]
+    for csv_file in kept:
+        relative = csv_file.relative_to(run)
+        (target / relative.parent).mkdir(parents=True, exist_ok=True)
+        shutil.copy(csv_file, target / relative)
 
 
-#: what a run executes: a commit that changes none of these leaves the runs' code as it was
-CODE_PATHS = ("torchrl_pmic", "examples", "conf")
+class Campaign:
+    """One experiment's runs, where each stands, and the commands that take them further.
+
+    A run's progress is the most of: its local checkpoint
+    (``outputs/reproduce/<experiment>/<group>/<name>``), its committed compact resume state
+    (``benchmarks/results/<experiment>/resume/<group>/<name>``) and its committed finished
+    data (``benchmarks/results/<experiment>/runs/<index>``).
+    """
+
+    def __init__(self, experiment: str, runs: list[PlannedRun], frames: int, milestone: int, results: Path, outputs):
+        self.experiment, self.runs, self.frames, self.milestone = experiment, runs, frames, milestone
+        self.results, self.outputs = results, outputs
+
+    def run_dir(self, run: PlannedRun) -> Path:
+        return self.outputs / run.group / run.name
+
+    def resume_dir(self, run: PlannedRun) -> Path:
+        return self.results / "resume" / run.group / run.name
+
+    def data_dir(self, run: PlannedRun) -> Path:
+        return self.results / "runs" / f"{run.index:03d}"
+
+    def finished_frames(self, run: PlannedRun) -> int:
+        summary = self.data_dir(run) / "summary.json"
+        return json.loads(summary.read_text())["frames"] if summary.exists() else 0
+
+    def frames_done(self, run: PlannedRun) -> int:
+        return max(checkpoint_frames(self.run_dir(run)), resume_frames(self.resume_dir(run)), self.finished_frames(run))
+
+    def local_summary_frames(self, run: PlannedRun) -> int:
+        summary = self.run_dir(run) / "summary.json"
+        return json.loads(summary.read_text())["frames"] if summary.exists() else 0
+
+    def finished(self, run: PlannedRun) -> bool:
+        """Trained to the campaign's frames and summarised, here or in the committed run data."""
+        return max(self.finished_frames(run), self.local_summary_frames(run)) >= self.frames
+
+    def where(self, run: PlannedRun) -> str:
+        if self.finished_frames(run) >= self.frames:
+            return "finished (runs/)"
+        if self.finished(run):
+            return "finished (outputs/)"
+        local, committed = checkpoint_frames(self.run_dir(run)), resume_frames(self.resume_dir(run))
+        if local and local >= committed:
+            return "local checkpoint"
+        return "compact resume state (resume/)" if committed else "not started"
+
+    def seed_from_repository(self) -> list[PlannedRun]:
+        """Gives each run whose committed compact state is ahead of its local checkpoint that state."""
+        seeded = []
+        for run in self.runs:
+            source = self.resume_dir(run)
+            if resume_frames(source) > checkpoint_frames(self.run_dir(run)):
+                seed_run_dir(source, self.run_dir(run))
+                seeded.append(run)
+        return seeded
+
+    def write_back(self) -> tuple[int, int]:
+        """Finished runs' data into ``runs/`` (their resume state removed), every other started
+        run's compact state into ``resume/``. Returns ``(runs finished, bytes of resume state)``."""
+        for run in self.runs:
+            run_dir = self.run_dir(run)
+            if self.local_summary_frames(run) >= self.frames:
+                keep_run_data(run_dir, self.data_dir(run))
+            if self.finished_frames(run) >= self.frames:
+                shutil.rmtree(self.resume_dir(run), ignore_errors=True)
+            elif checkpoint_frames(run_dir) > resume_frames(self.resume_dir(run)):
+                export_compact(run_dir, self.resume_dir(run))
+        finished = sum(self.finished_frames(run) >= self.frames for run in self.runs)
+        resume = self.results / "resume"
+        for folder in sorted(resume.glob("*"), reverse=True) if resume.exists() else []:
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()  # a group whose runs all finished
+        return finished, folder_bytes(resume) if resume.exists() else 0
+
+    def status(self) -> list[str]:
+        lines = [f"{self.experiment}: frames done of {self.frames} per run (milestones every {self.milestone})"]
+        for run in self.runs:
+            lines.append(
+                f"  {run.index:3d}  {run.group:<16} {run.name:<40} {self.frames_done(run):>10} / {self.frames}"
+                f"  {self.where(run)}"
+            )
+        finished = sum(self.finished(run) for run in self.runs)
+        lines.append(f"  {finished} of {len(self.runs)} runs finished")
+        return lines
 
 
-def code_commit() -> str:
-    """The last commit that changed the code the runs execute (:data:`CODE_PATHS`), with
-    ``+dirty`` when those paths had uncommitted changes."""
-
-    def git(*argv):
-        return subprocess.run(["git", *argv], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-
-    commit = git("log", "-1", "--format=%H", "--", *CODE_PATHS) or "unknown"
-    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS) else "")
-
-
-def write_experiment_json(out: Path, args, frames: int, title: str, runs: int, wall: float, commit: str) -> None:
-    (out / "experiment.json").write_text(
-        json.dumps(
-            {
-                "experiment": args.experiment,
-                "title": title,
-                "frames_per_run": frames,
-                "seeds": args.seeds,
-                "launcher": args.launcher,
-                "groups": args.groups.split(",") if args.groups else None,
-                "runs": runs,
-                "wall_seconds": round(wall, 1),
-                "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
-                "commit": commit,
-                "commands": [
-                    f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {frames}"
-                    + (f" --groups {args.groups}" if args.groups else "")
-                ],
-            },
-            indent=2,
-        )
-        + "\n"
-    )
+def sweep_command(args, fixed, group_overrides, group: str, run: PlannedRun | None, target: int, frames: int):
+    """The Hydra multirun that takes the group's runs (or only ``run``) to ``target`` frames."""
+    swept = [f"seed={args.seeds}", *group_overrides] if run is None else list(run.overrides)
+    excluded = sorted({item.split("=", 1)[0] for item in [*fixed, *args.extra]} | set(CAMPAIGN_KEYS) | {"resume_force"})
+    return [
+        sys.executable,
+        str(ROOT / "examples" / "maddpg_pmic.py"),
+        "-m",
+        *swept,
+        *fixed,
+        f"total_frames={target}",
+        f"eval.interval_frames={max(frames // 10, 1)}",
+        "checkpoint.interval_frames=0",  # checkpoints at the milestones only: every run is cut at the same frames
+        "progress=false",
+        "resume=auto",
+        *(["resume_force=true"] if args.force_resume else []),
+        f"hydra/launcher={args.launcher}",
+        f"hydra.sweep.dir={(args.outputs / args.experiment / group).resolve()}",
+        f"hydra.sweep.subdir={RUN_SUBDIR}",
+        f"hydra.job.config.override_dirname.exclude_keys=[{','.join(excluded)}]",
+        *args.extra,
+    ]
 
 
-def main() -> None:
+def launch(command: list[str], deadline: float | None) -> bool:
+    """Runs a sweep; with a deadline, stops it (its whole process group) there. Returns whether it ended."""
+    print("$", " ".join(command[1:]), flush=True)
+    process = subprocess.Popen(command, cwd=ROOT, start_new_session=deadline is not None)
+    while process.poll() is None:
+        if deadline is not None and time.time() > deadline:
+            os.killpg(process.pid, signal.SIGKILL)  # checkpoints are atomic: each run keeps its last one
+            process.wait()
+            return False
+        time.sleep(1.0)
+    if process.returncode != 0:
+        raise SystemExit(f"error: the sweep failed (exit status {process.returncode}): {' '.join(command[1:])}")
+    return True
+
+
+def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
+    """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped."""
+    started = time.time()
+    deadline = started + 60 * args.minutes if args.minutes else None
+    speed = meta.setdefault("seconds_per_frame", {})
+    while True:
+        done = {run: campaign.frames_done(run) for run in campaign.runs}
+        lagging = [run for run in campaign.runs if not campaign.finished(run)]
+        for run in lagging:  # one at its frames without the summary (killed at its very end) runs once more, briefly
+            done[run] = min(done[run], campaign.frames - 1)
+        if not lagging:
+            return "every run finished"
+        target = next_milestone(min(done[run] for run in lagging), campaign.frames, campaign.milestone)
+        for group in groups:
+            behind = [run for run in campaign.runs if run.group == group and done[run] < target]
+            if not behind:
+                continue
+            start_frames = min(done[run] for run in behind)
+            if deadline is not None and group in speed:
+                needed = speed[group] * (target - start_frames)
+                if time.time() + needed > deadline:
+                    return (
+                        f"the next milestone ({target} frames) of {group} needs about {needed / 60:.1f} min "
+                        f"at its last speed, more than the {(deadline - time.time()) / 60:.1f} min left"
+                    )
+            # the group's sweep; runs one by one where only some of the group are behind (a fresh clone's)
+            all_of_group = len(behind) == len([run for run in campaign.runs if run.group == group])
+            segment_start = time.time()
+            for run in [None] if all_of_group else behind:
+                command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames)
+                if not launch(command, deadline if args.launcher == "local" else None):
+                    return f"--minutes {args.minutes} ran out during {group}'s segment to {target} frames"
+            speed[group] = (time.time() - segment_start) / max(target - start_frames, 1)
+
+
+def write_experiment_json(out: Path, meta: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "experiment.json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("experiment", choices=sorted(EXPERIMENTS))
-    parser.add_argument("--seeds", default="0,1,2,3,4")
-    parser.add_argument("--frames", type=int, default=None, help="frames per run (default: the experiment's)")
+    parser.add_argument(
+        "--seeds", default=None, help=f"comma-separated (default: the campaign's, else {DEFAULT_SEEDS})"
+    )
+    parser.add_argument(
+        "--frames", type=int, default=None, help="frames per run (default: the campaign's, else the experiment's)"
+    )
+    parser.add_argument(
+        "--milestone",
+        type=int,
+        default=None,
+        help=f"runs stop and resume every this many frames (default: the campaign's, else {DEFAULT_MILESTONE})",
+    )
+    parser.add_argument(
+        "--minutes", type=float, default=None, help="wall time of this invocation at most (default: no limit)"
+    )
     parser.add_argument("--launcher", default="local", choices=["local", "slurm"])
-    parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run")
+    parser.add_argument(
+        "--extra", nargs="*", default=None, help="more overrides for every run (default: the campaign's)"
+    )
     parser.add_argument(
         "--groups", default=None, help="comma-separated groups of the experiment to run (default: all of them)"
+    )
+    parser.add_argument("--status", action="store_true", help="print per configuration and seed: frames done of N")
+    parser.add_argument(
+        "--force-resume",
+        action="store_true",
+        help="resume runs whose state was made at another commit (resume_force=true; recorded in their summaries)",
+    )
+    parser.add_argument(
+        "--restart",
+        action="store_true",
+        help="begin a new campaign: delete this experiment's local runs, resume state and run data first",
+    )
+    parser.add_argument(
+        "--results", type=Path, default=RESULTS, help="where the committed results go (default: benchmarks/results)"
+    )
+    parser.add_argument(
+        "--outputs", type=Path, default=OUTPUTS, help="where the runs train (default: outputs/reproduce)"
     )
     parser.add_argument(
         "--copy-only",
         action="store_true",
-        help="run nothing: copy the run data of the sweeps already under outputs/reproduce/ "
-        "again and re-aggregate (experiment.json is kept as it is)",
+        help="run nothing: copy the data of the runs already under outputs/reproduce/ again and re-aggregate",
     )
-    args = parser.parse_args()
-    fixed, groups, default_frames, title = EXPERIMENTS[args.experiment]
+    return parser.parse_args(argv)
+
+
+def campaign_settings(args, meta: dict | None, default_frames: int) -> None:
+    """Fills ``args``' unset options from the campaign under way; refuses ones that contradict it."""
+    ongoing = meta is not None and "milestone_frames" in meta and not args.restart
+    settings = {
+        "frames": ("frames_per_run", default_frames),
+        "seeds": ("seeds", DEFAULT_SEEDS),
+        "milestone": ("milestone_frames", DEFAULT_MILESTONE),
+        "extra": ("extra", []),
+    }
+    for option, (key, default) in settings.items():
+        given = getattr(args, option)
+        if not ongoing:
+            setattr(args, option, default if given is None else given)
+        elif given is None:
+            setattr(args, option, meta[key])
+        elif given != meta[key]:
+            raise SystemExit(
+                f"error: --{option}: the campaign of {args.experiment} under way (benchmarks/results/"
+                f"{args.experiment}/experiment.json) has {meta[key]!r}, got {given!r}; pass --restart to begin "
+                f"a new campaign (it deletes its resume state and run data)"
+            )
+    args.ongoing = ongoing
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    args.results, args.outputs = args.results.resolve(), args.outputs.resolve()
+    fixed, all_groups, default_frames, title = EXPERIMENTS[args.experiment]
+    out = args.results / args.experiment
+    meta = json.loads((out / "experiment.json").read_text()) if (out / "experiment.json").exists() else None
+    campaign_settings(args, meta, default_frames)
+    groups = all_groups
     if args.groups is not None:
         chosen = args.groups.split(",")
-        unknown = sorted(set(chosen) - set(groups))
+        unknown = sorted(set(chosen) - set(all_groups))
         if unknown:
-            raise SystemExit(f"error: --groups: {args.experiment} has the groups {sorted(groups)}, got {unknown}")
-        groups = {group: groups[group] for group in chosen}
-    frames = args.frames or default_frames
-    eval_every = frames // 10
-    out = RESULTS / args.experiment
-    if args.copy_only:
-        missing = [group for group in groups if not (ROOT / "outputs" / "reproduce" / args.experiment / group).is_dir()]
-        if missing or not (out / "experiment.json").exists():
-            raise SystemExit(
-                f"error: --copy-only: no earlier run of {args.experiment} to copy (missing: "
-                f"{', '.join(missing) or 'experiment.json'}); run the experiment first"
-            )
-        frames = json.loads((out / "experiment.json").read_text())["frames_per_run"]
-    if (out / "runs").exists():
-        shutil.rmtree(out / "runs")
-    copied = 0
+            raise SystemExit(f"error: --groups: {args.experiment} has the groups {sorted(all_groups)}, got {unknown}")
+        groups = {group: all_groups[group] for group in chosen}
+    planned = plan_runs(all_groups, args.seeds)  # indices over every group: stable whatever --groups says
+    campaign = Campaign(
+        args.experiment,
+        [run for run in planned if run.group in groups],
+        args.frames,
+        args.milestone,
+        out,
+        args.outputs / args.experiment,
+    )
+    if args.status:
+        print("\n".join(campaign.status()))
+        return
+    if args.copy_only and not args.ongoing:
+        raise SystemExit(f"error: --copy-only: no campaign of {args.experiment} to copy; run the experiment first")
+    if not args.ongoing and not args.copy_only:  # a new campaign: nothing of an earlier one may mix in
+        for folder in (out / "runs", out / "resume", *(args.outputs / args.experiment / group for group in all_groups)):
+            shutil.rmtree(folder, ignore_errors=True)
+        meta = {"groups": []}
+    assert meta is not None
     started, commit = time.time(), code_commit()
-    for group, overrides in groups.items():
-        sweep = ROOT / "outputs" / "reproduce" / args.experiment / group
-        if args.copy_only:
-            copied += keep_run_data(sweep, out / "runs", copied)
-            continue
-        if sweep.exists():
-            shutil.rmtree(sweep)
-        command = [
-            sys.executable,
-            str(ROOT / "examples" / "maddpg_pmic.py"),
-            "-m",
-            f"seed={args.seeds}",
-            *fixed,
-            *overrides,
-            f"total_frames={frames}",
-            f"eval.interval_frames={eval_every}",
-            "checkpoint.interval_frames=0",
-            "progress=false",
-            f"hydra/launcher={args.launcher}",
-            f"hydra.sweep.dir={sweep}",
-            *args.extra,
-        ]
-        print("$", " ".join(command[1:]), flush=True)
-        subprocess.run(command, check=True, cwd=ROOT)
-        copied += keep_run_data(sweep, out / "runs", copied)
-    wall = time.time() - started
-    if args.copy_only:
-        print(f"copied the data of {copied} runs into {out / 'runs'}")
-    else:
-        write_experiment_json(out, args, frames, title, copied, wall, commit)
-    reused = [RESULTS / name / "runs" for name in REUSE.get(args.experiment, [])]
+    reason = "--copy-only"
+    if not args.copy_only:
+        seeded = campaign.seed_from_repository()
+        if seeded:
+            print(f"resuming {len(seeded)} runs from their committed compact state (their main replay is refilled)")
+        before = min(campaign.frames_done(run) for run in campaign.runs)
+        reason = run_campaign(args, campaign, fixed, groups, meta)
+        meta.setdefault("invocations", []).append(
+            {
+                "started": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
+                "wall_seconds": round(time.time() - started, 1),
+                "commit": commit,
+                "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
+                "groups": list(groups),
+                "frames_before": before,
+                "frames_after": min(campaign.frames_done(run) for run in campaign.runs),
+                "stopped": reason,
+            }
+        )
+    finished, resume_bytes = campaign.write_back()
+    everyone = Campaign(args.experiment, planned, args.frames, args.milestone, out, args.outputs / args.experiment)
+    in_campaign = [run for run in planned if run.group in set(meta.get("groups", [])) | set(groups)]
+    invocations = meta.get("invocations", [])
+    meta.update(
+        {
+            "experiment": args.experiment,
+            "title": title,
+            "frames_per_run": args.frames,
+            "milestone_frames": args.milestone,
+            "seeds": args.seeds,
+            "extra": args.extra,
+            "launcher": args.launcher,
+            "groups": [group for group in all_groups if group in {run.group for run in in_campaign}],
+            "runs_planned": len(in_campaign),
+            "runs_finished": sum(everyone.finished_frames(run) >= args.frames for run in in_campaign),
+            "runs": sum(everyone.finished_frames(run) >= args.frames for run in in_campaign),
+            "frames_done": {run.key: everyone.frames_done(run) for run in in_campaign},
+            "resume_state_bytes": resume_bytes,
+            "wall_seconds": round(sum(item["wall_seconds"] for item in invocations), 1),
+            "machine": invocations[-1]["machine"] if invocations else meta.get("machine"),
+            "commit": commit if not meta.get("commit") else meta["commit"],
+            "commands": [
+                f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {args.frames}"
+                f" --milestone {args.milestone}" + (f" --groups {args.groups}" if args.groups else "")
+            ],
+        }
+    )
+    write_experiment_json(out, meta)
+    print(f"stopped: {reason}")
+    print("\n".join(campaign.status()))
+    print(f"compact resume state in {out / 'resume'}: {resume_bytes / 2**20:.1f} MiB (commit it with the run data)")
+    if finished:
+        aggregate(args, out, title)
+
+
+def aggregate(args, out: Path, title: str) -> None:
+    """The aggregate of the finished runs (and those of the experiments it reuses)."""
+    reused = [args.results / name / "runs" for name in REUSE.get(args.experiment, [])]
     for folder in reused:
         if not folder.exists():
             raise SystemExit(
@@ -190,10 +436,10 @@ def main() -> None:
                 f"{folder.parent.name}` first (same --frames)"
             )
         their_frames = json.loads((folder.parent / "experiment.json").read_text())["frames_per_run"]
-        if their_frames != frames:
+        if their_frames != args.frames:
             raise SystemExit(
                 f"error: {args.experiment} reuses {folder.parent.name}'s runs, which have "
-                f"{their_frames} frames per run, not {frames}: rerun one of them with the same --frames"
+                f"{their_frames} frames per run, not {args.frames}: rerun one of them with the same --frames"
             )
     subprocess.run(
         [

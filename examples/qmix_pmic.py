@@ -74,6 +74,7 @@ def main(cfg) -> None:
             eval_policy=qmix.policy,
             title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}",
             pmic=pmic,
+            to_replay=lambda data: with_team_reward(data).reshape(-1),  # what D holds (its refill on resume)
         )
 
     # ---- training

@@ -1,4 +1,11 @@
-"""Atomic checkpoints of a run's state and its replay buffers, and loading them safely."""
+"""Atomic checkpoints of a run's state and its replay buffers, and loading them safely.
+
+A checkpoint folder ``frames_<frames>/`` holds ``state.pt`` (the run's state), ``replay/``
+(the buffers as ``ReplayBuffer.dumps`` writes them) and ``replay_compact.pt``: every buffer
+state except the main replay D's own storage, writer and sampler (D+ and D-, the return
+window, the transforms). A folder without ``replay/`` is a *compact* checkpoint: it loads
+with D left empty (:func:`load_checkpoint` says so), for the run to refill.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +16,21 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["compact_storage_checkpoints", "latest_checkpoint", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+    "COMPACT_REPLAY",
+    "compact_replay_state",
+    "compact_storage_checkpoints",
+    "latest_checkpoint",
+    "load_checkpoint",
+    "load_compact_replay_state",
+    "save_checkpoint",
+]
 
 CHECKPOINT_PREFIX = "frames_"
+#: the buffers' state without D's own storage, in every checkpoint folder
+COMPACT_REPLAY = "replay_compact.pt"
+#: the entries of ``ReplayBuffer.state_dict()`` that belong to D itself (its data and where it writes next)
+MAIN_REPLAY_ENTRIES = ("_storage", "_writer", "_sampler", "_prefetch_state")
 
 
 def save_checkpoint(directory: Path, frames: int, state: dict, buffer, *, keep: int = 2) -> Path:
@@ -30,6 +49,7 @@ def save_checkpoint(directory: Path, frames: int, state: dict, buffer, *, keep: 
     tmp.mkdir()
     torch.save(state, tmp / "state.pt")
     buffer.dumps(tmp / "replay")
+    torch.save(compact_replay_state(buffer), tmp / COMPACT_REPLAY)
     _fsync_tree(tmp)
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
@@ -39,6 +59,47 @@ def save_checkpoint(directory: Path, frames: int, state: dict, buffer, *, keep: 
     for old in sorted(directory.glob(f"{CHECKPOINT_PREFIX}*"))[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def compact_replay_state(buffer) -> dict:
+    """``buffer.state_dict()`` without D's own storage, writer and sampler.
+
+    What stays: D+ and D-, the routing state (return window, episodes routed) of a
+    :class:`~torchrl_pmic.DualProgressiveReplayBuffer`, and the transforms' state (PMIC's
+    reward transform with its estimators and running scales). No tensor is copied.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+        >>> _ = rb.extend(TensorDict({"x": torch.zeros(4)}, [4]))
+        >>> sorted(compact_replay_state(rb))
+        ['_batch_size', '_consume_after_n_samples', '_rng', '_transforms']
+    """
+    return {key: value for key, value in buffer.state_dict().items() if key not in MAIN_REPLAY_ENTRIES}
+
+
+def load_compact_replay_state(buffer, state: dict) -> None:
+    """Loads what :func:`compact_replay_state` gave into ``buffer``, whose D stays as it is (empty when new).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage
+        >>> from torchrl_pmic import DualProgressiveReplayBuffer
+        >>> def make():
+        ...     return DualProgressiveReplayBuffer(storage=LazyTensorStorage(100), positive_capacity=10,
+        ...                                        negative_capacity=10, reward_key="r", done_key="d")
+        >>> rb, fresh = make(), make()
+        >>> _ = rb.extend(TensorDict({"r": torch.ones(10), "d": torch.arange(10) % 5 == 4}, [10]))
+        >>> load_compact_replay_state(fresh, compact_replay_state(rb))
+        >>> len(fresh), len(fresh.positive) + len(fresh.negative), fresh.routing_stats()["episodes_routed"]
+        (0, 10, 2.0)
+    """
+    full = buffer.state_dict()
+    full.update(state)
+    buffer.load_state_dict(full)
 
 
 def compact_storage_checkpoints(buffer) -> None:
@@ -103,19 +164,31 @@ def _check_pickles(directory: Path) -> None:
 def load_checkpoint(path: str | Path, buffer) -> dict:
     """Loads a checkpoint written by :func:`save_checkpoint` into ``buffer``; returns its state.
 
-    Nothing in it is unpickled as code: ``state.pt`` loads with
+    Nothing in it is unpickled as code: ``state.pt`` and ``replay_compact.pt`` load with
     ``torch.load(weights_only=True)``, and the pickle files TorchRL's buffers write
     are checked to hold plain data before the buffer reads them. A truncated or
     tampered file raises an error that names it.
+
+    The returned state's ``"replay_restored"`` is ``"full"``, or ``"compact"`` for a
+    folder without ``replay/``: then D+, D-, the routing state and the transforms are
+    restored and D itself is left as it was.
     """
     path = latest_checkpoint(path)
     try:
         state = torch.load(path / "state.pt", weights_only=True)
     except Exception as err:  # a truncated or tampered file
         raise RuntimeError(f"Cannot read checkpoint {path / 'state.pt'}: {err}") from err
+    if not (path / "replay").is_dir():
+        if not (path / COMPACT_REPLAY).exists():
+            raise RuntimeError(f"Checkpoint {path} holds neither replay/ nor {COMPACT_REPLAY}: it is incomplete")
+        try:
+            load_compact_replay_state(buffer, torch.load(path / COMPACT_REPLAY, weights_only=True))
+        except Exception as err:
+            raise RuntimeError(f"Cannot read the compact replay state {path / COMPACT_REPLAY}: {err}") from err
+        return {**state, "replay_restored": "compact"}
     _check_pickles(path / "replay")
     try:
         buffer.loads(path / "replay")
     except Exception as err:
         raise RuntimeError(f"Cannot read the replay buffers of checkpoint {path}: {err}") from err
-    return state
+    return {**state, "replay_restored": "full"}

@@ -359,7 +359,8 @@ class ExperimentConfig(Node):
     device: str = "cpu"
     threads: Optional[int] = None  # torch.set_num_threads; default: the launcher's cpus_per_task, else torch's
     total_frames: int = 640_000  # at least one collector batch
-    resume: Optional[str] = None  # a run directory or a checkpoint directory
+    resume: Optional[str] = None  # a run directory, a checkpoint directory, or auto (this run's own, if any)
+    resume_force: bool = False  # resume state made with other code (another commit): continue anyway, recorded
     progress: bool = True  # the tqdm bar
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
@@ -396,7 +397,7 @@ class ExperimentConfig(Node):
             f"total_frames ({node.total_frames}) must be at least one collector batch "
             f"(collector.frames_per_batch={fpb}): runs train in whole batches",
         )
-        if node.resume is not None:
+        if node.resume is not None and node.resume != "auto":
             try:
                 latest_checkpoint(node.resume)
             except FileNotFoundError as err:

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["flat_hparams", "make_logger", "plot_learning_curve", "write_json"]
+__all__ = ["flat_hparams", "make_logger", "plot_learning_curve", "truncate_csv_logs", "write_json"]
 
 
 def make_logger(
@@ -33,6 +33,39 @@ def make_logger(
     if backend == "wandb":
         kwargs["wandb_kwargs"] = {"project": project, "mode": mode, "dir": str(run_dir)}
     return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name, state_dict=state, **kwargs)
+
+
+def truncate_csv_logs(run_dir: Path, frames: int) -> int:
+    r"""Drops the rows logged after ``frames`` from every CSV log of the run; returns how many.
+
+    A run killed after a checkpoint has logged rows that its resume logs again; cut back to
+    the checkpoint's frames, each curve continues without a seam. A row's first column is
+    its step (the run's frames when it was logged).
+
+    Args:
+        run_dir (Path): the run's directory (its logs are ``logs/<name>/scalars/**/*.csv``).
+        frames (int): the frames of the checkpoint the run resumes from.
+
+    Examples:
+        >>> import tempfile
+        >>> run_dir = Path(tempfile.mkdtemp())
+        >>> (run_dir / "logs/x/scalars/eval").mkdir(parents=True)
+        >>> _ = (run_dir / "logs/x/scalars/eval/return.csv").write_text("0,1.0\n800,2.0\n1600,3.0\n")
+        >>> truncate_csv_logs(run_dir, 800)
+        1
+        >>> (run_dir / "logs/x/scalars/eval/return.csv").read_text()
+        '0,1.0\n800,2.0\n'
+    """
+    dropped = 0
+    for path in Path(run_dir).glob("logs/*/scalars/**/*.csv"):
+        lines = path.read_text().splitlines(keepends=True)
+        kept = [line for line in lines if line.strip() and float(line.split(",", 1)[0]) <= frames]
+        if len(kept) != len(lines):
+            dropped += len(lines) - len(kept)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text("".join(kept))
+            os.replace(tmp, path)
+    return dropped
 
 
 def flat_hparams(cfg: dict, prefix: str = "") -> dict[str, Any]:

@@ -4,7 +4,12 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
 :class:`Run` does what every loop needs around that, the same way for all of them:
 
 - ``resume=PATH``: restores the counters, every module and optimiser, the three buffers,
-  the logger and every RNG state, so the run continues bit for bit;
+  the logger and every RNG state, so the run continues bit for bit; ``resume=auto``
+  continues from the run directory's own latest checkpoint if it has one (a requeued
+  cluster job), else starts afresh. A *compact* checkpoint (no main replay, see
+  :mod:`~torchrl_pmic.experiments.checkpoint`) restores all but D, which is refilled by
+  collecting with the restored policy before training goes on. Resume state made with
+  other code (another commit) is refused unless ``resume_force=true``;
 - logging through ``torchrl.record.loggers`` (CSV, wandb, TensorBoard);
 - the deterministic evaluation every ``eval.interval_frames`` (with the env's own episode
   metrics, e.g. Wildlife Rescue's joint behaviours) and the random-policy baseline;
@@ -14,16 +19,20 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
 
 from __future__ import annotations
 
+import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from omegaconf import OmegaConf
+from torchrl.data import TensorDictReplayBuffer
 from tqdm import tqdm
 
 from torchrl_pmic.entries import team_reward
 from torchrl_pmic.envs import episode_metrics
 from torchrl_pmic.experiments import checkpoint, logging
 from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
+from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
 from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
 __all__ = ["Run", "mean_metrics", "set_threads"]
@@ -75,15 +84,23 @@ class Run:
         title (str): the learning curve's title.
         pmic (PMIC, optional): PMIC's parts (:class:`~torchrl_pmic.experiments.pmic.PMIC`),
             whose routing statistics are logged as ``pmic/*``; ``None`` with PMIC off.
+        to_replay (callable, optional): what the loop writes to the replay from a collected
+            batch (default: ``data.reshape(-1)``; QMIX adds its team reward first). Used to
+            refill D after a compact resume.
 
     Raises:
-        ValueError: ``resume=`` names a checkpoint that cannot be read, or one made with other
-            options (a missing entry, or buffers and transforms of another shape).
+        ValueError: ``resume=`` names a checkpoint that cannot be read, one made with other
+            options (a missing entry, or buffers and transforms of another shape), or one
+            made with other code (without ``resume_force=true``).
 
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
         shaping_history (list): ``[frames, training return per episode, PMIC bonus per
             episode or None]`` per batch that finished episodes (the summary's last fifth).
+        commit (str): the code's commit (:func:`~torchrl_pmic.experiments.provenance.code_commit`),
+            saved with every checkpoint.
+        forced_resumes, compact_resumes (list of dict): the resumes on other code
+            (``resume_force``) and from compact state (with the refill), in ``summary.json``.
     """
 
     def __init__(
@@ -99,9 +116,15 @@ class Run:
         reward_key=("next", "agents", "reward"),
         title: str,
         pmic=None,
+        to_replay: Callable | None = None,
     ):
         self.cfg, self.run_dir, self.name, self.title, self.pmic = cfg, Path(run_dir), name, title, pmic
         self.stateful, self.replay = stateful, replay
+        self.to_replay = to_replay or (lambda data: data.reshape(-1))
+        self.commit = code_commit()
+        self.forced_resumes: list[dict] = []
+        self.compact_resumes: list[dict] = []
+        self._refill_to = 0
         self.eval_env, self.eval_policy, self.reward_key = eval_env, eval_policy, reward_key
         self.frames = self.updates = 0
         self.train_seconds = 0.0
@@ -110,12 +133,24 @@ class Run:
         self.final_eval: dict[str, float] = {}
         self.random_return = None
         logger_state = None
-        if cfg.resume:
+        resume = self._resume_path()
+        if resume is not None:
             try:
-                state = checkpoint.load_checkpoint(cfg.resume, replay)
+                state = checkpoint.load_checkpoint(resume, replay)
             except RuntimeError as err:  # unreadable, or made with other options (the buffers differ)
                 raise ValueError(f"resume={cfg.resume!r}: {err}") from err
-            self.run_dir = Path(state["run_dir"])
+            compact = state["replay_restored"] == "compact"
+            if cfg.resume != "auto" and not compact:  # continue in the run's own directory
+                self.run_dir = Path(state["run_dir"])
+            self.forced_resumes = list(state.get("forced_resumes", []))
+            forced = check_resume_commit(
+                state.get("commit"), self.commit, force=cfg.resume_force, where=f"the checkpoint {resume}"
+            )
+            if forced is not None:
+                self.forced_resumes.append({"frames": state["frames"], **forced})
+            self.compact_resumes = list(state.get("compact_resumes", []))
+            if compact:  # D is empty: refill it to what it held (the whole run's frames, up to its capacity)
+                self._refill_to = min(state["replay_len"], replay.storage.max_size)
             for key, module in stateful.items():
                 if module is None:
                     continue
@@ -131,6 +166,7 @@ class Run:
             self.shaping_history = state.get("shaping_history", [])
             logger_state = state["logger"]
             restore_rng(state["rng"])
+            logging.truncate_csv_logs(self.run_dir, self.frames)  # rows a killed run logged after it
         self.logger = logging.make_logger(
             cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
         )
@@ -146,6 +182,16 @@ class Run:
         )
         self._batch_start = None
         self._new_collector = False
+
+    def _resume_path(self) -> Path | None:
+        """The checkpoint to resume from: ``resume=`` itself, or with ``resume=auto`` the run
+        directory's latest checkpoint if it has one."""
+        if self.cfg.resume != "auto":
+            return None if not self.cfg.resume else Path(self.cfg.resume)
+        try:
+            return checkpoint.latest_checkpoint(self.run_dir)
+        except FileNotFoundError:
+            return None
 
     @property
     def done(self) -> bool:
@@ -180,6 +226,10 @@ class Run:
             "random_return": self.random_return,
             "logger": self.logger.state_dict() if self.logger is not None else None,
             "rng": capture_rng(),
+            "replay_len": len(self.replay),
+            "commit": self.commit,
+            "forced_resumes": self.forced_resumes,
+            "compact_resumes": self.compact_resumes,
         }
         checkpoint.save_checkpoint(
             self.run_dir / "checkpoints", self.frames, state, self.replay, keep=self.cfg.checkpoint.keep
@@ -196,6 +246,8 @@ class Run:
         collector = make_collector()
         try:
             iterator = iter(collector)
+            if self._refill_to:
+                self._refill(iterator)
             while not self.done:
                 self._batch_start = time.perf_counter()
                 data = next(iterator)
@@ -208,6 +260,24 @@ class Run:
                     iterator = iter(collector)
         finally:
             collector.shutdown()
+
+    def _refill(self, iterator) -> None:
+        """After a compact resume: collects with the restored exploring policy into D alone
+        (not D+/D-, not the frame count, not the noise schedule) until D holds what it held."""
+        start, target, added = time.perf_counter(), self._refill_to, 0
+        while len(self.replay) < target:
+            data = next(iterator)
+            # the base class's extend: D+/D- and the return window stay as the checkpoint had them
+            TensorDictReplayBuffer.extend(self.replay, self.to_replay(data))
+            added += data.numel()
+        seconds = round(time.perf_counter() - start, 1)
+        self.compact_resumes.append({"frames": self.frames, "refilled_transitions": added, "seconds": seconds})
+        self._refill_to = 0
+        print(
+            f"resume: compact state (no main replay): refilled D with {added} transitions collected by the "
+            f"restored policy in {seconds} s; training continues at {self.frames} frames",
+            flush=True,
+        )
 
     def end_batch(self, data, metrics: dict, *, episode_reward_key=("next", "agents", "episode_reward")) -> None:
         """Call after a batch's updates, with the batch :meth:`batches` gave and the update metrics.
@@ -278,13 +348,16 @@ class Run:
             **({"pmic_bonus_per_episode_last_fifth": bonus} if bonus is not None else {}),
             **extra,
             "env": self.cfg.env.name,
+            "commit": self.commit,
+            **({"forced_resumes": self.forced_resumes} if self.forced_resumes else {}),
+            **({"compact_resumes": self.compact_resumes} if self.compact_resumes else {}),
             "run_dir": str(self.run_dir),
             **{f"final_eval_{name}": round(value, 4) for name, value in self.final_eval.items()},
         }
         logging.write_json(self.run_dir / "summary.json", summary)
         if self.logger is not None and hasattr(self.logger.experiment, "finish"):
             self.logger.experiment.finish()  # wandb
-        print("summary: " + " ".join(f"{key}={value}" for key, value in summary.items()))
+        print("summary: " + " ".join(f"{key}={_one_word(value)}" for key, value in summary.items()))
         if bonus is not None and train_return is not None and abs(bonus) > abs(train_return):
             print(
                 f"note: over the last fifth of training PMIC's bonus per episode ({bonus}) outweighs the "
@@ -293,6 +366,11 @@ class Run:
                 f"with the authors' code)."
             )
         return summary
+
+
+def _one_word(value) -> str:
+    """A summary value as one word of the ``summary:`` line (lists and dicts as compact JSON)."""
+    return json.dumps(value, separators=(",", ":")) if isinstance(value, (list, dict)) else str(value)
 
 
 def _mean(values: list[float]) -> float | None:

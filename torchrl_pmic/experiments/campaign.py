@@ -1,0 +1,198 @@
+"""A campaign: an experiment's runs trained over several invocations, cut at frame milestones they share.
+
+``benchmarks/reproduce.py`` trains every run of an experiment to the next milestone
+(``total_frames`` = the milestone, ``resume=auto``), one Hydra sweep per group of
+configurations, and continues from there in its next invocation. Each run's directory is
+``<sweep>/<name>``, where ``name`` is Hydra's ``override_dirname`` of the run's own
+overrides (its seed and its group's swept values): the same on every invocation and for
+a requeued cluster job, so that ``resume=auto`` finds the run's checkpoint.
+
+Between machines a run travels as its *compact* resume state (:func:`export_compact`,
+:func:`seed_run_dir`): its checkpoint without the main replay D (D+, D-, the networks and
+optimisers, the counters, RNG states and the CSV logs so far stay).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from torchrl_pmic.experiments.checkpoint import CHECKPOINT_PREFIX, COMPACT_REPLAY, latest_checkpoint
+from torchrl_pmic.experiments.logging import truncate_csv_logs
+
+__all__ = [
+    "RUN_SUBDIR",
+    "PlannedRun",
+    "checkpoint_frames",
+    "export_compact",
+    "folder_bytes",
+    "milestones",
+    "next_milestone",
+    "plan_runs",
+    "resume_frames",
+    "seed_run_dir",
+]
+
+#: ``hydra.sweep.subdir`` of a campaign's sweeps: each run's directory named by its own overrides
+RUN_SUBDIR = "${hydra.job.override_dirname}"
+#: the description of a compact resume state (its frames, commit and size), readable without torch
+RESUME_INFO = "resume.json"
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of a campaign.
+
+    Attributes:
+        index (int): its place in the experiment's plan (its folder ``runs/<index:03d>``).
+        group (str): the experiment's group of configurations it belongs to.
+        name (str): its directory in the group's sweep: Hydra's ``override_dirname`` of
+            ``overrides``.
+        overrides (tuple of str): its own overrides (the seed, its group's values).
+    """
+
+    index: int
+    group: str
+    name: str
+    overrides: tuple[str, ...]
+
+    @property
+    def key(self) -> str:
+        return f"{self.group}/{self.name}"
+
+
+def _expand(overrides: list[str]) -> list[list[str]]:
+    """Each override as the list of per-job overrides Hydra's basic sweeper makes of it
+    (``"a=true,false"`` -> ``["a=True", "a=False"]``: Hydra writes the values it parsed)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    expanded = []
+    for override in OverridesParser.create().parse_overrides(overrides):
+        key = override.get_key_element()
+        if override.is_sweep_override():
+            expanded.append([f"{key}={value}" for value in override.sweep_string_iterator()])
+        else:
+            expanded.append([f"{key}={override.get_value_element_as_str()}"])
+    return expanded
+
+
+def plan_runs(groups: dict[str, list[str]], seeds: str) -> list[PlannedRun]:
+    """Every run of an experiment: per group, every swept value times every seed.
+
+    Args:
+        groups (dict): ``{group: overrides}``, the experiment's groups in order
+            (:data:`~torchrl_pmic.experiments.paper.EXPERIMENTS`); ``"key=a,b"`` sweeps.
+        seeds (str): comma-separated seeds.
+
+    Examples:
+        >>> runs = plan_runs({"maddpg_and_pmic": ["pmic.enabled=true,false"], "maximise_only": ["pmic.beta=0"]}, "0,1")
+        >>> [run.key for run in runs][:3]  # doctest: +NORMALIZE_WHITESPACE
+        ['maddpg_and_pmic/pmic.enabled=True,seed=0', 'maddpg_and_pmic/pmic.enabled=True,seed=1',
+         'maddpg_and_pmic/pmic.enabled=False,seed=0']
+        >>> runs[-1].key, runs[-1].index
+        ('maximise_only/pmic.beta=0,seed=1', 5)
+    """
+    runs: list[PlannedRun] = []
+    for group, overrides in groups.items():
+        for combination in itertools.product(*_expand([*overrides, f"seed={seeds}"])):
+            name = ",".join(sorted(combination))  # Hydra's override_dirname: sorted, joined by ","
+            runs.append(PlannedRun(len(runs), group, name, tuple(combination)))
+    return runs
+
+
+def milestones(total: int, every: int) -> list[int]:
+    """The frames a campaign's runs stop at: every ``every`` frames, and ``total``.
+
+    Examples:
+        >>> milestones(1_200_000, 500_000)
+        [500000, 1000000, 1200000]
+    """
+    if every < 1:
+        raise ValueError(f"--milestone must be >= 1 frame, got {every}")
+    return [*range(every, total, every), total]
+
+
+def next_milestone(frames_done: int, total: int, every: int) -> int:
+    """The first milestone past ``frames_done`` (``total`` once past the last).
+
+    Examples:
+        >>> next_milestone(0, 1_200_000, 500_000), next_milestone(502_400, 1_200_000, 500_000)
+        (500000, 1000000)
+    """
+    return next((m for m in milestones(total, every) if m > frames_done), total)
+
+
+def checkpoint_frames(run_dir: Path) -> int:
+    """The frames of the run directory's latest checkpoint (0 without one)."""
+    try:
+        return int(latest_checkpoint(run_dir).name[len(CHECKPOINT_PREFIX) :])
+    except (FileNotFoundError, ValueError):
+        return 0
+
+
+def folder_bytes(path: Path) -> int:
+    """The size of every file under ``path``."""
+    return sum(file.stat().st_size for file in Path(path).rglob("*") if file.is_file())
+
+
+def export_compact(run_dir: Path, destination: Path) -> dict:
+    """Writes the run's latest checkpoint as compact resume state into ``destination``.
+
+    ``destination`` gets ``state.pt`` (the run's state, without the logger's in-memory
+    history of every scalar: the CSV logs carry it), ``replay_compact.pt`` (D+, D-, the
+    routing state and the transforms; not D), the CSV logs up to the checkpoint's frames
+    and ``resume.json`` (frames, commit, bytes). Returns what ``resume.json`` holds.
+
+    Args:
+        run_dir (Path): a run directory with a checkpoint.
+        destination (Path): the resume state's folder (replaced).
+    """
+    source = latest_checkpoint(run_dir)
+    state = torch.load(source / "state.pt", weights_only=True)
+    destination = Path(destination)
+    shutil.rmtree(destination, ignore_errors=True)
+    destination.mkdir(parents=True)
+    logger = state.get("logger")
+    if isinstance(logger, dict) and isinstance(logger.get("local"), dict):
+        logger["local"]["scalars"] = {}  # the CSV files below hold the same rows
+    torch.save(state, destination / "state.pt")
+    shutil.copy(source / COMPACT_REPLAY, destination / COMPACT_REPLAY)
+    for csv_file in Path(run_dir).glob("logs/*/scalars/**/*.csv"):
+        target = destination / csv_file.relative_to(run_dir)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(csv_file, target)
+    truncate_csv_logs(destination, state["frames"])
+    info = {"frames": state["frames"], "commit": state.get("commit"), "bytes": folder_bytes(destination)}
+    (destination / RESUME_INFO).write_text(json.dumps(info, indent=2) + "\n")
+    return info
+
+
+def resume_frames(source: Path) -> int:
+    """The frames of a compact resume state (0 where there is none)."""
+    info = Path(source) / RESUME_INFO
+    return json.loads(info.read_text())["frames"] if info.exists() else 0
+
+
+def seed_run_dir(source: Path, run_dir: Path) -> Path:
+    """Makes ``run_dir`` hold the compact resume state ``source`` as its latest checkpoint.
+
+    A run started there with ``resume=auto`` then resumes from it (and refills D); its CSV
+    logs continue the ones the state carries. Returns the checkpoint folder.
+    """
+    source, run_dir = Path(source), Path(run_dir)
+    checkpoints = run_dir / "checkpoints"
+    target = checkpoints / f"{CHECKPOINT_PREFIX}{resume_frames(source):012d}"
+    shutil.rmtree(checkpoints, ignore_errors=True)
+    shutil.rmtree(run_dir / "logs", ignore_errors=True)
+    target.mkdir(parents=True)
+    for name in ("state.pt", COMPACT_REPLAY):
+        shutil.copy(source / name, target / name)
+    if (source / "logs").is_dir():
+        shutil.copytree(source / "logs", run_dir / "logs")
+    (checkpoints / "latest").write_text(target.name)
+    return target
