@@ -1,0 +1,259 @@
+"""Campaigns: compact resume state (all but the main replay, refilled on resume), resume=auto after a
+requeue, the resume commit check, and benchmarks/reproduce.py stopping at milestones and going on."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+pytest.importorskip("hydra")
+pytest.importorskip("vmas")
+
+from example_runs import ROOT, TINY, run_example, summary  # noqa: E402
+
+PARTS = ("policy", "loss", "actor_optim", "critic_optim", "mi_loss", "mi_optim")
+
+
+def run(tmp_path, *overrides, name="run", check=True):
+    return run_example(tmp_path, "maddpg_pmic", *overrides, name=name, check=check)
+
+
+def assert_same_tensors(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key, value in a.items():
+        if isinstance(value, torch.Tensor):
+            torch.testing.assert_close(value, b[key], rtol=0, atol=0, equal_nan=True)
+        elif isinstance(value, dict):
+            assert_same_tensors(value, b[key])
+
+
+def compact_copy(run_dir: Path, destination: Path) -> Path:
+    """The run's latest checkpoint without its main replay (``replay/``)."""
+    source = run_dir / "checkpoints" / (run_dir / "checkpoints" / "latest").read_text().strip()
+    shutil.copytree(source, destination, ignore=shutil.ignore_patterns("replay"))
+    return destination
+
+
+def build(cfg, run_dir):
+    from torchrl_pmic.experiments.environments import make_envs
+    from torchrl_pmic.experiments.maddpg import build_maddpg
+    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+    from torchrl_pmic.experiments.run import Run
+
+    env, eval_env = make_envs(cfg)
+    maddpg = build_maddpg(env, cfg)
+    replay, pmic = build_replay_and_pmic(env, cfg)
+    stateful = {**maddpg.checkpoint_entries(), **pmic.checkpoint_entries()}
+    run = Run(
+        cfg,
+        run_dir,
+        name="maddpg_pmic",
+        stateful=stateful,
+        replay=replay,
+        eval_env=eval_env,
+        eval_policy=maddpg.policy,
+        title="t",
+        pmic=pmic,
+    )
+    return run, env, maddpg, replay, stateful
+
+
+def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_path):
+    from torchrl_pmic.experiments.checkpoint import load_checkpoint
+    from torchrl_pmic.experiments.config import load_run_config
+    from torchrl_pmic.experiments.environments import make_collector
+    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+
+    _, first = run(tmp_path, "total_frames=800", name="first")
+    compact = compact_copy(first, tmp_path / "compact")
+    assert not (compact / "replay").exists() and (compact / "replay_compact.pt").exists()
+    saved = torch.load(compact / "state.pt", weights_only=True)
+
+    cfg = load_run_config(first)
+    cfg.resume, cfg.total_frames, cfg.progress = str(compact), 2400, False
+    run_, env, maddpg, replay, stateful = build(cfg, tmp_path / "second")
+    assert run_.run_dir == tmp_path / "second"  # a compact state continues where it is started
+    for key, module in stateful.items():
+        assert_same_tensors(module.state_dict(), saved[key])
+    assert (run_.frames, run_.updates, run_.eval_history) == (800, saved["updates"], saved["eval_history"])
+    torch.testing.assert_close(torch.get_rng_state(), saved["rng"]["torch"], rtol=0, atol=0)
+    # D+, D-, the routing state and the transform (its estimators) as the full checkpoint has them; D empty
+    reference, _ = build_replay_and_pmic(env, cfg)
+    load_checkpoint(first, reference)
+    assert len(replay) == 0 < len(reference) == saved["replay_len"] == 800
+    for side in ("positive", "negative"):
+        assert_same_tensors(getattr(replay, side).state_dict(), getattr(reference, side).state_dict())
+    assert replay.routing_stats() == reference.routing_stats()
+    assert_same_tensors(replay.transform.state_dict(), reference.transform.state_dict())
+
+    noise_before = {k: v.clone() for k, v in maddpg.policy_explore.state_dict().items()}
+    routing_before = replay.routing_stats()
+    batches = run_.batches(lambda: make_collector(env, maddpg.policy_explore, cfg))
+    data = next(batches)  # the refill comes first: D holds what it held, nothing else moved
+    assert len(replay) == 800 and run_.frames == 800 + data.numel()
+    assert replay.routing_stats() == routing_before
+    assert_same_tensors(maddpg.policy_explore.state_dict(), noise_before)  # no annealing during the refill
+    assert run_.compact_resumes == [{"frames": 800, "refilled_transitions": 800, "seconds": pytest.approx(0, abs=60)}]
+    batches.close()
+
+
+def test_resume_auto_continues_a_compact_state_its_curve_without_the_rows_logged_after_it(tmp_path):
+    _, first = run(tmp_path, "total_frames=800", "resume=auto", name="job")  # nothing to resume: starts afresh
+    curve = first / "logs/maddpg_pmic/scalars/eval/return.csv"
+    with curve.open("a") as handle:  # what a run killed after its checkpoint had logged
+        handle.write("1200,-1.0\n")
+    shutil.rmtree(next((first / "checkpoints").glob("frames_*")) / "replay")  # as a fresh clone has it
+    resumed, _ = run(tmp_path, "total_frames=1600", "resume=auto", name="job")  # the same command, as requeued
+    assert "refilled D with 800 transitions" in resumed.stdout
+    info = summary(resumed)
+    assert info["frames"] == "1600" and info["run_dir"] == str(first)
+    assert json.loads(info["compact_resumes"])[0]["refilled_transitions"] == 800
+    assert [row.split(",")[0] for row in curve.read_text().splitlines()] == ["0", "800", "1600"]
+
+
+def test_resume_on_other_code_is_refused_unless_forced_and_a_forced_one_is_recorded(tmp_path):
+    from torchrl_pmic.experiments.provenance import code_commit
+
+    _, first = run(tmp_path, "total_frames=800", name="first")
+    state_file = next((first / "checkpoints").glob("frames_*")) / "state.pt"
+    state = torch.load(state_file, weights_only=True)
+    assert state["commit"] == code_commit()
+    state["commit"] = "0" * 40
+    torch.save(state, state_file)
+    refused, _ = run(tmp_path, "total_frames=1600", f"resume={first}", name="x", check=False)
+    assert refused.returncode != 0 and "Traceback" not in refused.stderr
+    assert f"made with the code at commit {'0' * 40}, and this is commit {code_commit()}" in refused.stderr
+    assert "resume_force=true" in refused.stderr
+    forced, _ = run(tmp_path, "total_frames=1600", f"resume={first}", "resume_force=true", name="y")
+    records = json.loads(summary(forced)["forced_resumes"])
+    assert records == [{"frames": 800, "from_commit": "0" * 40, "to_commit": code_commit()}]
+    assert json.loads((first / "summary.json").read_text())["forced_resumes"] == records
+
+
+def _task_pids(marker: str) -> list[int]:
+    """The submitit task processes (``submitit.core._submit``) whose command line holds ``marker``."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            cmdline = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError):
+            continue
+        if "submitit.core._submit" in cmdline and marker in cmdline:
+            pids.append(int(proc.name))
+    return pids
+
+
+@pytest.mark.slow
+def test_a_preempted_submitit_job_is_requeued_and_continues_exactly(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    if not Path("/proc").is_dir():
+        pytest.skip("finds the job's process through /proc")
+    schedule = ["total_frames=4000", "checkpoint.interval_frames=400", "checkpoint.keep=20", "threads=1"]
+    _, straight = run(tmp_path, *schedule, name="straight")
+    sweep = tmp_path / "sweep"
+    command = [
+        sys.executable,
+        str(ROOT / "examples" / "maddpg_pmic.py"),
+        "-m",
+        "seed=0",
+        *TINY,
+        *schedule,
+        "resume=auto",
+        "hydra/launcher=local",
+        f"hydra.sweep.dir={sweep}",
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    sweeper = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    job = sweep / "0"
+    deadline = time.monotonic() + 240
+    while not (job / "checkpoints" / "frames_000000001200").exists() and time.monotonic() < deadline:
+        assert sweeper.poll() is None, sweeper.stdout.read().decode()[-3000:]
+        time.sleep(0.05)
+    pids = _task_pids(str(sweep))
+    assert len(pids) == 1
+    os.kill(pids[0], signal.SIGUSR2)  # submitit's preemption signal: checkpoint the submission and requeue it
+    output, _ = sweeper.communicate(timeout=300)
+    assert sweeper.returncode == 0, output.decode()[-3000:]
+    logs = "".join(path.read_text() for path in (sweep / ".submitit").rglob("*_log.*"))
+    assert "this job is preempted" in logs and "Requeued" in logs
+    assert json.loads((job / "summary.json").read_text())["frames"] == 4000
+    a = torch.load(straight / "checkpoints/frames_000000004000/state.pt", weights_only=True)
+    b = torch.load(job / "checkpoints/frames_000000004000/state.pt", weights_only=True)
+    for part in PARTS:
+        assert_same_tensors(a[part], b[part])
+    assert a["eval_history"] == b["eval_history"]
+    steps = [row.split(",")[0] for row in (job / "logs/maddpg_pmic/scalars/train/return.csv").read_text().split()]
+    assert steps == sorted(set(steps), key=int)  # every batch logged once, in order
+
+
+def _reproduce(tmp_path, *argv):
+    extra = [item for item in TINY if not item.startswith(("eval.interval_frames", "checkpoint.", "progress"))]
+    command = [
+        sys.executable,
+        str(ROOT / "benchmarks" / "reproduce.py"),
+        "cooperative_navigation",
+        "--results",
+        str(tmp_path / "results"),
+        "--outputs",
+        str(tmp_path / "outputs"),
+        *argv,
+    ]
+    if "--status" not in argv:
+        command += ["--extra", *extra]
+    result = subprocess.run(
+        command, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"}
+    )
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
+    return result.stdout
+
+
+@pytest.mark.slow
+def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("rliable")
+    # 45 s hold one or two 800-frame segments of these tiny runs here (about 20 s each), not all five
+    out = _reproduce(tmp_path, "--seeds", "0", "--frames", "4000", "--milestone", "800", "--minutes", "0.75")
+    assert "stopped: the next milestone (" in out
+    results = tmp_path / "results" / "cooperative_navigation"
+    meta = json.loads((results / "experiment.json").read_text())
+    names = ["pmic.enabled=True,seed=0", "pmic.enabled=False,seed=0"]
+    assert sorted(meta["frames_done"]) == sorted(f"maddpg_and_pmic/{name}" for name in names)
+    cut = meta["frames_done"][f"maddpg_and_pmic/{names[0]}"]
+    assert cut in (800, 1600, 2400) and set(meta["frames_done"].values()) == {cut}  # both at the same milestone
+    assert (meta["runs_planned"], meta["runs_finished"]) == (2, 0)
+    for name in names:
+        state = results / "resume" / "maddpg_and_pmic" / name
+        assert json.loads((state / "resume.json").read_text())["frames"] == cut
+        assert (tmp_path / "outputs/cooperative_navigation/maddpg_and_pmic" / name / "checkpoints/latest").exists()
+    assert not (results / "runs").exists()
+
+    shutil.rmtree(tmp_path / "outputs")  # another machine: only what the repository holds
+    status = _reproduce(tmp_path, "--status")
+    assert f"{cut} / 4000  compact resume state (resume/)" in status
+    out = _reproduce(tmp_path)  # the campaign's settings come from experiment.json
+    assert "resuming 2 runs from their committed compact state" in out and "stopped: every run finished" in out
+    meta = json.loads((results / "experiment.json").read_text())
+    assert (meta["runs_planned"], meta["runs_finished"], len(meta["invocations"])) == (2, 2, 2)
+    assert not (results / "resume").exists() or not any((results / "resume").rglob("*.pt"))
+    for index in ("000", "001"):
+        info = json.loads((results / "runs" / index / "summary.json").read_text())
+        assert info["frames"] == 4000 and info["compact_resumes"] == [
+            {"frames": cut, "refilled_transitions": cut, "seconds": info["compact_resumes"][0]["seconds"]}
+        ]
+        rows = (results / "runs" / index / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().split()
+        # one evaluation per 400-frame batch (eval.interval_frames=400), none twice across the cuts
+        assert [int(row.split(",")[0]) for row in rows] == list(range(0, 4001, 400))
+    assert (results / "final.csv").exists()
+    refused = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), "cooperative_navigation", "--frames", "8000",
+         "--results", str(tmp_path / "results"), "--outputs", str(tmp_path / "outputs")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert refused.returncode != 0 and "--frames: the campaign of cooperative_navigation under way" in refused.stderr
