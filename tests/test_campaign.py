@@ -79,7 +79,8 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     cfg = load_run_config(first)
     cfg.resume, cfg.total_frames, cfg.progress = str(compact), 2400, False
     run_, env, maddpg, replay, stateful = build(cfg, tmp_path / "second")
-    assert run_.run_dir == tmp_path / "second"  # a compact state continues where it is started
+    assert run_.run_dir == tmp_path / "second"  # a compact state continues where it is started, and so do its logs
+    assert Path(run_.logger.experiment.log_dir).is_relative_to(tmp_path / "second")
     for key, module in stateful.items():
         assert_same_tensors(module.state_dict(), saved[key])
     assert (run_.frames, run_.updates, run_.eval_history) == (800, saved["updates"], saved["eval_history"])

@@ -140,8 +140,8 @@ def folder_bytes(path: Path) -> int:
     return sum(file.stat().st_size for file in Path(path).rglob("*") if file.is_file())
 
 
-def export_compact(run_dir: Path, destination: Path) -> dict:
-    """Writes the run's latest checkpoint as compact resume state into ``destination``.
+def export_compact(run_dir: Path, destination: Path, checkpoint: Path | None = None) -> dict:
+    """Writes the run's latest checkpoint (or ``checkpoint``) as compact resume state into ``destination``.
 
     ``destination`` gets ``state.pt`` (the run's state, without the logger's in-memory
     history of every scalar: the CSV logs carry it), ``replay_compact.pt`` (D+, D-, the
@@ -151,8 +151,9 @@ def export_compact(run_dir: Path, destination: Path) -> dict:
     Args:
         run_dir (Path): a run directory with a checkpoint.
         destination (Path): the resume state's folder (replaced).
+        checkpoint (Path, optional): one of the run's checkpoint folders. Defaults to the latest.
     """
-    source = latest_checkpoint(run_dir)
+    source = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
     state = torch.load(source / "state.pt", weights_only=True)
     destination = Path(destination)
     shutil.rmtree(destination, ignore_errors=True)

@@ -165,6 +165,8 @@ class Run:
             self.eval_history, self.random_return = state["eval_history"], state["random_return"]
             self.shaping_history = state.get("shaping_history", [])
             logger_state = state["logger"]
+            if logger_state is not None:  # the logs continue where the run does (a compact state's came from elsewhere)
+                logger_state = {**logger_state, "log_dir": str(self.run_dir / "logs")}
             restore_rng(state["rng"])
             logging.truncate_csv_logs(self.run_dir, self.frames)  # rows a killed run logged after it
         self.logger = logging.make_logger(
