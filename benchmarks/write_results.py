@@ -118,6 +118,9 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
     if not (folder / "final.csv").exists():
+        progress = campaign_line(folder)
+        if progress is not None:  # under way, nothing finished yet
+            return lines + [progress, ""]
         return lines + [f"Not yet run: `python benchmarks/reproduce.py {name}`.", ""]
     meta = json.loads((folder / "experiment.json").read_text())
     table = read_csv(folder / "final.csv")
@@ -129,7 +132,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         f"{meta.get('machine', 'this machine')}.",
         f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs "
         f"and training return and bonus CSVs); aggregate: `final.csv`, `curves.csv`.",
-        *filter(None, [defaults_line(folder, meta)]),
+        *filter(None, [defaults_line(folder, meta), campaign_line(folder)]),
         "",
     ]
     extra = [
@@ -190,6 +193,28 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
     if notes:
         lines += [notes, ""]
     return lines
+
+
+def campaign_line(folder: Path) -> str | None:
+    """How far an experiment's campaign has got (``benchmarks/reproduce.py`` writes it into
+    ``experiment.json``): runs finished of those planned, the frames every run has reached,
+    and the resumes the finished runs went through. ``None`` for an experiment run before campaigns."""
+    path = folder / "experiment.json"
+    meta = json.loads(path.read_text()) if path.exists() else {}
+    if "runs_planned" not in meta:
+        return None
+    done = list(meta["frames_done"].values())
+    summaries = [json.loads(p.read_text()) for p in sorted(folder.glob("runs/*/summary.json"))]
+    compact = sum(bool(summary.get("compact_resumes")) for summary in summaries)
+    forced = sum(bool(summary.get("forced_resumes")) for summary in summaries)
+    state = "finished" if meta["runs_finished"] == meta["runs_planned"] else "under way"
+    return (
+        f"- Campaign {state}: {meta['runs_finished']} of {meta['runs_planned']} runs finished at "
+        f"{meta['frames_per_run']} frames; every run at {min(done) if done else 0} frames or more (milestones "
+        f"every {meta['milestone_frames']}), over {len(meta.get('invocations', []))} invocation(s) of "
+        f"`benchmarks/reproduce.py`. Of the finished runs, {compact} resumed from compact state (main replay "
+        f"refilled, see docs/reproducing.md) and {forced} on other code (`--force-resume`)."
+    )
 
 
 def _window_mean(path: Path, fraction: float = 0.2) -> float | None:

@@ -258,3 +258,31 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
         capture_output=True, text=True,
     )  # fmt: skip
     assert refused.returncode != 0 and "--frames: the campaign of cooperative_navigation under way" in refused.stderr
+
+
+def test_the_results_page_says_how_far_a_campaign_under_way_has_got(tmp_path):
+    experiment = tmp_path / "results" / "predator_prey"
+    experiment.mkdir(parents=True)
+    meta = {
+        "frames_per_run": 4_000_000,
+        "milestone_frames": 500_000,
+        "runs_planned": 10,
+        "runs_finished": 0,
+        "frames_done": {f"maddpg_and_pmic/seed={seed}": 1_000_000 + 500_000 * (seed % 2) for seed in range(10)},
+        "invocations": [{}, {}],
+    }
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    page = tmp_path / "RESULTS.md"
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(tmp_path / "results")]
+        + ["--out", str(page)],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    section = page.read_text().split("## Predator-Prey, 3 predators")[1].split("##")[0]
+    assert (
+        "Campaign under way: 0 of 10 runs finished at 4000000 frames; every run at 1000000 frames or more "
+        "(milestones every 500000), over 2 invocation(s)" in section
+    )
+    assert "Not yet run" not in section

@@ -14,6 +14,8 @@ this wing is how this repository trains with it. One module per role:
   :mod:`~torchrl_pmic.experiments.exploration`, :mod:`~torchrl_pmic.experiments.networks`: Run's tools
   and the algorithms' shared pieces;
 - :mod:`~torchrl_pmic.experiments.paper`: the paper's experiments, as ``benchmarks/reproduce.py`` runs them.
+- :mod:`~torchrl_pmic.experiments.campaign`: an experiment's runs over several invocations (milestones,
+  compact resume state), :mod:`~torchrl_pmic.experiments.provenance`: the commit a run is made with.
 
 Nothing is imported here: ``import torchrl_pmic.experiments.maddpg`` loads what MADDPG needs only.
 """
