@@ -64,6 +64,8 @@ RESULTS = ROOT / "benchmarks" / "results"
 OUTPUTS = ROOT / "outputs" / "reproduce"
 DEFAULT_MILESTONE = 500_000
 DEFAULT_SEEDS = "0,1,2,3,4"
+#: what one campaign's resume states should add to the repository at most
+RESUME_BUDGET_BYTES = 100 * 2**20
 
 #: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts), the estimates
 #: and CLUB's log-variance
@@ -154,9 +156,11 @@ class Campaign:
                 seeded.append(run)
         return seeded
 
-    def write_back(self) -> tuple[int, int]:
+    def write_back(self) -> tuple[int, int, int]:
         """Finished runs' data into ``runs/`` (their resume state removed), every other started
-        run's compact state into ``resume/``. Returns ``(runs finished, bytes of resume state)``."""
+        run's compact state into ``resume/`` where it has moved on. Returns ``(runs finished,
+        bytes of resume state now, bytes of resume state written now)``."""
+        written = 0
         for run in self.runs:
             run_dir = self.run_dir(run)
             if self.local_summary_frames(run) >= self.frames:
@@ -164,13 +168,13 @@ class Campaign:
             if self.finished_frames(run) >= self.frames:
                 shutil.rmtree(self.resume_dir(run), ignore_errors=True)
             elif checkpoint_frames(run_dir) > resume_frames(self.resume_dir(run)):
-                export_compact(run_dir, self.resume_dir(run))
+                written += export_compact(run_dir, self.resume_dir(run))["bytes"]
         finished = sum(self.finished_frames(run) >= self.frames for run in self.runs)
         resume = self.results / "resume"
         for folder in sorted(resume.glob("*"), reverse=True) if resume.exists() else []:
             if folder.is_dir() and not any(folder.iterdir()):
                 folder.rmdir()  # a group whose runs all finished
-        return finished, folder_bytes(resume) if resume.exists() else 0
+        return finished, folder_bytes(resume) if resume.exists() else 0, written
 
     def status(self) -> list[str]:
         lines = [f"{self.experiment}: frames done of {self.frames} per run (milestones every {self.milestone})"]
@@ -390,7 +394,7 @@ def main(argv: list[str] | None = None) -> None:
                 "stopped": reason,
             }
         )
-    finished, resume_bytes = campaign.write_back()
+    finished, resume_bytes, written = campaign.write_back()
     everyone = Campaign(args.experiment, planned, args.frames, args.milestone, out, args.outputs / args.experiment)
     in_campaign = [run for run in planned if run.group in set(meta.get("groups", [])) | set(groups)]
     invocations = meta.get("invocations", [])
@@ -409,6 +413,8 @@ def main(argv: list[str] | None = None) -> None:
             "runs": sum(everyone.finished_frames(run) >= args.frames for run in in_campaign),
             "frames_done": {run.key: everyone.frames_done(run) for run in in_campaign},
             "resume_state_bytes": resume_bytes,
+            # every compact state this campaign has written: what it has added to the repository's history at most
+            "resume_bytes_written": meta.get("resume_bytes_written", 0) + written,
             "wall_seconds": round(sum(item["wall_seconds"] for item in invocations), 1),
             "machine": invocations[-1]["machine"] if invocations else meta.get("machine"),
             "commit": commit if not meta.get("commit") else meta["commit"],
@@ -421,7 +427,15 @@ def main(argv: list[str] | None = None) -> None:
     write_experiment_json(out, meta)
     print(f"stopped: {reason}")
     print("\n".join(campaign.status()))
-    print(f"compact resume state in {out / 'resume'}: {resume_bytes / 2**20:.1f} MiB (commit it with the run data)")
+    print(
+        f"compact resume state in {out / 'resume'}: {resume_bytes / 2**20:.1f} MiB (commit it with the run data); "
+        f"{meta['resume_bytes_written'] / 2**20:.1f} MiB written by this campaign in all"
+    )
+    if meta["resume_bytes_written"] > RESUME_BUDGET_BYTES:
+        print(
+            f"warning: this campaign's compact resume states add up to more than "
+            f"{RESUME_BUDGET_BYTES / 2**20:.0f} MiB (before git's compression): fewer, longer invocations add less"
+        )
     if finished:
         aggregate(args, out, title)
 

@@ -229,11 +229,15 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
     cut = meta["frames_done"][f"maddpg_and_pmic/{names[0]}"]
     assert cut in (800, 1600, 2400) and set(meta["frames_done"].values()) == {cut}  # both at the same milestone
     assert (meta["runs_planned"], meta["runs_finished"]) == (2, 0)
+    written = 0
     for name in names:
         state = results / "resume" / "maddpg_and_pmic" / name
-        assert json.loads((state / "resume.json").read_text())["frames"] == cut
+        info = json.loads((state / "resume.json").read_text())
+        assert info["frames"] == cut
+        written += info["bytes"]
         assert (tmp_path / "outputs/cooperative_navigation/maddpg_and_pmic" / name / "checkpoints/latest").exists()
     assert not (results / "runs").exists()
+    assert meta["resume_bytes_written"] == written > 0
 
     shutil.rmtree(tmp_path / "outputs")  # another machine: only what the repository holds
     status = _reproduce(tmp_path, "--status")
