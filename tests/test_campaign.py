@@ -221,13 +221,13 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
     pytest.importorskip("rliable")
     # 45 s hold one or two 800-frame segments of these tiny runs here (about 20 s each), not all five
     out = _reproduce(tmp_path, "--seeds", "0", "--frames", "4000", "--milestone", "800", "--minutes", "0.75")
-    assert "stopped: the next milestone (" in out
+    assert "stopped: the next milestone (" in out, out[-3000:]
     results = tmp_path / "results" / "cooperative_navigation"
     meta = json.loads((results / "experiment.json").read_text())
     names = ["pmic.enabled=True,seed=0", "pmic.enabled=False,seed=0"]
     assert sorted(meta["frames_done"]) == sorted(f"maddpg_and_pmic/{name}" for name in names)
     cut = meta["frames_done"][f"maddpg_and_pmic/{names[0]}"]
-    assert cut in (800, 1600, 2400) and set(meta["frames_done"].values()) == {cut}  # both at the same milestone
+    assert cut in (800, 1600, 2400) and set(meta["frames_done"].values()) == {cut}, meta  # both at one milestone
     assert (meta["runs_planned"], meta["runs_finished"]) == (2, 0)
     written = 0
     for name in names:
@@ -243,7 +243,7 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
     status = _reproduce(tmp_path, "--status")
     assert f"{cut} / 4000  compact resume state (resume/)" in status
     out = _reproduce(tmp_path)  # the campaign's settings come from experiment.json
-    assert "resuming 2 runs from their committed compact state" in out and "stopped: every run finished" in out
+    assert "resuming 2 runs from their committed compact state" in out and "stopped: every run finished" in out, out
     meta = json.loads((results / "experiment.json").read_text())
     assert (meta["runs_planned"], meta["runs_finished"], len(meta["invocations"])) == (2, 2, 2)
     assert not (results / "resume").exists() or not any((results / "resume").rglob("*.pt"))
