@@ -248,7 +248,7 @@ class Run:
         collector = make_collector()
         try:
             iterator = iter(collector)
-            if self._refill_to:
+            if self._refill_to and not self.done:  # nothing to refill for where no training follows
                 self._refill(iterator)
             while not self.done:
                 self._batch_start = time.perf_counter()
