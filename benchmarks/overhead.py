@@ -37,6 +37,7 @@ from torchrl.envs import InitTracker
 from torchrl_pmic.envs import make_env
 from torchrl_pmic.experiments.config import MADDPGExperimentConfig
 from torchrl_pmic.experiments.maddpg import build_maddpg
+from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.timing import example_seconds
 
@@ -159,6 +160,11 @@ def main():
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--malloc-defaults",
+        action="store_true",
+        help="leave glibc's malloc thresholds as they are (the examples' keep_freed_memory=false)",
+    )
+    parser.add_argument(
         "--fast-marginals",
         type=int,
         default=64,
@@ -174,6 +180,7 @@ def main():
     parser.add_argument("--example-frames", type=int, default=64_000, help="(c): frames per example run")
     parser.add_argument("--repeats", type=int, default=2, help="(c): runs per example and setting")
     args = parser.parse_args()
+    kept = keep_freed_memory(not args.malloc_defaults)  # as the examples do (keep_freed_memory=true)
     if args.threads:
         torch.set_num_threads(args.threads)
     frames_per_batch = args.num_envs * MAX_STEPS
@@ -219,6 +226,7 @@ def main():
         f"{args.env}, {N_AGENTS} agents, {args.num_envs} envs, one update at batch {BATCH} per "
         f"{FRAMES_PER_UPDATE} frames, {frames['maddpg']} timed frames per variant, torch threads "
         f"{torch.get_num_threads()}"
+        f", glibc malloc keeps freed blocks: {'yes' if kept else 'no'}"
     )
     print("pmic: the plugin's defaults (MINE marginals = every other sample, D+/D- keep every entry)")
     print(

@@ -56,9 +56,11 @@ reported, with the ratios of each repeat alone.
     python benchmarks/throughput.py --frames-per-batch 2048 --minibatch 1024 --epochs 1 \\
         --iters-a 1 --iters-b 2                            # a quick smoke run
 
-Prints the settings and the frames/s of each variant, plus two ratios:
-``ours(pmic off) / torchrl`` (target >= 1.0) and ``time ratio pmic on / off``
-(target <= 1.10). The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
+Prints the settings and the frames/s of each variant, plus three ratios:
+``ours(pmic off) / torchrl`` (target >= 1.3), ``ours(pmic on) / torchrl`` (target >= 1.0)
+and ``time ratio pmic on / off``. Our runs keep glibc's freed memory as the examples do
+(``keep_freed_memory=true``; ``--ours-override keep_freed_memory=false`` turns it off);
+``--torchrl-keep-freed-memory`` gives TorchRL's script the same through ``GLIBC_TUNABLES``. The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
 """
 
 from __future__ import annotations
@@ -75,6 +77,8 @@ import tempfile
 import time
 from datetime import datetime
 from pathlib import Path
+
+from torchrl_pmic.experiments.memory import MMAP_THRESHOLD, TRIM_THRESHOLD
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATE = Path(__file__).resolve().parent / "torchrl_maddpg.yaml"
@@ -173,9 +177,12 @@ def run_torchrl(args, s: dict, n_iters: int, workdir: Path) -> tuple[int, float,
         CONFIG_NAME,
         f"hydra.run.dir={confdir / 'run'}",  # keep Hydra's outputs/ out of site-packages
     ]
-    wall, out = run_subprocess(
-        f"torchrl {n_iters} it", cmd, script.parent, subprocess_env(script.parent, args.threads), args.timeout
-    )
+    env = subprocess_env(script.parent, args.threads)
+    if args.torchrl_keep_freed_memory:  # what our examples' keep_freed_memory=true does, through glibc's tunables
+        env["GLIBC_TUNABLES"] = (
+            f"glibc.malloc.mmap_threshold={MMAP_THRESHOLD}:glibc.malloc.trim_threshold={TRIM_THRESHOLD}"
+        )
+    wall, out = run_subprocess(f"torchrl {n_iters} it", cmd, script.parent, env, args.timeout)
     seen = [int(i) for i in re.findall(r"Iteration (\d+)", out)]
     expected = collector_iterations(args.frames_per_batch * n_iters, s["actual_batch"])
     if not seen:
@@ -218,6 +225,7 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
         f"pmic.enabled={'true' if pmic else 'false'}",
         f"hydra.run.dir={rundir}",
         "progress=false",  # no tqdm bar
+        *args.ours_override,
         *(args.pmic_override if pmic else []),
     ]
     label = f"ours pmic {'on' if pmic else 'off'} {n_iters} it"
@@ -337,6 +345,19 @@ def main(argv=None) -> int:
         "per-agent actors and three centralised critics (3x the critic work)",
     )
     p.add_argument(
+        "--torchrl-keep-freed-memory",
+        action="store_true",
+        help="give TorchRL's script glibc's malloc thresholds of our examples' keep_freed_memory=true "
+        "(GLIBC_TUNABLES); default: its own defaults, as a TorchRL user runs it",
+    )
+    p.add_argument(
+        "--ours-override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a Hydra override for all our runs, e.g. keep_freed_memory=false (repeatable)",
+    )
+    p.add_argument(
         "--pmic-override",
         action="append",
         default=[],
@@ -380,6 +401,10 @@ def main(argv=None) -> int:
             f"ours {1000 / s['frames_per_update']:.3f} (one per {s['frames_per_update']} frames, "
             f"{s['ours_batch'] // s['frames_per_update']} per batch)",
             "PMIC-on overrides: " + (" ".join(args.pmic_override) or "none (the example's defaults)"),
+            "overrides of all our runs: " + (" ".join(args.ours_override) or "none"),
+            "glibc malloc: ours as its keep_freed_memory option says (default true: freed blocks up to 32 MiB "
+            "kept); torchrl "
+            + ("the same, through GLIBC_TUNABLES" if args.torchrl_keep_freed_memory else "its defaults"),
             f"timing: fps = (frames_b - frames_a) / (wall_b - wall_a) over whole subprocesses, "
             f"{args.iters_a} vs {args.iters_b} collector iterations, median of {args.repeats} repeat(s)",
         ]
@@ -418,13 +443,18 @@ def main(argv=None) -> int:
     else:
         lines.append(f"  ours (pmic off)           {med['off']:9.0f}   (its own summary fps: {own['off']:.0f})")
         lines.append(f"  ours (pmic on)            {med['on']:9.0f}   (its own summary fps: {own['on']:.0f})")
-        lines.append(f"ours(pmic off) / torchrl:   {med['off'] / med['torchrl']:.3f}x   (target >= 1.0)")
+        lines.append(f"ours(pmic off) / torchrl:   {med['off'] / med['torchrl']:.3f}x   (target >= 1.3)")
+        lines.append(f"ours(pmic on) / torchrl:    {med['on'] / med['torchrl']:.3f}x   (target >= 1.0)")
         lines.append(f"time ratio pmic on / off:   {med['off'] / med['on']:.3f}x   (target <= 1.10)")
     if args.repeats > 1:
         for v, x in fps.items():
             lines.append(f"  all repeats, {v}: " + ", ".join(f"{f:.0f}" for f in x))
         if not args.skip_ours:  # ratios within a repeat: the machine's drift between repeats cancels
-            for label, num, den in (("off / torchrl", "off", "torchrl"), ("time on / off", "off", "on")):
+            for label, num, den in (
+                ("off / torchrl", "off", "torchrl"),
+                ("on / torchrl", "on", "torchrl"),
+                ("time on / off", "off", "on"),
+            ):
                 paired = [a / b for a, b in zip(fps[num], fps[den])]
                 lines.append(
                     f"  paired ratios, {label}: "

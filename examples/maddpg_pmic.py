@@ -34,6 +34,7 @@ from hydra.core.hydra_config import HydraConfig
 from torchrl_pmic.experiments.config import check_config, errors_as_one_line, register_configs
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.maddpg import build_maddpg
+from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
@@ -45,6 +46,7 @@ def main(cfg) -> None:
     with errors_as_one_line():
         check_config(cfg)
     set_threads(cfg)
+    keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
     torch.manual_seed(cfg.seed)
 
     # ---- environments: training (vectorised) and evaluation (one episode per env)

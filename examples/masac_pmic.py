@@ -25,6 +25,7 @@ from hydra.core.hydra_config import HydraConfig
 from torchrl_pmic.experiments.config import check_config, errors_as_one_line, register_configs
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.masac import build_masac
+from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
@@ -34,6 +35,7 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="../conf", config_name="masac_pmic")
 def main(cfg) -> None:
     set_threads(cfg)
+    keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
     with errors_as_one_line(ValueError, RuntimeError):
         check_config(cfg)
         env, eval_env = make_envs(cfg)

@@ -30,6 +30,7 @@ from torchrl.data import Categorical
 
 from torchrl_pmic.experiments.config import check_config, errors_as_one_line, register_configs
 from torchrl_pmic.experiments.environments import make_collector, make_envs
+from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.qmix import ACTION_ONE_HOT, build_qmix, with_team_reward
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
@@ -40,6 +41,7 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="../conf", config_name="qmix_pmic")
 def main(cfg) -> None:
     set_threads(cfg)
+    keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
     with errors_as_one_line(ValueError, RuntimeError):
         check_config(cfg)
         try:

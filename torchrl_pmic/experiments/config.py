@@ -359,6 +359,7 @@ class ExperimentConfig(Node):
     seed: int = 0
     device: str = "cpu"
     threads: Optional[int] = None  # torch.set_num_threads; default: the launcher's cpus_per_task, else torch's
+    keep_freed_memory: bool = True  # glibc's malloc keeps freed blocks up to 32 MiB (experiments/memory.py)
     total_frames: int = 640_000  # at least one collector batch
     resume: Optional[str] = None  # a run directory, a checkpoint directory, or auto (this run's own, if any)
     resume_force: bool = False  # resume state made with other code (another commit): continue anyway, recorded
