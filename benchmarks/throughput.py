@@ -60,7 +60,8 @@ Prints the settings and the frames/s of each variant, plus three ratios:
 ``ours(pmic off) / torchrl`` (target >= 1.3), ``ours(pmic on) / torchrl`` (target >= 1.0)
 and ``time ratio pmic on / off``. Our runs keep glibc's freed memory as the examples do
 (``keep_freed_memory=true``; ``--ours-override keep_freed_memory=false`` turns it off);
-``--torchrl-keep-freed-memory`` gives TorchRL's script the same through ``GLIBC_TUNABLES``. The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
+``--torchrl-keep-freed-memory`` gives TorchRL's script the same through ``GLIBC_TUNABLES``.
+The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
 """
 
 from __future__ import annotations
