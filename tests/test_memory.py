@@ -7,14 +7,14 @@ import sys
 
 import pytest
 
-from torchrl_pmic.experiments.memory import _glibc, keep_freed_memory
+from torchrl_pmic.experiments.memory import glibc, keep_freed_memory
 
 # A fresh interpreter allocates one 8 MiB block and reports whether glibc mapped it on its own
 # (mallinfo2's hblks counts the blocks served by mmap).
 PROBE = """
 import ctypes, sys
-from torchrl_pmic.experiments.memory import _glibc, keep_freed_memory
-libc = _glibc()
+from torchrl_pmic.experiments.memory import glibc, keep_freed_memory
+libc = glibc()
 class Info(ctypes.Structure):
     _fields_ = [(name, ctypes.c_size_t) for name in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
                                                      "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
@@ -30,7 +30,7 @@ libc.free(block)
 """
 
 glibc_only = pytest.mark.skipif(
-    _glibc() is None or not hasattr(_glibc(), "mallinfo2"), reason="needs glibc >= 2.33 (mallinfo2)"
+    glibc() is None or not hasattr(glibc(), "mallinfo2"), reason="needs glibc >= 2.33 (mallinfo2)"
 )
 
 

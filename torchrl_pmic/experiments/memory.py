@@ -17,7 +17,7 @@ import ctypes
 import ctypes.util
 import sys
 
-__all__ = ["keep_freed_memory"]
+__all__ = ["glibc", "keep_freed_memory"]
 
 # mallopt parameters (<malloc.h>)
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
@@ -47,12 +47,12 @@ def keep_freed_memory(enabled: bool = True) -> bool:
         >>> keep_freed_memory(False)
         False
         >>> import sys
-        >>> keep_freed_memory() == (sys.platform == "linux" and _glibc() is not None)
+        >>> keep_freed_memory() == (sys.platform == "linux" and glibc() is not None)
         True
     """
     if not enabled:
         return False
-    libc = _glibc()
+    libc = glibc()
     if libc is None:
         return False
     return bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
@@ -60,7 +60,7 @@ def keep_freed_memory(enabled: bool = True) -> bool:
     )
 
 
-def _glibc():
+def glibc():
     """The process's C library when it is glibc (it has ``gnu_get_libc_version``), else ``None``."""
     if sys.platform != "linux":
         return None
