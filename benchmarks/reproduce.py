@@ -99,6 +99,22 @@ def keep_run_data(run: Path, target: Path) -> None:
         shutil.copy(csv_file, target / relative)
 
 
+#: the aggregate's files (benchmarks/aggregate.py), removed with the runs they were made of
+AGGREGATE_FILES = ("final.csv", "final.md", "curves.csv", "curves.png")
+
+
+def is_data_of(data_dir: Path, run: PlannedRun) -> bool:
+    """Whether the run data in ``data_dir`` is ``run``'s: its ``.hydra/overrides.yaml`` holds each of the
+    run's own overrides (values compared as Hydra writes them, case aside)."""
+    overrides_file = data_dir / ".hydra" / "overrides.yaml"
+    if not overrides_file.exists():
+        return False
+    lines = [line.strip()[2:] for line in overrides_file.read_text().splitlines() if line.strip().startswith("- ")]
+    given = dict(line.split("=", 1) for line in lines if "=" in line)
+    wanted = dict(item.split("=", 1) for item in run.overrides)
+    return all(given.get(key, "").lower() == value.lower() for key, value in wanted.items())
+
+
 class Campaign:
     """One experiment's runs, where each stands, and the commands that take them further.
 
@@ -122,8 +138,12 @@ class Campaign:
         return self.results / "runs" / f"{run.index:03d}"
 
     def finished_frames(self, run: PlannedRun) -> int:
+        """The frames of the committed finished data at ``runs/<index>``, if that data is this run's
+        (its overrides hold the run's own); 0 otherwise."""
         summary = self.data_dir(run) / "summary.json"
-        return json.loads(summary.read_text())["frames"] if summary.exists() else 0
+        if not summary.exists() or not is_data_of(self.data_dir(run), run):
+            return 0
+        return json.loads(summary.read_text())["frames"]
 
     def frames_done(self, run: PlannedRun) -> int:
         return max(checkpoint_frames(self.run_dir(run)), resume_frames(self.resume_dir(run)), self.finished_frames(run))
@@ -369,19 +389,30 @@ def main(argv: list[str] | None = None) -> None:
         return
     if args.copy_only and not args.ongoing:
         raise SystemExit(f"error: --copy-only: no campaign of {args.experiment} to copy; run the experiment first")
+    if meta is not None and "milestone_frames" not in meta and not args.restart:
+        raise SystemExit(
+            f"error: {out} holds a sweep made before campaigns ({meta.get('frames_per_run')} frames per run, "
+            f"commit {meta.get('commit')}); pass --restart to replace it with a campaign (git history keeps it)"
+        )
+    check_reused(args)
     if not args.ongoing and not args.copy_only:  # a new campaign: nothing of an earlier one may mix in
         for folder in (out / "runs", out / "resume", *(args.outputs / args.experiment / group for group in all_groups)):
             shutil.rmtree(folder, ignore_errors=True)
+        for name in AGGREGATE_FILES:  # the former runs' aggregate, whose runs are gone
+            (out / name).unlink(missing_ok=True)
         meta = {"groups": []}
     assert meta is not None
     started, commit = time.time(), code_commit()
-    reason = "--copy-only"
+    reason, failure = "--copy-only", None
     if not args.copy_only:
         seeded = campaign.seed_from_repository()
         if seeded:
             print(f"resuming {len(seeded)} runs from their committed compact state (their main replay is refilled)")
         before = min(campaign.frames_done(run) for run in campaign.runs)
-        reason = run_campaign(args, campaign, fixed, groups, meta)
+        try:
+            reason = run_campaign(args, campaign, fixed, groups, meta)
+        except (SystemExit, KeyboardInterrupt) as stop:  # still keep what the other runs reached, then stop
+            failure, reason = stop, f"stopped by {type(stop).__name__}: {stop}"
         meta.setdefault("invocations", []).append(
             {
                 "started": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
@@ -438,6 +469,22 @@ def main(argv: list[str] | None = None) -> None:
         )
     if finished:
         aggregate(args, out, title)
+    if failure is not None:
+        raise failure
+
+
+def check_reused(args) -> None:
+    """Refuses, before any training, an experiment whose reused runs (:data:`REUSE`) are of another budget."""
+    for name in REUSE.get(args.experiment, []):
+        meta_file = args.results / name / "experiment.json"
+        if not meta_file.exists():
+            continue  # aggregate() names what is missing once this experiment's runs have finished
+        their_frames = json.loads(meta_file.read_text())["frames_per_run"]
+        if their_frames != args.frames:
+            raise SystemExit(
+                f"error: {args.experiment} reuses {name}'s runs, which have {their_frames} frames per run, "
+                f"not {args.frames}: give it --frames {their_frames}, or run {name} at {args.frames} first"
+            )
 
 
 def aggregate(args, out: Path, title: str) -> None:

@@ -290,3 +290,52 @@ def test_the_results_page_says_how_far_a_campaign_under_way_has_got(tmp_path):
         "(milestones every 500000), over 2 invocation(s)" in section
     )
     assert "Not yet run" not in section
+
+
+def _reproduce_refusal(tmp_path, *argv):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), *argv, "--results", str(tmp_path / "results"),
+         "--outputs", str(tmp_path / "outputs")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+
+
+def test_a_sweep_from_before_campaigns_is_kept_unless_restart_is_asked_for(tmp_path):
+    experiment = tmp_path / "results" / "predator_prey"
+    (experiment / "runs" / "000").mkdir(parents=True)
+    (experiment / "experiment.json").write_text(json.dumps({"frames_per_run": 480_000, "commit": "f774478"}))
+    (experiment / "final.csv").write_text("configuration,final_mean\n")
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--frames", "4000000")
+    assert refused.returncode != 0
+    assert "holds a sweep made before campaigns (480000 frames per run, commit f774478); pass --restart" in (
+        refused.stderr
+    )
+    assert (experiment / "runs" / "000").is_dir() and (experiment / "final.csv").exists()  # nothing deleted
+
+
+def test_an_experiment_reusing_runs_of_another_budget_is_refused_before_training(tmp_path):
+    reused = tmp_path / "results" / "predator_prey"
+    reused.mkdir(parents=True)
+    (reused / "experiment.json").write_text(json.dumps({"frames_per_run": 4_000_000, "milestone_frames": 500_000}))
+    refused = _reproduce_refusal(tmp_path, "exploration", "--frames", "480000")
+    assert refused.returncode != 0
+    assert "exploration reuses predator_prey's runs, which have 4000000 frames per run, not 480000" in refused.stderr
+    assert not (tmp_path / "outputs").exists()  # nothing trained
+
+
+def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from reproduce import is_data_of
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    from torchrl_pmic.experiments.campaign import plan_runs
+    from torchrl_pmic.experiments.paper import EXPERIMENTS
+
+    runs = plan_runs(EXPERIMENTS["predator_prey"][1], "0,1")
+    data = tmp_path / "001"
+    (data / ".hydra").mkdir(parents=True)
+    # what the sweeps before campaigns left at runs/001: seed 0 with PMIC off
+    (data / ".hydra" / "overrides.yaml").write_text("- seed=0\n- env=predator_prey\n- pmic.enabled=False\n")
+    owners = [run for run in runs if is_data_of(data, run)]
+    assert [sorted(run.overrides) for run in owners] == [["pmic.enabled=False", "seed=0"]]
