@@ -268,6 +268,12 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
             if deadline is not None and group in speed:
                 needed = speed[group] * (target - start_frames)
                 if time.time() + needed > deadline:
+                    if needed > 60 * args.minutes:  # it can never fit: say so rather than retry it forever
+                        raise SystemExit(
+                            f"error: --minutes {args.minutes:g}: a segment of {group} ({target - start_frames} "
+                            f"frames per run) takes about {needed / 60:.0f} min here; give --minutes "
+                            f"{needed / 60 * 1.1:.0f} or more, or a smaller --milestone (a new campaign)"
+                        )
                     return (
                         f"the next milestone ({target} frames) of {group} needs about {needed / 60:.1f} min "
                         f"at its last speed, more than the {(deadline - time.time()) / 60:.1f} min left"
@@ -278,6 +284,9 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
             for run in [None] if all_of_group else behind:
                 command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames)
                 if not launch(command, deadline if args.launcher == "local" else None):
+                    # it needs more than it had: a lower bound of its speed, so that the next invocation knows
+                    elapsed = (time.time() - segment_start) / max(target - start_frames, 1)
+                    speed[group] = max(speed.get(group, 0.0), elapsed)
                     return f"--minutes {args.minutes} ran out during {group}'s segment to {target} frames"
             speed[group] = (time.time() - segment_start) / max(target - start_frames, 1)
 
