@@ -132,7 +132,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         f"{meta.get('machine', 'this machine')}.",
         f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs "
         f"and training return and bonus CSVs); aggregate: `final.csv`, `curves.csv`.",
-        *filter(None, [defaults_line(folder, meta), campaign_line(folder)]),
+        *filter(None, [defaults_line(folder, meta), campaign_line(folder), reused_line(name, meta)]),
         "",
     ]
     extra = [
@@ -193,6 +193,25 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
     if notes:
         lines += [notes, ""]
     return lines
+
+
+def reused_line(name: str, meta: dict) -> str | None:
+    """Names the experiments whose runs this aggregate reused (:data:`REUSE`) when their folder now
+    holds runs of another budget (a campaign replaced them): the table's reused rows then come from
+    runs that only git history keeps."""
+    stale = []
+    for other in REUSE.get(name, []):
+        other_meta = RESULTS / other / "experiment.json"
+        if other_meta.exists():
+            frames = json.loads(other_meta.read_text()).get("frames_per_run")
+            if frames != meta["frames_per_run"]:
+                stale.append(f"`{other}` (now a campaign of {frames} frames per run)")
+    if not stale:
+        return None
+    return (
+        f"- The rows reused from {', '.join(stale)} are its earlier {meta['frames_per_run']}-frame runs, no longer "
+        f"in `benchmarks/results/`: git history keeps them (`git log -- benchmarks/results/{REUSE[name][0]}/runs`)."
+    )
 
 
 def campaign_line(folder: Path) -> str | None:

@@ -339,3 +339,33 @@ def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_pat
     (data / ".hydra" / "overrides.yaml").write_text("- seed=0\n- env=predator_prey\n- pmic.enabled=False\n")
     owners = [run for run in runs if is_data_of(data, run)]
     assert [sorted(run.overrides) for run in owners] == [["pmic.enabled=False", "seed=0"]]
+
+
+def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_path):
+    results = tmp_path / "results"
+    (results / "exploration").mkdir(parents=True)
+    (results / "predator_prey").mkdir()
+    (results / "exploration" / "experiment.json").write_text(
+        json.dumps({"frames_per_run": 480_000, "seeds": "0,1,2", "runs": 3, "launcher": "local",
+                    "wall_seconds": 700.0, "commands": ["python benchmarks/reproduce.py exploration"]})
+    )  # fmt: skip
+    (results / "exploration" / "final.csv").write_text(
+        "configuration,seeds,final_mean,final_mean_ci_low,final_mean_ci_high,final_iqm,final_iqm_ci_low,"
+        "final_iqm_ci_high\npmic.enabled=False,5,3.12,1.88,4.38,3.12,1.56,4.90\n"
+    )
+    (results / "predator_prey" / "experiment.json").write_text(
+        json.dumps({"frames_per_run": 4_000_000, "milestone_frames": 500_000, "runs_planned": 10, "runs_finished": 0,
+                    "frames_done": {"a": 1_000_000}, "invocations": [{}]})
+    )  # fmt: skip
+    page = tmp_path / "RESULTS.md"
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(results), "--out", str(page)],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    section = page.read_text().split("## MADDPG's exploration noise")[1].split("\n## ")[0]
+    assert (
+        "The rows reused from `predator_prey` (now a campaign of 4000000 frames per run) are its earlier "
+        "480000-frame runs, no longer in `benchmarks/results/`" in section
+    )
