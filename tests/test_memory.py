@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from torchrl_pmic.experiments.memory import glibc, keep_freed_memory
+from torchrl_pmic.experiments.memory import glibc
 
 # A fresh interpreter allocates one 8 MiB block and reports whether glibc mapped it on its own
 # (mallinfo2's hblks counts the blocks served by mmap).
@@ -23,6 +23,8 @@ libc.malloc.restype = ctypes.c_void_p
 libc.free.argtypes = [ctypes.c_void_p]
 if sys.argv[1] == "keep":
     assert keep_freed_memory()
+elif sys.argv[1] == "disabled":
+    assert keep_freed_memory(False) is False
 before = libc.mallinfo2().hblks
 block = libc.malloc(8 * 1024 * 1024)
 print(libc.mallinfo2().hblks - before)
@@ -45,5 +47,6 @@ def test_an_8_mib_block_is_mapped_by_default_and_comes_from_the_heap_once_kept()
     assert _mapped_blocks("keep") == 0
 
 
+@glibc_only
 def test_disabled_changes_nothing_and_says_so():
-    assert keep_freed_memory(False) is False
+    assert _mapped_blocks("disabled") == 1  # glibc's defaults: the block is mapped on its own
