@@ -49,6 +49,8 @@ AUTHORS_CLUB_PREDATOR_PREY = {
 }
 #: the experiments of benchmarks/reproduce.py, in the order of the page
 EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "exploration", "ablations"]
+#: earlier sweeps kept beside the campaign that replaced them: folder -> the experiment they are of
+EARLIER = {"predator_prey_480k": "predator_prey"}
 LABELS = {
     "pmic.enabled=False": "MADDPG",
     "pmic.enabled=True": "PMIC-MADDPG",
@@ -169,11 +171,12 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
             f"interval entirely above): {', '.join(above) if above else 'none of the configurations'}.",
         ]
     lines += ["", f"![learning curves]({os.path.relpath(folder / 'curves.png', OUT.parent)})", ""]
-    if name in PAPER:
-        paper = ", ".join(f"{key} {value}" for key, value in PAPER[name].items())
+    of = EARLIER.get(name, name)
+    if of in PAPER:
+        paper = ", ".join(f"{key} {value}" for key, value in PAPER[of].items())
         lines += [f"The paper (final training return read off its plot): {paper}."]
-        if name in SCALE_NOTES:
-            lines += ["", SCALE_NOTES[name]]
+        if of in SCALE_NOTES:
+            lines += ["", SCALE_NOTES[of]]
         lines += [""]
     comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False")]
     if name == "ablations":
@@ -188,7 +191,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         comparisons = [verdict(rows, "pmic.enabled=False", gaussian)] if gaussian else []
     lines += [f"Ours: {text}" for text in comparisons if text] + [""]
     lines += shaping_table(list(shaping))
-    if name == "predator_prey":
+    if of == "predator_prey":
         lines += authors_scale_table(folder)
     if notes:
         lines += [notes, ""]
@@ -208,9 +211,14 @@ def reused_line(name: str, meta: dict) -> str | None:
                 stale.append(f"`{other}` (now a campaign of {frames} frames per run)")
     if not stale:
         return None
-    return (
-        f"- The rows reused from {', '.join(stale)} are its earlier {meta['frames_per_run']}-frame runs, no longer "
-        f"in `benchmarks/results/`: git history keeps them (`git log -- benchmarks/results/{REUSE[name][0]}/runs`)."
+    return f"- The rows reused from {', '.join(stale)} are its earlier {meta['frames_per_run']}-frame runs" + next(
+        (
+            f", kept in `benchmarks/results/{kept}/`."
+            for kept, of in EARLIER.items()
+            if of in REUSE[name] and (RESULTS / kept / "runs").is_dir()
+        ),
+        f", no longer in `benchmarks/results/`: git history keeps them "
+        f"(`git log -- benchmarks/results/{REUSE[name][0]}/runs`).",
     )
 
 
@@ -740,6 +748,15 @@ def main(argv: list[str] | None = None) -> None:
         "cooperative_navigation", "Cooperative Navigation", "", shaping["cooperative_navigation"]
     )
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
+    if (RESULTS / "predator_prey_480k" / "final.csv").exists():
+        lines += experiment_section(
+            "predator_prey_480k",
+            "Predator-Prey, 3 predators: the 480k-frame sweep before the campaign",
+            "These runs were made before the campaign above, with 32 vectorised envs, glibc's malloc defaults "
+            "and MINE's plain tensor path (settings line above); `benchmarks/results/predator_prey_480k/` keeps "
+            "them, and the exploration table below reuses their MADDPG and PMIC-MADDPG rows.",
+            shaping_rows("predator_prey_480k"),
+        )
     lines += experiment_section(
         "exploration",
         "MADDPG's exploration noise on Predator-Prey, 3 predators",
@@ -758,7 +775,7 @@ def main(argv: list[str] | None = None) -> None:
         "sweep (its final table, kept in `final.csv`).",
         shaping["ablations"],
     )
-    lines += log_var_section(["wildlife_rescue", "cooperative_navigation", "predator_prey"])
+    lines += log_var_section(["wildlife_rescue", "cooperative_navigation", "predator_prey", "predator_prey_480k"])
     lines += time_section()
     lines += [
         "## Where we differ from the paper, and why",
