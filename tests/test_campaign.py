@@ -324,21 +324,29 @@ def test_an_experiment_reusing_runs_of_another_budget_is_refused_before_training
 
 
 def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from reproduce import is_data_of
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
     from torchrl_pmic.experiments.campaign import plan_runs
     from torchrl_pmic.experiments.paper import EXPERIMENTS
 
-    runs = plan_runs(EXPERIMENTS["predator_prey"][1], "0,1")
-    data = tmp_path / "001"
-    (data / ".hydra").mkdir(parents=True)
-    # what the sweeps before campaigns left at runs/001: seed 0 with PMIC off
-    (data / ".hydra" / "overrides.yaml").write_text("- seed=0\n- env=predator_prey\n- pmic.enabled=False\n")
-    owners = [run for run in runs if is_data_of(data, run)]
-    assert [sorted(run.overrides) for run in owners] == [["pmic.enabled=False", "seed=0"]]
+    run = plan_runs(EXPERIMENTS["predator_prey"][1], "0,1")[1]
+    experiment = tmp_path / "results" / "predator_prey"
+    (experiment / "runs" / "001" / ".hydra").mkdir(parents=True)
+    (experiment / "experiment.json").write_text(
+        json.dumps({"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0,1", "extra": []})
+    )
+    (experiment / "runs" / "001" / "summary.json").write_text(json.dumps({"frames": 4000}))
+    overrides = experiment / "runs" / "001" / ".hydra" / "overrides.yaml"
+
+    def status_of_run_1():
+        out = _reproduce_refusal(tmp_path, "predator_prey", "--status")
+        assert out.returncode == 0, out.stderr[-2000:]
+        return next(line for line in out.stdout.splitlines() if line.strip().startswith("1 "))
+
+    # data of another run of the plan (another seed) at runs/001: not this run's
+    other = [item.replace("seed=", "seed=1") if item.startswith("seed=") else item for item in run.overrides]
+    overrides.write_text("".join(f"- {item}\n" for item in ["env=predator_prey", *other]))
+    assert "      0 / 4000" in status_of_run_1()
+    overrides.write_text("".join(f"- {item}\n" for item in ["env=predator_prey", *run.overrides]))
+    assert "   4000 / 4000" in status_of_run_1()
 
 
 def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_path):
