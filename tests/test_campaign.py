@@ -264,6 +264,18 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
     assert refused.returncode != 0 and "--frames: the campaign of cooperative_navigation under way" in refused.stderr
 
 
+def _results_page(tmp_path, results: Path) -> str:
+    """docs/RESULTS.md as benchmarks/write_results.py writes it from ``results``."""
+    page = tmp_path / "RESULTS.md"
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(results), "--out", str(page)],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return page.read_text()
+
+
 def test_the_results_page_says_how_far_a_campaign_under_way_has_got(tmp_path):
     experiment = tmp_path / "results" / "predator_prey"
     experiment.mkdir(parents=True)
@@ -276,15 +288,7 @@ def test_the_results_page_says_how_far_a_campaign_under_way_has_got(tmp_path):
         "invocations": [{}, {}],
     }
     (experiment / "experiment.json").write_text(json.dumps(meta))
-    page = tmp_path / "RESULTS.md"
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(tmp_path / "results")]
-        + ["--out", str(page)],
-        capture_output=True,
-        text=True,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    section = page.read_text().split("## Predator-Prey, 3 predators")[1].split("##")[0]
+    section = _results_page(tmp_path, tmp_path / "results").split("## Predator-Prey, 3 predators")[1].split("##")[0]
     assert (
         "Campaign under way: 0 of 10 runs finished at 4000000 frames; every run at 1000000 frames or more "
         "(milestones every 500000), over 2 invocation(s)" in section
@@ -365,14 +369,7 @@ def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_
         json.dumps({"frames_per_run": 4_000_000, "milestone_frames": 500_000, "runs_planned": 10, "runs_finished": 0,
                     "frames_done": {"a": 1_000_000}, "invocations": [{}]})
     )  # fmt: skip
-    page = tmp_path / "RESULTS.md"
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(results), "--out", str(page)],
-        capture_output=True,
-        text=True,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    section = page.read_text().split("## MADDPG's exploration noise")[1].split("\n## ")[0]
+    section = _results_page(tmp_path, results).split("## MADDPG's exploration noise")[1].split("\n## ")[0]
     assert (
         "The rows reused from `predator_prey` (now a campaign of 4000000 frames per run) are its earlier "
         "480000-frame runs, no longer in `benchmarks/results/`" in section
