@@ -8,7 +8,7 @@
     python benchmarks/reproduce.py ablations                # cooperative navigation: w/o Du-PCB, alpha=0, beta=0
                                                             # (with cooperative_navigation's runs as the full method)
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
-    python benchmarks/reproduce.py wildlife_rescue --groups maddpg_and_pmic   # some of its groups only
+    python benchmarks/reproduce.py wildlife_rescue --groups maddpg   # some of its groups only (here MADDPG alone)
     python benchmarks/reproduce.py EXPERIMENT --copy-only   # re-copy and re-aggregate runs already made
     python benchmarks/reproduce.py predator_prey --frames 4000000 --minutes 110   # a campaign: 110 min at most,
                                                             # then again (here or in a fresh clone) to go on

@@ -1,6 +1,6 @@
 """The paper's Fig. 1d in miniature: what trained PMIC estimators say about each joint behaviour.
 
-    python benchmarks/wildlife_mi.py outputs/reproduce/wildlife_rescue/maddpg_and_pmic \\
+    python benchmarks/wildlife_mi.py outputs/reproduce/wildlife_rescue/pmic_maddpg \\
         --out benchmarks/results/wildlife_rescue
 
 For every PMIC-MADDPG run of a Wildlife Rescue sweep (its final checkpoint), plays

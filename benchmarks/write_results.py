@@ -640,7 +640,7 @@ def mi_section() -> list[str]:
     if not path.exists():
         return lines + [
             "Not yet run: `python benchmarks/wildlife_mi.py outputs/reproduce/wildlife_rescue/"
-            "maddpg_and_pmic --out benchmarks/results/wildlife_rescue`.",
+            "pmic_maddpg --out benchmarks/results/wildlife_rescue`.",
             "",
         ]
     rows = read_csv(path)

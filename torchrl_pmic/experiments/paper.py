@@ -4,6 +4,10 @@ Each experiment is ``(fixed overrides, {group: overrides swept or set}, default 
 run, title)``: ``benchmarks/reproduce.py EXPERIMENT`` runs one Hydra sweep per group over
 the seeds, with the fixed overrides on every run. :data:`REUSE` names the experiments whose
 runs another experiment's aggregate includes (the full method and MADDPG, run once).
+
+The default frames per run are the paper's budgets where this machine can reach them (4M on
+Predator-Prey 3 and Cooperative Navigation, 6M on Predator-Prey 24), the campaign plan's
+otherwise (docs/reproducing.md); ``--frames`` sets another.
 """
 
 from __future__ import annotations
@@ -14,22 +18,42 @@ __all__ = ["EXPERIMENTS", "REUSE"]
 EXPERIMENTS = {
     "wildlife_rescue": (
         ["env=wildlife_rescue"],
-        {"maddpg_and_pmic": ["pmic.enabled=true,false"], "maximise_only": ["pmic.beta=0"]},
-        192_000,
+        # one group per method, so that MADDPG can be run alone first (the campaign's gate:
+        # ``--groups maddpg``) and the other two added at the same budget
+        {"maddpg": ["pmic.enabled=false"], "pmic_maddpg": ["pmic.enabled=true"], "maximise_only": ["pmic.beta=0"]},
+        1_000_000,
         "Wildlife Rescue: MADDPG, PMIC-MADDPG, maximise-only (beta=0)",
     ),
     "cooperative_navigation": (
         ["env=cooperative_navigation"],
         {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
-        480_000,
+        4_000_000,
         "Cooperative Navigation (paper's reward): MADDPG vs PMIC-MADDPG",
     ),
     "predator_prey": (
         ["env=predator_prey"],
         {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
-        480_000,
+        4_000_000,
         "Predator-Prey, 3 predators: MADDPG vs PMIC-MADDPG",
     ),
+    **{
+        f"predator_prey_{n}": (
+            [f"env=predator_prey_{n}"],
+            {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
+            frames,
+            f"Predator-Prey, {n} predators: MADDPG vs PMIC-MADDPG",
+        )
+        for n, frames in ((6, 2_000_000), (12, 2_000_000), (24, 6_000_000))
+    },
+    **{
+        f"halfcheetah_{layout}": (
+            [f"env=halfcheetah_{layout}"],
+            {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
+            50_000,
+            f"MA-MuJoCo HalfCheetah {layout}: MADDPG vs PMIC-MADDPG",
+        )
+        for layout in ("6x1", "2x3")
+    },
     "exploration": (
         ["env=predator_prey", "pmic.enabled=false"],
         {"maddpg_gaussian": ["exploration.noise=gaussian", "exploration.annealing_frames=500000"]},
