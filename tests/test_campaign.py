@@ -138,6 +138,56 @@ def test_resume_on_other_code_is_refused_unless_forced_and_a_forced_one_is_recor
     assert json.loads((first / "summary.json").read_text())["forced_resumes"] == records
 
 
+def _fake_run(run_dir: Path, frames: int) -> Path:
+    """A run directory whose latest checkpoint is at ``frames``, with an evaluation CSV (nothing trained)."""
+    checkpoint = run_dir / "checkpoints" / f"frames_{frames:012d}"
+    checkpoint.mkdir(parents=True)
+    torch.save({"frames": frames, "commit": "c" * 40, "logger": None}, checkpoint / "state.pt")
+    torch.save({"_transforms": []}, checkpoint / "replay_compact.pt")
+    (run_dir / "checkpoints" / "latest").write_text(checkpoint.name)
+    log = run_dir / "logs/maddpg_pmic/scalars/eval/return.csv"
+    log.parent.mkdir(parents=True)
+    log.write_text("".join(f"{step},-1.0\n" for step in range(0, frames + 1, 400)))
+    return run_dir
+
+
+def test_an_interrupted_compact_export_leaves_the_former_state_or_the_new_one_whole(tmp_path, monkeypatch):
+    from torchrl_pmic.experiments import campaign
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    destination = tmp_path / "resume" / "run"
+    campaign.export_compact(_fake_run(tmp_path / "a", 800), destination)
+    later = _fake_run(tmp_path / "b", 1600)
+    with monkeypatch.context() as patch:  # killed while it writes the new state
+        patch.setattr(campaign, "truncate_csv_logs", killed)
+        with pytest.raises(KeyboardInterrupt):
+            campaign.export_compact(later, destination)
+    assert campaign.resume_frames(destination) == 800
+    assert {"state.pt", "replay_compact.pt", "logs"} <= {path.name for path in destination.iterdir()}
+
+    rename = os.rename
+
+    def killed_after_moving_the_former_away(source, target):
+        rename(source, target)
+        if Path(target).name.endswith(".old"):
+            raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:  # killed between its two renames: the next reader completes it
+        patch.setattr(campaign.os, "rename", killed_after_moving_the_former_away)
+        with pytest.raises(KeyboardInterrupt):
+            campaign.export_compact(later, destination)
+    assert campaign.resume_frames(destination) == 1600
+    rows = (destination / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().split()
+    assert [row.split(",")[0] for row in rows] == ["0", "400", "800", "1200", "1600"]
+    assert [path.name for path in destination.parent.iterdir()] == ["run"]  # nothing left beside it
+
+    campaign.export_compact(_fake_run(tmp_path / "c", 2400), destination)
+    assert campaign.resume_frames(destination) == 2400
+    assert [path.name for path in destination.parent.iterdir()] == ["run"]
+
+
 def _task_pids(marker: str) -> list[int]:
     """The submitit task processes (``submitit.core._submit``) whose command line holds ``marker``."""
     pids = []

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,6 +149,11 @@ def export_compact(run_dir: Path, destination: Path, checkpoint: Path | None = N
     routing state and the transforms; not D), the CSV logs up to the checkpoint's frames
     and ``resume.json`` (frames, commit, bytes). Returns what ``resume.json`` holds.
 
+    The new state is written into a sibling folder first and takes ``destination``'s place
+    by renames, so that an export interrupted anywhere leaves ``destination`` holding the
+    former complete state or the new one, never a part of either (:func:`resume_frames`
+    completes an export stopped between its two renames).
+
     Args:
         run_dir (Path): a run directory with a checkpoint.
         destination (Path): the resume state's folder (replaced).
@@ -156,25 +162,49 @@ def export_compact(run_dir: Path, destination: Path, checkpoint: Path | None = N
     source = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
     state = torch.load(source / "state.pt", weights_only=True)
     destination = Path(destination)
-    shutil.rmtree(destination, ignore_errors=True)
-    destination.mkdir(parents=True)
+    _complete_export(destination)
+    new, old = _export_siblings(destination)
+    shutil.rmtree(new, ignore_errors=True)  # what an export killed while writing left
+    new.mkdir(parents=True)
     logger = state.get("logger")
     if isinstance(logger, dict) and isinstance(logger.get("local"), dict):
         logger["local"]["scalars"] = {}  # the CSV files below hold the same rows
-    torch.save(state, destination / "state.pt")
-    shutil.copy(source / COMPACT_REPLAY, destination / COMPACT_REPLAY)
+    torch.save(state, new / "state.pt")
+    shutil.copy(source / COMPACT_REPLAY, new / COMPACT_REPLAY)
     for csv_file in Path(run_dir).glob("logs/*/scalars/**/*.csv"):
-        target = destination / csv_file.relative_to(run_dir)
+        target = new / csv_file.relative_to(run_dir)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(csv_file, target)
-    truncate_csv_logs(destination, state["frames"])
-    info = {"frames": state["frames"], "commit": state.get("commit"), "bytes": folder_bytes(destination)}
-    (destination / RESUME_INFO).write_text(json.dumps(info, indent=2) + "\n")
+    truncate_csv_logs(new, state["frames"])
+    info = {"frames": state["frames"], "commit": state.get("commit"), "bytes": folder_bytes(new)}
+    (new / RESUME_INFO).write_text(json.dumps(info, indent=2) + "\n")  # last: the new state is complete
+    if destination.exists():
+        os.rename(destination, old)
+    os.rename(new, destination)
+    shutil.rmtree(old, ignore_errors=True)
     return info
 
 
+def _export_siblings(destination: Path) -> tuple[Path, Path]:
+    """The folders beside ``destination`` that :func:`export_compact` writes the new state into and
+    moves the former one to."""
+    return destination.with_name(f".{destination.name}.new"), destination.with_name(f".{destination.name}.old")
+
+
+def _complete_export(destination: Path) -> None:
+    """Completes an export of ``destination`` that stopped between its two renames (the former state
+    moved away, the new one complete beside it); removes the former state an export left behind."""
+    new, old = _export_siblings(destination)
+    if not destination.exists() and (new / RESUME_INFO).exists():
+        os.rename(new, destination)
+    if destination.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def resume_frames(source: Path) -> int:
-    """The frames of a compact resume state (0 where there is none)."""
+    """The frames of a compact resume state (0 where there is none), once an interrupted
+    :func:`export_compact` to it is completed."""
+    _complete_export(Path(source))
     info = Path(source) / RESUME_INFO
     return json.loads(info.read_text())["frames"] if info.exists() else 0
 
