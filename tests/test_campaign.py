@@ -138,6 +138,47 @@ def test_resume_on_other_code_is_refused_unless_forced_and_a_forced_one_is_recor
     assert json.loads((first / "summary.json").read_text())["forced_resumes"] == records
 
 
+def _composed(*overrides):
+    """examples/maddpg_pmic.py's config with ``overrides``, as Hydra composes it (no run)."""
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_pmic.experiments.config import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_final_evaluation(tmp_path):
+    from torchrl_pmic.experiments.environments import make_collector
+
+    metrics = {"tiger_tiger", "deer_deer", "cat_cat", "other"}  # Wildlife Rescue's joint behaviours
+    cfg = _composed(
+        "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=80",
+        "eval.episodes=4", "eval.interval_frames=80", "checkpoint.interval_frames=0", "progress=false",
+    )  # fmt: skip
+    first, env, maddpg, replay, _ = build(cfg, tmp_path / "run")
+    for data in first.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+        replay.extend(data.reshape(-1))
+        first.end_batch(data, {})  # the last batch: evaluated, then checkpointed
+    assert set(first.final_eval) == metrics
+    # killed here, before finish(): the campaign runs it once more (resume=auto), with nothing left to train
+    cfg.resume = "auto"
+    again = build(cfg, tmp_path / "run")[0]
+    assert again.done and again.final_eval == first.final_eval
+    again.finish()
+    written = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert {key: written.get(f"final_eval_{key}") for key in metrics} == {
+        key: round(value, 4) for key, value in first.final_eval.items()
+    }
+    # a checkpoint made before the metrics were kept in it: the final evaluation is made again, the same
+    state_file = next((tmp_path / "run" / "checkpoints").glob("frames_*")) / "state.pt"
+    state = torch.load(state_file, weights_only=True)
+    del state["final_eval"]
+    torch.save(state, state_file)
+    assert build(cfg, tmp_path / "run")[0].final_eval == first.final_eval
+
+
 def _fake_run(run_dir: Path, frames: int) -> Path:
     """A run directory whose latest checkpoint is at ``frames``, with an evaluation CSV (nothing trained)."""
     checkpoint = run_dir / "checkpoints" / f"frames_{frames:012d}"

@@ -95,6 +95,8 @@ class Run:
 
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
+        final_eval (dict): the last evaluation's episode metrics (the summary's ``final_eval_*``),
+            restored on resume: a run killed between its last checkpoint and its summary keeps them.
         shaping_history (list): ``[frames, training return per episode, PMIC bonus per
             episode or None]`` per batch that finished episodes (the summary's last fifth).
         commit (str): the code's commit (:func:`~torchrl_pmic.experiments.provenance.code_commit`),
@@ -168,6 +170,10 @@ class Run:
             if logger_state is not None:  # the logs continue where the run does (a compact state's came from elsewhere)
                 logger_state = {**logger_state, "log_dir": str(self.run_dir / "logs")}
             restore_rng(state["rng"])
+            if "final_eval" in state:
+                self.final_eval = dict(state["final_eval"])
+            elif self.done and cfg.eval.interval_frames:  # a checkpoint made before it kept them: evaluate again
+                self.final_eval = self._metrics(self._evaluate_episodes())
             logging.truncate_csv_logs(self.run_dir, self.frames)  # rows a killed run logged after it
         self.logger = logging.make_logger(
             cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
@@ -205,16 +211,25 @@ class Run:
                 self.logger.log_scalar(name, float(value), step=self.frames if step is None else step)
 
     def evaluate(self) -> None:
-        result = evaluate_episodes(
+        """The deterministic evaluation: logged, added to :attr:`eval_history`, its episode metrics
+        kept as :attr:`final_eval` (checkpointed, for the summary's ``final_eval_*``)."""
+        result = self._evaluate_episodes()
+        self.eval_history.append([self.frames, result["return"]])
+        self.log({f"eval/{name}": value for name, value in result.items() if value == value})
+        self.final_eval = self._metrics(result)
+
+    def _evaluate_episodes(self) -> dict[str, float]:
+        return evaluate_episodes(
             self.eval_env,
             self.eval_policy,
             self.cfg.env.max_steps,
             reward_key=self.reward_key,
             metrics=episode_metrics(self.cfg.env.name),
         )
-        self.eval_history.append([self.frames, result["return"]])
-        self.log({f"eval/{name}": value for name, value in result.items() if value == value})
-        self.final_eval = {name: value for name, value in result.items() if name != "return"}
+
+    @staticmethod
+    def _metrics(result: dict[str, float]) -> dict[str, float]:
+        return {name: value for name, value in result.items() if name != "return"}
 
     def save_checkpoint(self) -> None:
         state = {
@@ -224,6 +239,7 @@ class Run:
             "train_seconds": self.train_seconds,
             **{key: module.state_dict() if module is not None else None for key, module in self.stateful.items()},
             "eval_history": self.eval_history,
+            "final_eval": self.final_eval,
             "shaping_history": self.shaping_history,
             "random_return": self.random_return,
             "logger": self.logger.state_dict() if self.logger is not None else None,
