@@ -65,13 +65,18 @@ def build(cfg, run_dir):
     return run, env, maddpg, replay, stateful
 
 
-def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_path):
+@pytest.fixture(scope="module")
+def first(tmp_path_factory):
+    """A PMIC-MADDPG run of 800 frames with its checkpoint there (the tests using it leave it as it is)."""
+    return run(tmp_path_factory.mktemp("made"), "total_frames=800", name="first")[1]
+
+
+def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_path, first):
     from torchrl_pmic.experiments.checkpoint import load_checkpoint
     from torchrl_pmic.experiments.config import load_run_config
     from torchrl_pmic.experiments.environments import make_collector
     from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
-    _, first = run(tmp_path, "total_frames=800", name="first")
     compact = compact_copy(first, tmp_path / "compact")
     assert not (compact / "replay").exists() and (compact / "replay_compact.pt").exists()
     saved = torch.load(compact / "state.pt", weights_only=True)
@@ -103,6 +108,27 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     assert_same_tensors(maddpg.policy_explore.state_dict(), noise_before)  # no annealing during the refill
     assert run_.compact_resumes == [{"frames": 800, "refilled_transitions": 800, "seconds": pytest.approx(0, abs=60)}]
     batches.close()
+
+
+def test_a_compact_state_resumed_into_a_new_run_directory_continues_its_logs(tmp_path, first):
+    from torchrl_pmic.experiments.campaign import export_compact
+    from torchrl_pmic.experiments.config import load_run_config
+
+    def rows(run_dir, name):
+        return (run_dir / "logs/maddpg_pmic/scalars" / name).read_text().splitlines()
+
+    export_compact(first, tmp_path / "state")
+    cfg = load_run_config(first)
+    cfg.resume, cfg.total_frames, cfg.progress = str(tmp_path / "state"), 1600, False
+    build(cfg, tmp_path / "new")
+    for name in ("eval/return.csv", "train/return.csv"):
+        assert rows(tmp_path / "new", name) == rows(first, name) and rows(first, name)
+    # a directory holding the logs of an earlier attempt (killed after the cut): no row twice, none after the cut
+    earlier = tmp_path / "again" / "logs/maddpg_pmic/scalars/eval/return.csv"
+    earlier.parent.mkdir(parents=True)
+    earlier.write_text("\n".join([*rows(first, "eval/return.csv"), "1200,-1.0"]) + "\n")
+    build(cfg, tmp_path / "again")
+    assert rows(tmp_path / "again", "eval/return.csv") == rows(first, "eval/return.csv")
 
 
 def test_resume_auto_continues_a_compact_state_its_curve_without_the_rows_logged_after_it(tmp_path):

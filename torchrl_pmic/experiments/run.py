@@ -20,6 +20,7 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -169,6 +170,8 @@ class Run:
             logger_state = state["logger"]
             if logger_state is not None:  # the logs continue where the run does (a compact state's came from elsewhere)
                 logger_state = {**logger_state, "log_dir": str(self.run_dir / "logs")}
+            if compact:  # its logs so far continue in this run's directory
+                _continue_logs(checkpoint.latest_checkpoint(resume), self.run_dir)
             restore_rng(state["rng"])
             if "final_eval" in state:
                 self.final_eval = dict(state["final_eval"])
@@ -384,6 +387,33 @@ class Run:
                 f"with the authors' code)."
             )
         return summary
+
+
+def _continue_logs(folder: Path, run_dir: Path) -> None:
+    """Copies the CSV logs that go with the compact checkpoint ``folder`` into ``run_dir/logs``.
+
+    Those are the compact resume state's own ``logs/``
+    (:func:`~torchrl_pmic.experiments.campaign.export_compact`), else those of the run
+    directory the checkpoint folder sits in (``<run>/checkpoints/frames_*``); nothing where
+    they already are ``run_dir``'s. Each file replaces the one of the same name in
+    ``run_dir``, so that no row is logged twice; the rows after the checkpoint's frames are
+    then dropped (:func:`~torchrl_pmic.experiments.logging.truncate_csv_logs`).
+
+    Args:
+        folder (Path): the checkpoint folder the run resumes from.
+        run_dir (Path): the run's directory.
+    """
+    candidates = [folder / "logs"]
+    if folder.parent.name == "checkpoints":
+        candidates.append(folder.parent.parent / "logs")
+    source = next((path for path in candidates if path.is_dir()), None)
+    target = run_dir / "logs"
+    if source is None or (target.exists() and source.resolve() == target.resolve()):
+        return
+    for csv_file in source.glob("*/scalars/**/*.csv"):
+        destination = target / csv_file.relative_to(source)
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(csv_file, destination)
 
 
 def _one_word(value) -> str:
