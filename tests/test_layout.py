@@ -72,6 +72,16 @@ def test_nothing_outside_the_wing_imports_it_or_what_only_it_may_use():
             assert not heavy, f"{name} imports {sorted(heavy)}"
 
 
+def test_no_module_a_run_executes_imports_one_the_commit_check_leaves_out():
+    from torchrl_pmic.experiments.provenance import NOT_RUN
+
+    left_out = {module_name(ROOT / path) for path in NOT_RUN}
+    assert left_out <= set(package_modules())
+    run_code = [path for name, path in package_modules().items() if name not in left_out]
+    for path in [*run_code, *(ROOT / "examples").glob("*.py")]:
+        assert not imports(path) & left_out, f"{path.relative_to(ROOT)} imports {sorted(imports(path) & left_out)}"
+
+
 def test_the_package_has_no_import_cycle():
     modules = package_modules()
     graph = {

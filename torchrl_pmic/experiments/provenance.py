@@ -3,22 +3,57 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 import subprocess
 from pathlib import Path
 
-__all__ = ["CODE_PATHS", "check_resume_commit", "code_commit"]
+__all__ = ["CODE_PATHS", "NOT_RUN", "check_resume_commit", "code_commit"]
 
 #: what a run executes: a commit that changes none of these leaves the runs' code as it was
 CODE_PATHS = ("torchrl_pmic", "examples", "conf")
+#: the modules under :data:`CODE_PATHS` that no run imports (what ``benchmarks/`` drives and
+#: aggregates runs with): a change to them leaves the runs' code as it was
+NOT_RUN = (
+    "torchrl_pmic/experiments/aggregate.py",
+    "torchrl_pmic/experiments/campaign.py",
+    "torchrl_pmic/experiments/paper.py",
+    "torchrl_pmic/experiments/timing.py",
+)
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _pathspec() -> list[str]:
+    """:data:`CODE_PATHS` without :data:`NOT_RUN`, as git pathspecs."""
+    return [*CODE_PATHS, *(f":(exclude){path}" for path in NOT_RUN)]
+
+
+def _git(root: str | Path, *argv: str) -> subprocess.CompletedProcess | None:
+    """``git argv`` in ``root`` (its output as bytes), or ``None`` where git cannot run."""
+    try:
+        return subprocess.run(["git", *argv], cwd=root, capture_output=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _git_out(root: str | Path, *argv: str) -> str:
+    """The output of ``git argv`` in ``root``, stripped; ``""`` where it fails."""
+    result = _git(root, *argv)
+    return result.stdout.decode(errors="replace").strip() if result is not None and result.returncode == 0 else ""
 
 
 @functools.cache
 def code_commit(root: str | Path = ROOT) -> str:
-    """The last commit that changed the code the runs execute (:data:`CODE_PATHS`).
+    """The last commit that changed the code the runs execute (:data:`CODE_PATHS` without :data:`NOT_RUN`).
 
-    ``+dirty`` is appended when those paths have uncommitted changes, and ``"unknown"``
-    is returned outside a git checkout (e.g. an installed wheel).
+    With uncommitted changes there (tracked files changed, or untracked files that git does
+    not ignore), ``+dirty-<hash>`` is appended, the hash (12 hex digits of a SHA-256) of
+    those changes and of the untracked files' names and contents: two code states compare
+    equal only when they hold the same changes. ``"unknown"`` is returned outside a git
+    checkout (e.g. an installed wheel).
+
+    In a shallow clone (``git clone --depth``) the last commit that changed those paths may
+    lie beyond the history it holds; its oldest commit is given then, whose code is the
+    same (:func:`check_resume_commit` compares code, not commit names).
 
     Args:
         root (str or Path): the repository. Defaults to the one this package sits in.
@@ -28,49 +63,82 @@ def code_commit(root: str | Path = ROOT) -> str:
         >>> commit == "unknown" or len(commit.split("+")[0]) == 40
         True
     """
-
-    def git(*argv: str) -> str:
-        try:
-            result = subprocess.run(["git", *argv], cwd=root, capture_output=True, text=True, timeout=30)
-        except (OSError, subprocess.SubprocessError):
-            return ""
-        return result.stdout.strip() if result.returncode == 0 else ""
-
-    commit = git("log", "-1", "--format=%H", "--", *CODE_PATHS)
+    spec = _pathspec()
+    commit = _git_out(root, "log", "-1", "--format=%H", "--", *spec)
     if not commit:
         return "unknown"
-    dirty = git("status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS)
-    return commit + ("+dirty" if dirty else "")
+    diff = _git(root, "diff", "HEAD", "--binary", "--no-color", "--no-ext-diff", "--", *spec)
+    changes = diff.stdout if diff is not None and diff.returncode == 0 else b""
+    listed = _git_out(root, "ls-files", "-z", "--others", "--exclude-standard", "--", *spec)
+    untracked = sorted(name for name in listed.split("\0") if name)
+    if not changes and not untracked:
+        return commit
+    digest = hashlib.sha256(changes)
+    for name in untracked:
+        digest.update(b"\0untracked\0" + name.encode() + b"\0")
+        try:
+            digest.update((Path(root) / name).read_bytes())
+        except OSError:  # e.g. a dangling link: its name is all there is
+            pass
+    return f"{commit}+dirty-{digest.hexdigest()[:12]}"
 
 
-def check_resume_commit(saved: str | None, current: str, *, force: bool, where: str) -> dict | None:
+def _same_code(saved: str, current: str, root: str | Path) -> bool:
+    """Whether two clean commits hold the same code the runs execute (both must be in the history here)."""
+    if "+" in saved or "+" in current or saved == "unknown" or current == "unknown":
+        return False
+    result = _git(root, "diff", "--quiet", saved, current, "--", *_pathspec())
+    return result is not None and result.returncode == 0
+
+
+def check_resume_commit(
+    saved: str | None, current: str, *, force: bool, where: str, root: str | Path = ROOT
+) -> dict | None:
     """Refuses to resume state made with other code, unless forced.
+
+    The code is the same when the two :func:`code_commit` values are equal (for a dirty
+    state: the same commit and the same uncommitted changes), or when they are two commits
+    whose code the runs execute does not differ (e.g. a shallow clone's oldest commit and
+    the commit that last changed that code). A state whose commit a shallow clone's history
+    does not hold cannot be compared: the message says to fetch the history
+    (``git fetch --unshallow``).
 
     Args:
         saved (str or None): the commit the resume state records (``None``: none recorded).
         current (str): the commit of the code running now (:func:`code_commit`).
         force (bool): resume anyway (``resume_force=true``).
         where (str): the resume state, for the message.
+        root (str or Path): the repository the code runs from. Defaults to this package's.
 
     Returns:
-        ``None`` when the commits agree, else (forced) the record of the forced resume,
+        ``None`` when the code is the same, else (forced) the record of the forced resume,
         ``{"from_commit": saved, "to_commit": current}``.
 
     Raises:
-        ValueError: the commits differ and ``force`` is false; it names both.
+        ValueError: the code differs (or cannot be compared) and ``force`` is false; it names both.
 
     Examples:
         >>> check_resume_commit("a" * 40, "a" * 40, force=False, where="run/")
         >>> check_resume_commit("a" * 40, "b" * 40, force=True, where="run/")["to_commit"] == "b" * 40
         True
     """
-    if saved == current:
+    if saved == current or (saved is not None and _same_code(saved, current, root)):
         return None
     if not force:
+        hint, base = "", (saved or "").split("+")[0]
+        if base and _git_out(root, "rev-parse", "--is-shallow-repository") == "true":
+            present = _git(root, "cat-file", "-e", f"{base}^{{commit}}")
+            if present is None or present.returncode != 0:
+                hint = (
+                    f"; this is a shallow clone (git clone --depth), whose history does not hold commit {base}: "
+                    f"run `git fetch --unshallow` and resume again, so that the code can be compared"
+                )
+        dirty = " (+dirty: uncommitted changes, compared by their hash)" if "+dirty" in f"{saved}{current}" else ""
         raise ValueError(
             f"resume: {where} was made with the code at commit {saved or '(none recorded)'}, and this is "
-            f"commit {current}: a resumed run must continue on the code it started with. Check out "
-            f"{saved or 'the commit it was made with'}, or set resume_force=true to continue on this code "
-            f"(recorded in the run's summary.json as forced_resumes)"
+            f"commit {current}{dirty}: a resumed run must continue on the code it started with{hint}. Check out "
+            f"{base or 'the commit it was made with'}{' with the same changes' if '+' in (saved or '') else ''}, "
+            f"or set resume_force=true to continue on this code (recorded in the run's summary.json as "
+            f"forced_resumes)"
         )
     return {"from_commit": saved, "to_commit": current}
