@@ -248,10 +248,19 @@ def launch(command: list[str], deadline: float | None) -> bool:
 
 
 def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
-    """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped."""
+    """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped.
+
+    A group's segment is one sweep of its runs side by side, or, where only some of them are
+    behind (a fresh clone's), one sweep per run, one after the other. Each is started only
+    when its estimate fits in what is left of ``--minutes``: a group's sweep from the
+    seconds per frame of its last sweep (``seconds_per_frame``), a run alone from the last
+    run of the group launched alone (``seconds_per_frame_alone``), else from the group's
+    sweep, which bounds it (a run alone is no slower than beside the group's others).
+    """
     started = time.time()
     deadline = started + 60 * args.minutes if args.minutes else None
     speed = meta.setdefault("seconds_per_frame", {})
+    speed_alone = meta.setdefault("seconds_per_frame_alone", {})
     while True:
         done = {run: campaign.frames_done(run) for run in campaign.runs}
         lagging = [run for run in campaign.runs if not campaign.finished(run)]
@@ -264,31 +273,33 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
             behind = [run for run in campaign.runs if run.group == group and done[run] < target]
             if not behind:
                 continue
-            start_frames = min(done[run] for run in behind)
-            if deadline is not None and group in speed:
-                needed = speed[group] * (target - start_frames)
-                if time.time() + needed > deadline:
-                    if needed > 60 * args.minutes:  # it can never fit: say so rather than retry it forever
-                        raise SystemExit(
-                            f"error: --minutes {args.minutes:g}: a segment of {group} ({target - start_frames} "
-                            f"frames per run) takes about {needed / 60:.0f} min here; give --minutes "
-                            f"{needed / 60 * 1.1:.0f} or more, or a smaller --milestone (a new campaign)"
-                        )
-                    return (
-                        f"the next milestone ({target} frames) of {group} needs about {needed / 60:.1f} min "
-                        f"at its last speed, more than the {(deadline - time.time()) / 60:.1f} min left"
-                    )
-            # the group's sweep; runs one by one where only some of the group are behind (a fresh clone's)
             all_of_group = len(behind) == len([run for run in campaign.runs if run.group == group])
-            segment_start = time.time()
             for run in [None] if all_of_group else behind:
+                frames = target - (min(done[item] for item in behind) if run is None else done[run])
+                what = f"{group} ({frames} frames per run)" if run is None else f"{run.key} alone ({frames} frames)"
+                measured = speed if run is None else speed_alone
+                per_frame = measured.get(group, speed.get(group))
+                if deadline is not None and per_frame is not None:
+                    needed = per_frame * frames
+                    if time.time() + needed > deadline:
+                        if needed > 60 * args.minutes:  # it can never fit: say so rather than retry it forever
+                            raise SystemExit(
+                                f"error: --minutes {args.minutes:g}: a segment of {what} takes about "
+                                f"{needed / 60:.0f} min here; give --minutes {needed / 60 * 1.1:.0f} or more, or a "
+                                f"smaller --milestone (a new campaign)"
+                            )
+                        return (
+                            f"the next milestone ({target} frames) of {what} needs about {needed / 60:.1f} min "
+                            f"at its last speed, more than the {(deadline - time.time()) / 60:.1f} min left"
+                        )
+                launch_start = time.time()
                 command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames)
                 if not launch(command, deadline if args.launcher == "local" else None):
                     # it needs more than it had: a lower bound of its speed, so that the next invocation knows
-                    elapsed = (time.time() - segment_start) / max(target - start_frames, 1)
-                    speed[group] = max(speed.get(group, 0.0), elapsed)
-                    return f"--minutes {args.minutes} ran out during {group}'s segment to {target} frames"
-            speed[group] = (time.time() - segment_start) / max(target - start_frames, 1)
+                    elapsed = (time.time() - launch_start) / max(frames, 1)
+                    measured[group] = max(measured.get(group, 0.0), elapsed)
+                    return f"--minutes {args.minutes} ran out during the segment of {what} to {target} frames"
+                measured[group] = (time.time() - launch_start) / max(frames, 1)
 
 
 def write_experiment_json(out: Path, meta: dict) -> None:

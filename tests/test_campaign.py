@@ -470,6 +470,25 @@ def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_pat
     assert "   4000 / 4000" in status_of_run_1()
 
 
+def test_runs_launched_one_at_a_time_are_budgeted_at_the_speed_of_a_run_alone(tmp_path):
+    from torchrl_pmic.experiments.campaign import plan_runs
+    from torchrl_pmic.experiments.paper import EXPERIMENTS
+
+    ahead, behind = plan_runs(EXPERIMENTS["predator_prey"][1], "0")  # behind unevenly: one at 800 frames, one at 0
+    outputs = tmp_path / "outputs" / "predator_prey" / ahead.group
+    _fake_run(outputs / ahead.name, 800)
+    experiment = tmp_path / "results" / "predator_prey"
+    experiment.mkdir(parents=True)
+    meta = {"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0", "extra": [], "groups": [ahead.group]}
+    # the group's sweep (its runs side by side) measured fast, a run of it alone slow: 800 frames take 800 s
+    meta |= {"seconds_per_frame": {ahead.group: 1e-6}, "seconds_per_frame_alone": {ahead.group: 1.0}}
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--minutes", "0.1")
+    assert refused.returncode != 0
+    assert f"error: --minutes 0.1: a segment of {behind.key} alone (800 frames) takes about 13 min" in refused.stderr
+    assert not (outputs / behind.name).exists()  # nothing launched
+
+
 def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_path):
     results = tmp_path / "results"
     (results / "exploration").mkdir(parents=True)
