@@ -68,6 +68,34 @@ def test_no_grad_and_inference_mode_give_the_same_values():
         torch.testing.assert_close(jsd_all_pairs(state, action), expected)
 
 
+@pytest.mark.parametrize("function", [softplus_row_sums, jsd_all_pairs])
+def test_a_double_backward_raises_rather_than_treat_the_slope_as_constant(function):
+    state, action = _embeddings(6, 3, 1.0)
+    (grad_state,) = torch.autograd.grad(function(state, action).sum(), (state,), create_graph=True)
+    with pytest.raises(RuntimeError, match="differentiate twice a function that was marked with @once_differentiable"):
+        grad_state.sum().backward()
+
+
+def test_under_cpu_autocast_it_computes_in_float32_forward_and_backward():
+    state, action = _embeddings(64, 16, 1.0)
+    weights = torch.randn(64)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        low = torch.nn.functional.linear(state, torch.eye(16))  # bfloat16, as autocast's layers give it
+        assert low.dtype == torch.bfloat16
+        sums = softplus_row_sums(low, action)
+        bound = jsd_all_pairs(low, action)
+    assert sums.dtype == torch.float32
+    grads = torch.autograd.grad((weights * sums).sum(), (state, action))
+    expected_input = low.detach().float().requires_grad_()  # the same bfloat16 values, in float32 throughout
+    expected = softplus_row_sums(expected_input, action)
+    expected_grads = torch.autograd.grad((weights * expected).sum(), (expected_input, action))
+    torch.testing.assert_close(sums, expected, rtol=1e-6, atol=1e-5)
+    torch.testing.assert_close(bound, jsd_all_pairs(expected_input, action), rtol=1e-6, atol=1e-5)
+    torch.testing.assert_close(grads[1], expected_grads[1], rtol=1e-6, atol=1e-6)
+    # the state's gradient came back through autocast's bfloat16 linear layer
+    torch.testing.assert_close(grads[0], expected_grads[0], rtol=2e-2, atol=2e-2)
+
+
 def test_shape_errors_name_what_came():
     with pytest.raises(ValueError, match=r"\[B, D\], got \(4, 3\) and \(4, 2\)"):
         softplus_row_sums(torch.zeros(4, 3), torch.zeros(4, 2))

@@ -20,6 +20,7 @@ import math
 
 import torch
 from torch import Tensor
+from torch.autograd.function import once_differentiable
 from torch.nn import functional as F
 
 __all__ = ["jsd_all_pairs", "softplus_row_sums"]
@@ -38,17 +39,30 @@ class _SoftplusRowSums(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad: Tensor):
-        state_embed, action_embed, slope = ctx.saved_tensors
-        grad_state = grad_action = None
-        if ctx.needs_input_grad[0]:
-            grad_state = grad.unsqueeze(-1) * (slope @ action_embed)
-        if ctx.needs_input_grad[1]:
-            grad_action = slope.T @ (grad.unsqueeze(-1) * state_embed)
-        return grad_state, grad_action
+        # once_differentiable makes a double backward raise only where the incoming gradient requires grad;
+        # with create_graph=True it must also where that gradient is a constant (e.g. a plain sum)
+        if torch.is_grad_enabled() and not grad.requires_grad:
+            grad = grad.detach().requires_grad_()
+        return _row_sums_backward(ctx, grad)
+
+
+@once_differentiable
+def _row_sums_backward(ctx, grad: Tensor):
+    """The gradient for a constant ``sigmoid(T)``: differentiating it again would be wrong, so it raises."""
+    state_embed, action_embed, slope = ctx.saved_tensors
+    grad_state = grad_action = None
+    if ctx.needs_input_grad[0]:
+        grad_state = grad.unsqueeze(-1) * (slope @ action_embed)
+    if ctx.needs_input_grad[1]:
+        grad_action = slope.T @ (grad.unsqueeze(-1) * state_embed)
+    return grad_state, grad_action
 
 
 def softplus_row_sums(state_embed: Tensor, action_embed: Tensor) -> Tensor:
     """``sum_j softplus(<e_i, f_j>)`` for every row ``i``, the diagonal included: shape ``[B]``.
+
+    Differentiable once (a double backward raises). Under autocast the inputs are cast to
+    float32 and the result is float32: ``B`` terms are summed per row.
 
     Args:
         state_embed (Tensor): ``[B, D]`` embeddings ``e_i``.
@@ -66,6 +80,13 @@ def softplus_row_sums(state_embed: Tensor, action_embed: Tensor) -> Tensor:
             "`state_embed` and `action_embed` must both be [B, D], got "
             f"{tuple(state_embed.shape)} and {tuple(action_embed.shape)}."
         )
+    device_type = state_embed.device.type
+    if torch.is_autocast_enabled(device_type):
+        # autocast would run the forward's matmul in low precision and not the backward's (a dtype
+        # mismatch there): both run on float32 (or wider) inputs with autocast off, the casts differentiable
+        dtype = torch.promote_types(torch.promote_types(state_embed.dtype, action_embed.dtype), torch.float32)
+        with torch.autocast(device_type, enabled=False):
+            return _SoftplusRowSums.apply(state_embed.to(dtype), action_embed.to(dtype))
     return _SoftplusRowSums.apply(state_embed, action_embed)
 
 
