@@ -407,6 +407,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.status:
         print("\n".join(campaign.status()))
         return
+    check_extra(args)
     if args.copy_only and not args.ongoing:
         raise SystemExit(f"error: --copy-only: no campaign of {args.experiment} to copy; run the experiment first")
     if meta is not None and "milestone_frames" not in meta and not args.restart:
@@ -491,6 +492,18 @@ def main(argv: list[str] | None = None) -> None:
         aggregate(args, out, title)
     if failure is not None:
         raise failure
+
+
+def check_extra(args) -> None:
+    """Refuses ``--extra`` overrides that a campaign cannot run with, before anything trains."""
+    for item in args.extra:
+        key, _, value = item.lstrip("+").partition("=")
+        if key == "checkpoint.enabled" and value.strip().lower() in ("false", "no", "off", "0"):
+            raise SystemExit(
+                f"error: --extra {item}: a campaign's runs stop at each milestone and go on from the checkpoint "
+                f"they write there; without checkpoints every segment would start again from 0 frames, for "
+                f"ever. Leave checkpoint.enabled out of --extra (checkpoints are written at the milestones only)"
+            )
 
 
 def check_reused(args) -> None:

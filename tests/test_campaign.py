@@ -434,6 +434,14 @@ def test_a_sweep_from_before_campaigns_is_kept_unless_restart_is_asked_for(tmp_p
     assert (experiment / "runs" / "000").is_dir() and (experiment / "final.csv").exists()  # nothing deleted
 
 
+def test_a_campaign_without_checkpoints_is_refused_before_training(tmp_path):
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--extra", "train.tau=0.01", "checkpoint.enabled=False")
+    assert refused.returncode != 0
+    assert "error: --extra checkpoint.enabled=False: a campaign's runs stop at each milestone" in refused.stderr
+    assert "Leave checkpoint.enabled out of --extra" in refused.stderr
+    assert not (tmp_path / "outputs").exists() and not (tmp_path / "results").exists()  # nothing trained or written
+
+
 def test_an_experiment_reusing_runs_of_another_budget_is_refused_before_training(tmp_path):
     reused = tmp_path / "results" / "predator_prey"
     reused.mkdir(parents=True)
