@@ -99,13 +99,11 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     assert replay.routing_stats() == reference.routing_stats()
     assert_same_tensors(replay.transform.state_dict(), reference.transform.state_dict())
 
-    noise_before = {k: v.clone() for k, v in maddpg.policy_explore.state_dict().items()}
     routing_before = replay.routing_stats()
     batches = run_.batches(lambda: make_collector(env, maddpg.policy_explore, cfg))
     data = next(batches)  # the refill comes first: D holds what it held, nothing else moved
     assert len(replay) == 800 and run_.frames == 800 + data.numel()
     assert replay.routing_stats() == routing_before
-    assert_same_tensors(maddpg.policy_explore.state_dict(), noise_before)  # no annealing during the refill
     assert run_.compact_resumes == [{"frames": 800, "refilled_transitions": 800, "seconds": pytest.approx(0, abs=60)}]
     batches.close()
 
@@ -132,17 +130,22 @@ def test_a_compact_state_resumed_into_a_new_run_directory_continues_its_logs(tmp
 
 
 def test_resume_auto_continues_a_compact_state_its_curve_without_the_rows_logged_after_it(tmp_path):
-    _, first = run(tmp_path, "total_frames=800", "resume=auto", name="job")  # nothing to resume: starts afresh
+    annealing = "exploration.annealing_frames=4000"  # the OU noise's scale: 0.3 -> 0, by 0.03 per 400-frame batch
+    _, first = run(tmp_path, "total_frames=800", "resume=auto", annealing, name="job")  # nothing to resume: afresh
     curve = first / "logs/maddpg_pmic/scalars/eval/return.csv"
     with curve.open("a") as handle:  # what a run killed after its checkpoint had logged
         handle.write("1200,-1.0\n")
     shutil.rmtree(next((first / "checkpoints").glob("frames_*")) / "replay")  # as a fresh clone has it
-    resumed, _ = run(tmp_path, "total_frames=1600", "resume=auto", name="job")  # the same command, as requeued
+    resumed, _ = run(tmp_path, "total_frames=1600", "resume=auto", annealing, name="job")  # the same, as requeued
     assert "refilled D with 800 transitions" in resumed.stdout
     info = summary(resumed)
     assert info["frames"] == "1600" and info["run_dir"] == str(first)
     assert json.loads(info["compact_resumes"])[0]["refilled_transitions"] == 800
     assert [row.split(",")[0] for row in curve.read_text().splitlines()] == ["0", "800", "1600"]
+    # the example's loop anneals the noise per frame it trains on, not per frame the refill collects:
+    # at 1600 frames, as an uninterrupted run (0.3 - 4 * 0.03), not as one 800 frames further (0.12)
+    state = torch.load(first / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    assert float(state["policy"]["module.1.eps"]) == pytest.approx(0.18, abs=1e-6)
 
 
 def test_resume_on_other_code_is_refused_unless_forced_and_a_forced_one_is_recorded(tmp_path):
