@@ -139,6 +139,37 @@ def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint(tmp_pat
         check_config(cfg)
 
 
+@pytest.mark.parametrize("discrete", [False, True])  # CLUB, or QMIX's CategoricalCLUB
+def test_pmic_estimators_and_their_optimiser_are_on_the_configured_device(monkeypatch, discrete):
+    # only a CPU here: the test checks that the parts are moved to cfg.device, and where they end up
+    pytest.importorskip("vmas")
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.envs import make_env
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig
+    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+
+    moved = []
+    to = torch.nn.Module.to
+
+    def spy(module, *args, **kwargs):
+        moved.append((type(module).__name__, args))
+        return to(module, *args, **kwargs)
+
+    monkeypatch.setattr(torch.nn.Module, "to", spy)
+    cfg = OmegaConf.structured(MADDPGExperimentConfig)
+    cfg.device, cfg.pmic.scale_free = "cpu", True  # the transform's running scales too
+    kwargs = {"action_sizes": [5, 5, 5]} if discrete else {}
+    _, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg, **kwargs)
+    assert {("PMICRewardTransform", ("cpu",)), ("DualMILoss", ("cpu",))} <= set(moved)
+    estimators = (pmic.transform.mine, pmic.transform.club)
+    assert estimators == (pmic.mi_loss.mine_loss.mine, pmic.mi_loss.club_loss.club)  # moved with both
+    tensors = [*pmic.transform.parameters(), *pmic.transform.buffers(), *pmic.mi_loss.buffers()]
+    assert tensors and {tensor.device for tensor in tensors} == {torch.device(cfg.device)}
+    optimised = [param for group in pmic.optimizer.param_groups for param in group["params"]]
+    assert {id(param) for param in optimised} == {id(param) for param in pmic.mi_loss.parameters()}
+
+
 def test_check_config_needs_an_example_config_and_old_runs_read_on_todays_schema(tmp_path):
     from omegaconf import OmegaConf
 

@@ -41,7 +41,8 @@ def build_replay_and_pmic(
 
     Args:
         env (EnvBase): the training env (for the entry sizes).
-        cfg: the example's config (``train``, ``pmic`` and ``device`` nodes).
+        cfg: the example's config (``train``, ``pmic`` and ``device`` nodes): D's storage, the
+            estimators, the reward transform and the estimators' loss live on ``cfg.device``.
         action_key (NestedKey): the joint action the estimators read (a floating entry).
         reward_key (NestedKey): the reward PMIC routes by and shapes.
         action_sizes (list of int, optional): the number of actions of each agent, for
@@ -118,8 +119,12 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         scale_free=pmic.scale_free,
         scale_momentum=pmic.scale_momentum,
     )
-    replay.append_transform(transform)
     mi_loss = DualMILoss(mine, club)
+    # on the run's device, before the optimiser takes their parameters: the estimators (shared by the
+    # transform and the loss), the transform's running scales and the loss' moving average
+    transform.to(cfg.device)
+    mi_loss.to(cfg.device)
+    replay.append_transform(transform)
     mi_loss.set_keys(state=state_key, action=action_key)
     return replay, PMIC(
         replay, transform, mi_loss, adam(mi_loss.parameters(), pmic.lr), estimator_interval=pmic.estimator_interval
