@@ -65,13 +65,18 @@ def build(cfg, run_dir):
     return run, env, maddpg, replay, stateful
 
 
-def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_path):
+@pytest.fixture(scope="module")
+def first(tmp_path_factory):
+    """A PMIC-MADDPG run of 800 frames with its checkpoint there (the tests using it leave it as it is)."""
+    return run(tmp_path_factory.mktemp("made"), "total_frames=800", name="first")[1]
+
+
+def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_path, first):
     from torchrl_pmic.experiments.checkpoint import load_checkpoint
     from torchrl_pmic.experiments.config import load_run_config
     from torchrl_pmic.experiments.environments import make_collector
     from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
-    _, first = run(tmp_path, "total_frames=800", name="first")
     compact = compact_copy(first, tmp_path / "compact")
     assert not (compact / "replay").exists() and (compact / "replay_compact.pt").exists()
     saved = torch.load(compact / "state.pt", weights_only=True)
@@ -94,29 +99,53 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     assert replay.routing_stats() == reference.routing_stats()
     assert_same_tensors(replay.transform.state_dict(), reference.transform.state_dict())
 
-    noise_before = {k: v.clone() for k, v in maddpg.policy_explore.state_dict().items()}
     routing_before = replay.routing_stats()
     batches = run_.batches(lambda: make_collector(env, maddpg.policy_explore, cfg))
     data = next(batches)  # the refill comes first: D holds what it held, nothing else moved
     assert len(replay) == 800 and run_.frames == 800 + data.numel()
     assert replay.routing_stats() == routing_before
-    assert_same_tensors(maddpg.policy_explore.state_dict(), noise_before)  # no annealing during the refill
     assert run_.compact_resumes == [{"frames": 800, "refilled_transitions": 800, "seconds": pytest.approx(0, abs=60)}]
     batches.close()
 
 
+def test_a_compact_state_resumed_into_a_new_run_directory_continues_its_logs(tmp_path, first):
+    from torchrl_pmic.experiments.campaign import export_compact
+    from torchrl_pmic.experiments.config import load_run_config
+
+    def rows(run_dir, name):
+        return (run_dir / "logs/maddpg_pmic/scalars" / name).read_text().splitlines()
+
+    export_compact(first, tmp_path / "state")
+    cfg = load_run_config(first)
+    cfg.resume, cfg.total_frames, cfg.progress = str(tmp_path / "state"), 1600, False
+    build(cfg, tmp_path / "new")
+    for name in ("eval/return.csv", "train/return.csv"):
+        assert rows(tmp_path / "new", name) == rows(first, name) and rows(first, name)
+    # a directory holding the logs of an earlier attempt (killed after the cut): no row twice, none after the cut
+    earlier = tmp_path / "again" / "logs/maddpg_pmic/scalars/eval/return.csv"
+    earlier.parent.mkdir(parents=True)
+    earlier.write_text("\n".join([*rows(first, "eval/return.csv"), "1200,-1.0"]) + "\n")
+    build(cfg, tmp_path / "again")
+    assert rows(tmp_path / "again", "eval/return.csv") == rows(first, "eval/return.csv")
+
+
 def test_resume_auto_continues_a_compact_state_its_curve_without_the_rows_logged_after_it(tmp_path):
-    _, first = run(tmp_path, "total_frames=800", "resume=auto", name="job")  # nothing to resume: starts afresh
+    annealing = "exploration.annealing_frames=4000"  # the OU noise's scale: 0.3 -> 0, by 0.03 per 400-frame batch
+    _, first = run(tmp_path, "total_frames=800", "resume=auto", annealing, name="job")  # nothing to resume: afresh
     curve = first / "logs/maddpg_pmic/scalars/eval/return.csv"
     with curve.open("a") as handle:  # what a run killed after its checkpoint had logged
         handle.write("1200,-1.0\n")
     shutil.rmtree(next((first / "checkpoints").glob("frames_*")) / "replay")  # as a fresh clone has it
-    resumed, _ = run(tmp_path, "total_frames=1600", "resume=auto", name="job")  # the same command, as requeued
+    resumed, _ = run(tmp_path, "total_frames=1600", "resume=auto", annealing, name="job")  # the same, as requeued
     assert "refilled D with 800 transitions" in resumed.stdout
     info = summary(resumed)
     assert info["frames"] == "1600" and info["run_dir"] == str(first)
     assert json.loads(info["compact_resumes"])[0]["refilled_transitions"] == 800
     assert [row.split(",")[0] for row in curve.read_text().splitlines()] == ["0", "800", "1600"]
+    # the example's loop anneals the noise per frame it trains on, not per frame the refill collects:
+    # at 1600 frames, as an uninterrupted run (0.3 - 4 * 0.03), not as one 800 frames further (0.12)
+    state = torch.load(first / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    assert float(state["policy"]["module.1.eps"]) == pytest.approx(0.18, abs=1e-6)
 
 
 def test_resume_on_other_code_is_refused_unless_forced_and_a_forced_one_is_recorded(tmp_path):
@@ -136,6 +165,97 @@ def test_resume_on_other_code_is_refused_unless_forced_and_a_forced_one_is_recor
     records = json.loads(summary(forced)["forced_resumes"])
     assert records == [{"frames": 800, "from_commit": "0" * 40, "to_commit": code_commit()}]
     assert json.loads((first / "summary.json").read_text())["forced_resumes"] == records
+
+
+def _composed(*overrides):
+    """examples/maddpg_pmic.py's config with ``overrides``, as Hydra composes it (no run)."""
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_pmic.experiments.config import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_final_evaluation(tmp_path):
+    from torchrl_pmic.experiments.environments import make_collector
+
+    metrics = {"tiger_tiger", "deer_deer", "cat_cat", "other"}  # Wildlife Rescue's joint behaviours
+    cfg = _composed(
+        "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=80",
+        "eval.episodes=4", "eval.interval_frames=80", "checkpoint.interval_frames=0", "progress=false",
+    )  # fmt: skip
+    first, env, maddpg, replay, _ = build(cfg, tmp_path / "run")
+    for data in first.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+        replay.extend(data.reshape(-1))
+        first.end_batch(data, {})  # the last batch: evaluated, then checkpointed
+    assert set(first.final_eval) == metrics
+    # killed here, before finish(): the campaign runs it once more (resume=auto), with nothing left to train
+    cfg.resume = "auto"
+    again = build(cfg, tmp_path / "run")[0]
+    assert again.done and again.final_eval == first.final_eval
+    again.finish()
+    written = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert {key: written.get(f"final_eval_{key}") for key in metrics} == {
+        key: round(value, 4) for key, value in first.final_eval.items()
+    }
+    # a checkpoint made before the metrics were kept in it: the final evaluation is made again, the same
+    state_file = next((tmp_path / "run" / "checkpoints").glob("frames_*")) / "state.pt"
+    state = torch.load(state_file, weights_only=True)
+    del state["final_eval"]
+    torch.save(state, state_file)
+    assert build(cfg, tmp_path / "run")[0].final_eval == first.final_eval
+
+
+def _fake_run(run_dir: Path, frames: int) -> Path:
+    """A run directory whose latest checkpoint is at ``frames``, with an evaluation CSV (nothing trained)."""
+    checkpoint = run_dir / "checkpoints" / f"frames_{frames:012d}"
+    checkpoint.mkdir(parents=True)
+    torch.save({"frames": frames, "commit": "c" * 40, "logger": None}, checkpoint / "state.pt")
+    torch.save({"_transforms": []}, checkpoint / "replay_compact.pt")
+    (run_dir / "checkpoints" / "latest").write_text(checkpoint.name)
+    log = run_dir / "logs/maddpg_pmic/scalars/eval/return.csv"
+    log.parent.mkdir(parents=True)
+    log.write_text("".join(f"{step},-1.0\n" for step in range(0, frames + 1, 400)))
+    return run_dir
+
+
+def test_an_interrupted_compact_export_leaves_the_former_state_or_the_new_one_whole(tmp_path, monkeypatch):
+    from torchrl_pmic.experiments import campaign
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    destination = tmp_path / "resume" / "run"
+    campaign.export_compact(_fake_run(tmp_path / "a", 800), destination)
+    later = _fake_run(tmp_path / "b", 1600)
+    with monkeypatch.context() as patch:  # killed while it writes the new state
+        patch.setattr(campaign, "truncate_csv_logs", killed)
+        with pytest.raises(KeyboardInterrupt):
+            campaign.export_compact(later, destination)
+    assert campaign.resume_frames(destination) == 800
+    assert {"state.pt", "replay_compact.pt", "logs"} <= {path.name for path in destination.iterdir()}
+
+    rename = os.rename
+
+    def killed_after_moving_the_former_away(source, target):
+        rename(source, target)
+        if Path(target).name.endswith(".old"):
+            raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:  # killed between its two renames: the next reader completes it
+        patch.setattr(campaign.os, "rename", killed_after_moving_the_former_away)
+        with pytest.raises(KeyboardInterrupt):
+            campaign.export_compact(later, destination)
+    assert campaign.resume_frames(destination) == 1600
+    rows = (destination / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().split()
+    assert [row.split(",")[0] for row in rows] == ["0", "400", "800", "1200", "1600"]
+    assert [path.name for path in destination.parent.iterdir()] == ["run"]  # nothing left beside it
+
+    campaign.export_compact(_fake_run(tmp_path / "c", 2400), destination)
+    assert campaign.resume_frames(destination) == 2400
+    assert [path.name for path in destination.parent.iterdir()] == ["run"]
 
 
 def _task_pids(marker: str) -> list[int]:
@@ -317,6 +437,14 @@ def test_a_sweep_from_before_campaigns_is_kept_unless_restart_is_asked_for(tmp_p
     assert (experiment / "runs" / "000").is_dir() and (experiment / "final.csv").exists()  # nothing deleted
 
 
+def test_a_campaign_without_checkpoints_is_refused_before_training(tmp_path):
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--extra", "train.tau=0.01", "checkpoint.enabled=False")
+    assert refused.returncode != 0
+    assert "error: --extra checkpoint.enabled=False: a campaign's runs stop at each milestone" in refused.stderr
+    assert "Leave checkpoint.enabled out of --extra" in refused.stderr
+    assert not (tmp_path / "outputs").exists() and not (tmp_path / "results").exists()  # nothing trained or written
+
+
 def test_an_experiment_reusing_runs_of_another_budget_is_refused_before_training(tmp_path):
     reused = tmp_path / "results" / "predator_prey"
     reused.mkdir(parents=True)
@@ -351,6 +479,25 @@ def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_pat
     assert "      0 / 4000" in status_of_run_1()
     overrides.write_text("".join(f"- {item}\n" for item in ["env=predator_prey", *run.overrides]))
     assert "   4000 / 4000" in status_of_run_1()
+
+
+def test_runs_launched_one_at_a_time_are_budgeted_at_the_speed_of_a_run_alone(tmp_path):
+    from torchrl_pmic.experiments.campaign import plan_runs
+    from torchrl_pmic.experiments.paper import EXPERIMENTS
+
+    ahead, behind = plan_runs(EXPERIMENTS["predator_prey"][1], "0")  # behind unevenly: one at 800 frames, one at 0
+    outputs = tmp_path / "outputs" / "predator_prey" / ahead.group
+    _fake_run(outputs / ahead.name, 800)
+    experiment = tmp_path / "results" / "predator_prey"
+    experiment.mkdir(parents=True)
+    meta = {"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0", "extra": [], "groups": [ahead.group]}
+    # the group's sweep (its runs side by side) measured fast, a run of it alone slow: 800 frames take 800 s
+    meta |= {"seconds_per_frame": {ahead.group: 1e-6}, "seconds_per_frame_alone": {ahead.group: 1.0}}
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--minutes", "0.1")
+    assert refused.returncode != 0
+    assert f"error: --minutes 0.1: a segment of {behind.key} alone (800 frames) takes about 13 min" in refused.stderr
+    assert not (outputs / behind.name).exists()  # nothing launched
 
 
 def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_path):

@@ -20,6 +20,7 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -95,6 +96,8 @@ class Run:
 
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
+        final_eval (dict): the last evaluation's episode metrics (the summary's ``final_eval_*``),
+            restored on resume: a run killed between its last checkpoint and its summary keeps them.
         shaping_history (list): ``[frames, training return per episode, PMIC bonus per
             episode or None]`` per batch that finished episodes (the summary's last fifth).
         commit (str): the code's commit (:func:`~torchrl_pmic.experiments.provenance.code_commit`),
@@ -167,7 +170,13 @@ class Run:
             logger_state = state["logger"]
             if logger_state is not None:  # the logs continue where the run does (a compact state's came from elsewhere)
                 logger_state = {**logger_state, "log_dir": str(self.run_dir / "logs")}
+            if compact:  # its logs so far continue in this run's directory
+                _continue_logs(checkpoint.latest_checkpoint(resume), self.run_dir)
             restore_rng(state["rng"])
+            if "final_eval" in state:
+                self.final_eval = dict(state["final_eval"])
+            elif self.done and cfg.eval.interval_frames:  # a checkpoint made before it kept them: evaluate again
+                self.final_eval = self._metrics(self._evaluate_episodes())
             logging.truncate_csv_logs(self.run_dir, self.frames)  # rows a killed run logged after it
         self.logger = logging.make_logger(
             cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
@@ -205,16 +214,25 @@ class Run:
                 self.logger.log_scalar(name, float(value), step=self.frames if step is None else step)
 
     def evaluate(self) -> None:
-        result = evaluate_episodes(
+        """The deterministic evaluation: logged, added to :attr:`eval_history`, its episode metrics
+        kept as :attr:`final_eval` (checkpointed, for the summary's ``final_eval_*``)."""
+        result = self._evaluate_episodes()
+        self.eval_history.append([self.frames, result["return"]])
+        self.log({f"eval/{name}": value for name, value in result.items() if value == value})
+        self.final_eval = self._metrics(result)
+
+    def _evaluate_episodes(self) -> dict[str, float]:
+        return evaluate_episodes(
             self.eval_env,
             self.eval_policy,
             self.cfg.env.max_steps,
             reward_key=self.reward_key,
             metrics=episode_metrics(self.cfg.env.name),
         )
-        self.eval_history.append([self.frames, result["return"]])
-        self.log({f"eval/{name}": value for name, value in result.items() if value == value})
-        self.final_eval = {name: value for name, value in result.items() if name != "return"}
+
+    @staticmethod
+    def _metrics(result: dict[str, float]) -> dict[str, float]:
+        return {name: value for name, value in result.items() if name != "return"}
 
     def save_checkpoint(self) -> None:
         state = {
@@ -224,6 +242,7 @@ class Run:
             "train_seconds": self.train_seconds,
             **{key: module.state_dict() if module is not None else None for key, module in self.stateful.items()},
             "eval_history": self.eval_history,
+            "final_eval": self.final_eval,
             "shaping_history": self.shaping_history,
             "random_return": self.random_return,
             "logger": self.logger.state_dict() if self.logger is not None else None,
@@ -368,6 +387,33 @@ class Run:
                 f"with the authors' code)."
             )
         return summary
+
+
+def _continue_logs(folder: Path, run_dir: Path) -> None:
+    """Copies the CSV logs that go with the compact checkpoint ``folder`` into ``run_dir/logs``.
+
+    Those are the compact resume state's own ``logs/``
+    (:func:`~torchrl_pmic.experiments.campaign.export_compact`), else those of the run
+    directory the checkpoint folder sits in (``<run>/checkpoints/frames_*``); nothing where
+    they already are ``run_dir``'s. Each file replaces the one of the same name in
+    ``run_dir``, so that no row is logged twice; the rows after the checkpoint's frames are
+    then dropped (:func:`~torchrl_pmic.experiments.logging.truncate_csv_logs`).
+
+    Args:
+        folder (Path): the checkpoint folder the run resumes from.
+        run_dir (Path): the run's directory.
+    """
+    candidates = [folder / "logs"]
+    if folder.parent.name == "checkpoints":
+        candidates.append(folder.parent.parent / "logs")
+    source = next((path for path in candidates if path.is_dir()), None)
+    target = run_dir / "logs"
+    if source is None or (target.exists() and source.resolve() == target.resolve()):
+        return
+    for csv_file in source.glob("*/scalars/**/*.csv"):
+        destination = target / csv_file.relative_to(source)
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(csv_file, destination)
 
 
 def _one_word(value) -> str:
