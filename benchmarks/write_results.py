@@ -50,7 +50,7 @@ AUTHORS_CLUB_PREDATOR_PREY = {
 #: the experiments of benchmarks/reproduce.py, in the order of the page
 EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "exploration", "ablations"]
 #: earlier sweeps kept beside the campaign that replaced them: folder -> the experiment they are of
-EARLIER = {"predator_prey_480k": "predator_prey"}
+EARLIER = {"predator_prey_480k": "predator_prey", "cooperative_navigation_480k": "cooperative_navigation"}
 LABELS = {
     "pmic.enabled=False": "MADDPG",
     "pmic.enabled=True": "PMIC-MADDPG",
@@ -747,6 +747,15 @@ def main(argv: list[str] | None = None) -> None:
     lines += experiment_section(
         "cooperative_navigation", "Cooperative Navigation", "", shaping["cooperative_navigation"]
     )
+    if (RESULTS / "cooperative_navigation_480k" / "final.csv").exists():
+        lines += experiment_section(
+            "cooperative_navigation_480k",
+            "Cooperative Navigation: the 480k-frame sweep before the campaign",
+            "These runs were made before the campaign above, with 32 vectorised envs, glibc's malloc defaults "
+            "and MINE's plain tensor path (settings line above); `benchmarks/results/cooperative_navigation_480k/` "
+            "keeps them.",
+            shaping_rows("cooperative_navigation_480k"),
+        )
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
     if (RESULTS / "predator_prey_480k" / "final.csv").exists():
         lines += experiment_section(
@@ -775,12 +784,15 @@ def main(argv: list[str] | None = None) -> None:
         "sweep (its final table, kept in `final.csv`).",
         shaping["ablations"],
     )
-    lines += log_var_section(["wildlife_rescue", "cooperative_navigation", "predator_prey", "predator_prey_480k"])
+    lines += log_var_section(
+        ["wildlife_rescue", "cooperative_navigation", "cooperative_navigation_480k"]
+        + ["predator_prey", "predator_prey_480k"]
+    )
     lines += time_section()
     lines += [
         "## Where we differ from the paper, and why",
         "",
-        budget_summary(EXPERIMENTS),
+        budget_summary([*EXPERIMENTS, *EARLIER]),
         *filter(None, [shaping_summary(shaping)]),
         "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
         "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
