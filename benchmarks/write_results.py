@@ -19,7 +19,9 @@ import json
 import os
 from pathlib import Path
 
-from torchrl_pmic.experiments.aggregate import collect
+import numpy as np
+
+from torchrl_pmic.experiments.aggregate import bootstrap_mean_interval, collect
 from torchrl_pmic.experiments.paper import REUSE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,6 +118,47 @@ def verdict(rows: dict[str, dict], a: str, b: str) -> str:
     return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
 
 
+def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
+    """A second measure beside the final evaluation, for campaigns (``milestone_frames`` in
+    ``experiment.json``): each run's mean over its evaluations in the last fifth of its frames,
+    then the mean over seeds with a 95 % percentile-bootstrap interval (fixed seed), and
+    whether PMIC-MADDPG's and MADDPG's intervals overlap. It was added after the first
+    campaign's final evaluations had been seen, and is labelled so on the page."""
+    if "milestone_frames" not in meta or not (folder / "runs").is_dir():
+        return []
+    start = 0.8 * meta["frames_per_run"]
+    rng = np.random.default_rng(0)
+    rows, intervals = [], {}
+    for configuration, members in collect(folder / "runs").items():
+        late = [run["returns"][run["frames"] >= start] for run in members]
+        if any(len(values) == 0 for values in late):
+            return []
+        means = np.array([values.mean() for values in late])
+        low, high = bootstrap_mean_interval(means, rng)
+        intervals[configuration] = (low, high)
+        counts = sorted({len(values) for values in late})
+        rows.append(
+            f"| {label(configuration)} | {len(members)} | {'-'.join(map(str, counts))} | "
+            f"{means.mean():.2f} [{low:.2f}, {high:.2f}] |"
+        )
+    lines = [
+        f"A second measure, chosen after this campaign's final evaluations were seen (so read it as post hoc): "
+        f"each run's mean over its evaluations from {start:.0f} frames on (the last fifth), then the mean over "
+        "seeds with a 95% percentile-bootstrap interval. A single evaluation is one point of the curves above, "
+        "which swing between neighbouring points; the mean over several is steadier.",
+        "",
+        "| configuration | seeds | evaluations per run | mean of the last fifth's evaluations [95% CI] |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+    ]
+    pmic, maddpg = intervals.get("pmic.enabled=True"), intervals.get("pmic.enabled=False")
+    if pmic and maddpg:
+        apart = pmic[0] > maddpg[1] or maddpg[0] > pmic[1]
+        lines += [f"On this measure the two intervals {'do not overlap' if apart else 'overlap'}.", ""]
+    return lines
+
+
 def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[str]:
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
@@ -190,6 +233,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         gaussian = next((key for key in rows if "exploration.noise=gaussian" in key), None)
         comparisons = [verdict(rows, "pmic.enabled=False", gaussian)] if gaussian else []
     lines += [f"Ours: {text}" for text in comparisons if text] + [""]
+    lines += late_evaluation_lines(folder, meta)
     lines += shaping_table(list(shaping))
     if of == "predator_prey":
         lines += authors_scale_table(folder)

@@ -265,3 +265,35 @@ def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_
     assert "its lowest return being 6, 0." in text
     assert "- **Nothing rescued**: every final evaluation episode of every PMIC-MADDPG run ended" in text
     assert "every MADDPG run" not in text
+
+
+def test_a_finished_campaign_also_tables_the_mean_of_its_last_fifth_of_evaluations(tmp_path):
+    results = tmp_path / "results"
+    experiment = results / "predator_prey"
+    runs = experiment / "runs"
+    for seed in range(5):  # evaluations every 100 frames to 1000: the last fifth is 800, 900 and 1000
+        _fake_run(runs / str(seed), [f"seed={seed}", "pmic.enabled=False"], [0.0] * 8 + [1.0, 2.0, 3.0])
+        late = [4.0 + seed, 5.0 + seed, 6.0 + seed]  # run means 5..9
+        _fake_run(runs / str(5 + seed), [f"seed={seed}", "pmic.enabled=True"], [9.0] * 8 + late)
+    _aggregate().main([str(runs), "--out", str(experiment)])
+    meta = {
+        "frames_per_run": 1000,
+        "milestone_frames": 500,
+        "seeds": "0,1,2,3,4",
+        "runs": 10,
+        "runs_planned": 10,
+        "runs_finished": 10,
+        "launcher": "local",
+        "wall_seconds": 60.0,
+        "frames_done": {},
+        "invocations": [{}],
+        "commands": ["python benchmarks/reproduce.py predator_prey"],
+    }
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    page = tmp_path / "RESULTS.md"
+    write_results("--results", str(results), "--out", str(page))
+    section = page.read_text().split("## Predator-Prey, 3 predators")[1].split("\n## ")[0]
+    assert "evaluations from 800 frames on (the last fifth)" in section
+    assert "| MADDPG | 5 | 3 | 2.00 [2.00, 2.00] |" in section  # every run's mean of 1, 2, 3
+    assert "| PMIC-MADDPG | 5 | 3 | 7.00 [" in section  # the mean of 5..9, not the earlier 9s
+    assert "On this measure the two intervals do not overlap." in section
