@@ -159,6 +159,20 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     return lines
 
 
+def earlier_sweep_section(name: str, heading: str, also: str = "") -> list[str]:
+    """The section of an earlier 480k-frame sweep (:data:`EARLIER`) kept beside the campaign that
+    replaced it, or nothing where its folder holds no aggregate; ``also`` ends its note."""
+    if not (RESULTS / name / "final.csv").exists():
+        return []
+    return experiment_section(
+        name,
+        f"{heading}: the 480k-frame sweep before the campaign",
+        "These runs were made before the campaign above, with 32 vectorised envs, glibc's malloc defaults "
+        f"and MINE's plain tensor path (settings line above); `benchmarks/results/{name}/` keeps them{also}.",
+        shaping_rows(name),
+    )
+
+
 def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[str]:
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
@@ -791,25 +805,13 @@ def main(argv: list[str] | None = None) -> None:
     lines += experiment_section(
         "cooperative_navigation", "Cooperative Navigation", "", shaping["cooperative_navigation"]
     )
-    if (RESULTS / "cooperative_navigation_480k" / "final.csv").exists():
-        lines += experiment_section(
-            "cooperative_navigation_480k",
-            "Cooperative Navigation: the 480k-frame sweep before the campaign",
-            "These runs were made before the campaign above, with 32 vectorised envs, glibc's malloc defaults "
-            "and MINE's plain tensor path (settings line above); `benchmarks/results/cooperative_navigation_480k/` "
-            "keeps them.",
-            shaping_rows("cooperative_navigation_480k"),
-        )
+    lines += earlier_sweep_section("cooperative_navigation_480k", "Cooperative Navigation")
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
-    if (RESULTS / "predator_prey_480k" / "final.csv").exists():
-        lines += experiment_section(
-            "predator_prey_480k",
-            "Predator-Prey, 3 predators: the 480k-frame sweep before the campaign",
-            "These runs were made before the campaign above, with 32 vectorised envs, glibc's malloc defaults "
-            "and MINE's plain tensor path (settings line above); `benchmarks/results/predator_prey_480k/` keeps "
-            "them, and the exploration table below reuses their MADDPG and PMIC-MADDPG rows.",
-            shaping_rows("predator_prey_480k"),
-        )
+    lines += earlier_sweep_section(
+        "predator_prey_480k",
+        "Predator-Prey, 3 predators",
+        ", and the exploration table below reuses their MADDPG and PMIC-MADDPG rows",
+    )
     lines += experiment_section(
         "exploration",
         "MADDPG's exploration noise on Predator-Prey, 3 predators",
