@@ -5,8 +5,8 @@
     python benchmarks/reproduce.py predator_prey            # 3 predators, MADDPG vs PMIC-MADDPG
     python benchmarks/reproduce.py exploration              # MADDPG on predator-prey with Gaussian noise, beside
                                                             # predator_prey's runs (OU noise, the default)
-    python benchmarks/reproduce.py ablations                # cooperative navigation: w/o Du-PCB, alpha=0, beta=0
-                                                            # (with cooperative_navigation's runs as the full method)
+    python benchmarks/reproduce.py ablations                # predator-prey 3: w/o Du-PCB, alpha=0, beta=0
+                                                            # (with predator_prey's runs as the full method)
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
     python benchmarks/reproduce.py wildlife_rescue --groups maddpg   # some of its groups only (here MADDPG alone)
     python benchmarks/reproduce.py EXPERIMENT --copy-only   # re-copy and re-aggregate runs already made

@@ -33,6 +33,9 @@ PAPER = {
     "wildlife_rescue": {"MADDPG": 4.3, "PMIC-MADDPG": 8},
     "cooperative_navigation": {"MADDPG": -143, "PMIC-MADDPG": -113},
     "predator_prey": {"MADDPG": 31, "PMIC-MADDPG": 42},
+    "predator_prey_6": {"MADDPG": 42, "PMIC-MADDPG": 69},
+    "predator_prey_12": {"MADDPG": 37, "PMIC-MADDPG": 107},
+    "predator_prey_24": {"MADDPG": 7, "PMIC-MADDPG": 53},
     "time_table": {"MADDPG s/1000 steps": 24.43, "PMIC-MADDPG s/1000 steps": 30.96},
 }
 #: The authors' code on its MPE predator-prey with 3 predators (seed 1): its mean CLUB per sample on the
@@ -50,9 +53,24 @@ AUTHORS_CLUB_PREDATOR_PREY = {
     450_000: 3.54,
 }
 #: the experiments of benchmarks/reproduce.py, in the order of the page
-EXPERIMENTS = ["wildlife_rescue", "cooperative_navigation", "predator_prey", "exploration", "ablations"]
+EXPERIMENTS = [
+    "wildlife_rescue",
+    "cooperative_navigation",
+    "predator_prey",
+    "predator_prey_6",
+    "predator_prey_12",
+    "predator_prey_24",
+    "halfcheetah_6x1",
+    "halfcheetah_2x3",
+    "exploration",
+    "ablations",
+]
 #: earlier sweeps kept beside the campaign that replaced them: folder -> the experiment they are of
-EARLIER = {"predator_prey_480k": "predator_prey", "cooperative_navigation_480k": "cooperative_navigation"}
+EARLIER = {
+    "predator_prey_480k": "predator_prey",
+    "cooperative_navigation_480k": "cooperative_navigation",
+    "ablations_cooperative_navigation_480k": "ablations",
+}
 LABELS = {
     "pmic.enabled=False": "MADDPG",
     "pmic.enabled=True": "PMIC-MADDPG",
@@ -236,7 +254,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
             lines += ["", SCALE_NOTES[of]]
         lines += [""]
     comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False")]
-    if name == "ablations":
+    if of == "ablations":
         comparisons = [
             verdict(rows, "pmic.enabled=True", other)
             for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0", "pmic.enabled=False")
@@ -812,6 +830,18 @@ def main(argv: list[str] | None = None) -> None:
         "Predator-Prey, 3 predators",
         ", and the exploration table below reuses their MADDPG and PMIC-MADDPG rows",
     )
+    for n in (6, 12, 24):
+        name = f"predator_prey_{n}"
+        lines += experiment_section(name, f"Predator-Prey, {n} predators", "", shaping[name])
+    for layout in ("6x1", "2x3"):
+        name = f"halfcheetah_{layout}"
+        lines += experiment_section(
+            name,
+            f"MA-MuJoCo HalfCheetah {layout}",
+            "With the paper's 50-step segments for D+ and D-. REFERENCE-NOTES.md reads no final return off the "
+            "paper's MA-MuJoCo plot, so no paper figure stands beside ours.",
+            shaping[name],
+        )
     lines += experiment_section(
         "exploration",
         "MADDPG's exploration noise on Predator-Prey, 3 predators",
@@ -824,11 +854,19 @@ def main(argv: list[str] | None = None) -> None:
     )
     lines += experiment_section(
         "ablations",
-        "Ablations on Cooperative Navigation",
-        "These ablations ran before the estimator-scale fixes (settings line above) and have not been rerun on "
-        "the new defaults yet; their full-method and MADDPG rows are those of that older Cooperative Navigation "
-        "sweep (its final table, kept in `final.csv`).",
+        "Ablations on Predator-Prey, 3 predators",
+        "On the task where PMIC separated most from MADDPG, at its campaign's budget; the full-method and "
+        "MADDPG rows are the predator_prey campaign's runs.",
         shaping["ablations"],
+    )
+    lines += experiment_section(
+        "ablations_cooperative_navigation_480k",
+        "Ablations on Cooperative Navigation: the 480k-frame sweep before the campaigns",
+        "These ablations ran before the estimator-scale fixes (settings line above) and are not rerun on "
+        "Cooperative Navigation: the campaign's ablations are on Predator-Prey 3 (above). Their full-method "
+        "and MADDPG rows are those of an older Cooperative Navigation sweep (its final table, kept in "
+        "`final.csv`).",
+        shaping_rows("ablations_cooperative_navigation_480k"),
     )
     lines += log_var_section(
         ["wildlife_rescue", "cooperative_navigation", "cooperative_navigation_480k"]

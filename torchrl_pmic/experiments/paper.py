@@ -60,16 +60,18 @@ EXPERIMENTS = {
         480_000,
         "Predator-Prey, 3 predators, MADDPG: OU noise (the authors', default) vs Gaussian 0.5 -> 0.05",
     ),
+    # on the task where PMIC separated most from MADDPG (the issue's rule): Predator-Prey 3, at
+    # the budget of its campaign, whose full-method and MADDPG runs these rows reuse
     "ablations": (
-        ["env=cooperative_navigation"],
+        ["env=predator_prey"],
         {
             "without_du_pcb": ["pmic.dual_buffer=false"],
             "minimise_only": ["pmic.alpha=0"],
             "maximise_only": ["pmic.beta=0"],
         },
-        480_000,
-        "Ablations on Cooperative Navigation: w/o Du-PCB, minimise-only, maximise-only, full",
+        4_000_000,
+        "Ablations on Predator-Prey, 3 predators: w/o Du-PCB, minimise-only, maximise-only, full",
     ),
 }
 #: experiments whose runs an experiment's aggregate includes (the full method and MADDPG, run once)
-REUSE = {"ablations": ["cooperative_navigation"], "exploration": ["predator_prey"]}
+REUSE = {"ablations": ["predator_prey"], "exploration": ["predator_prey"]}
