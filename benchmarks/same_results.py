@@ -1,0 +1,118 @@
+"""Whether two commits' code trains the same run bit for bit: before an experiment reuses runs made at other code.
+
+    python benchmarks/same_results.py campaign-1 HEAD
+    python benchmarks/same_results.py campaign-1 HEAD --frames 40000 -- env=cooperative_navigation
+    python benchmarks/same_results.py HEAD HEAD --second-extra pmic.beta=0   # does an override change the run?
+
+Checks out each commit into a temporary git worktree, trains the same short run of
+``examples/maddpg_pmic.py`` there (one torch thread, PMIC on, checkpoints off; the overrides
+after ``--`` are added to both, ``--second-extra`` ones to the second only), and compares
+every CSV log the two runs wrote, byte for byte, but for the timing logs (``perf/``).
+Prints each file that differs and exits 1 if any does.
+
+The ablations reuse the ``predator_prey`` campaign's runs (tag ``campaign-1``) while their own
+runs are made at a later tag: this is the measurement that says the rows set side by side
+were trained by the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def train(commit: str, workdir: Path, frames: int, overrides: list[str]) -> Path:
+    """Trains the short run at ``commit`` in a worktree under ``workdir`` (itself the run's own
+    folder: the same commit may be given twice); returns the run directory."""
+    tree, run_dir = workdir / "tree", workdir / "run"
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f", str(tree), commit],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
+    try:
+        subprocess.run(
+            [
+                sys.executable,
+                "examples/maddpg_pmic.py",
+                "env=predator_prey",
+                "pmic.enabled=true",
+                "seed=3",
+                f"total_frames={frames}",
+                f"eval.interval_frames={max(frames // 4, 1)}",
+                "checkpoint.enabled=false",
+                "progress=false",
+                *overrides,
+                f"hydra.run.dir={run_dir}",
+            ],
+            cwd=tree,
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=True)
+    return run_dir
+
+
+def differing_logs(first: Path, second: Path) -> tuple[int, list[str]]:
+    """``(files compared, those that differ or exist in one run only)``, the timing logs left out."""
+    names = {
+        path.relative_to(run).as_posix()
+        for run in (first, second)
+        for path in (run / "logs").rglob("*.csv")
+        if "perf" not in path.relative_to(run).parts
+    }
+    differ = [
+        name
+        for name in sorted(names)
+        if not (first / name).exists()
+        or not (second / name).exists()
+        or (first / name).read_bytes() != (second / name).read_bytes()
+    ]
+    return len(names), differ
+
+
+def _short(commit: str) -> str:
+    return subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", f"{commit}^{{commit}}"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("first", help="a commit, tag or branch")
+    parser.add_argument("second", help="a commit, tag or branch")
+    parser.add_argument("--frames", type=int, default=40_000, help="frames of the short run (default 40000)")
+    parser.add_argument(
+        "--second-extra", action="append", default=[], metavar="OVERRIDE", help="an override for the second run only"
+    )
+    parser.add_argument("overrides", nargs="*", help="more overrides for both runs (after --)")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="same-results-") as tmp:
+        runs = [
+            train(args.first, Path(tmp) / "first", args.frames, args.overrides),
+            train(args.second, Path(tmp) / "second", args.frames, [*args.overrides, *args.second_extra]),
+        ]
+        compared, differ = differing_logs(*runs)
+    for name in differ:
+        print(f"differs: {name}")
+    verdict = "identical" if not differ else f"{len(differ)} differ"
+    first, second = (f"{name} ({_short(name)})" for name in (args.first, args.second))
+    second = " ".join([second, *args.second_extra])
+    print(f"{first} vs {second}, {args.frames} frames: {compared} CSV logs compared, {verdict}")
+    return 1 if differ or not compared else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
