@@ -821,7 +821,13 @@ def main(argv: list[str] | None = None) -> None:
     lines += idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
     lines += mi_section()
     lines += experiment_section(
-        "cooperative_navigation", "Cooperative Navigation", "", shaping["cooperative_navigation"]
+        "cooperative_navigation",
+        "Cooperative Navigation",
+        "Where the paper has PMIC-MADDPG ahead, here the two are level at 4M frames. The likely reason, read "
+        "off the table above and not yet tested by a run: PMIC's bonus is a small part of the training return "
+        "here (compare Predator-Prey 3 below, where it is a quarter of it and PMIC-MADDPG pulled ahead late), "
+        "so the shaped reward differs little from MADDPG's. Raising `pmic.alpha` and `pmic.beta` would test it.",
+        shaping["cooperative_navigation"],
     )
     lines += earlier_sweep_section("cooperative_navigation_480k", "Cooperative Navigation")
     lines += experiment_section("predator_prey", "Predator-Prey, 3 predators", "", shaping["predator_prey"])
