@@ -208,9 +208,11 @@ class Campaign:
         return lines
 
 
-def sweep_command(args, fixed, group_overrides, group: str, run: PlannedRun | None, target: int, frames: int):
-    """The Hydra multirun that takes the group's runs (or only ``run``) to ``target`` frames."""
-    swept = [f"seed={args.seeds}", *group_overrides] if run is None else list(run.overrides)
+def sweep_command(
+    args, fixed, group_overrides, group: str, run: PlannedRun | None, target: int, frames: int, seeds: str | None = None
+):
+    """The Hydra multirun that takes the group's runs of ``seeds`` (default: all), or only ``run``, to ``target``."""
+    swept = [f"seed={seeds or args.seeds}", *group_overrides] if run is None else list(run.overrides)
     excluded = sorted({item.split("=", 1)[0] for item in [*fixed, *args.extra]} | set(CAMPAIGN_KEYS) | {"resume_force"})
     return [
         sys.executable,
@@ -247,6 +249,42 @@ def launch(command: list[str], deadline: float | None) -> bool:
     return True
 
 
+def _seed(run: PlannedRun) -> str:
+    return next(item.split("=", 1)[1] for item in run.overrides if item.startswith("seed="))
+
+
+def _of_seeds(runs: list[PlannedRun], seeds: str) -> list[PlannedRun]:
+    chosen = set(seeds.split(","))
+    return [run for run in runs if _seed(run) in chosen]
+
+
+def launches(
+    of_group: list[PlannedRun], behind: list[PlannedRun], parallel: int | None
+) -> list[tuple[str | None, PlannedRun | None]]:
+    """How a group's runs that are behind are launched: ``(seeds, None)`` for one sweep of those
+    seeds (every run of the group with one of them), ``(None, run)`` for a run alone.
+
+    The seeds all of whose runs are behind go in sweeps of at most ``parallel`` runs side by
+    side (``None``: all in one), whole seeds each, in the campaign's order; a seed only some of
+    whose runs are behind (a fresh clone's, say) has those runs launched one at a time.
+
+    Examples:
+        >>> runs = plan_runs({"g": ["pmic.enabled=true,false"]}, "0,1,2")
+        >>> launches(runs, runs, 4)
+        [('0,1', None), ('2', None)]
+        >>> [(seeds, run and run.key) for seeds, run in launches(runs, runs[1:], None)]
+        [('1,2', None), (None, 'g/pmic.enabled=False,seed=0')]
+    """
+    seeds = list(dict.fromkeys(_seed(run) for run in of_group))
+    whole = [seed for seed in seeds if all(run in behind for run in of_group if _seed(run) == seed)]
+    per_seed = len(of_group) // len(seeds)
+    size = len(whole) if parallel is None else max(1, parallel // per_seed)
+    sweeps: list[tuple[str | None, PlannedRun | None]] = [
+        (",".join(whole[i : i + size]), None) for i in range(0, len(whole), max(size, 1))
+    ]
+    return sweeps + [(None, run) for run in behind if _seed(run) not in whole]
+
+
 def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
     """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped.
 
@@ -270,17 +308,20 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
             return "every run finished"
         target = next_milestone(min(done[run] for run in lagging), campaign.frames, campaign.milestone)
         for group in groups:
-            behind = [run for run in campaign.runs if run.group == group and done[run] < target]
-            if not behind:
-                continue
-            all_of_group = len(behind) == len([run for run in campaign.runs if run.group == group])
-            for run in [None] if all_of_group else behind:
-                frames = target - (min(done[item] for item in behind) if run is None else done[run])
-                what = f"{group} ({frames} frames per run)" if run is None else f"{run.key} alone ({frames} frames)"
+            of_group = [run for run in campaign.runs if run.group == group]
+            behind = [run for run in of_group if done[run] < target]
+            for seeds, run in launches(of_group, behind, args.parallel):
+                items = [run] if run is not None else _of_seeds(behind, seeds)
+                frames = target - min(done[item] for item in items)
+                if run is None:
+                    share = len(items) / len(of_group)  # a sweep of some of the group's seeds: that part of its time
+                    what = f"{group}{'' if share == 1 else f' seeds {seeds}'} ({frames} frames per run)"
+                else:
+                    share, what = 1.0, f"{run.key} alone ({frames} frames)"
                 measured = speed if run is None else speed_alone
                 per_frame = measured.get(group, speed.get(group))
                 if deadline is not None and per_frame is not None:
-                    needed = per_frame * frames
+                    needed = per_frame * frames * share
                     if time.time() + needed > deadline:
                         if needed > 60 * args.minutes:  # it can never fit: say so rather than retry it forever
                             raise SystemExit(
@@ -293,13 +334,14 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
                             f"at its last speed, more than the {(deadline - time.time()) / 60:.1f} min left"
                         )
                 launch_start = time.time()
-                command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames)
+                command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames, seeds)
                 if not launch(command, deadline if args.launcher == "local" else None):
                     # it needs more than it had: a lower bound of its speed, so that the next invocation knows
-                    elapsed = (time.time() - launch_start) / max(frames, 1)
+                    elapsed = (time.time() - launch_start) / max(frames, 1) / share
                     measured[group] = max(measured.get(group, 0.0), elapsed)
                     return f"--minutes {args.minutes} ran out during the segment of {what} to {target} frames"
-                measured[group] = (time.time() - launch_start) / max(frames, 1)
+                # seconds per frame of the whole group's sweep (a part of its seeds counts for its share)
+                measured[group] = (time.time() - launch_start) / max(frames, 1) / share
 
 
 def write_experiment_json(out: Path, meta: dict) -> None:
@@ -326,6 +368,14 @@ def parse_args(argv):
         "--minutes", type=float, default=None, help="wall time of this invocation at most (default: no limit)"
     )
     parser.add_argument("--launcher", default="local", choices=["local", "slurm"])
+    parser.add_argument(
+        "--parallel",
+        type=int,
+        default=None,
+        help="runs side by side at most (whole seeds per sweep; default: all of a group's runs); below a "
+        "group's size, its segment is several sweeps one after the other. For memory: each run holds its "
+        "whole main replay",
+    )
     parser.add_argument(
         "--extra", nargs="*", default=None, help="more overrides for every run (default: the campaign's)"
     )
@@ -441,6 +491,7 @@ def main(argv: list[str] | None = None) -> None:
                 "commit": commit,
                 "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
                 "groups": list(groups),
+                "parallel": args.parallel,
                 "frames_before": before,
                 "frames_after": min(campaign.frames_done(run) for run in campaign.runs),
                 "stopped": reason,

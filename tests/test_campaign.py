@@ -384,6 +384,20 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
     assert refused.returncode != 0 and "--frames: the campaign of cooperative_navigation under way" in refused.stderr
 
 
+def test_parallel_caps_the_runs_side_by_side_with_whole_seeds_per_sweep(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("rliable")
+    # 4 runs (2 seeds x PMIC on/off), at most 2 side by side: the milestone is one sweep per seed
+    out = _reproduce(tmp_path, "--seeds", "0,1", "--frames", "400", "--milestone", "400", "--parallel", "2")
+    sweeps = [line for line in out.splitlines() if line.startswith("$ ")]
+    assert [line.split()[3] for line in sweeps] == ["seed=0", "seed=1"], sweeps
+    assert all("pmic.enabled=true,false" in line and "total_frames=400" in line for line in sweeps)
+    meta = json.loads((tmp_path / "results" / "cooperative_navigation" / "experiment.json").read_text())
+    assert (meta["runs_planned"], meta["runs_finished"]) == (4, 4)
+    assert meta["invocations"][0]["parallel"] == 2
+    assert meta["seconds_per_frame"]["maddpg_and_pmic"] > 0  # the whole group's, from each half's share
+
+
 def _results_page(tmp_path, results: Path) -> str:
     """docs/RESULTS.md as benchmarks/write_results.py writes it from ``results``."""
     page = tmp_path / "RESULTS.md"
