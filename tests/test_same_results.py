@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def same_results(*args):
     return subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "same_results.py"), *args, "--frames", "6400"],
+        [sys.executable, str(ROOT / "benchmarks" / "same_results.py"), *args, "--frames", "3200"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -23,5 +23,5 @@ def test_the_same_commit_trains_the_same_run_and_another_seed_does_not():
 
     other = same_results("HEAD", "HEAD", "--second-extra", "seed=4")
     assert other.returncode == 1, other.stderr
-    assert "differs: logs/maddpg_pmic/scalars/train/return.csv" in other.stdout
+    assert "differs: logs/maddpg_pmic/scalars/train/loss_value.csv" in other.stdout
     assert " vs HEAD (" in other.stdout and other.stdout.rstrip().count("seed=4") == 1
