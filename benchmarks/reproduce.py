@@ -278,9 +278,14 @@ def launches(
     seeds = list(dict.fromkeys(_seed(run) for run in of_group))
     whole = [seed for seed in seeds if all(run in behind for run in of_group if _seed(run) == seed)]
     per_seed = len(of_group) // len(seeds)
-    size = len(whole) if parallel is None else max(1, parallel // per_seed)
+    if parallel is not None and parallel < per_seed:
+        raise SystemExit(
+            f"error: --parallel {parallel}: a sweep holds whole seeds, and a seed of {of_group[0].group} has "
+            f"{per_seed} runs; give --parallel {per_seed} or more"
+        )
+    size = max(1, len(whole) if parallel is None else parallel // per_seed)
     sweeps: list[tuple[str | None, PlannedRun | None]] = [
-        (",".join(whole[i : i + size]), None) for i in range(0, len(whole), max(size, 1))
+        (",".join(whole[i : i + size]), None) for i in range(0, len(whole), size)
     ]
     return sweeps + [(None, run) for run in behind if _seed(run) not in whole]
 

@@ -398,6 +398,13 @@ def test_parallel_caps_the_runs_side_by_side_with_whole_seeds_per_sweep(tmp_path
     assert meta["seconds_per_frame"]["maddpg_and_pmic"] > 0  # the whole group's, from each half's share
 
 
+def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
+    assert refused.returncode != 0
+    assert "error: --parallel 1: a sweep holds whole seeds, and a seed of maddpg_and_pmic has 2 runs" in refused.stderr
+    assert not (tmp_path / "outputs" / "predator_prey" / "maddpg_and_pmic").exists()  # nothing launched
+
+
 def _results_page(tmp_path, results: Path) -> str:
     """docs/RESULTS.md as benchmarks/write_results.py writes it from ``results``."""
     page = tmp_path / "RESULTS.md"
