@@ -70,6 +70,7 @@ EARLIER = {
     "predator_prey_480k": "predator_prey",
     "cooperative_navigation_480k": "cooperative_navigation",
     "ablations_cooperative_navigation_480k": "ablations",
+    "wildlife_rescue_192k": "wildlife_rescue",
 }
 LABELS = {
     "pmic.enabled=False": "MADDPG",
@@ -177,16 +178,20 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     return lines
 
 
-def earlier_sweep_section(name: str, heading: str, also: str = "") -> list[str]:
-    """The section of an earlier 480k-frame sweep (:data:`EARLIER`) kept beside the campaign that
-    replaced it, or nothing where its folder holds no aggregate; ``also`` ends its note."""
+def earlier_sweep_section(name: str, heading: str, also: str = "", made: str | None = None) -> list[str]:
+    """The section of an earlier sweep (:data:`EARLIER`) kept beside the campaign that replaced it,
+    or nothing where its folder holds no aggregate. ``made`` says how its runs differ (the 480k
+    sweeps' by default), ``also`` ends its note."""
     if not (RESULTS / name / "final.csv").exists():
         return []
+    frames = json.loads((RESULTS / name / "experiment.json").read_text())["frames_per_run"]
+    if made is None:
+        made = "with 32 vectorised envs, glibc's malloc defaults and MINE's plain tensor path"
     return experiment_section(
         name,
-        f"{heading}: the 480k-frame sweep before the campaign",
-        "These runs were made before the campaign above, with 32 vectorised envs, glibc's malloc defaults "
-        f"and MINE's plain tensor path (settings line above); `benchmarks/results/{name}/` keeps them{also}.",
+        f"{heading}: the {frames // 1000}k-frame sweep before the campaign",
+        f"These runs were made before the campaign above, {made} (settings line above); "
+        f"`benchmarks/results/{name}/` keeps them{also}.",
         shaping_rows(name),
     )
 
@@ -259,7 +264,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
             verdict(rows, "pmic.enabled=True", other)
             for other in ("pmic.dual_buffer=False", "pmic.alpha=0", "pmic.beta=0", "pmic.enabled=False")
         ]
-    if name == "wildlife_rescue":
+    if of == "wildlife_rescue":
         comparisons.append(verdict(rows, "pmic.enabled=True", "pmic.beta=0"))
     if name == "exploration":
         gaussian = next((key for key in rows if "exploration.noise=gaussian" in key), None)
@@ -711,7 +716,13 @@ def budget_summary(names: list[str]) -> str:
 
 
 def mi_section() -> list[str]:
-    path = RESULTS / "wildlife_rescue" / "mi_by_behaviour.csv"
+    """The estimators' table on scripted joint behaviours, from the Wildlife Rescue campaign's PMIC
+    runs, else from the earlier sweep's (:data:`EARLIER`), saying so."""
+    name = next(
+        (n for n in ("wildlife_rescue", "wildlife_rescue_192k") if (RESULTS / n / "mi_by_behaviour.csv").exists()),
+        "wildlife_rescue",
+    )
+    path = RESULTS / name / "mi_by_behaviour.csv"
     lines = ["## What the trained estimators say about each joint behaviour (Fig. 1d in miniature)", ""]
     if not path.exists():
         return lines + [
@@ -723,7 +734,13 @@ def mi_section() -> list[str]:
     behaviours = list(dict.fromkeys(row["behaviour"] for row in rows))
     lines += [
         "Each PMIC-MADDPG run's final MINE (trained on D+) and CLUB (trained on D-), on transitions of "
-        "scripted joint behaviours (`benchmarks/wildlife_mi.py`); mean over the runs [95% bootstrap CI], nats.",
+        "scripted joint behaviours (`benchmarks/wildlife_mi.py`); mean over the runs [95% bootstrap CI], nats."
+        + (
+            ""
+            if name == "wildlife_rescue"
+            else f" These are the runs of `benchmarks/results/{name}/` (the earlier sweep), until the campaign's "
+            "PMIC-MADDPG runs have finished."
+        ),
         "",
         "| behaviour | MINE | CLUB |",
         "|---|---|---|",
@@ -738,7 +755,7 @@ def mi_section() -> list[str]:
             )
             + " |"
         )
-    picture = os.path.relpath(RESULTS / "wildlife_rescue" / "mi_by_behaviour.png", OUT.parent)
+    picture = os.path.relpath(RESULTS / name / "mi_by_behaviour.png", OUT.parent)
     lines += [
         "",
         f"![MI by behaviour]({picture})",
@@ -750,7 +767,7 @@ def mi_section() -> list[str]:
         "lower bounds). Read this table as a check of the pipeline, not as a reproduction of Fig. 1d.",
         "",
     ]
-    if not current_defaults("wildlife_rescue"):
+    if not current_defaults(name):
         lines[-1:-1] = [
             "These runs' MINE had linear-output encoders (the old default). The default now ends each "
             "encoder in the Leaky ReLU, as the authors' code does, which keeps the critic from going far "
@@ -819,6 +836,14 @@ def main(argv: list[str] | None = None) -> None:
         shaping["wildlife_rescue"],
     )
     lines += idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
+    lines += earlier_sweep_section(
+        "wildlife_rescue_192k",
+        "Wildlife Rescue",
+        made="as one group of MADDPG and PMIC-MADDPG, at the scenario's defaults of its commit",
+        also=" (joint-behaviour columns: the fraction of each run's final evaluation episodes that ended "
+        "tiger/tiger, deer/deer, cat/cat or otherwise)",
+    )
+    lines += idle_lines("wildlife_rescue_192k") + warmup_lines("wildlife_rescue_192k")
     lines += mi_section()
     lines += experiment_section(
         "cooperative_navigation",
@@ -875,7 +900,7 @@ def main(argv: list[str] | None = None) -> None:
         shaping_rows("ablations_cooperative_navigation_480k"),
     )
     lines += log_var_section(
-        ["wildlife_rescue", "cooperative_navigation", "cooperative_navigation_480k"]
+        ["wildlife_rescue", "wildlife_rescue_192k", "cooperative_navigation", "cooperative_navigation_480k"]
         + ["predator_prey", "predator_prey_480k"]
     )
     lines += time_section()

@@ -217,10 +217,12 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     )
 
 
-def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_path):
+# the campaign's folder, or the earlier sweep's kept beside it (write_results.EARLIER)
+@pytest.mark.parametrize("folder", ["wildlife_rescue", "wildlife_rescue_192k"])
+def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_path, folder):
     pytest.importorskip("rliable")
     results = tmp_path / "results"
-    runs = results / "wildlife_rescue" / "runs"
+    runs = results / folder / "runs"
     for seed in range(3):
         _fake_run(
             runs / str(seed),
@@ -242,11 +244,11 @@ def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_
         (train / "pmic_bonus.csv").write_text(bonus)
         (routing / "positive_size.csv").write_text(f"100,{60 * (seed + 1)}.0\n")
         (routing / "positive_min_return.csv").write_text(f"100,{6 - 6 * seed}.0\n")
-    _aggregate().main([str(runs), "--out", str(results / "wildlife_rescue")])
-    (results / "wildlife_rescue" / "experiment.json").write_text(
+    _aggregate().main([str(runs), "--out", str(results / folder)])
+    (results / folder / "experiment.json").write_text(
         json.dumps(
             {
-                "frames_per_run": 100,
+                "frames_per_run": 192_000,
                 "seeds": "0,1,2",
                 "runs": 6,
                 "launcher": "local",
@@ -265,6 +267,10 @@ def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_
     assert "its lowest return being 6, 0." in text
     assert "- **Nothing rescued**: every final evaluation episode of every PMIC-MADDPG run ended" in text
     assert "every MADDPG run" not in text
+    if folder == "wildlife_rescue_192k":
+        assert "## Wildlife Rescue (the paper's Fig. 1c and 1e)\n\nNot yet run:" in text
+        assert "## Wildlife Rescue: the 192k-frame sweep before the campaign" in text
+        assert "`benchmarks/results/wildlife_rescue_192k/` keeps them (joint-behaviour columns:" in text
 
 
 def test_a_finished_campaign_also_tables_the_mean_of_its_last_fifth_of_evaluations(tmp_path):
@@ -297,3 +303,21 @@ def test_a_finished_campaign_also_tables_the_mean_of_its_last_fifth_of_evaluatio
     assert "| MADDPG | 5 | 3 | 2.00 [2.00, 2.00] |" in section  # every run's mean of 1, 2, 3
     assert "| PMIC-MADDPG | 5 | 3 | 7.00 [" in section  # the mean of 5..9, not the earlier 9s
     assert "On this measure the two intervals do not overlap." in section
+
+
+@pytest.mark.parametrize("folder", ["wildlife_rescue", "wildlife_rescue_192k"])
+def test_the_estimators_table_comes_from_the_campaign_else_from_the_earlier_sweep_saying_so(tmp_path, folder):
+    results = tmp_path / "results"
+    (results / folder).mkdir(parents=True)
+    rows = ["behaviour,estimator,mean,ci_low,ci_high"]
+    rows += [
+        f"tiger/tiger,{estimator},{value},{value - 1},{value + 1}" for estimator, value in (("MINE", 2), ("CLUB", 3))
+    ]
+    (results / folder / "mi_by_behaviour.csv").write_text("\n".join(rows) + "\n")
+    page = tmp_path / "docs" / "RESULTS.md"
+    write_results("--results", str(results), "--out", str(page))
+    section = page.read_text().split("## What the trained estimators say")[1].split("\n## ")[0]
+    assert "| tiger/tiger | 2.000 [1.000, 3.000] | 3.000 [2.000, 4.000] |" in section
+    assert f"![MI by behaviour](../results/{folder}/mi_by_behaviour.png)" in section
+    earlier = "These are the runs of `benchmarks/results/wildlife_rescue_192k/` (the earlier sweep)"
+    assert (earlier in section) == (folder == "wildlife_rescue_192k")
