@@ -195,3 +195,12 @@ def test_check_config_needs_an_example_config_and_old_runs_read_on_todays_schema
     assert (cfg.pmic.warmup_transitions, cfg.pmic.estimator_interval, cfg.pmic.mine.embed_dim) == (507, 3, 100)
     assert cfg.qmix.mixer == "vdn" and "exploration" not in cfg and "actor_lr" not in cfg.train
     check_config(cfg)
+
+
+def test_a_run_config_that_is_not_a_mapping_is_refused_with_its_path(tmp_path):
+    from torchrl_pmic.experiments.config import load_run_config
+
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "config.yaml").write_text("- seed\n- 3\n")
+    with pytest.raises(ValueError, match=r"config\.yaml: expected a mapping of options, got a ListConfig"):
+        load_run_config(tmp_path)

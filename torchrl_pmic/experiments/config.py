@@ -166,7 +166,7 @@ class TrainConfig(Node):
     max_grad_norm: float = 0.5
 
     AT_LEAST_ONE = ("batch_size", "frames_per_update", "replay_size")
-    NON_NEGATIVE = ("warmup_frames", "max_grad_norm")
+    NON_NEGATIVE: ClassVar[tuple[str, ...]] = ("warmup_frames", "max_grad_norm")
 
     @classmethod
     def check_more(cls, node, name) -> None:
@@ -489,7 +489,7 @@ def errors_as_one_line(*errors: type[Exception]) -> Iterator[None]:
         raise SystemExit(f"error: {err}") from None
 
 
-def load_run_config(run_dir, schema: type[ExperimentConfig] = None):
+def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
     """A finished run's config (``<run_dir>/.hydra/config.yaml``) on today's schema.
 
     Runs made before an option was renamed are read with its new name, runs made before
@@ -504,9 +504,12 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] = None):
     """
     from pathlib import Path
 
-    from omegaconf import OmegaConf, open_dict
+    from omegaconf import DictConfig, OmegaConf, open_dict
 
-    saved = OmegaConf.load(Path(run_dir) / ".hydra" / "config.yaml")
+    path = Path(run_dir) / ".hydra" / "config.yaml"
+    saved = OmegaConf.load(path)
+    if not isinstance(saved, DictConfig):
+        raise ValueError(f"{path}: expected a mapping of options, got a {type(saved).__name__}")
     with open_dict(saved):
         pmic = saved.get("pmic")
         if pmic is not None:

@@ -88,13 +88,13 @@ def write_json(path: Path, payload: dict) -> None:
 
 
 def plot_learning_curve(
-    frames: list[int],
+    frames: list[float],
     returns: list[float],
     path: Path,
     *,
     title: str,
     baseline: float | None = None,
-    shaping: tuple[list[int], list[float], list[float]] | None = None,
+    shaping: tuple[list[float], ...] | None = None,
 ) -> None:
     """Evaluation return against frames, as a PNG (matplotlib, no display needed).
 

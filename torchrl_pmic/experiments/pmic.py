@@ -75,6 +75,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         return TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size), None
     state_key = state_key_of(env)
     state_dim = env.observation_spec[state_key].shape[env.batch_dims :].numel()
+    club: CLUB | CategoricalCLUB
     if action_sizes is None:
         action_dim = env.full_action_spec[action_key].shape[env.batch_dims :].numel()
         club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden, log_var_bound=pmic.club.log_var_bound)

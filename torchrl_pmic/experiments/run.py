@@ -24,6 +24,7 @@ import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 from omegaconf import OmegaConf
 from torchrl.data import TensorDictReplayBuffer
@@ -58,7 +59,8 @@ def set_threads(cfg) -> int:
 
 def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float]:
     """The mean of each scalar over the update records that have it, as ``{prefix + name: mean}``."""
-    sums, counts = {}, {}
+    sums: dict[str, float] = {}
+    counts: dict[str, int] = {}
     for record in records:
         for key, value in record.items():
             if value.numel() == 1:
@@ -134,7 +136,7 @@ class Run:
         self.eval_history: list[list[float]] = []
         self.shaping_history: list[list] = []
         self.final_eval: dict[str, float] = {}
-        self.random_return = None
+        self.random_return: float | None = None
         logger_state = None
         resume = self._resume_path()
         if resume is not None:
@@ -182,7 +184,7 @@ class Run:
             cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
         )
         if self.logger is not None and logger_state is None:
-            self.logger.log_hparams(logging.flat_hparams(OmegaConf.to_container(cfg, resolve=True)))
+            self.logger.log_hparams(logging.flat_hparams(cast(dict, OmegaConf.to_container(cfg, resolve=True))))
         if self.random_return is None:
             self.random_return = evaluate(eval_env, None, cfg.env.max_steps, reward_key=reward_key)
             self.log({"eval/random_return": self.random_return}, 0)
@@ -191,7 +193,7 @@ class Run:
         self.bar = tqdm(
             total=cfg.total_frames, initial=self.frames, unit="frames", disable=not cfg.progress, dynamic_ncols=True
         )
-        self._batch_start = None
+        self._batch_start = 0.0
         self._new_collector = False
 
     def _resume_path(self) -> Path | None:
