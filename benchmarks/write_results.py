@@ -532,6 +532,30 @@ def idle_lines(name: str) -> list[str]:
     ]
 
 
+def gate_lines(name: str) -> list[str]:
+    """Wildlife Rescue's gate: where MADDPG has run alone (``--groups maddpg``), whether its final
+    return lies above the random policy's mean, and what comes next either way."""
+    path = RESULTS / name / "final.csv"
+    rows = {row["configuration"]: row for row in read_csv(path)} if path.exists() else {}
+    base = random_mean(RESULTS / name)
+    if set(rows) != {"pmic.enabled=False"} or base is None:
+        return []
+    passed = float(rows["pmic.enabled=False"]["final_mean_ci_low"]) > base
+    if passed:
+        then = "so PMIC-MADDPG and maximise-only run next at the same budget (`--groups pmic_maddpg,maximise_only`)."
+    else:
+        then = (
+            "so the scenario is harder for MADDPG than the paper's: its documented free parameters are "
+            "calibrated (by measurement, each change recorded in docs/wildlife-rescue.md) until MADDPG learns the "
+            "safe behaviours, before PMIC-MADDPG and maximise-only run."
+        )
+    return [
+        f"- **The gate** (MADDPG alone first): its final return {'lies' if passed else 'does not lie'} entirely above "
+        f"the random policy's mean ({base:.2f}), {then}",
+        "",
+    ]
+
+
 def warmup_lines(name: str) -> list[str]:
     """A note on the PMIC runs whose bonus never switched on (D+ stayed below the warm-up),
     from their logged bonus and routing CSVs; nothing when every run's bonus switched on."""
@@ -835,7 +859,7 @@ def main(argv: list[str] | None = None) -> None:
         "paper reports PMIC-MADDPG reaching tiger/tiger most often and MADDPG settling on safer behaviours.",
         shaping["wildlife_rescue"],
     )
-    lines += idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
+    lines += gate_lines("wildlife_rescue") + idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
     lines += earlier_sweep_section(
         "wildlife_rescue_192k",
         "Wildlife Rescue",

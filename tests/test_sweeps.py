@@ -72,6 +72,15 @@ def test_runs_are_grouped_by_their_overrides_without_the_seed(sweep):
     assert all(len(members) == 5 for members in runs.values())
 
 
+def test_one_configuration_alone_is_named_by_its_method_overrides(tmp_path):
+    for seed in range(3):  # a campaign's MADDPG group alone: every override shared but the seed
+        _fake_run(tmp_path / str(seed), [f"seed={seed}", "pmic.enabled=False", "env=x"], [0.0, 1.0])
+    assert list(_aggregate().collect(tmp_path)) == ["pmic.enabled=False"]
+    for seed in range(2):
+        _fake_run(tmp_path / "other" / str(seed), [f"seed={seed}", "env=x"], [0.0, 1.0])
+    assert list(_aggregate().collect(tmp_path / "other")) == ["defaults"]  # no override says the method
+
+
 def test_final_table_has_the_known_means_iqms_and_intervals(sweep, tmp_path):
     out = tmp_path / "out"
     table = {row["configuration"]: row for row in _aggregate().main([str(sweep), "--out", str(out)])}
@@ -321,3 +330,23 @@ def test_the_estimators_table_comes_from_the_campaign_else_from_the_earlier_swee
     assert f"![MI by behaviour](../results/{folder}/mi_by_behaviour.png)" in section
     earlier = "These are the runs of `benchmarks/results/wildlife_rescue_192k/` (the earlier sweep)"
     assert (earlier in section) == (folder == "wildlife_rescue_192k")
+
+
+@pytest.mark.parametrize("final, verdict", [(-1.0, "does not lie"), (3.0, "lies")])
+def test_the_wildlife_gate_says_whether_maddpg_alone_beat_the_random_policy(tmp_path, final, verdict):
+    pytest.importorskip("rliable")
+    results = tmp_path / "results"
+    runs = results / "wildlife_rescue" / "runs"
+    for seed in range(3):  # the campaign's MADDPG group alone, the random policy at -0.5
+        _fake_run(runs / str(seed), [f"seed={seed}", "pmic.enabled=False"], [0.0, final], random_return=-0.5)
+    _aggregate().main([str(runs), "--out", str(results / "wildlife_rescue")])
+    meta = {"frames_per_run": 100, "seeds": "0,1,2", "runs": 3, "launcher": "local", "wall_seconds": 60.0}
+    (results / "wildlife_rescue" / "experiment.json").write_text(json.dumps({**meta, "commands": ["reproduce"]}))
+    page = tmp_path / "RESULTS.md"
+    write_results("--results", str(results), "--out", str(page))
+    text = page.read_text()
+    assert "| MADDPG | 3 |" in text
+    assert (
+        f"- **The gate** (MADDPG alone first): its final return {verdict} entirely above the random policy's " in text
+    )
+    assert ("--groups pmic_maddpg,maximise_only" in text) == (verdict == "lies")

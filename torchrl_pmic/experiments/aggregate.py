@@ -58,7 +58,9 @@ def read_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
 def collect(*sweeps: Path) -> dict[str, list[dict]]:
     """``{configuration: [run, ...]}`` over every run under ``sweeps``, a run being
     ``{"dir", "frames", "returns", "summary"}``. A configuration is named by its overrides
-    without the seed, the launcher, and the overrides every run shares."""
+    without the seed, the launcher, and the overrides every run shares; one left with no
+    name (every run has its overrides: a single configuration, say a campaign's MADDPG
+    group alone) is named by its ``pmic.*`` overrides, which say the method."""
     run_dirs = sorted(p.parent for sweep in sweeps for p in Path(sweep).rglob("summary.json"))
     if not run_dirs:
         raise SystemExit(f"error: no run with a summary.json under {', '.join(map(str, sweeps))}")
@@ -68,7 +70,11 @@ def collect(*sweeps: Path) -> dict[str, list[dict]]:
     for run_dir in run_dirs:
         frames, returns = read_curve(run_dir)
         summary = json.loads((run_dir / "summary.json").read_text())
-        label = " ".join(item for item in overrides[run_dir] if item not in shared) or "defaults"
+        label = (
+            " ".join(item for item in overrides[run_dir] if item not in shared)
+            or " ".join(item for item in overrides[run_dir] if item.startswith("pmic."))
+            or "defaults"
+        )
         runs.setdefault(label, []).append({"dir": run_dir, "frames": frames, "returns": returns, "summary": summary})
     return runs
 
