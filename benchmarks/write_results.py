@@ -742,8 +742,9 @@ def budget_summary(names: list[str]) -> str:
 def mi_section() -> list[str]:
     """The estimators' table on scripted joint behaviours, from the Wildlife Rescue campaign's PMIC
     runs, else from the earlier sweep's (:data:`EARLIER`), saying so."""
+    earlier = [kept for kept, of in EARLIER.items() if of == "wildlife_rescue"]
     name = next(
-        (n for n in ("wildlife_rescue", "wildlife_rescue_192k") if (RESULTS / n / "mi_by_behaviour.csv").exists()),
+        (n for n in ("wildlife_rescue", *earlier) if (RESULTS / n / "mi_by_behaviour.csv").exists()),
         "wildlife_rescue",
     )
     path = RESULTS / name / "mi_by_behaviour.csv"
