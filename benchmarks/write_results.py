@@ -71,6 +71,7 @@ EARLIER = {
     "cooperative_navigation_480k": "cooperative_navigation",
     "ablations_cooperative_navigation_480k": "ablations",
     "wildlife_rescue_192k": "wildlife_rescue",
+    "wildlife_rescue_uncalibrated": "wildlife_rescue",
 }
 LABELS = {
     "pmic.enabled=False": "MADDPG",
@@ -178,10 +179,12 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     return lines
 
 
-def earlier_sweep_section(name: str, heading: str, also: str = "", made: str | None = None) -> list[str]:
+def earlier_sweep_section(
+    name: str, heading: str, also: str = "", made: str | None = None, before: str = "the campaign"
+) -> list[str]:
     """The section of an earlier sweep (:data:`EARLIER`) kept beside the campaign that replaced it,
     or nothing where its folder holds no aggregate. ``made`` says how its runs differ (the 480k
-    sweeps' by default), ``also`` ends its note."""
+    sweeps' by default), ``also`` ends its note, ``before`` names what replaced it."""
     if not (RESULTS / name / "final.csv").exists():
         return []
     frames = json.loads((RESULTS / name / "experiment.json").read_text())["frames_per_run"]
@@ -189,8 +192,8 @@ def earlier_sweep_section(name: str, heading: str, also: str = "", made: str | N
         made = "with 32 vectorised envs, glibc's malloc defaults and MINE's plain tensor path"
     return experiment_section(
         name,
-        f"{heading}: the {frames // 1000}k-frame sweep before the campaign",
-        f"These runs were made before the campaign above, {made} (settings line above); "
+        f"{heading}: the {frames // 1000}k-frame sweep before {before}",
+        f"These runs were made before {before} above, {made} (settings line above); "
         f"`benchmarks/results/{name}/` keeps them{also}.",
         shaping_rows(name),
     )
@@ -532,9 +535,10 @@ def idle_lines(name: str) -> list[str]:
     ]
 
 
-def gate_lines(name: str) -> list[str]:
+def gate_lines(name: str, failed_then: str | None = None) -> list[str]:
     """Wildlife Rescue's gate: where MADDPG has run alone (``--groups maddpg``), whether its final
-    return lies above the random policy's mean, and what comes next either way."""
+    return lies above the random policy's mean, and what comes next either way (``failed_then``:
+    what came of a failed gate, for an earlier one)."""
     path = RESULTS / name / "final.csv"
     rows = {row["configuration"]: row for row in read_csv(path)} if path.exists() else {}
     base = random_mean(RESULTS / name)
@@ -544,7 +548,7 @@ def gate_lines(name: str) -> list[str]:
     if passed:
         then = "so PMIC-MADDPG and maximise-only run next at the same budget (`--groups pmic_maddpg,maximise_only`)."
     else:
-        then = (
+        then = failed_then or (
             "so the scenario is harder for MADDPG than the paper's: its documented free parameters are "
             "calibrated (by measurement, each change recorded in docs/wildlife-rescue.md) until MADDPG learns the "
             "safe behaviours, before PMIC-MADDPG and maximise-only run."
@@ -861,6 +865,19 @@ def main(argv: list[str] | None = None) -> None:
         shaping["wildlife_rescue"],
     )
     lines += gate_lines("wildlife_rescue") + idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
+    lines += earlier_sweep_section(
+        "wildlife_rescue_uncalibrated",
+        "Wildlife Rescue",
+        made="on the scenario's former defaults (catch radius 0.12)",
+        before="the calibration",
+        also=" (joint-behaviour columns as above)",
+    )
+    lines += gate_lines(
+        "wildlife_rescue_uncalibrated",
+        failed_then="so the scenario's free parameters were calibrated by short MADDPG sweeps, each change "
+        "recorded with its measured effect in [wildlife-rescue.md](wildlife-rescue.md#calibration), and the "
+        "gate reran on the calibrated scenario (above).",
+    )
     lines += earlier_sweep_section(
         "wildlife_rescue_192k",
         "Wildlife Rescue",

@@ -350,3 +350,24 @@ def test_the_wildlife_gate_says_whether_maddpg_alone_beat_the_random_policy(tmp_
         f"- **The gate** (MADDPG alone first): its final return {verdict} entirely above the random policy's " in text
     )
     assert ("--groups pmic_maddpg,maximise_only" in text) == (verdict == "lies")
+
+
+def test_the_gate_before_the_calibration_keeps_its_section_and_says_what_came_of_it(tmp_path):
+    pytest.importorskip("rliable")
+    results = tmp_path / "results"
+    folder = results / "wildlife_rescue_uncalibrated"
+    for seed in range(3):  # MADDPG alone below the random policy (-0.5): a failed gate
+        _fake_run(folder / "runs" / str(seed), [f"seed={seed}", "pmic.enabled=False"], [0.0, -1.0], random_return=-0.5)
+    _aggregate().main([str(folder / "runs"), "--out", str(folder)])
+    meta = {"frames_per_run": 1_000_000, "seeds": "0,1,2", "runs": 3, "launcher": "local", "wall_seconds": 60.0}
+    (folder / "experiment.json").write_text(json.dumps({**meta, "commands": ["reproduce"]}))
+    page = tmp_path / "RESULTS.md"
+    write_results("--results", str(results), "--out", str(page))
+    text = page.read_text()
+    assert "## Wildlife Rescue (the paper's Fig. 1c and 1e)\n\nNot yet run:" in text
+    section = text.split("## Wildlife Rescue: the 1000k-frame sweep before the calibration")[1].split("\n## ")[0]
+    assert "These runs were made before the calibration above, on the scenario's former defaults" in section
+    assert "`benchmarks/results/wildlife_rescue_uncalibrated/` keeps them" in section
+    assert "its final return does not lie entirely above the random policy's mean (-0.50)" in section
+    assert "the gate reran on the calibrated scenario (above)." in section
+    assert "--groups pmic_maddpg,maximise_only" not in section

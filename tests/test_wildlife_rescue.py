@@ -162,8 +162,11 @@ def _drive(env, scenario, targets, steps=T):
     [((0, 0), 11.0), ((1, 1), 7.0), ((2, 2), 5.0), ((0, None), -30.0), ((1, 2), 6.0), ((None, 1), -10.0)],
 )
 def test_scripted_joint_behaviours_earn_their_cell_by_moving(targets, reward):
-    """Actions alone (no teleporting): heading for the animals from the random starts."""
-    env, scenario = _env(num_envs=16)
+    """Actions alone (no teleporting): heading for the animals from the random starts. At the
+    former catch radius 0.12 no animal is within reach of the start or of the straight path to
+    another; at the default 0.2 a few starts and paths are (docs/wildlife-rescue.md), so the
+    exact cells are checked on the clean geometry."""
+    env, scenario = _env(num_envs=16, catch_radius=0.12)
     last = _drive(env, scenario, targets)
     assert torch.equal(last["agents", "reward"], torch.full((16, 2, 1), reward))
     assert last["done"].all()

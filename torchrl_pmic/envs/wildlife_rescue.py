@@ -28,7 +28,7 @@ both agents to commit, and mis-coordination is punished:
   and the tiger furthest (``tiger_position``, top), each moved by up to
   ``position_jitter`` per axis at every reset. Animals stand still; agents pass
   through each other and through the animals (no collisions). A random policy ends
-  cat/cat in about 2 % of the episodes and never deer/deer or tiger/tiger.
+  cat/cat in about 5 % of the episodes and almost never deer/deer or tiger/tiger.
 - **Catching.** An agent holding nothing catches an animal when their centres are
   within ``catch_radius``; it then holds that animal until the episode ends and stands
   still (its actions are ignored). Its outcome is fixed: an agent catches at most one
@@ -130,15 +130,19 @@ class WildlifeRescue(BaseScenario):
         episode_length (int): ``T``; :func:`~torchrl_pmic.envs.make_env` sets it to its
             ``max_steps``, so the two never disagree. Default 60.
         hold_steps (int): ``T_c``, the steps the partner has to join a catch. Default 8.
-        catch_radius (float): centre distance at which an agent catches an animal. Default 0.12.
+        catch_radius (float): centre distance at which an agent catches an animal. Default 0.2,
+            calibrated so that MADDPG learns the safe joint behaviours (at 0.12 it did not beat
+            the random policy in 1M frames; docs/wildlife-rescue.md, "Calibration").
         start_position (tuple): the centre of the agents' start. Default ``(0.0, -0.8)``.
         start_spread (float): agents start uniform within this half-width per axis. Default 0.1.
         agent_force (float): VMAS ``u_multiplier``, the force of a full action. Default 2.0: heading
-            straight at full force, an agent reaches the cat within 9 steps of the start,
-            the deer within 13 and the tiger within 20 (of 60).
+            straight at full force, an agent catches the cat about 5 steps after the start,
+            the deer about 9 and the tiger about 15 (of 60).
         tiger_position, deer_position, cat_position (tuple): the animals' mean positions.
-            Defaults ``(0.0, 0.45)``, ``(0.45, -0.35)``, ``(-0.3, -0.6)``: no animal lies on
-            the straight path from the start to another.
+            Defaults ``(0.0, 0.45)``, ``(0.45, -0.35)``, ``(-0.3, -0.6)``. At the default catch
+            radius the straight path from the start to the tiger passes within reach of the cat
+            in about 16 % of the resets (where the jitter moves the cat right): heading straight
+            there catches the cat instead, so the tiger needs a detour.
         position_jitter (float): uniform per-axis offset of each animal at reset. Default 0.1.
         reward_matrix (sequence): 4x4 team rewards, rows agent 0, columns agent 1, over
             tiger, deer, cat, nothing. Default :data:`REWARD_MATRIX`.
@@ -152,7 +156,7 @@ class WildlifeRescue(BaseScenario):
             )
         self.episode_length = kwargs.pop("episode_length", 60)
         self.hold_steps = kwargs.pop("hold_steps", 8)
-        self.catch_radius = kwargs.pop("catch_radius", 0.12)
+        self.catch_radius = kwargs.pop("catch_radius", 0.2)
         self.start_position = kwargs.pop("start_position", (0.0, -0.8))
         self.start_spread = kwargs.pop("start_spread", 0.1)
         self.agent_force = kwargs.pop("agent_force", 2.0)

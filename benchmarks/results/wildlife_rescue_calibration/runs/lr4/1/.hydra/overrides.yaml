@@ -1,0 +1,8 @@
+- env=wildlife_rescue
+- pmic.enabled=False
+- seed=1
+- total_frames=300000
+- eval.interval_frames=50000
+- checkpoint.enabled=False
+- progress=False
+- train.actor_lr=0.0001

@@ -1,0 +1,9 @@
+- env=wildlife_rescue
+- pmic.enabled=False
+- seed=0
+- total_frames=300000
+- eval.interval_frames=50000
+- checkpoint.enabled=False
+- progress=False
+- train.actor_lr=0.0001
+- +env.kwargs.catch_radius=0.2

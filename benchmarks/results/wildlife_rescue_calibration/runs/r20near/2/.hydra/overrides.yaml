@@ -1,0 +1,11 @@
+- env=wildlife_rescue
+- pmic.enabled=False
+- seed=2
+- total_frames=300000
+- eval.interval_frames=50000
+- checkpoint.enabled=False
+- progress=False
+- +env.kwargs.catch_radius=0.2
+- +env.kwargs.deer_position=[0.35,-0.5]
+- +env.kwargs.cat_position=[-0.3,-0.65]
+- +env.kwargs.tiger_position=[0.0,0.25]
