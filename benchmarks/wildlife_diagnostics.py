@@ -1,6 +1,6 @@
 """Why MADDPG does or does not learn Wildlife Rescue: what its exploration ever meets.
 
-    python benchmarks/wildlife_diagnostics.py --out benchmarks/results/wildlife_rescue/diagnostics.txt
+    python benchmarks/wildlife_diagnostics.py --out benchmarks/results/wildlife_rescue/diagnostics.md
     python benchmarks/wildlife_diagnostics.py exploration.noise=gaussian +env.kwargs.catch_radius=0.16
 
 Three measurements on the scenario as configured (``conf/env/wildlife_rescue.yaml`` plus the
