@@ -1,0 +1,7 @@
+- env=wildlife_rescue
+- pmic.enabled=True
+- seed=0
+- total_frames=200000
+- eval.interval_frames=50000
+- checkpoint.enabled=False
+- progress=False
