@@ -1,0 +1,8 @@
+- env=wildlife_rescue
+- pmic.enabled=True
+- pmic.beta=0.01
+- seed=0
+- total_frames=200000
+- eval.interval_frames=50000
+- checkpoint.interval_frames=0
+- progress=False

@@ -1,0 +1,7 @@
+- env=wildlife_rescue
+- pmic.enabled=true
+- seed=0
+- total_frames=153600
+- eval.interval_frames=50000
+- checkpoint.interval_frames=0
+- progress=false
