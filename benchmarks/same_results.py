@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         "--second-extra", action="append", default=[], metavar="OVERRIDE", help="an override for the second run only"
     )
     parser.add_argument("overrides", nargs="*", help="more overrides for both runs (after --)")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)  # the commits, then options, then -- and the overrides
     with tempfile.TemporaryDirectory(prefix="same-results-") as tmp:
         runs = [
             train(args.first, Path(tmp) / "first", args.frames, args.overrides),
