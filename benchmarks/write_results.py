@@ -614,6 +614,31 @@ def _first_config(folder: Path):
     return next((c for c in map(_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
 
 
+def commits_of(meta: dict) -> str:
+    """The commit an experiment's runs were made at or, where its invocations were at several,
+    each commit with the groups it trained (from ``experiment.json``'s ``invocations``)."""
+    groups_of: dict[str, list[str]] = {}
+    for invocation in meta.get("invocations", []):
+        groups = groups_of.setdefault(invocation.get("commit") or "not recorded", [])
+        groups += [group for group in invocation.get("groups", []) if group not in groups]
+    if len(groups_of) <= 1:
+        return f"commit {meta.get('commit', 'not recorded')}"
+    return "commits " + ", ".join(f"{commit[:7]} ({', '.join(groups)})" for commit, groups in groups_of.items())
+
+
+def pmic_weights(folder: Path) -> str:
+    """``alpha`` and ``beta`` of an experiment's first PMIC run that overrides neither (``""`` without one)."""
+    for run in sorted((folder / "runs").glob("*")):
+        config = _config(run)
+        overrides = (
+            (run / ".hydra" / "overrides.yaml").read_text() if (run / ".hydra" / "overrides.yaml").exists() else ""
+        )
+        if config is None or not config.pmic.get("enabled") or "pmic.alpha" in overrides or "pmic.beta" in overrides:
+            continue
+        return f"PMIC alpha {config.pmic.alpha}, beta {config.pmic.beta}"
+    return ""
+
+
 def defaults_line(folder: Path, meta: dict) -> str:
     """Which estimator and exploration defaults an experiment's runs had (read from a run's config;
     runs made before an option existed had its old behaviour)."""
@@ -636,8 +661,9 @@ def defaults_line(folder: Path, meta: dict) -> str:
         made, bound, embeddings = "the old defaults, before the estimator-scale fixes", 5.0, False
     else:
         made = "the defaults of their commit"
+    weights = pmic_weights(folder)
     return (
-        f"- Settings ({made}; commit {meta.get('commit', 'not recorded')}): CLUB log-variance in "
+        f"- Settings ({made}; {commits_of(meta)}): {weights + ', ' if weights else ''}CLUB log-variance in "
         f"(-{bound}, {bound}), MINE embeddings {'post-activation' if embeddings else 'linear'}, "
         f"{noise}, tau {config.train.tau}."
     )
