@@ -398,32 +398,29 @@ env:
 def test_the_settings_line_names_pmics_weights_and_each_commit_with_the_groups_it_trained(tmp_path):
     pytest.importorskip("rliable")
     results = tmp_path / "results"
-    runs = results / "wildlife_rescue" / "runs"
     # MADDPG's runs carry the former default beta 0.1 in their configs (PMIC off: never read);
     # the PMIC run's is the one the line reports, the maximise-only run (its own beta=0) is left out
     groups = [("pmic.enabled=False", "false", 0.1), ("pmic.beta=0", "true", 0.0), ("pmic.enabled=True", "true", 0.01)]
-    for index, (override, enabled, beta) in enumerate(groups):
-        _fake_run(runs / str(index), ["seed=0", override], [0.0, 1.0], random_return=-0.5)
-        (runs / str(index) / ".hydra" / "config.yaml").write_text(_SETTINGS_CONFIG.format(enabled=enabled, beta=beta))
-    _aggregate().main([str(runs), "--out", str(results / "wildlife_rescue")])
     invocations = [
         {"commit": "a" * 40, "groups": ["maddpg"], "wall_seconds": 60.0},
         {"commit": "b" * 40, "groups": ["pmic_maddpg", "maximise_only"], "wall_seconds": 60.0},
     ]
-    meta = {"frames_per_run": 100, "seeds": "0", "runs": 3, "launcher": "local", "wall_seconds": 120.0}
-    meta.update(commit="a" * 40, invocations=invocations, commands=["reproduce"])
-    (results / "wildlife_rescue" / "experiment.json").write_text(json.dumps(meta))
+    # Wildlife Rescue's groups at two commits; Predator-Prey's at one (named whole, as before)
+    for name, made in [("wildlife_rescue", invocations), ("predator_prey", invocations[:1])]:
+        runs = results / name / "runs"
+        for index, (override, enabled, beta) in enumerate(groups):
+            _fake_run(runs / str(index), ["seed=0", override], [0.0, 1.0], random_return=-0.5)
+            config = _SETTINGS_CONFIG.format(enabled=enabled, beta=beta)
+            (runs / str(index) / ".hydra" / "config.yaml").write_text(config)
+        _aggregate().main([str(runs), "--out", str(results / name)])
+        meta = {"frames_per_run": 100, "seeds": "0", "runs": 3, "launcher": "local", "wall_seconds": 120.0}
+        meta.update(commit="a" * 40, invocations=made, commands=["reproduce"])
+        (results / name / "experiment.json").write_text(json.dumps(meta))
     page = tmp_path / "RESULTS.md"
     write_results("--results", str(results), "--out", str(page))
+    text = page.read_text()
     assert (
         "- Settings (the defaults of their commit; commits aaaaaaa (maddpg), bbbbbbb (pmic_maddpg, maximise_only)): "
-        "PMIC alpha 0.001, beta 0.01, CLUB log-variance in (-1.0, 1.0)" in page.read_text()
+        "PMIC alpha 0.001, beta 0.01, CLUB log-variance in (-1.0, 1.0)" in text
     )
-
-    meta.update(invocations=invocations[:1])  # one commit: named whole, as before
-    (results / "wildlife_rescue" / "experiment.json").write_text(json.dumps(meta))
-    write_results("--results", str(results), "--out", str(page))
-    assert (
-        f"- Settings (the defaults of their commit; commit {'a' * 40}): PMIC alpha 0.001, beta 0.01,"
-        in page.read_text()
-    )
+    assert f"- Settings (the defaults of their commit; commit {'a' * 40}): PMIC alpha 0.001, beta 0.01," in text
