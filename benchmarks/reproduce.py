@@ -506,6 +506,10 @@ def main(argv: list[str] | None = None) -> None:
     everyone = Campaign(args.experiment, planned, args.frames, args.milestone, out, args.outputs / args.experiment)
     in_campaign = [run for run in planned if run.group in set(meta.get("groups", [])) | set(groups)]
     invocations = meta.get("invocations", [])
+    command = (
+        f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {args.frames}"
+        f" --milestone {args.milestone}" + (f" --groups {args.groups}" if args.groups else "")
+    )
     meta.update(
         {
             "experiment": args.experiment,
@@ -526,10 +530,7 @@ def main(argv: list[str] | None = None) -> None:
             "wall_seconds": round(sum(item["wall_seconds"] for item in invocations), 1),
             "machine": invocations[-1]["machine"] if invocations else meta.get("machine"),
             "commit": commit if not meta.get("commit") else meta["commit"],
-            "commands": [
-                f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {args.frames}"
-                f" --milestone {args.milestone}" + (f" --groups {args.groups}" if args.groups else "")
-            ],
+            "commands": list(dict.fromkeys([*meta.get("commands", []), command])),  # each once, in order
         }
     )
     write_experiment_json(out, meta)

@@ -211,7 +211,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
     table = read_csv(folder / "final.csv")
     rows = {row["configuration"]: row for row in table}
     lines += [
-        f"- Command: `{meta['commands'][0]}`",
+        commands_line(name, meta),
         f"- Budget: {meta['frames_per_run']} frames per run, seeds {meta['seeds']} "
         f"({meta['runs']} runs), launcher `{meta['launcher']}`; wall time {meta['wall_seconds'] / 60:.1f} min on "
         f"{meta.get('machine', 'this machine')}.",
@@ -612,6 +612,24 @@ def _config(run_dir: Path):
 def _first_config(folder: Path):
     """The config of an experiment's first kept run (``None`` without one)."""
     return next((c for c in map(_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
+
+
+def commands_line(name: str, meta: dict) -> str:
+    """The command that made an experiment's runs or, where its invocations trained different
+    groups (``--groups``), the command of each, rebuilt from ``experiment.json``."""
+    group_sets: list[list[str]] = []
+    for invocation in meta.get("invocations", []):
+        if invocation.get("groups") and invocation["groups"] not in group_sets:
+            group_sets.append(invocation["groups"])
+    if len(group_sets) <= 1:
+        return f"- Command: `{meta['commands'][0]}`"
+    milestone = f" --milestone {meta['milestone_frames']}" if meta.get("milestone_frames") else ""
+    commands = [
+        f"`python benchmarks/reproduce.py {name} --seeds {meta['seeds']} --frames {meta['frames_per_run']}"
+        f"{milestone} --groups {','.join(groups)}`"
+        for groups in group_sets
+    ]
+    return f"- Commands, one per group of runs: {', then '.join(commands)}"
 
 
 def commits_of(meta: dict) -> str:

@@ -424,3 +424,10 @@ def test_the_settings_line_names_pmics_weights_and_each_commit_with_the_groups_i
         "PMIC alpha 0.001, beta 0.01, CLUB log-variance in (-1.0, 1.0)" in text
     )
     assert f"- Settings (the defaults of their commit; commit {'a' * 40}): PMIC alpha 0.001, beta 0.01," in text
+    # the groups trained by separate invocations: each one's command
+    assert (
+        "- Commands, one per group of runs: `python benchmarks/reproduce.py wildlife_rescue --seeds 0 --frames 100 "
+        "--groups maddpg`, then `python benchmarks/reproduce.py wildlife_rescue --seeds 0 --frames 100 "
+        "--groups pmic_maddpg,maximise_only`" in text
+    )
+    assert "- Command: `reproduce`" in text  # one group set: the recorded command
