@@ -18,13 +18,11 @@ latest checkpoint. Two measurements, both with the estimators as the run left th
    chunk of their transitions placed in a batch filled up with transitions drawn from D, so
    that every transition's bonus has D's samples as its marginals.
 
-The two parts of CLUB's per-sample value (``torchrl_pmic.CLUB``'s closed form, the variance
-``exp(log_var(s_i))``):
-``CLUB_i = S_i - A_i``, ``S_i = 1/2 sum_d [spread_d + B (ubar_d - mu_d(s_i))^2] / ((B - 1) var_d(s_i))``
-depends on the state only (how far CLUB's predicted action lies from the batch's actions) and
-``A_i = 1/2 sum_d B (u_id - mu_d(s_i))^2 / ((B - 1) var_d(s_i))`` on the action's deviation
-from that prediction. So ``-beta * CLUB_i = -beta * S_i + beta * A_i``: a charge on the state
-and a payment for acting unlike CLUB's prediction.
+CLUB's per-sample value splits in two (:meth:`torchrl_pmic.CLUB.bound_parts`),
+``CLUB_i = charge_i - payment_i``: the charge depends on the state only (how far CLUB's
+predicted action lies from the batch's actions), the payment on the action's distance from
+that prediction. So ``-beta * CLUB_i`` charges the state ``beta * charge_i`` and pays the
+action ``beta * payment_i``.
 """
 
 from __future__ import annotations
@@ -90,19 +88,7 @@ def parts(transform, batch) -> dict[str, torch.Tensor]:
     """Per sample of ``batch``: the bonus as the transform computes it, its MINE term and CLUB's two parts."""
     state = joint_entry(batch, transform.state_key, what="state")
     action = joint_entry(batch, transform.action_key, what="action")
-    club = transform.club
-    mean, log_var = club.gaussian_params(state)
-    inv_var, size = torch.exp(-log_var), action.shape[0]
-    ubar = action.mean(0)
-    spread = (action - ubar).pow(2).sum(0)
-    charge = 0.5 * (inv_var * (spread + size * (ubar - mean).pow(2))).sum(-1) / (size - 1)
-    payment = 0.5 * (inv_var * (action - mean).pow(2)).sum(-1) * size / (size - 1)
-    club_value = club(state, action)
-    if not torch.allclose(charge - payment, club_value, rtol=1e-4, atol=1e-4):
-        gap = float((charge - payment - club_value).abs().max())
-        raise AssertionError(
-            f"CLUB's two parts do not add up to its value (largest gap {gap}): the decomposition is stale."
-        )
+    charge, payment = transform.club.bound_parts(state, action)
     return {
         "bonus": transform.bonus(batch),
         "mine": transform.alpha * transform.mine(state, action),

@@ -165,6 +165,25 @@ def test_club_closed_form_matches_naive():
     torch.testing.assert_close(club.log_likelihood(state, action), joint)
 
 
+def test_club_bound_parts_are_the_state_charge_and_the_action_payment_of_its_value():
+    torch.manual_seed(0)
+    club = CLUB(4, 3).double()
+    state = torch.randn(7, 4, dtype=torch.float64)
+    action = 3.0 + 2.0 * torch.randn(7, 3, dtype=torch.float64)
+    charge, payment = club.bound_parts(state, action)
+    torch.testing.assert_close(charge - payment, club(state, action))
+    # by their definitions, from the Gaussian's parameters directly
+    mean, log_var = club.gaussian_params(state)
+    squared = (action.unsqueeze(0) - mean.unsqueeze(1)).pow(2) / log_var.exp().unsqueeze(1)  # [i, j, d]
+    torch.testing.assert_close(charge, 0.5 * squared.sum((1, 2)) / 6)
+    torch.testing.assert_close(payment, 0.5 * squared.diagonal().sum(0) * 7 / 6)
+    # a sample's payment depends on its own action alone: moving one action changes that payment only
+    moved = action.clone()
+    moved[0] += 1.0
+    _, other_payment = club.bound_parts(state, moved)
+    assert not torch.allclose(other_payment[0], payment[0]) and torch.allclose(other_payment[1:], payment[1:])
+
+
 def _near_deterministic_actions(n, generator):
     """s ~ N(0, I_8); u = tanh(s[:6] + 0.01 noise), in [-1, 1]^6."""
     state = torch.randn(n, 8, generator=generator)

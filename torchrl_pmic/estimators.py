@@ -461,6 +461,38 @@ class CLUB(nn.Module):
             out += (log_var.detach().reshape(*leading, self.action_dim),)
         return out
 
+    @torch.no_grad()
+    def bound_parts(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        """The two parts of :meth:`forward`'s per-sample value, ``forward(s, u) = charge - payment``.
+
+        With ``q(u | s) = N(mu(s), var(s))`` and a batch of ``B`` samples:
+        ``charge_i = 1/2 sum_d [sum_j (u_jd - mu_d(s_i))^2] / ((B - 1) var_d(s_i))`` depends on
+        the state alone (how far the predicted action lies from the batch's actions) and
+        ``payment_i = 1/2 sum_d B (u_id - mu_d(s_i))^2 / ((B - 1) var_d(s_i))`` on how far the
+        action lies from that prediction. A reward of ``-beta * CLUB`` therefore charges each
+        state ``beta * charge`` and pays each action ``beta * payment``: a diagnostic for what
+        the bonus rewards (``benchmarks/wildlife_bonus.py``). Detached; shapes ``[*batch]``.
+
+        Examples:
+            >>> import torch
+            >>> _ = torch.manual_seed(0)
+            >>> club = CLUB(state_dim=6, action_dim=2)
+            >>> state, action = torch.randn(32, 6), torch.randn(32, 2)
+            >>> charge, payment = club.bound_parts(state, action)
+            >>> torch.allclose(charge - payment, club(state, action), atol=1e-5)
+            True
+        """
+        leading = self._checked(state, action, min_samples=2)
+        action = action.reshape(-1, self.action_dim)
+        mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
+        batch, inv_var = action.shape[0], torch.exp(-log_var)
+        action_mean = action.mean(0)
+        spread = (action - action_mean).pow(2).sum(0)
+        to_batch = spread + batch * (action_mean - mean).pow(2)  # sum_j (u_j - mu_i)^2, centred
+        charge = (0.5 * inv_var * to_batch).sum(-1) / (batch - 1)
+        payment = (0.5 * inv_var * (action - mean).pow(2)).sum(-1) * batch / (batch - 1)
+        return charge.reshape(leading), payment.reshape(leading)
+
     @staticmethod
     def _bound(action: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:
         batch = action.shape[0]
