@@ -834,7 +834,7 @@ def mi_section() -> list[str]:
         f"![MI by behaviour]({picture})",
         "",
         "The paper's Fig. 1d shows MINE's estimate highest on the optimal behaviour. Here MINE is "
-        "trained on whatever D+ held at the end of a short run (the table above says which joint "
+        "trained on whatever D+ held at the end of its run (the table above says which joint "
         "behaviours the PMIC policies reached); the scripted full-force trajectories lie outside the "
         "state-action region it was trained on, where its critic extrapolates (hence large negative "
         "lower bounds). Read this table as a check of the pipeline, not as a reproduction of Fig. 1d.",
