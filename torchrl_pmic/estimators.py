@@ -486,24 +486,25 @@ class CLUB(nn.Module):
         action = action.reshape(-1, self.action_dim)
         mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
         batch, inv_var = action.shape[0], torch.exp(-log_var)
-        action_mean = action.mean(0)
-        spread = (action - action_mean).pow(2).sum(0)
-        to_batch = spread + batch * (action_mean - mean).pow(2)  # sum_j (u_j - mu_i)^2, centred
-        charge = (0.5 * inv_var * to_batch).sum(-1) / (batch - 1)
+        charge = (0.5 * inv_var * self._squared_to_batch(action, mean)).sum(-1) / (batch - 1)
         payment = (0.5 * inv_var * (action - mean).pow(2)).sum(-1) * batch / (batch - 1)
         return charge.reshape(leading), payment.reshape(leading)
+
+    @staticmethod
+    def _squared_to_batch(action: Tensor, mean: Tensor) -> Tensor:
+        """``sum_j (u_jd - mu_d(s_i))^2`` for every sample ``i`` and dimension ``d``, as
+        ``sum_j (u_j - u_bar)^2 + B (u_bar - mu_i)^2`` (the centred form of
+        ``S2 - 2 mu_i S1 + B mu_i^2``, to avoid cancellation)."""
+        action_mean = action.mean(0)
+        return (action - action_mean).pow(2).sum(0) + action.shape[0] * (action_mean - mean).pow(2)
 
     @staticmethod
     def _bound(action: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:
         batch = action.shape[0]
         # The normalisation and log-variance terms cancel in the difference, and
-        # sum_{j != i} (u_j - mu_i)^2 = sum_j (u_j - mu_i)^2 - (u_i - mu_i)^2 with
-        # sum_j (u_j - mu_i)^2 = sum_j (u_j - u_bar)^2 + B (u_bar - mu_i)^2
-        # (the centred form of S2 - 2 mu_i S1 + B mu_i^2, to avoid cancellation).
-        action_mean = action.mean(0)
-        spread = (action - action_mean).pow(2).sum(0)
+        # sum_{j != i} (u_j - mu_i)^2 = sum_j (u_j - mu_i)^2 - (u_i - mu_i)^2.
         joint = (action - mean).pow(2)
-        others = spread + batch * (action_mean - mean).pow(2) - joint
+        others = CLUB._squared_to_batch(action, mean) - joint
         inv_var = torch.exp(-log_var)
         return (0.5 * inv_var * (others / (batch - 1) - joint)).sum(-1)
 
