@@ -77,6 +77,11 @@ KEPT_TRAIN_LOGS = (
     "mi_club.csv",
     "club_log_var.csv",
 )
+#: an invocation's ``stopped`` until it ends: what stays in experiment.json of one killed from outside
+NO_END_RECORDED = (
+    "no end recorded: killed from outside during a segment (its wall_seconds and frames_after are as of the "
+    "last sweep that ended; that segment's time is lost)"
+)
 #: the options the campaign sets on every run (left out of the runs' directory names)
 CAMPAIGN_KEYS = ("total_frames", "eval.interval_frames", "checkpoint.interval_frames", "progress", "resume")
 
@@ -290,7 +295,7 @@ def launches(
     return sweeps + [(None, run) for run in behind if _seed(run) not in whole]
 
 
-def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
+def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment=lambda: None) -> str:
     """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped.
 
     A group's segment is one sweep of its runs side by side, or, where only some of them are
@@ -299,6 +304,7 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
     seconds per frame of its last sweep (``seconds_per_frame``), a run alone from the last
     run of the group launched alone (``seconds_per_frame_alone``), else from the group's
     sweep, which bounds it (a run alone is no slower than beside the group's others).
+    ``on_segment`` is called after each sweep that ended (to record how far the invocation got).
     """
     started = time.time()
     deadline = started + 60 * args.minutes if args.minutes else None
@@ -347,11 +353,15 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict) -> str:
                     return f"--minutes {args.minutes} ran out during the segment of {what} to {target} frames"
                 # seconds per frame of the whole group's sweep (a part of its seeds counts for its share)
                 measured[group] = (time.time() - launch_start) / max(frames, 1) / share
+                on_segment()
 
 
 def write_experiment_json(out: Path, meta: dict) -> None:
+    """Writes ``experiment.json`` whole or not at all (it is rewritten during training: a kill may come any time)."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "experiment.json").write_text(json.dumps(meta, indent=2) + "\n")
+    partial = out / "experiment.json.partial"
+    partial.write_text(json.dumps(meta, indent=2) + "\n")
+    os.replace(partial, out / "experiment.json")
 
 
 def parse_args(argv):
@@ -480,31 +490,76 @@ def main(argv: list[str] | None = None) -> None:
     assert meta is not None
     started, commit = time.time(), code_commit()
     reason, failure = "--copy-only", None
+    everyone = Campaign(args.experiment, planned, args.frames, args.milestone, out, args.outputs / args.experiment)
     if not args.copy_only:
         seeded = campaign.seed_from_repository()
         if seeded:
             print(f"resuming {len(seeded)} runs from their committed compact state (their main replay is refilled)")
         before = min(campaign.frames_done(run) for run in campaign.runs)
+        # recorded before anything trains, and again after each sweep: an invocation killed from outside
+        # (a SIGKILL at the end of a lease records nothing itself) is then still in experiment.json
+        invocation = {
+            "started": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
+            "wall_seconds": 0.0,
+            "commit": commit,
+            "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
+            "groups": list(groups),
+            "parallel": args.parallel,
+            "frames_before": before,
+            "frames_after": before,
+            "stopped": NO_END_RECORDED,
+        }
+        meta.setdefault("invocations", []).append(invocation)
+
+        def record() -> None:
+            invocation["wall_seconds"] = round(time.time() - started, 1)
+            invocation["frames_after"] = min(campaign.frames_done(run) for run in campaign.runs)
+            summarise(meta, args, title, all_groups, groups, everyone, commit)
+            write_experiment_json(out, meta)
+
+        record()
         try:
-            reason = run_campaign(args, campaign, fixed, groups, meta)
+            reason = run_campaign(args, campaign, fixed, groups, meta, on_segment=record)
         except (SystemExit, KeyboardInterrupt) as stop:  # still keep what the other runs reached, then stop
             failure, reason = stop, f"stopped by {type(stop).__name__}: {stop}"
-        meta.setdefault("invocations", []).append(
-            {
-                "started": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
-                "wall_seconds": round(time.time() - started, 1),
-                "commit": commit,
-                "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
-                "groups": list(groups),
-                "parallel": args.parallel,
-                "frames_before": before,
-                "frames_after": min(campaign.frames_done(run) for run in campaign.runs),
-                "stopped": reason,
-            }
-        )
+        invocation["stopped"] = reason
+        invocation["wall_seconds"] = round(time.time() - started, 1)
+        invocation["frames_after"] = min(campaign.frames_done(run) for run in campaign.runs)
     finished, resume_bytes, written = campaign.write_back()
-    everyone = Campaign(args.experiment, planned, args.frames, args.milestone, out, args.outputs / args.experiment)
-    in_campaign = [run for run in planned if run.group in set(meta.get("groups", [])) | set(groups)]
+    summarise(meta, args, title, all_groups, groups, everyone, commit, resume_bytes, written)
+    write_experiment_json(out, meta)
+    print(f"stopped: {reason}")
+    print("\n".join(campaign.status()))
+    print(
+        f"compact resume state in {out / 'resume'}: {resume_bytes / 2**20:.1f} MiB (commit it with the run data); "
+        f"{meta['resume_bytes_written'] / 2**20:.1f} MiB written by this campaign in all"
+    )
+    if meta["resume_bytes_written"] > RESUME_BUDGET_BYTES:
+        print(
+            f"warning: this campaign's compact resume states add up to more than "
+            f"{RESUME_BUDGET_BYTES / 2**20:.0f} MiB (before git's compression): fewer, longer invocations add less"
+        )
+    if finished:
+        aggregate(args, out, title)
+    if failure is not None:
+        raise failure
+
+
+def summarise(
+    meta: dict,
+    args,
+    title: str,
+    all_groups,
+    groups,
+    everyone: Campaign,
+    commit: str,
+    resume_bytes: int | None = None,
+    written: int = 0,
+) -> None:
+    """Brings ``experiment.json``'s campaign summary up to date: settings, runs planned and finished,
+    frames per run, wall time over the invocations. ``resume_bytes`` (the compact state now) and
+    ``written`` (written now) come from a write-back; without one the last recorded size stays."""
+    in_campaign = [run for run in everyone.runs if run.group in set(meta.get("groups", [])) | set(groups)]
     invocations = meta.get("invocations", [])
     command = (
         f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {args.frames}"
@@ -524,7 +579,7 @@ def main(argv: list[str] | None = None) -> None:
             "runs_finished": sum(everyone.finished_frames(run) >= args.frames for run in in_campaign),
             "runs": sum(everyone.finished_frames(run) >= args.frames for run in in_campaign),
             "frames_done": {run.key: everyone.frames_done(run) for run in in_campaign},
-            "resume_state_bytes": resume_bytes,
+            "resume_state_bytes": meta.get("resume_state_bytes", 0) if resume_bytes is None else resume_bytes,
             # every compact state this campaign has written: what it has added to the repository's history at most
             "resume_bytes_written": meta.get("resume_bytes_written", 0) + written,
             "wall_seconds": round(sum(item["wall_seconds"] for item in invocations), 1),
@@ -533,22 +588,6 @@ def main(argv: list[str] | None = None) -> None:
             "commands": list(dict.fromkeys([*meta.get("commands", []), command])),  # each once, in order
         }
     )
-    write_experiment_json(out, meta)
-    print(f"stopped: {reason}")
-    print("\n".join(campaign.status()))
-    print(
-        f"compact resume state in {out / 'resume'}: {resume_bytes / 2**20:.1f} MiB (commit it with the run data); "
-        f"{meta['resume_bytes_written'] / 2**20:.1f} MiB written by this campaign in all"
-    )
-    if meta["resume_bytes_written"] > RESUME_BUDGET_BYTES:
-        print(
-            f"warning: this campaign's compact resume states add up to more than "
-            f"{RESUME_BUDGET_BYTES / 2**20:.0f} MiB (before git's compression): fewer, longer invocations add less"
-        )
-    if finished:
-        aggregate(args, out, title)
-    if failure is not None:
-        raise failure
 
 
 def check_extra(args) -> None:

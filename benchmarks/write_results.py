@@ -319,11 +319,19 @@ def campaign_line(folder: Path) -> str | None:
     compact = sum(bool(summary.get("compact_resumes")) for summary in summaries)
     forced = sum(bool(summary.get("forced_resumes")) for summary in summaries)
     state = "finished" if meta["runs_finished"] == meta["runs_planned"] else "under way"
+    invocations = meta.get("invocations", [])
+    unended = sum(str(item.get("stopped", "")).startswith("no end recorded") for item in invocations)
+    killed = (
+        f" ({unended} without a recorded end: killed from outside, or still running; a killed one's last "
+        f"segment is lost)"
+        if unended
+        else ""
+    )
     return (
         f"- Campaign {state}: {meta['runs_finished']} of {meta['runs_planned']} runs finished at "
         f"{meta['frames_per_run']} frames; every run at {min(done) if done else 0} frames or more (milestones "
-        f"every {meta['milestone_frames']}), over {len(meta.get('invocations', []))} invocation(s) of "
-        f"`benchmarks/reproduce.py`. Of the finished runs, {compact} resumed from compact state (main replay "
+        f"every {meta['milestone_frames']}), over {len(invocations)} invocation(s) of "
+        f"`benchmarks/reproduce.py`{killed}. Of the finished runs, {compact} resumed from compact state (main replay "
         f"refilled, see docs/reproducing.md) and {forced} on other code (`--force-resume`)."
     )
 

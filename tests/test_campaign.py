@@ -384,6 +384,70 @@ def test_a_campaign_stops_at_a_milestone_and_a_fresh_clone_finishes_it(tmp_path)
     assert refused.returncode != 0 and "--frames: the campaign of cooperative_navigation under way" in refused.stderr
 
 
+def _reproduce_killed(tmp_path, *argv, when) -> dict:
+    """Starts ``reproduce.py`` (``_reproduce``'s options), SIGKILLs it and its sweep once ``when(stdout so far,
+    experiment.json or None)`` holds, as the end of a lease does; returns experiment.json as the kill left it."""
+    extra = [item for item in TINY if not item.startswith(("eval.interval_frames", "checkpoint.", "progress"))]
+    command = [sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), "cooperative_navigation",
+               "--results", str(tmp_path / "results"), "--outputs", str(tmp_path / "outputs"), *argv,
+               "--extra", *extra]  # fmt: skip
+    log = tmp_path / "killed.log"
+    path = tmp_path / "results" / "cooperative_navigation" / "experiment.json"
+    with log.open("w") as stdout:
+        process = subprocess.Popen(
+            command, stdout=stdout, stderr=subprocess.STDOUT, start_new_session=True,
+            env={**os.environ, "OMP_NUM_THREADS": "1"},
+        )  # fmt: skip
+        try:
+            deadline = time.time() + 300
+            while not when(log.read_text(), json.loads(path.read_text()) if path.exists() else None):
+                assert process.poll() is None and time.time() < deadline, log.read_text()[-3000:]
+                time.sleep(0.1)
+        finally:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    return json.loads(path.read_text())
+
+
+def test_an_invocation_killed_from_outside_stays_recorded_and_the_next_one_goes_on(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    # killed before its first sweep ends: it is recorded from its start, as a campaign under way
+    meta = _reproduce_killed(
+        tmp_path, "--seeds", "0", "--frames", "800", "--milestone", "400", when=lambda out, meta: meta is not None
+    )
+    (invocation,) = meta["invocations"]
+    assert invocation["stopped"].startswith("no end recorded: killed from outside")
+    assert (invocation["wall_seconds"], invocation["frames_before"], invocation["frames_after"]) == (0.0, 0, 0)
+    assert (meta["frames_per_run"], meta["milestone_frames"], meta["runs_planned"], meta["runs_finished"]) == (
+        800, 400, 2, 0
+    )  # fmt: skip
+    assert not (tmp_path / "results" / "cooperative_navigation" / "experiment.json.partial").exists()
+    status = _reproduce(tmp_path, "--status")  # its settings are the campaign's
+    assert "cooperative_navigation: frames done of 800 per run (milestones every 400)" in status
+    page = _results_page(tmp_path, tmp_path / "results")
+    assert "over 1 invocation(s) of `benchmarks/reproduce.py` (1 without a recorded end: killed from outside" in page
+
+
+@pytest.mark.slow
+def test_an_invocation_killed_after_a_sweep_keeps_that_sweep_and_its_speed(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("rliable")
+    # two sweeps per milestone (--parallel 2, two seeds): killed once the second has started
+    meta = _reproduce_killed(
+        tmp_path, "--seeds", "0,1", "--frames", "400", "--milestone", "400", "--parallel", "2",
+        when=lambda out, meta: out.count("\n$ ") + out.startswith("$ ") >= 2,
+    )  # fmt: skip
+    (invocation,) = meta["invocations"]
+    assert invocation["stopped"].startswith("no end recorded") and invocation["wall_seconds"] > 0
+    assert meta["seconds_per_frame"]["maddpg_and_pmic"] > 0  # the first sweep's speed, for the next invocation
+    assert sorted(meta["frames_done"].values()) == [0, 0, 400, 400]  # seed 0's runs finished their sweep
+    out = _reproduce(tmp_path)  # the next invocation finishes what is left
+    assert "stopped: every run finished" in out, out[-3000:]
+    meta = json.loads((tmp_path / "results" / "cooperative_navigation" / "experiment.json").read_text())
+    assert [item["stopped"][:15] for item in meta["invocations"]] == ["no end recorded", "every run finis"]
+    assert (meta["runs_planned"], meta["runs_finished"]) == (4, 4)
+
+
 def test_parallel_caps_the_runs_side_by_side_with_whole_seeds_per_sweep(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     pytest.importorskip("rliable")
