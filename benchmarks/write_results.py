@@ -250,7 +250,8 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
         lines += [
             "",
             f"A random policy, on each run's evaluation envs: mean return {base:.2f} over the "
-            f"{len(list(folder.glob('runs/*/summary.json')))} runs. Final return clearly above it (95% "
+            f"{len(list(folder.glob('runs/*/summary.json')))} runs{random_by_configuration(folder)}. "
+            f"Final return clearly above it (95% "
             f"interval entirely above): {', '.join(above) if above else 'none of the configurations'}.",
         ]
     lines += ["", f"![learning curves]({os.path.relpath(folder / 'curves.png', OUT.parent)})", ""]
@@ -755,6 +756,21 @@ def random_mean(folder: Path) -> float | None:
     values = [json.loads(path.read_text()).get("random_return") for path in sorted(folder.glob("runs/*/summary.json"))]
     values = [value for value in values if value is not None]
     return sum(values) / len(values) if values else None
+
+
+def random_by_configuration(folder: Path) -> str:
+    """Where an experiment's configurations measured different random-policy means, each one's, in
+    words (``""`` otherwise): each run draws its own random actions, after its own construction."""
+    means = {}
+    for config, members in collect(folder / "runs").items():
+        values = [run["summary"].get("random_return") for run in members]
+        values = [value for value in values if value is not None]
+        if values:
+            means[label(config)] = sum(values) / len(values)
+    if len({f"{value:.2f}" for value in means.values()}) <= 1:
+        return ""
+    each = ", ".join(f"{name} {value:.2f}" for name, value in means.items())
+    return f" (per configuration: {each}; each run draws its own random actions)"
 
 
 def budget_summary(names: list[str]) -> str:

@@ -180,7 +180,7 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     pp_sweep = results / "predator_prey" / "runs"  # where reproduce.py keeps the run data
     for seed in range(5):
         _fake_run(pp_sweep / str(seed), [f"seed={seed}", "pmic.enabled=False"], [0.0, 1.0], random_return=0.0)
-        _fake_run(pp_sweep / str(5 + seed), [f"seed={seed}", "pmic.enabled=True"], [0.0, 5.0], random_return=0.0)
+        _fake_run(pp_sweep / str(5 + seed), [f"seed={seed}", "pmic.enabled=True"], [0.0, 5.0], random_return=0.5)
         # PMIC's training logs: a bonus of -1 per step late in training (-2 early), 25-step episodes
         run = pp_sweep / str(5 + seed)
         (run / ".hydra" / "config.yaml").write_text(
@@ -211,6 +211,10 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     text = page.read_text()
     assert "each run 300 or 600 frames (the tables above), 3 min of wall time for 2 experiments " in text
     assert "entirely above the random policy's mean: MADDPG on predator_prey, PMIC-MADDPG on predator_prey. " in text
+    assert (
+        "mean return 0.25 over the 10 runs (per configuration: MADDPG 0.00, PMIC-MADDPG 0.50; each run draws "
+        "its own random actions). Final return clearly above it" in text
+    )
     assert "do not overlap: MADDPG vs PMIC-MADDPG on predator_prey." in text
     assert "No comparison is separated" not in text
     assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 | -0.90 | n/a | 0.80 |" in text  # last fifth of each CSV
@@ -276,6 +280,7 @@ def test_results_page_says_where_pmic_never_switched_on_and_learned_nothing(tmp_
     assert "its lowest return being 6, 0." in text
     assert "- **Nothing rescued**: every final evaluation episode of every PMIC-MADDPG run ended" in text
     assert "every MADDPG run" not in text
+    assert "mean return -1.00 over the 6 runs. Final" in text  # one random mean for both: no per-configuration list
     if folder == "wildlife_rescue_192k":
         assert "## Wildlife Rescue (the paper's Fig. 1c and 1e)\n\nNot yet run:" in text
         assert "## Wildlife Rescue: the 192k-frame sweep before the campaign" in text
