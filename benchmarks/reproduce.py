@@ -471,6 +471,15 @@ def main(argv: list[str] | None = None) -> None:
     )
     if args.status:
         print("\n".join(campaign.status()))
+        invocations = (meta or {}).get("invocations", [])
+        if invocations:
+            unended = sum(item.get("stopped") == NO_END_RECORDED for item in invocations)
+            last = invocations[-1]
+            print(
+                f"  {len(invocations)} invocation(s), {sum(item['wall_seconds'] for item in invocations) / 60:.1f} "
+                f"min recorded, {unended} without a recorded end (killed from outside, or running now); the last "
+                f"started {last['started']}: {last['stopped']}"
+            )
         return
     check_extra(args)
     if args.copy_only and not args.ongoing:

@@ -424,6 +424,7 @@ def test_an_invocation_killed_from_outside_stays_recorded_and_the_next_one_goes_
     assert not (tmp_path / "results" / "cooperative_navigation" / "experiment.json.partial").exists()
     status = _reproduce(tmp_path, "--status")  # its settings are the campaign's
     assert "cooperative_navigation: frames done of 800 per run (milestones every 400)" in status
+    assert "1 invocation(s), 0.0 min recorded, 1 without a recorded end (killed from outside, or running now)" in status
     page = _results_page(tmp_path, tmp_path / "results")
     assert "over 1 invocation(s) of `benchmarks/reproduce.py` (1 without a recorded end: killed from outside" in page
 
