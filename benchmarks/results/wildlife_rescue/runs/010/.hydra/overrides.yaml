@@ -1,0 +1,8 @@
+- seed=0
+- pmic.beta=0
+- env=wildlife_rescue
+- total_frames=1000000
+- eval.interval_frames=100000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
