@@ -142,7 +142,7 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     """A second measure beside the final evaluation, for campaigns (``milestone_frames`` in
     ``experiment.json``): each run's mean over its evaluations in the last fifth of its frames,
     then the mean over seeds with a 95 % percentile-bootstrap interval (fixed seed), and
-    whether PMIC-MADDPG's and MADDPG's intervals overlap. It was added after the first
+    whether PMIC-MADDPG's interval overlaps each other configuration's. It was added after the first
     campaign's final evaluations had been seen, and is labelled so on the page."""
     if "milestone_frames" not in meta or not (folder / "runs").is_dir():
         return []
@@ -172,10 +172,15 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
         *rows,
         "",
     ]
-    pmic, maddpg = intervals.get("pmic.enabled=True"), intervals.get("pmic.enabled=False")
-    if pmic and maddpg:
-        apart = pmic[0] > maddpg[1] or maddpg[0] > pmic[1]
-        lines += [f"On this measure the two intervals {'do not overlap' if apart else 'overlap'}.", ""]
+    pmic = intervals.get("pmic.enabled=True")
+    others = [configuration for configuration in intervals if configuration != "pmic.enabled=True"]
+    if pmic and others:
+        clauses = []
+        for other in others:
+            low, high = intervals[other]
+            apart = pmic[0] > high or low > pmic[1]
+            clauses.append(f"PMIC-MADDPG's and {label(other)}'s intervals {'do not overlap' if apart else 'overlap'}")
+        lines += [f"On this measure {'; '.join(clauses)}.", ""]
     return lines
 
 

@@ -316,7 +316,7 @@ def test_a_finished_campaign_also_tables_the_mean_of_its_last_fifth_of_evaluatio
     assert "evaluations from 800 frames on (the last fifth)" in section
     assert "| MADDPG | 5 | 3 | 2.00 [2.00, 2.00] |" in section  # every run's mean of 1, 2, 3
     assert "| PMIC-MADDPG | 5 | 3 | 7.00 [" in section  # the mean of 5..9, not the earlier 9s
-    assert "On this measure the two intervals do not overlap." in section
+    assert "On this measure PMIC-MADDPG's and MADDPG's intervals do not overlap." in section
 
 
 @pytest.mark.parametrize("folder", ["wildlife_rescue", "wildlife_rescue_192k"])
