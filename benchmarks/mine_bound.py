@@ -1,14 +1,20 @@
-"""MINE's all-pairs JSD step at the paper's batch: where its time goes, eager and with torch.compile.
+"""MINE's all-pairs JSD step at the paper's batch: the plain, compiled and fused paths side by side.
 
     python benchmarks/mine_bound.py                 # B = 1024, predator-prey 3's sizes, 2 threads
     python benchmarks/mine_bound.py --batch 256 --threads 1
 
-Times one MINE training step on a batch (critic terms, the bound with every other sample
-a marginal sample, backward) and its parts: the encoders and the ``[B, B]`` critic matrix
-(``critic_terms``), the bound's forward (softplus over the matrix and the row means), and
-the backward. The variants alternate in rounds (median over rounds), and the compiled
-bound (``torch.compile(jsd_per_sample)``, inductor's fused CPU kernels) is checked against
-the eager one first.
+Times, per variant, one MINE training step on a batch (the forward to the per-sample bound
+with every other sample a marginal sample, its mean, the backward) and the bonus' forward
+(the same bound under ``torch.inference_mode``, as the reward transform computes it):
+
+* ``plain``: ``MINE(fused=False)``, tensor operations on the ``[B, B]`` critic matrix;
+* ``plain, compiled bound``: the same with ``torch.compile(jsd_per_sample)`` (inductor's
+  fused CPU kernels), checked against the eager bound first;
+* ``fused, softplus``: ``MINE(row_sums="softplus")``, one autograd node over all pairs;
+* ``fused, sigmoid_products``: ``MINE()``, the package default (``torchrl_pmic.all_pairs``).
+
+The four share their weights; the variants alternate in rounds (median over rounds), and
+the largest difference of each one's bound to the plain one's is printed.
 """
 
 from __future__ import annotations
@@ -33,51 +39,72 @@ def main() -> None:
     args = parser.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(args.threads)
-    mine = MINE(args.state_dim, args.action_dim)
+    mines = {
+        "plain": MINE(args.state_dim, args.action_dim, fused=False),
+        "fused, softplus": MINE(args.state_dim, args.action_dim, row_sums="softplus"),
+        "fused, sigmoid_products": MINE(args.state_dim, args.action_dim, row_sums="sigmoid_products"),
+    }
+    for mine in mines.values():
+        mine.load_state_dict(mines["plain"].state_dict())
     state, action = torch.randn(args.batch, args.state_dim), torch.randn(args.batch, args.action_dim)
     compiled = torch.compile(jsd_per_sample, dynamic=False)
 
-    def step(bound, parts=None):
-        clock = time.perf_counter()
-        joint, marginal = mine.critic_terms(state, action)
-        terms = time.perf_counter()
-        loss = -bound(joint, marginal, exclude_diagonal=True).mean()
-        forward = time.perf_counter()
-        loss.backward()
-        mine.zero_grad(set_to_none=True)
-        if parts is not None:
-            parts["critic terms"].append(terms - clock)
-            parts["bound forward"].append(forward - terms)
-            parts["backward"].append(time.perf_counter() - forward)
+    def compiled_bound(state, action):
+        joint, marginal = mines["plain"].critic_terms(state, action)
+        return compiled(joint, marginal, exclude_diagonal=True)
 
+    variants = {
+        "plain": mines["plain"],
+        "plain, compiled bound": compiled_bound,
+        "fused, softplus": mines["fused, softplus"],
+        "fused, sigmoid_products": mines["fused, sigmoid_products"],
+    }
     start = time.perf_counter()
     with torch.no_grad():
-        joint, marginal = mine.critic_terms(state, action)
-        eager = jsd_per_sample(joint, marginal, exclude_diagonal=True)
-        difference = float((compiled(joint, marginal, exclude_diagonal=True) - eager).abs().max())
-    print(
-        f"torch.compile of the bound: {time.perf_counter() - start:.1f} s; largest difference to eager {difference:.2e}"
-    )
-    variants = {"eager": jsd_per_sample, "compiled bound": compiled}
+        reference = mines["plain"](state, action)
+        difference = {name: float((bound(state, action) - reference).abs().max()) for name, bound in variants.items()}
+    print(f"torch.compile of the bound and the first calls: {time.perf_counter() - start:.1f} s")
+
+    def step(bound, parts=None):
+        clock = time.perf_counter()
+        loss = -bound(state, action).mean()
+        forward = time.perf_counter()
+        loss.backward()
+        mines["plain"].zero_grad(set_to_none=True)
+        for mine in mines.values():
+            mine.zero_grad(set_to_none=True)
+        backward = time.perf_counter()
+        with torch.inference_mode():
+            bound(state, action)
+        if parts is not None:
+            parts["step forward"].append(forward - clock)
+            parts["step backward"].append(backward - forward)
+            parts["bonus forward"].append(time.perf_counter() - backward)
+
     for bound in variants.values():  # warm-up
         for _ in range(3):
             step(bound)
-    parts = {name: {"critic terms": [], "bound forward": [], "backward": []} for name in variants}
+    parts = {name: {"step forward": [], "step backward": [], "bonus forward": []} for name in variants}
     for _ in range(args.rounds):
         for name, bound in variants.items():
             for _ in range(args.steps):
                 step(bound, parts[name])
     print(
-        f"MINE step, B={args.batch}, state {args.state_dim}, action {args.action_dim}, {args.threads} threads, "
-        f"median ms over {args.rounds} rounds of {args.steps} steps"
+        f"MINE step and bonus, B={args.batch}, state {args.state_dim}, action {args.action_dim}, "
+        f"{args.threads} threads, median ms over {args.rounds} rounds of {args.steps} steps"
     )
-    print(f"    {'variant':<16}" + "".join(f"{part:>15}" for part in next(iter(parts.values()))) + f"{'total':>10}")
+    print(
+        f"    {'variant':<25}"
+        + "".join(f"{part:>15}" for part in next(iter(parts.values())))
+        + f"{'step':>9}{'total':>9}{'max |diff| to plain':>22}"
+    )
     for name, timings in parts.items():
         medians = {part: 1e3 * statistics.median(values) for part, values in timings.items()}
+        step_ms = medians["step forward"] + medians["step backward"]
         print(
-            f"    {name:<16}"
+            f"    {name:<25}"
             + "".join(f"{value:>15.2f}" for value in medians.values())
-            + f"{sum(medians.values()):>10.2f}"
+            + f"{step_ms:>9.2f}{sum(medians.values()):>9.2f}{difference[name]:>22.2e}"
         )
 
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from tensordict import TensorDict
 from torch.nn import functional as F
 
-from torchrl_pmic.all_pairs import jsd_all_pairs, softplus_row_sums
+from torchrl_pmic.all_pairs import ROW_SUMS, jsd_all_pairs, softplus_row_sums
 from torchrl_pmic.estimators import MINE, jsd_per_sample
 from torchrl_pmic.objectives import MINELoss
 
@@ -24,12 +26,13 @@ def _plain(state, action):
     return jsd_per_sample(scores.diagonal(), scores, exclude_diagonal=True)
 
 
-@pytest.mark.parametrize("batch", [2, 7, 1024])
+@pytest.mark.parametrize("row_sums", ROW_SUMS)
+@pytest.mark.parametrize("batch", [2, 7, 1000, 1024])  # 1000: 15 blocks of 64 and 40 left over
 @pytest.mark.parametrize("scale", [0.1, 1.0, 4.0])  # scores of std ~0.1, ~8, ~130: softplus' linear tail too
-def test_values_and_gradients_match_the_plain_path(batch, scale):
+def test_values_and_gradients_match_the_plain_path(batch, scale, row_sums):
     state, action = _embeddings(batch, 64, scale, dtype=torch.float64)
     weights = torch.randn(batch, dtype=torch.float64)  # a loss that weighs the samples unequally
-    fused = jsd_all_pairs(state, action)
+    fused = jsd_all_pairs(state, action, row_sums=row_sums)
     fused_grads = torch.autograd.grad((weights * fused).sum(), (state, action))
     plain = _plain(state, action)
     plain_grads = torch.autograd.grad((weights * plain).sum(), (state, action))
@@ -39,15 +42,59 @@ def test_values_and_gradients_match_the_plain_path(batch, scale):
         torch.testing.assert_close(got, expected, rtol=1e-6, atol=1e-8)
 
 
-def test_float32_at_the_training_batch_matches_within_float_tolerance():
+@pytest.mark.parametrize("row_sums", ROW_SUMS)
+def test_float32_at_the_training_batch_matches_within_float_tolerance(row_sums):
     state, action = _embeddings(1024, 64, 1.0)
-    fused = jsd_all_pairs(state, action)
+    fused = jsd_all_pairs(state, action, row_sums=row_sums)
     fused_grads = torch.autograd.grad(fused.mean(), (state, action))
     plain = _plain(state, action)
     plain_grads = torch.autograd.grad(plain.mean(), (state, action))
     torch.testing.assert_close(fused, plain, rtol=1e-5, atol=1e-4)
     for got, expected in zip(fused_grads, plain_grads):
         torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-7)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("scale", [0.3, 1.0, 4.0])
+def test_sigmoid_products_sum_as_exactly_as_softplus_and_give_the_same_gradient(scale, dtype):
+    state, action = _embeddings(1000, 64, scale, dtype=dtype)
+    weights = torch.randn(1000, dtype=dtype)
+    reference = F.softplus(state.detach().double() @ action.detach().double().T).sum(-1)
+    sums, grads = {}, {}
+    for row_sums in ROW_SUMS:
+        sums[row_sums] = softplus_row_sums(state, action, row_sums=row_sums)
+        grads[row_sums] = torch.autograd.grad((weights * sums[row_sums]).sum(), (state, action))
+    errors = {name: ((value.double() - reference).abs() / reference).max().item() for name, value in sums.items()}
+    # float32: both within a few roundings of the float64 sum (measured ~2e-7 each); float64: torch's
+    # softplus is exactly linear above 20, the products are not, hence the difference of ~e^-20 there
+    assert errors["sigmoid_products"] < (1e-6 if dtype == torch.float32 else 1e-10), errors
+    assert errors["sigmoid_products"] < 2 * errors["softplus"] + (0 if dtype == torch.float32 else 1e-10), errors
+    for got, expected in zip(grads["sigmoid_products"], grads["softplus"]):
+        assert torch.equal(got, expected)  # the backward's sigmoid(T) is computed alike
+
+
+def test_sigmoid_products_of_entries_far_below_zero_lose_only_float_rounding_near_one():
+    state = torch.full((4, 1), -1.0)
+    action = torch.full((4, 1), 30.0)  # T = -30 everywhere: softplus(T) = e^-30 ~ 9e-14 per entry
+    sums = softplus_row_sums(state, action)
+    # each sigmoid(30) rounds to 1 in float32: the sum's absolute error is at most float32's spacing near 1 per entry
+    assert (sums - F.softplus(state @ action.T).sum(-1)).abs().max() <= 4 * torch.finfo(torch.float32).eps
+    assert torch.equal(sums, softplus_row_sums(state, action).detach())
+
+
+def test_sigmoid_products_do_not_underflow_in_float16():
+    # T = 0: every factor is sigmoid(0) = 1/2, and 64 of them multiply to 2^-64, zero in float16
+    state, action = torch.zeros(300, 4, dtype=torch.float16), torch.ones(300, 4, dtype=torch.float16)
+    sums = softplus_row_sums(state, action)
+    assert sums.dtype == torch.float16
+    torch.testing.assert_close(sums.float(), torch.full((300,), 300 * math.log(2.0)), rtol=1e-3, atol=0)
+
+
+def test_row_sums_must_be_a_known_way():
+    with pytest.raises(ValueError, match=r"`row_sums` must be one of \('sigmoid_products', 'softplus'\), got 'exp'"):
+        softplus_row_sums(torch.zeros(4, 3), torch.zeros(4, 3), row_sums="exp")
+    with pytest.raises(ValueError, match="`row_sums` must be one of"):
+        MINE(4, 2, row_sums="log1p")
 
 
 def test_row_sums_include_the_diagonal_and_only_one_input_may_need_a_gradient():

@@ -139,6 +139,25 @@ def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint(tmp_pat
         check_config(cfg)
 
 
+@pytest.mark.parametrize("row_sums", ["sigmoid_products", "softplus"])
+def test_mine_options_reach_the_estimator_and_a_wrong_way_is_refused(row_sums):
+    pytest.importorskip("vmas")
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.envs import make_env
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config
+    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+
+    cfg = OmegaConf.structured(MADDPGExperimentConfig)
+    cfg.pmic.mine.row_sums, cfg.pmic.mine.fused = row_sums, False
+    check_config(cfg)
+    _, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg)
+    assert (pmic.transform.mine.row_sums, pmic.transform.mine.fused) == (row_sums, False)
+    cfg.pmic.mine.row_sums = "log1p"
+    with pytest.raises(ValueError, match="pmic.mine.row_sums must be sigmoid_products or softplus, got 'log1p'"):
+        check_config(cfg)
+
+
 @pytest.mark.parametrize("discrete", [False, True])  # CLUB, or QMIX's CategoricalCLUB
 def test_pmic_estimators_and_their_optimiser_are_on_the_configured_device(monkeypatch, discrete):
     # only a CPU here: the test checks that the parts are moved to cfg.device, and where they end up

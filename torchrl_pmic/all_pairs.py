@@ -8,10 +8,28 @@ gradient for the diagonal and adds the two. :func:`softplus_row_sums` computes t
 row sums in one autograd node: its forward keeps only ``sigmoid(T)`` (the derivative of
 softplus), and its backward is two matrix products,
 ``dL/de = g * (sigmoid(T) @ f)`` and ``dL/df = sigmoid(T)^T @ (g * e)``.
-The results equal the plain path's up to floating-point reassociation, and the gradient
-above ``T = 20``, where torch's softplus turns exactly linear (slope 1, here
-``sigmoid(T) = 1 - O(e^-20)``) (``tests/test_all_pairs.py``); at ``B = 1024`` on a CPU the step costs about half as much
-(``benchmarks/mine_bound.py``).
+
+Its forward has two ways to the row sums (``row_sums``):
+
+* ``"sigmoid_products"`` (default): ``softplus(x) = relu(x) - log sigmoid(|x|)``, and the
+  logarithms of each row are taken of products of 64 factors at a time,
+  ``sum_j log sigmoid(|T_ij|) = sum_blocks log prod_j sigmoid(|T_ij|)``. Each factor lies
+  in ``[1/2, 1)``, so a block's product stays above ``2^-64``, far from float32's
+  underflow. On a CPU torch's sigmoid costs about a third of its softplus (its log1p and
+  exp), and one logarithm per 64 entries is nearly free: at ``B = 1024`` MINE's forward,
+  encoders included, takes about 75 % of the time of the softplus one
+  (``benchmarks/mine_bound.py``). The values differ from softplus' by floating-point
+  reassociation, plus float32's rounding of each ``sigmoid(|T|)`` near 1 (at most about
+  ``6e-8`` per entry, absolute): a row whose entries all lie far below 0 sums to about 0
+  rather than to its tiny true value.
+* ``"softplus"``: torch's softplus over the matrix, then the sum.
+
+Both keep the same ``sigmoid(T)``, so their gradients are identical. The results equal the
+plain path's up to floating-point reassociation, and the gradient above ``T = 20``, where
+torch's softplus turns exactly linear (slope 1, here ``sigmoid(T) = 1 - O(e^-20)``)
+(``tests/test_all_pairs.py``). At ``B = 1024`` on this project's 2-core CPU, a MINE step
+(forward and backward) and the bonus' forward take about 8.8 ms against 10.4 with softplus
+and 10.9 on the plain path (``benchmarks/results/mine-bound.txt``).
 """
 
 from __future__ import annotations
@@ -23,18 +41,53 @@ from torch import Tensor
 from torch.autograd.function import once_differentiable
 from torch.nn import functional as F
 
-__all__ = ["jsd_all_pairs", "softplus_row_sums"]
+__all__ = ["ROW_SUMS", "jsd_all_pairs", "softplus_row_sums"]
 
 _LOG2 = math.log(2.0)
+
+#: the forward's ways to ``sum_j softplus(T_ij)``: see the module's docstring
+ROW_SUMS = ("sigmoid_products", "softplus")
+
+_BLOCK = 64  # factors in [1/2, 1) per product: at least 2^-64, far above float32's smallest normal
+
+
+def _block_size(dtype: torch.dtype) -> int:
+    """64, or fewer where the dtype's smallest normal number is above ``2^-64`` (float16)."""
+    return max(1, min(_BLOCK, int(-math.log2(torch.finfo(dtype).tiny)) // 2))
+
+
+def _minus_log_sigmoid_row_sums(magnitude_sigmoid: Tensor) -> Tensor:
+    """``-sum_j log h_ij`` for ``h`` in ``[1/2, 1)``, one logarithm per block of factors."""
+    rows, columns = magnitude_sigmoid.shape
+    block = _block_size(magnitude_sigmoid.dtype)
+    whole = columns - columns % block
+    logs = magnitude_sigmoid[:, :whole].reshape(rows, whole // block, block).prod(-1).log_().sum(-1)
+    if whole < columns:
+        logs = logs + magnitude_sigmoid[:, whole:].log().sum(-1)
+    return logs.neg_()
+
+
+def _row_sums_and_slope(scores: Tensor, row_sums: str, keep_slope: bool) -> tuple[Tensor, Tensor | None]:
+    """``sum_j softplus(scores_ij)`` and, where ``keep_slope``, ``sigmoid(scores)``; overwrites ``scores``."""
+    if row_sums == "softplus":
+        sums = F.softplus(scores).sum(-1)
+        return sums, (scores.sigmoid_() if keep_slope else None)  # in place: one [B, B] buffer
+    sums = scores.clamp_min(0).sum(-1)
+    if not keep_slope:
+        return sums + _minus_log_sigmoid_row_sums(scores.abs_().sigmoid_()), None
+    slope = scores.sigmoid_()
+    magnitude_sigmoid = torch.rsub(slope, 1)  # sigmoid(|x|) = max(sigmoid(x), 1 - sigmoid(x))
+    torch.maximum(magnitude_sigmoid, slope, out=magnitude_sigmoid)
+    return sums + _minus_log_sigmoid_row_sums(magnitude_sigmoid), slope
 
 
 class _SoftplusRowSums(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, state_embed: Tensor, action_embed: Tensor) -> Tensor:
-        scores = state_embed @ action_embed.T
-        sums = F.softplus(scores).sum(-1)
-        if any(ctx.needs_input_grad):
-            ctx.save_for_backward(state_embed, action_embed, scores.sigmoid_())  # in place: one [B, B] buffer
+    def forward(ctx, state_embed: Tensor, action_embed: Tensor, row_sums: str) -> Tensor:
+        keep_slope = any(ctx.needs_input_grad[:2])
+        sums, slope = _row_sums_and_slope(state_embed @ action_embed.T, row_sums, keep_slope)
+        if keep_slope:
+            ctx.save_for_backward(state_embed, action_embed, slope)
         return sums
 
     @staticmethod
@@ -55,10 +108,10 @@ def _row_sums_backward(ctx, grad: Tensor):
         grad_state = grad.unsqueeze(-1) * (slope @ action_embed)
     if ctx.needs_input_grad[1]:
         grad_action = slope.T @ (grad.unsqueeze(-1) * state_embed)
-    return grad_state, grad_action
+    return grad_state, grad_action, None
 
 
-def softplus_row_sums(state_embed: Tensor, action_embed: Tensor) -> Tensor:
+def softplus_row_sums(state_embed: Tensor, action_embed: Tensor, *, row_sums: str = "sigmoid_products") -> Tensor:
     """``sum_j softplus(<e_i, f_j>)`` for every row ``i``, the diagonal included: shape ``[B]``.
 
     Differentiable once (a double backward raises). Under autocast the inputs are cast to
@@ -68,13 +121,23 @@ def softplus_row_sums(state_embed: Tensor, action_embed: Tensor) -> Tensor:
         state_embed (Tensor): ``[B, D]`` embeddings ``e_i``.
         action_embed (Tensor): ``[B, D]`` embeddings ``f_j``.
 
+    Keyword Args:
+        row_sums (str, optional): how the forward sums, one of :data:`ROW_SUMS`:
+            ``"sigmoid_products"`` (``relu(T) - log sigmoid(|T|)``, one logarithm per 64
+            entries) or ``"softplus"`` (torch's softplus, then the sum); the same values up
+            to floating-point reassociation (the module's docstring) and the same gradient.
+            Defaults to ``"sigmoid_products"``.
+
     Examples:
         >>> import torch
         >>> from torch.nn import functional as F
         >>> e, f = torch.randn(5, 3), torch.randn(5, 3)
         >>> torch.allclose(softplus_row_sums(e, f), F.softplus(e @ f.T).sum(-1))
         True
+        >>> torch.allclose(softplus_row_sums(e, f, row_sums="softplus"), F.softplus(e @ f.T).sum(-1))
+        True
     """
+    _check_row_sums(row_sums)
     if state_embed.ndim != 2 or state_embed.shape != action_embed.shape:
         raise ValueError(
             "`state_embed` and `action_embed` must both be [B, D], got "
@@ -86,11 +149,16 @@ def softplus_row_sums(state_embed: Tensor, action_embed: Tensor) -> Tensor:
         # mismatch there): both run on float32 (or wider) inputs with autocast off, the casts differentiable
         dtype = torch.promote_types(torch.promote_types(state_embed.dtype, action_embed.dtype), torch.float32)
         with torch.autocast(device_type, enabled=False):
-            return _SoftplusRowSums.apply(state_embed.to(dtype), action_embed.to(dtype))
-    return _SoftplusRowSums.apply(state_embed, action_embed)
+            return _SoftplusRowSums.apply(state_embed.to(dtype), action_embed.to(dtype), row_sums)
+    return _SoftplusRowSums.apply(state_embed, action_embed, row_sums)
 
 
-def jsd_all_pairs(state_embed: Tensor, action_embed: Tensor) -> Tensor:
+def _check_row_sums(row_sums: str) -> None:
+    if row_sums not in ROW_SUMS:
+        raise ValueError(f"`row_sums` must be one of {ROW_SUMS}, got {row_sums!r}.")
+
+
+def jsd_all_pairs(state_embed: Tensor, action_embed: Tensor, *, row_sums: str = "sigmoid_products") -> Tensor:
     """Per-sample Jensen-Shannon bound with every other sample a marginal sample: shape ``[B]``.
 
     ``v_i = 2 log 2 - softplus(-T_ii) - mean_{j != i} softplus(T_ij)`` with
@@ -100,6 +168,10 @@ def jsd_all_pairs(state_embed: Tensor, action_embed: Tensor) -> Tensor:
     Args:
         state_embed (Tensor): ``[B, D]`` state embeddings, ``B >= 2``.
         action_embed (Tensor): ``[B, D]`` action embeddings.
+
+    Keyword Args:
+        row_sums (str, optional): the forward's way to the row sums, passed to
+            :func:`softplus_row_sums`. Defaults to ``"sigmoid_products"``.
 
     Examples:
         >>> import torch
@@ -113,5 +185,5 @@ def jsd_all_pairs(state_embed: Tensor, action_embed: Tensor) -> Tensor:
     if batch < 2:
         raise ValueError(f"jsd_all_pairs needs at least 2 samples (B >= 2), got B={batch}.")
     joint = (state_embed * action_embed).sum(-1)
-    others = softplus_row_sums(state_embed, action_embed) - F.softplus(joint)
+    others = softplus_row_sums(state_embed, action_embed, row_sums=row_sums) - F.softplus(joint)
     return 2 * _LOG2 - F.softplus(-joint) - others / (batch - 1)

@@ -22,7 +22,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from torchrl_pmic.all_pairs import jsd_all_pairs
+from torchrl_pmic.all_pairs import ROW_SUMS, jsd_all_pairs
 
 __all__ = [
     "MINE",
@@ -244,6 +244,12 @@ class MINE(nn.Module):
             a graph over the ``[B, B]`` critic matrix (about half the time of a training
             step at ``B = 1024`` on a CPU). ``False``: plain tensor operations on
             :meth:`critic_terms`. Defaults to ``True``.
+        row_sums (str, optional): with ``fused``, how the forward sums
+            ``softplus(T)`` over each row: ``"sigmoid_products"`` (``relu(T) - log
+            sigmoid(|T|)``, one logarithm per 64 entries: on a CPU at ``B = 1024`` the
+            forward in about 75 % of softplus' time) or ``"softplus"``; the same values
+            up to floating-point reassociation and the same gradients
+            (:mod:`torchrl_pmic.all_pairs`). Defaults to ``"sigmoid_products"``.
 
     Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
     ``[*batch, action_dim]``; the batch must hold at least 2 samples. The forward
@@ -276,6 +282,7 @@ class MINE(nn.Module):
         activate_embeddings: bool = True,
         marginals: int | None = None,
         fused: bool = True,
+        row_sums: str = "sigmoid_products",
     ):
         super().__init__()
         if bound not in self.bounds:
@@ -289,6 +296,9 @@ class MINE(nn.Module):
         if not isinstance(fused, bool):
             raise TypeError(f"`fused` must be a bool, got {type(fused).__name__}.")
         self.fused = fused
+        if row_sums not in ROW_SUMS:
+            raise ValueError(f"`row_sums` must be one of {ROW_SUMS}, got {row_sums!r}.")
+        self.row_sums = row_sums
         self.activate_embeddings = bool(activate_embeddings)
         activate = self.activate_embeddings
         self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation, activate_output=activate)
@@ -353,7 +363,7 @@ class MINE(nn.Module):
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
         if self.fused and self.bound == "jsd" and self.marginals is None:
-            return jsd_all_pairs(*self._embed(state, action)).reshape(state.shape[:-1])
+            return jsd_all_pairs(*self._embed(state, action), row_sums=self.row_sums).reshape(state.shape[:-1])
         return self.per_sample(*self.critic_terms(state, action)).reshape(state.shape[:-1])
 
 

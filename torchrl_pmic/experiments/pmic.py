@@ -91,6 +91,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         activate_embeddings=pmic.mine.activate_embeddings,
         marginals=pmic.mine.marginals,
         fused=pmic.mine.fused,
+        row_sums=pmic.mine.row_sums,
     )
     if pmic.dual_buffer:
         replay = DualProgressiveReplayBuffer(
