@@ -131,6 +131,7 @@ class ModelConfig(Node):
     depth: int = 2
     cells: Optional[list[int]] = None  # per-layer sizes, e.g. [200, 100]; overrides hidden and depth
     activation: str = "relu"  # relu | tanh
+    fast_tanh: bool = True  # with tanh, on the CPU as 2 sigmoid(2x) - 1 (torchrl_pmic.activations); false: nn.Tanh
 
     AT_LEAST_ONE = ("hidden", "depth")
     CHOICES = {"activation": ("relu", "tanh")}

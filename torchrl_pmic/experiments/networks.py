@@ -7,6 +7,8 @@ from collections.abc import Iterable
 import torch
 from torch import nn
 
+from torchrl_pmic.activations import FastTanh
+
 __all__ = ["ACTIVATIONS", "adam", "mlp_kwargs"]
 
 #: ``model.activation`` -> the hidden layers' activation
@@ -15,7 +17,8 @@ ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh}
 
 def mlp_kwargs(model_cfg, device) -> dict:
     """``MultiAgentMLP``'s layer arguments from the ``model`` node: ``model.cells`` when set,
-    else ``model.depth`` layers of ``model.hidden`` units, with ``model.activation``.
+    else ``model.depth`` layers of ``model.hidden`` units, with ``model.activation``
+    (``tanh`` is :class:`~torchrl_pmic.activations.FastTanh` unless ``model.fast_tanh=false``).
 
     Examples:
         >>> from omegaconf import OmegaConf
@@ -25,7 +28,10 @@ def mlp_kwargs(model_cfg, device) -> dict:
         ([200, 100], 'ReLU')
     """
     cells = list(model_cfg.cells) if model_cfg.cells else [model_cfg.hidden] * model_cfg.depth
-    return dict(num_cells=cells, activation_class=ACTIVATIONS[model_cfg.activation], device=device)
+    activation = ACTIVATIONS[model_cfg.activation]
+    if activation is nn.Tanh and model_cfg.fast_tanh:
+        activation = FastTanh
+    return dict(num_cells=cells, activation_class=activation, device=device)
 
 
 def adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
