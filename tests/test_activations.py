@@ -43,15 +43,18 @@ def test_integer_input_falls_back_to_torch_tanh():
     assert torch.equal(fast_tanh(x), torch.tanh(x))
 
 
-def test_a_network_with_fast_tanh_matches_one_with_nn_tanh_on_a_fixed_batch():
+@pytest.mark.parametrize(
+    ("centralized", "share_params"), [(True, True), (False, False)]
+)  # a critic; per-agent actors, which MultiAgentMLP runs under torch.vmap
+def test_a_network_with_fast_tanh_matches_one_with_nn_tanh_on_a_fixed_batch(centralized, share_params):
     torch.manual_seed(0)
     nets = {
         activation: MultiAgentMLP(
             n_agent_inputs=18,
             n_agent_outputs=2,
             n_agents=3,
-            centralized=True,
-            share_params=True,
+            centralized=centralized,
+            share_params=share_params,
             depth=2,
             num_cells=256,
             activation_class=activation,

@@ -19,11 +19,17 @@ __all__ = ["FastTanh", "fast_tanh"]
 
 
 class _SigmoidTanh(torch.autograd.Function):
+    # forward and setup_context apart, with vmap's rule generated: MultiAgentMLP(share_params=False)
+    # runs its agents' networks under torch.vmap
+    generate_vmap_rule = True
+
     @staticmethod
-    def forward(ctx, x: Tensor) -> Tensor:
-        out = x.mul(2).sigmoid_().mul_(2).sub_(1)
-        ctx.save_for_backward(out)
-        return out
+    def forward(x: Tensor) -> Tensor:
+        return x.mul(2).sigmoid_().mul_(2).sub_(1)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output) -> None:
+        ctx.save_for_backward(output)
 
     @staticmethod
     def backward(ctx, grad: Tensor) -> Tensor:
