@@ -65,7 +65,8 @@ class Variant:
     PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
     for every other sample), ``estimator_keys`` (whether D+ and D- keep only the
     state and action entries), ``one_step`` (the example's one fused estimator step) and
-    ``fused`` (``pmic.mine.fused``, default true). Everything else is the example's default config
+    ``fused`` (``pmic.mine.fused``, default true) and ``row_sums`` (``pmic.mine.row_sums``, default
+    ``sigmoid_products``). Everything else is the example's default config
     (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
     """
 
@@ -81,6 +82,7 @@ class Variant:
         if self.pmic:
             cfg.pmic.mine.marginals = pmic["marginals"]
             cfg.pmic.mine.fused = pmic.get("fused", True)
+            cfg.pmic.mine.row_sums = pmic.get("row_sums", "sigmoid_products")
         self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)
@@ -195,6 +197,13 @@ def main():
         "pmic-example": Variant(
             {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed, args.env
         ),
+        # the same with the fused forward's former softplus (pmic.mine.row_sums=softplus)
+        "pmic-softplus": Variant(
+            {"marginals": None, "estimator_keys": True, "one_step": True, "row_sums": "softplus"},
+            args.num_envs,
+            args.seed,
+            args.env,
+        ),
         # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
         "pmic-unfused": Variant(
             {"marginals": None, "estimator_keys": True, "one_step": True, "fused": False},
@@ -233,6 +242,7 @@ def main():
         "pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action) "
         "and its estimator step (one DualMILoss call, one fused Adam step)"
     )
+    print("pmic-softplus: pmic-example with pmic.mine.row_sums=softplus (the fused forward's softplus over [B, B])")
     print("pmic-unfused: pmic-example with pmic.mine.fused=false (MINE's bound through plain tensor operations)")
     print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("(a) seconds per 1000 frames")
@@ -245,16 +255,16 @@ def main():
     print("    (paper, HalfCheetah 6x1: 30.96 s / 24.43 s = 1.27x; target <= 1.10x)")
     print("(b) per update (ms), mean over the timed run")
     rows = sorted({row for timer in timers.values() for row in timer.seconds})
-    print(f"    {'section':<28}" + "".join(f"{name:>13}" for name in variants))
+    print(f"    {'section':<28}" + "".join(f"{name:>14}" for name in variants))
     for row in rows:
         cells = []
         for name in variants:
             updates = timers[name].counts["maddpg update"]
             seconds = timers[name].seconds.get(row)
-            cells.append(f"{1000 * seconds / updates:13.2f}" if seconds is not None else f"{'-':>13}")
+            cells.append(f"{1000 * seconds / updates:14.2f}" if seconds is not None else f"{'-':>14}")
         print(f"    {row:<28}" + "".join(cells))
     base = timers["maddpg"]
-    for name in ("pmic", "pmic-example", "pmic-unfused", "pmic-fast"):
+    for name in ("pmic", "pmic-example", "pmic-softplus", "pmic-unfused", "pmic-fast"):
         timer, updates = timers[name], timers[name].counts["maddpg update"]
         routing = (
             timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]

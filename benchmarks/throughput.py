@@ -55,10 +55,14 @@ reported, with the ratios of each repeat alone.
     python benchmarks/throughput.py --skip-ours            # TorchRL's script only
     python benchmarks/throughput.py --frames-per-batch 2048 --minibatch 1024 --epochs 1 \\
         --iters-a 1 --iters-b 2                            # a quick smoke run
+    python benchmarks/throughput.py --repeats 5 --reference-override model.fast_tanh=false \
+        --reference-override pmic.mine.row_sums=softplus   # also ours on the paths the speed-ups replace
 
 Prints the settings and the frames/s of each variant, plus three ratios:
 ``ours(pmic off) / torchrl`` (target >= 1.3), ``ours(pmic on) / torchrl`` (target >= 1.0)
-and ``time ratio pmic on / off``. Our runs keep glibc's freed memory as the examples do
+and ``time ratio pmic on / off``; with ``--reference-override`` also the same two ratios for
+ours with those overrides (variants ``off-ref`` and ``on-ref``, in the same rotation) and the
+paired ratios of each speed-up. Our runs keep glibc's freed memory as the examples do
 (``keep_freed_memory=true``; ``--ours-override keep_freed_memory=false`` turns it off);
 ``--torchrl-keep-freed-memory`` gives TorchRL's script the same through ``GLIBC_TUNABLES``.
 The same lines go to ``benchmarks/results/throughput.txt`` (``--out``).
@@ -204,8 +208,9 @@ def parse_summary(label: str, out: str) -> dict:
     return fields
 
 
-def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[int, float, float]:
-    """One run of examples/maddpg_pmic.py; returns (frames, wall seconds, its own summary fps)."""
+def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path, extra=()) -> tuple[int, float, float]:
+    """One run of examples/maddpg_pmic.py with the ``extra`` overrides last; returns (frames, wall seconds, its
+    own summary fps)."""
     rundir = Path(tempfile.mkdtemp(prefix=f"ours-{'pmic' if pmic else 'plain'}-{n_iters}it-", dir=workdir))
     overrides = [
         "env=vmas_simple_spread",
@@ -228,8 +233,9 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path) -> tuple[in
         "progress=false",  # no tqdm bar
         *args.ours_override,
         *(args.pmic_override if pmic else []),
+        *extra,
     ]
-    label = f"ours pmic {'on' if pmic else 'off'} {n_iters} it"
+    label = f"ours pmic {'on' if pmic else 'off'}{' reference' if extra else ''} {n_iters} it"
     wall, out = run_subprocess(
         label, [sys.executable, str(EXAMPLE), *overrides], ROOT, subprocess_env(None, args.threads), args.timeout
     )
@@ -365,6 +371,14 @@ def main(argv=None) -> int:
         metavar="KEY=VALUE",
         help="a Hydra override for the PMIC-on runs only, e.g. pmic.estimator_interval=4 (repeatable)",
     )
+    p.add_argument(
+        "--reference-override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="adds two variants, ours with PMIC off and on with these overrides too (repeatable), e.g. "
+        "model.fast_tanh=false pmic.mine.row_sums=softplus: a speed-up against the path it replaces, in one run",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file")
     args = p.parse_args(argv)
@@ -403,6 +417,8 @@ def main(argv=None) -> int:
             f"{s['ours_batch'] // s['frames_per_update']} per batch)",
             "PMIC-on overrides: " + (" ".join(args.pmic_override) or "none (the example's defaults)"),
             "overrides of all our runs: " + (" ".join(args.ours_override) or "none"),
+            "reference variants (off-ref, on-ref): "
+            + (" ".join(args.reference_override) if args.reference_override else "none"),
             "glibc malloc: ours as its keep_freed_memory option says (default true: freed blocks up to 32 MiB "
             "kept); torchrl "
             + ("the same, through GLIBC_TUNABLES" if args.torchrl_keep_freed_memory else "its defaults"),
@@ -413,6 +429,8 @@ def main(argv=None) -> int:
             print(line)
 
         variants = ["torchrl"] + ([] if args.skip_ours else ["off", "on"])
+        if args.reference_override and not args.skip_ours:
+            variants += ["off-ref", "on-ref"]
         fps = {v: [] for v in variants}
         own_fps = {v: [] for v in variants}
         with tempfile.TemporaryDirectory(prefix="pmic-throughput-") as tmp:
@@ -425,7 +443,8 @@ def main(argv=None) -> int:
                         if v == "torchrl":
                             runs.append(run_torchrl(args, s, n, workdir))
                         else:
-                            runs.append(run_ours(args, s, n, v == "on", workdir))
+                            extra = args.reference_override if v.endswith("-ref") else ()
+                            runs.append(run_ours(args, s, n, v.startswith("on"), workdir, extra))
                     fps[v].append(differenced_fps(v, runs[0], runs[1]))
                     own_fps[v].append(runs[1][2])
                     print(f"  {v}: {fps[v][-1]:.0f} frames/s", flush=True)
@@ -447,15 +466,30 @@ def main(argv=None) -> int:
         lines.append(f"ours(pmic off) / torchrl:   {med['off'] / med['torchrl']:.3f}x   (target >= 1.3)")
         lines.append(f"ours(pmic on) / torchrl:    {med['on'] / med['torchrl']:.3f}x   (target >= 1.0)")
         lines.append(f"time ratio pmic on / off:   {med['off'] / med['on']:.3f}x   (target <= 1.10)")
+        if "off-ref" in med:
+            for v in ("off-ref", "on-ref"):
+                lines.append(f"  ours ({v})             {med[v]:9.0f}   (its own summary fps: {own[v]:.0f})")
+            lines.append(
+                f"reference: ours(pmic off) / torchrl {med['off-ref'] / med['torchrl']:.3f}x, "
+                f"ours(pmic on) / torchrl {med['on-ref'] / med['torchrl']:.3f}x"
+            )
     if args.repeats > 1:
         for v, x in fps.items():
             lines.append(f"  all repeats, {v}: " + ", ".join(f"{f:.0f}" for f in x))
         if not args.skip_ours:  # ratios within a repeat: the machine's drift between repeats cancels
-            for label, num, den in (
+            pairs = [
                 ("off / torchrl", "off", "torchrl"),
                 ("on / torchrl", "on", "torchrl"),
                 ("time on / off", "off", "on"),
-            ):
+            ]
+            if "off-ref" in fps:
+                pairs += [
+                    ("off-ref / torchrl", "off-ref", "torchrl"),
+                    ("on-ref / torchrl", "on-ref", "torchrl"),
+                    ("off / off-ref", "off", "off-ref"),
+                    ("on / on-ref", "on", "on-ref"),
+                ]
+            for label, num, den in pairs:
                 paired = [a / b for a, b in zip(fps[num], fps[den])]
                 lines.append(
                     f"  paired ratios, {label}: "
