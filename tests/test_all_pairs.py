@@ -82,12 +82,14 @@ def test_sigmoid_products_of_entries_far_below_zero_lose_only_float_rounding_nea
     assert torch.equal(sums, softplus_row_sums(state, action).detach())
 
 
-def test_sigmoid_products_do_not_underflow_in_float16():
-    # T = 0: every factor is sigmoid(0) = 1/2, and 64 of them multiply to 2^-64, zero in float16
-    state, action = torch.zeros(300, 4, dtype=torch.float16), torch.ones(300, 4, dtype=torch.float16)
+@pytest.mark.parametrize(("dtype", "rtol"), [(torch.float16, 1e-3), (torch.bfloat16, 1e-2), (torch.float32, 1e-6)])
+def test_sigmoid_products_do_not_underflow(dtype, rtol):
+    # T = 0: every factor is sigmoid(0) = 1/2, the smallest there is; 64 of them multiply to 2^-64, zero in
+    # float16, whose blocks are shorter
+    state, action = torch.zeros(300, 4, dtype=dtype), torch.ones(300, 4, dtype=dtype)
     sums = softplus_row_sums(state, action)
-    assert sums.dtype == torch.float16
-    torch.testing.assert_close(sums.float(), torch.full((300,), 300 * math.log(2.0)), rtol=1e-3, atol=0)
+    assert sums.dtype == dtype
+    torch.testing.assert_close(sums.float(), torch.full((300,), 300 * math.log(2.0)), rtol=rtol, atol=0)
 
 
 def test_row_sums_must_be_a_known_way():

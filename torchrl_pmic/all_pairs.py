@@ -52,8 +52,8 @@ _BLOCK = 64  # factors in [1/2, 1) per product: at least 2^-64, far above float3
 
 
 def _block_size(dtype: torch.dtype) -> int:
-    """64, or fewer where the dtype's smallest normal number is above ``2^-64`` (float16)."""
-    return max(1, min(_BLOCK, int(-math.log2(torch.finfo(dtype).tiny)) // 2))
+    """64, or fewer where ``2^-64`` is below the dtype's smallest normal number (float16: 13)."""
+    return min(_BLOCK, int(-math.log2(torch.finfo(dtype).tiny)) - 1)
 
 
 def _minus_log_sigmoid_row_sums(magnitude_sigmoid: Tensor) -> Tensor:
