@@ -30,6 +30,7 @@ from collections import defaultdict
 from contextlib import contextmanager
 
 import torch
+import yaml
 from omegaconf import OmegaConf
 from torchrl.collectors import Collector
 from torchrl.envs import InitTracker
@@ -70,10 +71,19 @@ class Variant:
     (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
     """
 
-    def __init__(self, pmic: dict | None, num_envs: int, seed: int, env_name: str = "vmas_simple_spread"):
+    def __init__(
+        self,
+        pmic: dict | None,
+        num_envs: int,
+        seed: int,
+        env_name: str = "vmas_simple_spread",
+        model: dict | None = None,
+    ):
         torch.manual_seed(seed)
         self.pmic = pmic is not None
         cfg = OmegaConf.structured(MADDPGExperimentConfig)
+        for key, value in (model or {}).items():  # the model node's options, e.g. {"hidden": 256, "activation": "tanh"}
+            cfg.model[key] = value
         cfg.seed, cfg.env.num_envs = seed, num_envs
         cfg.collector.frames_per_batch = num_envs * MAX_STEPS
         cfg.train.batch_size, cfg.train.frames_per_update = BATCH, FRAMES_PER_UPDATE
@@ -158,6 +168,14 @@ def main():
         default=128,
         help="vectorised VMAS envs (the example's default; a batch is 25 steps of each)",
     )
+    parser.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option of the model node for every variant, e.g. hidden=256 or activation=tanh (repeatable); "
+        "with activation=tanh a 'maddpg-nn-tanh' variant (fast_tanh=false) runs beside",
+    )
     parser.add_argument("--chunks", type=int, default=10, help="alternations between the variants")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     parser.add_argument("--seed", type=int, default=0)
@@ -188,14 +206,15 @@ def main():
     frames_per_batch = args.num_envs * MAX_STEPS
     batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
 
+    model = {key: yaml.safe_load(value) for key, value in (item.split("=", 1) for item in args.model)}
     variants = {
-        "maddpg": Variant(None, args.num_envs, args.seed, args.env),
+        "maddpg": Variant(None, args.num_envs, args.seed, args.env, model),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
-        "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed, args.env),
+        "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed, args.env, model),
         # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
         # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
         "pmic-example": Variant(
-            {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed, args.env
+            {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed, args.env, model
         ),
         # the same with the fused forward's former softplus (pmic.mine.row_sums=softplus)
         "pmic-softplus": Variant(
@@ -203,6 +222,7 @@ def main():
             args.num_envs,
             args.seed,
             args.env,
+            model,
         ),
         # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
         "pmic-unfused": Variant(
@@ -210,11 +230,14 @@ def main():
             args.num_envs,
             args.seed,
             args.env,
+            model,
         ),
         "pmic-fast": Variant(
-            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed, args.env
+            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed, args.env, model
         ),
     }
+    if model.get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh, beside FastTanh's
+        variants["maddpg-nn-tanh"] = Variant(None, args.num_envs, args.seed, args.env, {**model, "fast_tanh": False})
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
         while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
@@ -245,6 +268,9 @@ def main():
     print("pmic-softplus: pmic-example with pmic.mine.row_sums=softplus (the fused forward's softplus over [B, B])")
     print("pmic-unfused: pmic-example with pmic.mine.fused=false (MINE's bound through plain tensor operations)")
     print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
+    print("model options of every variant: " + (" ".join(args.model) or "the config's defaults"))
+    if "maddpg-nn-tanh" in variants:
+        print("maddpg-nn-tanh: maddpg with model.fast_tanh=false (torch.nn.Tanh)")
     print("(a) seconds per 1000 frames")
     for name in variants:
         ratio = per_1000[name] / per_1000["maddpg"]

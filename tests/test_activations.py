@@ -38,6 +38,12 @@ def test_infinities_and_nan_map_as_tanh_does():
     torch.testing.assert_close(fast_tanh(x), torch.tanh(x), equal_nan=True)
 
 
+def test_inside_vmap_it_is_torch_tanh_and_outside_the_sigmoid_path():
+    x = torch.randn(3, 64, 32)
+    assert torch.equal(torch.vmap(fast_tanh)(x), torch.tanh(x))
+    assert type(fast_tanh(x.requires_grad_()).grad_fn).__name__ == "_SigmoidTanhBackward"
+
+
 def test_integer_input_falls_back_to_torch_tanh():
     x = torch.arange(-3, 4)
     assert torch.equal(fast_tanh(x), torch.tanh(x))

@@ -7,7 +7,9 @@ way, in place after one scaled copy, the activation takes about 2.0 ms there; th
 differ by float32's rounding near 1, at most about ``2e-7`` absolute
 (``tests/test_activations.py``). The backward is torch's own ``tanh`` backward on the
 output, ``grad * (1 - y^2)``. On other devices (a GPU's ``tanh`` is one fast instruction)
-:class:`FastTanh` calls ``torch.tanh``.
+and inside ``torch.vmap`` (``MultiAgentMLP(share_params=False)``'s per-agent networks, where
+the custom function's dispatch costs more than it saves) :class:`FastTanh` calls
+``torch.tanh``.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ __all__ = ["FastTanh", "fast_tanh"]
 
 
 class _SigmoidTanh(torch.autograd.Function):
-    # forward and setup_context apart, with vmap's rule generated: MultiAgentMLP(share_params=False)
-    # runs its agents' networks under torch.vmap
+    # forward and setup_context apart, with vmap's rule generated, so that it works under torch.vmap
+    # too (fast_tanh itself calls torch.tanh there)
     generate_vmap_rule = True
 
     @staticmethod
@@ -49,9 +51,17 @@ def fast_tanh(x: Tensor) -> Tensor:
         >>> bool((fast_tanh(x) - torch.tanh(x)).abs().max() < 1e-6)
         True
     """
-    if x.device.type != "cpu" or not x.is_floating_point():
+    if x.device.type != "cpu" or not x.is_floating_point() or _is_batched(x):
         return torch.tanh(x)
     return _SigmoidTanh.apply(x)
+
+
+def _is_batched(x: Tensor) -> bool:
+    """Whether ``x`` is a tensor inside ``torch.vmap``: there the custom function's dispatch costs more than the
+    saving (MultiAgentMLP(share_params=False) at 256 units: 31 ms against torch.tanh's 28 per forward and backward).
+    """
+    is_batched = getattr(torch._C._functorch, "is_batchedtensor", None)  # private: no public test exists
+    return bool(is_batched(x)) if is_batched is not None else False
 
 
 class FastTanh(nn.Module):
