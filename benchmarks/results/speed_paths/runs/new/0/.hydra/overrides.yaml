@@ -1,0 +1,8 @@
+- seed=0
+- env=predator_prey
+- pmic.enabled=True
+- model.activation=tanh
+- total_frames=480000
+- eval.interval_frames=48000
+- checkpoint.interval_frames=0
+- progress=False

@@ -1,0 +1,10 @@
+- seed=2
+- env=predator_prey
+- pmic.enabled=True
+- model.activation=tanh
+- total_frames=480000
+- eval.interval_frames=48000
+- checkpoint.interval_frames=0
+- progress=False
+- pmic.mine.row_sums=softplus
+- model.fast_tanh=False
