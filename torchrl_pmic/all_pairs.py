@@ -28,8 +28,8 @@ Both keep the same ``sigmoid(T)``, so their gradients are identical. The results
 plain path's up to floating-point reassociation, and the gradient above ``T = 20``, where
 torch's softplus turns exactly linear (slope 1, here ``sigmoid(T) = 1 - O(e^-20)``)
 (``tests/test_all_pairs.py``). At ``B = 1024`` on this project's 2-core CPU, a MINE step
-(forward and backward) and the bonus' forward take about 8.8 ms against 10.4 with softplus
-and 10.9 on the plain path (``benchmarks/results/mine-bound.txt``).
+(forward and backward) and the bonus' forward take 8.6-9.4 ms against 10.4-10.8 with
+softplus and 10.8-14.2 on the plain path (``benchmarks/results/mine-bound.txt``).
 """
 
 from __future__ import annotations
