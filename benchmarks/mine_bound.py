@@ -70,7 +70,6 @@ def main() -> None:
         loss = -bound(state, action).mean()
         forward = time.perf_counter()
         loss.backward()
-        mines["plain"].zero_grad(set_to_none=True)
         for mine in mines.values():
             mine.zero_grad(set_to_none=True)
         backward = time.perf_counter()

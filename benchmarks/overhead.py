@@ -30,7 +30,6 @@ from collections import defaultdict
 from contextlib import contextmanager
 
 import torch
-import yaml
 from omegaconf import OmegaConf
 from torchrl.collectors import Collector
 from torchrl.envs import InitTracker
@@ -77,13 +76,13 @@ class Variant:
         num_envs: int,
         seed: int,
         env_name: str = "vmas_simple_spread",
-        model: dict | None = None,
+        model: list[str] | None = None,
     ):
         torch.manual_seed(seed)
         self.pmic = pmic is not None
         cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        for key, value in (model or {}).items():  # the model node's options, e.g. {"hidden": 256, "activation": "tanh"}
-            cfg.model[key] = value
+        # the model node's options, e.g. ["hidden=256", "activation=tanh"]; an unknown key is refused
+        cfg.model.merge_with_dotlist(list(model or []))
         cfg.seed, cfg.env.num_envs = seed, num_envs
         cfg.collector.frames_per_batch = num_envs * MAX_STEPS
         cfg.train.batch_size, cfg.train.frames_per_update = BATCH, FRAMES_PER_UPDATE
@@ -206,7 +205,7 @@ def main():
     frames_per_batch = args.num_envs * MAX_STEPS
     batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
 
-    model = {key: yaml.safe_load(value) for key, value in (item.split("=", 1) for item in args.model)}
+    model = args.model
     variants = {
         "maddpg": Variant(None, args.num_envs, args.seed, args.env, model),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
@@ -236,8 +235,8 @@ def main():
             {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed, args.env, model
         ),
     }
-    if model.get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh, beside FastTanh's
-        variants["maddpg-nn-tanh"] = Variant(None, args.num_envs, args.seed, args.env, {**model, "fast_tanh": False})
+    if OmegaConf.from_dotlist(model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
+        variants["maddpg-nn-tanh"] = Variant(None, args.num_envs, args.seed, args.env, [*model, "fast_tanh=false"])
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
         while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):

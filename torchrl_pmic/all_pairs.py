@@ -41,7 +41,7 @@ from torch import Tensor
 from torch.autograd.function import once_differentiable
 from torch.nn import functional as F
 
-__all__ = ["ROW_SUMS", "jsd_all_pairs", "softplus_row_sums"]
+__all__ = ["ROW_SUMS", "check_row_sums", "jsd_all_pairs", "softplus_row_sums"]
 
 _LOG2 = math.log(2.0)
 
@@ -137,7 +137,7 @@ def softplus_row_sums(state_embed: Tensor, action_embed: Tensor, *, row_sums: st
         >>> torch.allclose(softplus_row_sums(e, f, row_sums="softplus"), F.softplus(e @ f.T).sum(-1))
         True
     """
-    _check_row_sums(row_sums)
+    check_row_sums(row_sums)
     if state_embed.ndim != 2 or state_embed.shape != action_embed.shape:
         raise ValueError(
             "`state_embed` and `action_embed` must both be [B, D], got "
@@ -153,9 +153,16 @@ def softplus_row_sums(state_embed: Tensor, action_embed: Tensor, *, row_sums: st
     return _SoftplusRowSums.apply(state_embed, action_embed, row_sums)
 
 
-def _check_row_sums(row_sums: str) -> None:
+def check_row_sums(row_sums: str) -> str:
+    """``row_sums`` if it is one of :data:`ROW_SUMS`; else a ``ValueError`` naming what came.
+
+    Examples:
+        >>> check_row_sums("softplus")
+        'softplus'
+    """
     if row_sums not in ROW_SUMS:
         raise ValueError(f"`row_sums` must be one of {ROW_SUMS}, got {row_sums!r}.")
+    return row_sums
 
 
 def jsd_all_pairs(state_embed: Tensor, action_embed: Tensor, *, row_sums: str = "sigmoid_products") -> Tensor:

@@ -22,7 +22,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from torchrl_pmic.all_pairs import ROW_SUMS, jsd_all_pairs
+from torchrl_pmic.all_pairs import check_row_sums, jsd_all_pairs
 
 __all__ = [
     "MINE",
@@ -296,9 +296,7 @@ class MINE(nn.Module):
         if not isinstance(fused, bool):
             raise TypeError(f"`fused` must be a bool, got {type(fused).__name__}.")
         self.fused = fused
-        if row_sums not in ROW_SUMS:
-            raise ValueError(f"`row_sums` must be one of {ROW_SUMS}, got {row_sums!r}.")
-        self.row_sums = row_sums
+        self.row_sums = check_row_sums(row_sums)
         self.activate_embeddings = bool(activate_embeddings)
         activate = self.activate_embeddings
         self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation, activate_output=activate)
