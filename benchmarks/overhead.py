@@ -38,8 +38,7 @@ from torchrl_pmic.envs import make_env
 from torchrl_pmic.experiments.config import MADDPGExperimentConfig
 from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic, update_batches
-from torchrl_pmic.experiments.run import run_threads
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.timing import example_seconds
 
 N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
@@ -66,11 +65,9 @@ class Variant:
     PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
     for every other sample), ``estimator_keys`` (whether D+ and D- keep only the
     state and action entries), ``one_step`` (the example's one fused estimator step) and
-    ``fused`` (``pmic.mine.fused``, default true), ``row_sums`` (``pmic.mine.row_sums``, default
-    ``sigmoid_products``) and ``overlap`` (``pmic.overlap``, default false: the example's loop,
-    ``update_batches``, with the estimators' next step in a second thread during MADDPG's update).
-    Everything else is the example's default config (``torchrl_pmic.experiments.config``), whose
-    cadence is the authors'.
+    ``fused`` (``pmic.mine.fused``, default true) and ``row_sums`` (``pmic.mine.row_sums``, default
+    ``sigmoid_products``). Everything else is the example's default config
+    (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
     """
 
     def __init__(
@@ -95,14 +92,11 @@ class Variant:
             cfg.pmic.mine.marginals = pmic["marginals"]
             cfg.pmic.mine.fused = pmic.get("fused", True)
             cfg.pmic.mine.row_sums = pmic.get("row_sums", "sigmoid_products")
-            cfg.pmic.overlap = pmic.get("overlap", False)
         self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)
-        self.threads = run_threads(cfg)  # as the examples' set_threads: halved with the estimators beside
         self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
         self.pmic_parts, self.one_step = pmic_parts, bool(pmic and pmic.get("one_step"))
-        self.overlap = bool(pmic and pmic.get("overlap"))
         if self.pmic:
             self.mi_loss, self.transform = pmic_parts.mi_loss, pmic_parts.transform
             if not pmic["estimator_keys"]:
@@ -120,7 +114,6 @@ class Variant:
         self._batches = iter(self.collector)
 
     def run(self, n_batches: int, timer: Timer, train: bool = True) -> int:
-        torch.set_num_threads(self.threads)
         frames = 0
         for _ in range(n_batches):
             with timer("collect"):
@@ -130,9 +123,6 @@ class Variant:
                 self.rb.extend(data.reshape(-1))
             if not train:
                 continue
-            if self.overlap:
-                self._example_updates(timer)
-                continue
             for _ in range(self.updates_per_batch):
                 if self.pmic:
                     self._estimator_update(timer)
@@ -141,17 +131,6 @@ class Variant:
                 with timer("maddpg update"):
                     self.maddpg.update(batch)
         return frames
-
-    def _example_updates(self, timer):
-        """The example's loop (``update_batches``); with the estimators beside, only the wait is timed."""
-        batches = update_batches(self.rb, self.pmic_parts, self.updates_per_batch, first_update=1)
-        while True:
-            with timer("wait for batch (overlap)"):  # the estimator step's rest, the sample, the bonus
-                item = next(batches, None)
-            if item is None:
-                return
-            with timer("maddpg update"):
-                self.maddpg.update(item[0])
 
     def _estimator_update(self, timer):
         if self.one_step:  # what the example runs: one DualMILoss call, one fused Adam step
@@ -231,20 +210,12 @@ def main():
         "maddpg": Variant(None, args.num_envs, args.seed, args.env, model),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
         "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed, args.env, model),
-        # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action,
-        # its loop (update_batches) with the estimators' next step in a second thread (pmic.overlap)
+        # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
+        # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
         "pmic-example": Variant(
-            {"marginals": None, "estimator_keys": True, "one_step": True, "overlap": True},
-            args.num_envs,
-            args.seed,
-            args.env,
-            model,
-        ),
-        # the same, one after the other (pmic.overlap=false): one DualMILoss call, one Adam step, then the sample
-        "pmic-sequential": Variant(
             {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed, args.env, model
         ),
-        # pmic-sequential with the fused forward's former softplus (pmic.mine.row_sums=softplus)
+        # the same with the fused forward's former softplus (pmic.mine.row_sums=softplus)
         "pmic-softplus": Variant(
             {"marginals": None, "estimator_keys": True, "one_step": True, "row_sums": "softplus"},
             args.num_envs,
@@ -252,12 +223,16 @@ def main():
             args.env,
             model,
         ),
-        "pmic-fast": Variant(
-            {"marginals": args.fast_marginals, "estimator_keys": True, "one_step": True, "overlap": True},
+        # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
+        "pmic-unfused": Variant(
+            {"marginals": None, "estimator_keys": True, "one_step": True, "fused": False},
             args.num_envs,
             args.seed,
             args.env,
             model,
+        ),
+        "pmic-fast": Variant(
+            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed, args.env, model
         ),
     }
     if OmegaConf.from_dotlist(model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
@@ -281,18 +256,17 @@ def main():
     print(
         f"{args.env}, {N_AGENTS} agents, {args.num_envs} envs, one update at batch {BATCH} per "
         f"{FRAMES_PER_UPDATE} frames, {frames['maddpg']} timed frames per variant, torch threads "
-        + ", ".join(f"{name} {variant.threads}" for name, variant in variants.items())
-        + f", glibc malloc keeps freed blocks: {'yes' if kept else 'no'}"
+        f"{torch.get_num_threads()}"
+        f", glibc malloc keeps freed blocks: {'yes' if kept else 'no'}"
     )
     print("pmic: the plugin's defaults (MINE marginals = every other sample, D+/D- keep every entry)")
     print(
         "pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action) "
-        "and its loop: the estimators' next step (one DualMILoss call, one fused Adam step) in a second thread "
-        "during MADDPG's update (pmic.overlap=true)"
+        "and its estimator step (one DualMILoss call, one fused Adam step)"
     )
-    print("pmic-sequential: pmic-example with pmic.overlap=false (the estimator step, the sample, the update in turn)")
-    print("pmic-softplus: pmic-sequential with pmic.mine.row_sums=softplus (the fused forward's softplus over [B, B])")
-    print(f"pmic-fast: pmic-example with MINE marginals={args.fast_marginals}")
+    print("pmic-softplus: pmic-example with pmic.mine.row_sums=softplus (the fused forward's softplus over [B, B])")
+    print("pmic-unfused: pmic-example with pmic.mine.fused=false (MINE's bound through plain tensor operations)")
+    print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("model options of every variant: " + (" ".join(args.model) or "the config's defaults"))
     if "maddpg-nn-tanh" in variants:
         print("maddpg-nn-tanh: maddpg with model.fast_tanh=false (torch.nn.Tanh)")
@@ -315,19 +289,19 @@ def main():
             cells.append(f"{1000 * seconds / updates:14.2f}" if seconds is not None else f"{'-':>14}")
         print(f"    {row:<28}" + "".join(cells))
     base = timers["maddpg"]
-    for name in ("pmic", "pmic-example", "pmic-sequential", "pmic-softplus", "pmic-fast"):
+    for name in ("pmic", "pmic-example", "pmic-softplus", "pmic-unfused", "pmic-fast"):
         timer, updates = timers[name], timers[name].counts["maddpg update"]
         routing = (
             timer.seconds["extend (pmic: + routing)"] - base.seconds["extend"] * updates / base.counts["maddpg update"]
         )
-        line = f"    {name}: routing (its extend - plain extend) {1000 * routing / updates:.2f} ms"
-        if "sample (pmic: + transform)" in timer.seconds:  # overlapped, the wait for a batch holds the sample
-            transform = (
-                timer.seconds["sample (pmic: + transform)"]
-                - base.seconds["sample"] * updates / base.counts["maddpg update"]
-            )
-            line += f", transform (its sample - plain sample) {1000 * transform / updates:.2f} ms"
-        print(line + " per update")
+        transform = (
+            timer.seconds["sample (pmic: + transform)"]
+            - base.seconds["sample"] * updates / base.counts["maddpg update"]
+        )
+        print(
+            f"    {name}: routing (its extend - plain extend) {1000 * routing / updates:.2f} ms, "
+            f"transform (its sample - plain sample) {1000 * transform / updates:.2f} ms per update"
+        )
     if args.examples:
         time_examples(args.examples, args.example_frames, args.repeats, args.seed)
 

@@ -13,8 +13,7 @@ agent's observation and action (``MultiAgentMLP(centralized=True)``),
 ``DDPGLoss`` with target networks, TD(0), ``SoftUpdate``. PMIC adds:
 
 1. ``DualProgressiveReplayBuffer``: the replay D, plus D+ (best episodes) and D- (the rest);
-2. ``DualMILoss``: MINE trained on D+, CLUB on D-, every ``pmic.estimator_interval`` updates
-   (with ``pmic.overlap``, the step before the next update in a second thread during this one);
+2. ``DualMILoss``: MINE trained on D+, CLUB on D-, every ``pmic.estimator_interval`` updates;
 3. ``PMICRewardTransform`` on D: every sampled batch's reward gets
    ``alpha * MINE(s, u) - beta * CLUB(s, u)`` before the critic sees it.
 
@@ -36,7 +35,7 @@ from torchrl_pmic.experiments.config import check_config, errors_as_one_line, re
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic, update_batches
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
 register_configs()
@@ -82,12 +81,15 @@ def main(cfg) -> None:
         replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         records = []
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
-            # each batch after the estimators' step due before its update (MINE on D+, CLUB on D-), its
-            # reward shaped by them; with pmic.overlap the next step trains in a second thread meanwhile
-            batches = update_batches(replay, pmic, updates_per_batch, first_update=run.updates + 1)
-            for batch, record in batches:
+            for _ in range(updates_per_batch):
                 run.updates += 1
+                record = {}
+                if pmic is not None and pmic.due(run.updates):
+                    record.update(pmic.estimator_step())  # MINE on D+, CLUB on D-
+                batch = replay.sample()  # PMIC's transform has shaped its reward
                 record.update(maddpg.update(batch))
+                if pmic is not None:
+                    record["pmic_bonus"] = pmic.bonus(batch)
                 records.append(record)
         run.end_batch(data, mean_metrics(records))
     run.finish(pmic=cfg.pmic.enabled)

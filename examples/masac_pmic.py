@@ -26,7 +26,7 @@ from torchrl_pmic.experiments.config import check_config, errors_as_one_line, re
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.masac import build_masac
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic, update_batches
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
 register_configs()
@@ -66,12 +66,15 @@ def main(cfg) -> None:
         replay.extend(data.reshape(-1))
         records = []
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
-            # each batch after the estimators' step due before its update (MINE on D+, CLUB on D-), its
-            # reward shaped by them; with pmic.overlap the next step trains in a second thread meanwhile
-            batches = update_batches(replay, pmic, updates_per_batch, first_update=run.updates + 1)
-            for batch, record in batches:
+            for _ in range(updates_per_batch):
                 run.updates += 1
+                record = {}
+                if pmic is not None and pmic.due(run.updates):
+                    record.update(pmic.estimator_step())  # MINE on D+, CLUB on D-
+                batch = replay.sample()  # PMIC's transform has shaped its reward
                 record.update(masac.update(batch))
+                if pmic is not None:
+                    record["pmic_bonus"] = pmic.bonus(batch)
                 records.append(record)
         run.end_batch(data, mean_metrics(records))
     run.finish(pmic=cfg.pmic.enabled, num_qvalue_nets=cfg.masac.num_qvalue_nets)

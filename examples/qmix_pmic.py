@@ -31,7 +31,7 @@ from torchrl.data import Categorical
 from torchrl_pmic.experiments.config import check_config, errors_as_one_line, register_configs
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic, update_batches
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.qmix import ACTION_ONE_HOT, build_qmix, with_team_reward
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
@@ -87,12 +87,15 @@ def main(cfg) -> None:
         replay.extend(data.reshape(-1))
         records = []
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
-            # each batch after the estimators' step due before its update (MINE on D+, CLUB on D-), its
-            # reward shaped by them; with pmic.overlap the next step trains in a second thread meanwhile
-            batches = update_batches(replay, pmic, updates_per_batch, first_update=run.updates + 1)
-            for batch, record in batches:
+            for _ in range(updates_per_batch):
                 run.updates += 1
+                record = {}
+                if pmic is not None and pmic.due(run.updates):
+                    record.update(pmic.estimator_step())  # MINE on D+, CLUB on D-
+                batch = replay.sample()  # PMIC's transform has shaped its team reward
                 record.update(qmix.update(batch))
+                if pmic is not None:
+                    record["pmic_bonus"] = pmic.bonus(batch)
                 records.append(record)
         run.end_batch(data, {"train/epsilon": qmix.epsilon, **mean_metrics(records)})
     run.finish(pmic=cfg.pmic.enabled, mixer=cfg.qmix.mixer)

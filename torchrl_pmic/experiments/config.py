@@ -238,9 +238,6 @@ class PMICConfig(Node):
     segment_length: Optional[int] = None  # route fixed-length segments (the paper's 50 on MA-MuJoCo)
     warmup_transitions: int = 500  # D+ transitions (not frames) before the bonus switches on
     estimator_interval: int = 1  # k: the estimators train every k updates of the algorithm
-    # the estimators' next step trains in a second thread during the algorithm's update (the same
-    # results where the update draws no random numbers: MADDPG, QMIX; MASAC's config has it off)
-    overlap: bool = True
     lr: float = 1e-4
     batch_size: int = 1024  # estimator batch, drawn with replacement
     scale_free: bool = False  # each MI term over its running RMS (a departure: alpha, beta in reward units)
@@ -363,8 +360,7 @@ class ExperimentConfig(Node):
 
     seed: int = 0
     device: str = "cpu"
-    # torch.set_num_threads; default: the launcher's cpus_per_task, else torch's; halved with pmic.overlap
-    threads: Optional[int] = None
+    threads: Optional[int] = None  # torch.set_num_threads; default: the launcher's cpus_per_task, else torch's
     keep_freed_memory: bool = True  # glibc's malloc keeps freed blocks up to 32 MiB (experiments/memory.py)
     total_frames: int = 640_000  # at least one collector batch
     resume: Optional[str] = None  # a run directory, a checkpoint directory, or auto (this run's own, if any)
@@ -438,18 +434,6 @@ class MASACExperimentConfig(ExperimentConfig):
     model: ActorCriticModelConfig = field(default_factory=ActorCriticModelConfig)
     train: ActorCriticTrainConfig = field(default_factory=ActorCriticTrainConfig)
     masac: MASACConfig = field(default_factory=MASACConfig)
-    # MASAC's update samples actions: beside it, D+ and D- would be sampled in another order
-    pmic: PMICConfig = field(default_factory=lambda: PMICConfig(overlap=False))
-
-    @classmethod
-    def check_more(cls, node, name) -> None:
-        super().check_more(node, name)
-        _need(
-            not (node.pmic.overlap and node.pmic.mine.marginals is not None),
-            "pmic.overlap=true needs pmic.mine.marginals=null with MASAC: MINE would draw its random "
-            f"marginals (pmic.mine.marginals={node.pmic.mine.marginals}) in the second thread while MASAC's "
-            "update samples actions, and the run would not be reproducible",
-        )
 
 
 # ---------------------------------------------------------------- checking and registering

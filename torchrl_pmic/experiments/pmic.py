@@ -4,15 +4,10 @@ Every example (MADDPG, QMIX, MASAC) builds PMIC the same way; only the keys diff
 (QMIX's team reward sits at ``("next", "reward")`` and its estimators read a one-hot
 joint action). :class:`PMIC` holds the replay, the reward transform, the estimators'
 loss and optimiser; an example calls :meth:`PMIC.estimator_step` every
-``pmic.estimator_interval`` updates and reads :meth:`PMIC.bonus` off each shaped batch;
-:func:`update_batches` does both for a run of updates, with ``pmic.overlap`` the estimators'
-next step in a second thread while the algorithm updates on the current batch.
+``pmic.estimator_interval`` updates and reads :meth:`PMIC.bonus` off each shaped batch.
 """
 
 from __future__ import annotations
-
-from collections.abc import Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -26,7 +21,7 @@ from torchrl_pmic.experiments.networks import adam
 from torchrl_pmic.objectives import DualMILoss
 from torchrl_pmic.transforms import PMICRewardTransform
 
-__all__ = ["PMIC", "build_replay_and_pmic", "state_key_of", "update_batches"]
+__all__ = ["PMIC", "build_replay_and_pmic", "state_key_of"]
 
 
 def state_key_of(env) -> NestedKey:
@@ -134,12 +129,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
     replay.append_transform(transform)
     mi_loss.set_keys(state=state_key, action=action_key)
     return replay, PMIC(
-        replay,
-        transform,
-        mi_loss,
-        adam(mi_loss.parameters(), pmic.lr),
-        estimator_interval=pmic.estimator_interval,
-        overlap=pmic.overlap,
+        replay, transform, mi_loss, adam(mi_loss.parameters(), pmic.lr), estimator_interval=pmic.estimator_interval
     )
 
 
@@ -158,11 +148,6 @@ class PMIC:
 
     Keyword Args:
         estimator_interval (int): the estimators train every this many updates. Defaults to 1.
-        overlap (bool): in :meth:`update_batches`, the estimators' step due before the next
-            update runs in a second thread while the caller updates on the current batch. The
-            results are those of the sequential loop as long as the caller's update draws no
-            random numbers from torch's global generator (MADDPG's and QMIX's draw none; MASAC's
-            does, and would then draw in another order). Defaults to ``False``.
 
     Examples:
         >>> from omegaconf import OmegaConf
@@ -191,12 +176,9 @@ class PMIC:
         optimizer: torch.optim.Optimizer,
         *,
         estimator_interval: int = 1,
-        overlap: bool = False,
     ) -> None:
         self.replay, self.transform, self.mi_loss, self.optimizer = replay, transform, mi_loss, optimizer
         self.estimator_interval = estimator_interval
-        self.overlap = overlap
-        self._worker: ThreadPoolExecutor | None = None
 
     def due(self, update: int) -> bool:
         """Whether the estimators train before update number ``update`` (counted from 1)."""
@@ -208,63 +190,6 @@ class PMIC:
         A side is skipped when the transform's weight for it is 0 (the ablations) or its
         buffer holds fewer than two transitions. Returns the detached losses and estimates.
         """
-        batches = self._estimator_batches()
-        return {} if batches is None else self._train(self.mi_loss(batches))
-
-    def update_batches(self, count: int, *, first_update: int) -> Iterator[tuple[TensorDictBase, dict]]:
-        """The batches of ``count`` updates numbered from ``first_update``, each with its PMIC record.
-
-        For each update: the estimators' step when it is due (:meth:`due`), then a batch sampled
-        from the replay (its reward shaped by the estimators just trained), yielded as
-        ``(batch, record)`` with ``record`` holding the step's losses and estimates and
-        ``"pmic_bonus"`` (:meth:`bonus`). The caller updates on ``batch`` before asking for the
-        next one: the order of :meth:`estimator_step`, ``replay.sample()``, update.
-
-        With ``overlap``, the step due before the next update starts, in a second thread,
-        before a batch is yielded, and runs while the caller updates on it: the two are
-        independent (the update reads neither estimator, the step neither the batch nor the
-        algorithm), D+ and D- are sampled in the calling thread in the sequential order, and
-        the step is awaited before the next batch is sampled. No step runs past the last
-        batch, nor past a loop left early (it is awaited there too).
-
-        Examples:
-            >>> from omegaconf import OmegaConf
-            >>> from torchrl_pmic.envs import make_env
-            >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-            >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
-            >>> cfg.pmic.positive_capacity, cfg.train.batch_size = 50, 64
-            >>> env = make_env("vmas_simple_spread", num_envs=16)
-            >>> replay, pmic = build_replay_and_pmic(env, cfg)
-            >>> replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))  # doctest: +ELLIPSIS
-            tensor(...)
-            >>> pmic.overlap
-            True
-            >>> for batch, record in pmic.update_batches(3, first_update=1):
-            ...     pass  # the algorithm's update on batch; the next estimator step trains meanwhile
-            >>> batch.batch_size, sorted(record)
-            (torch.Size([64]), ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine', 'pmic_bonus'])
-        """
-        last = first_update + count - 1
-        step: Future | None = None
-        try:
-            for update in range(first_update, last + 1):
-                if step is not None:
-                    record, step = step.result(), None
-                else:
-                    record = self.estimator_step() if self.due(update) else {}
-                batch = self.replay.sample()  # the transform shapes its reward with the estimators as they are now
-                record["pmic_bonus"] = self.bonus(batch)
-                if self.overlap and update < last and self.due(update + 1):
-                    step = self._start_estimator_step()
-                yield batch, record
-        except BaseException as err:
-            failure = step.exception() if step is not None else None  # waits for the step
-            if failure is not None and isinstance(err, GeneratorExit):  # the loop was left early
-                raise failure from None
-            raise
-
-    def _estimator_batches(self) -> TensorDict | None:
-        """D+'s and D-'s batches, ``{"positive": ..., "negative": ...}`` (a side left out when skipped)."""
         if isinstance(self.replay, DualProgressiveReplayBuffer):
             positive, negative = self.replay.positive, self.replay.negative
         else:
@@ -274,34 +199,13 @@ class PMIC:
             batches["positive"] = positive.sample()
         if self.transform.beta > 0 and len(negative) >= 2:
             batches["negative"] = negative.sample()
-        return TensorDict(batches, []) if batches else None
-
-    def _train(self, out: TensorDictBase) -> dict:
-        """The optimiser's step on the sum of ``out``'s losses; the detached entries of ``out``."""
+        if not batches:
+            return {}
+        out = self.mi_loss(TensorDict(batches, []))
         sum(value for key, value in out.items() if key.startswith("loss_")).backward()
         self.optimizer.step()
         self.optimizer.zero_grad()
         return {key: value.detach() for key, value in out.items()}
-
-    def _start_estimator_step(self) -> Future:
-        """:meth:`estimator_step` with its batches sampled here and its training in the worker thread."""
-        batches = self._estimator_batches()
-        if self._worker is None:
-            self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pmic-estimators")
-        return self._worker.submit(lambda: {} if batches is None else self._train(self._losses_in_worker(batches)))
-
-    def _losses_in_worker(self, batches: TensorDictBase) -> TensorDict:
-        """What ``self.mi_loss(batches)`` returns, without TorchRL's forward wrapper on each loss.
-
-        The wrapper sets the process-wide exploration type and recurrent mode and restores them
-        on exit; from this thread, beside the update's own losses in the calling thread, it could
-        restore another loss' setting. MINE's and CLUB's losses read neither.
-        """
-        out = TensorDict(batch_size=[])
-        for side, loss in (("positive", self.mi_loss.mine_loss), ("negative", self.mi_loss.club_loss)):
-            if side in batches.keys():
-                out.update(type(loss).forward.__wrapped__(loss, batches[side]))
-        return out
 
     def bonus(self, batch: TensorDictBase) -> torch.Tensor:
         """The mean bonus the transform added to a sampled batch's reward (detached)."""
@@ -318,25 +222,3 @@ class PMIC:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
         # the transform (its running scales with pmic.scale_free) is saved with the replay it sits on
         return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
-
-
-def update_batches(
-    replay, pmic: PMIC | None, count: int, *, first_update: int
-) -> Iterator[tuple[TensorDictBase, dict]]:
-    """The examples' update loop's batches: :meth:`PMIC.update_batches`, or with PMIC off
-    (``pmic=None``) ``count`` batches sampled from ``replay``, each with an empty record.
-
-    Examples:
-        >>> import torch
-        >>> from tensordict import TensorDict
-        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-        >>> replay = TensorDictReplayBuffer(storage=LazyTensorStorage(10), batch_size=4)
-        >>> _ = replay.extend(TensorDict({"x": torch.arange(10)}, [10]))
-        >>> [(len(batch), record) for batch, record in update_batches(replay, None, 2, first_update=1)]
-        [(4, {}), (4, {})]
-    """
-    if pmic is not None:
-        yield from pmic.update_batches(count, first_update=first_update)
-        return
-    for _ in range(count):
-        yield replay.sample(), {}

@@ -37,47 +37,13 @@ from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
 from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
 from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
-__all__ = ["Run", "mean_metrics", "run_threads", "set_threads"]
+__all__ = ["Run", "mean_metrics", "set_threads"]
 
 
 def set_threads(cfg) -> int:
-    """``torch.set_num_threads(run_threads(cfg))``; returns that number.
-
-    Examples:
-        >>> import torch
-        >>> from omegaconf import OmegaConf
-        >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        >>> previous = torch.get_num_threads()
-        >>> cfg.threads = 3
-        >>> set_threads(cfg) == torch.get_num_threads() == 1
-        True
-        >>> torch.set_num_threads(previous)
-    """
-    import torch
-
-    threads = run_threads(cfg)
-    torch.set_num_threads(threads)
-    return threads
-
-
-def run_threads(cfg) -> int:
-    """The threads torch uses per thread of a run: ``cfg.threads``, else the Hydra launcher's
-    ``cpus_per_task`` (``hydra/launcher=local`` gives each job of a sweep one thread), else
-    torch's current number; halved (at least 1) where PMIC's estimators train in a second
-    thread (``pmic.overlap``), which then uses the other half.
-
-    Examples:
-        >>> from omegaconf import OmegaConf
-        >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        >>> cfg.threads = 4
-        >>> run_threads(cfg), cfg.pmic.overlap  # the main thread and the estimators' get 2 each
-        (2, True)
-        >>> cfg.pmic.overlap = False
-        >>> run_threads(cfg)
-        4
-    """
+    """``torch.set_num_threads``: ``cfg.threads``, else the Hydra launcher's ``cpus_per_task``
+    (``hydra/launcher=local`` gives each job of a sweep one thread), else torch's default.
+    Returns the number of threads in use."""
     import torch
 
     threads = cfg.threads
@@ -86,10 +52,9 @@ def run_threads(cfg) -> int:
 
         if HydraConfig.initialized():
             threads = HydraConfig.get().launcher.get("cpus_per_task")
-    threads = int(threads or torch.get_num_threads())
-    if cfg.pmic.enabled and cfg.pmic.overlap:
-        threads = max(1, threads // 2)
-    return threads
+    if threads:
+        torch.set_num_threads(int(threads))
+    return torch.get_num_threads()
 
 
 def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float]:
