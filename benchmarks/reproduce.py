@@ -46,6 +46,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from torchrl_pmic.experiments.campaign import (
+    NO_END_RECORDED,
     RUN_SUBDIR,
     PlannedRun,
     checkpoint_frames,
@@ -76,11 +77,6 @@ KEPT_TRAIN_LOGS = (
     "mi_mine.csv",
     "mi_club.csv",
     "club_log_var.csv",
-)
-#: an invocation's ``stopped`` until it ends: what stays in experiment.json of one killed from outside
-NO_END_RECORDED = (
-    "no end recorded: killed from outside during a segment (its wall_seconds and frames_after are as of the "
-    "last sweep that ended; that segment's time is lost)"
 )
 #: the options the campaign sets on every run (left out of the runs' directory names)
 CAMPAIGN_KEYS = ("total_frames", "eval.interval_frames", "checkpoint.interval_frames", "progress", "resume")
@@ -520,9 +516,12 @@ def main(argv: list[str] | None = None) -> None:
         }
         meta.setdefault("invocations", []).append(invocation)
 
-        def record() -> None:
+        def stamp() -> None:
             invocation["wall_seconds"] = round(time.time() - started, 1)
             invocation["frames_after"] = min(campaign.frames_done(run) for run in campaign.runs)
+
+        def record() -> None:
+            stamp()
             summarise(meta, args, title, all_groups, groups, everyone, commit)
             write_experiment_json(out, meta)
 
@@ -532,8 +531,7 @@ def main(argv: list[str] | None = None) -> None:
         except (SystemExit, KeyboardInterrupt) as stop:  # still keep what the other runs reached, then stop
             failure, reason = stop, f"stopped by {type(stop).__name__}: {stop}"
         invocation["stopped"] = reason
-        invocation["wall_seconds"] = round(time.time() - started, 1)
-        invocation["frames_after"] = min(campaign.frames_done(run) for run in campaign.runs)
+        stamp()
     finished, resume_bytes, written = campaign.write_back()
     summarise(meta, args, title, all_groups, groups, everyone, commit, resume_bytes, written)
     write_experiment_json(out, meta)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_pmic.experiments.aggregate import bootstrap_mean_interval, collect
+from torchrl_pmic.experiments.campaign import NO_END_RECORDED
 from torchrl_pmic.experiments.paper import REUSE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -326,7 +327,7 @@ def campaign_line(folder: Path) -> str | None:
     forced = sum(bool(summary.get("forced_resumes")) for summary in summaries)
     state = "finished" if meta["runs_finished"] == meta["runs_planned"] else "under way"
     invocations = meta.get("invocations", [])
-    unended = sum(str(item.get("stopped", "")).startswith("no end recorded") for item in invocations)
+    unended = sum(item.get("stopped") == NO_END_RECORDED for item in invocations)
     killed = (
         f" ({unended} without a recorded end: killed from outside, or still running; a killed one's last "
         f"segment is lost)"
@@ -758,9 +759,7 @@ def authors_scale_table(folder: Path) -> list[str]:
 
 def random_mean(folder: Path) -> float | None:
     """The random policy's mean return over an experiment's runs (each run measures its own)."""
-    values = [json.loads(path.read_text()).get("random_return") for path in sorted(folder.glob("runs/*/summary.json"))]
-    values = [value for value in values if value is not None]
-    return sum(values) / len(values) if values else None
+    return _mean_random_return([json.loads(path.read_text()) for path in sorted(folder.glob("runs/*/summary.json"))])
 
 
 def random_by_configuration(folder: Path) -> str:
@@ -768,14 +767,19 @@ def random_by_configuration(folder: Path) -> str:
     words (``""`` otherwise): each run draws its own random actions, after its own construction."""
     means = {}
     for config, members in collect(folder / "runs").items():
-        values = [run["summary"].get("random_return") for run in members]
-        values = [value for value in values if value is not None]
-        if values:
-            means[label(config)] = sum(values) / len(values)
+        mean = _mean_random_return([run["summary"] for run in members])
+        if mean is not None:
+            means[label(config)] = mean
     if len({f"{value:.2f}" for value in means.values()}) <= 1:
         return ""
     each = ", ".join(f"{name} {value:.2f}" for name, value in means.items())
     return f" (per configuration: {each}; each run draws its own random actions)"
+
+
+def _mean_random_return(summaries: list[dict]) -> float | None:
+    """The mean of the summaries' ``random_return`` where they have one; ``None`` where none has."""
+    values = [summary["random_return"] for summary in summaries if summary.get("random_return") is not None]
+    return sum(values) / len(values) if values else None
 
 
 def budget_summary(names: list[str]) -> str:

@@ -27,6 +27,7 @@ from torchrl_pmic.experiments.checkpoint import CHECKPOINT_PREFIX, COMPACT_REPLA
 from torchrl_pmic.experiments.logging import truncate_csv_logs
 
 __all__ = [
+    "NO_END_RECORDED",
     "RUN_SUBDIR",
     "PlannedRun",
     "checkpoint_frames",
@@ -39,6 +40,12 @@ __all__ = [
     "seed_run_dir",
 ]
 
+#: a campaign invocation's ``stopped`` in experiment.json until it ends: what stays there of one killed from
+#: outside (benchmarks/reproduce.py writes it, benchmarks/write_results.py counts it)
+NO_END_RECORDED = (
+    "no end recorded: killed from outside during a segment (its wall_seconds and frames_after are as of the "
+    "last sweep that ended; that segment's time is lost)"
+)
 #: ``hydra.sweep.subdir`` of a campaign's sweeps: each run's directory named by its own overrides
 RUN_SUBDIR = "${hydra.job.override_dirname}"
 #: the description of a compact resume state (its frames, commit and size), readable without torch

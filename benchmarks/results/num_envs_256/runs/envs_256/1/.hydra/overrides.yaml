@@ -1,0 +1,9 @@
+- seed=1
+- env=predator_prey
+- pmic.enabled=True
+- env.num_envs=256
+- collector.frames_per_batch=6400
+- total_frames=480000
+- eval.interval_frames=48000
+- checkpoint.interval_frames=0
+- progress=False
