@@ -28,6 +28,7 @@ import statistics
 import time
 from collections import defaultdict
 from contextlib import contextmanager
+from functools import partial
 
 import torch
 from omegaconf import OmegaConf
@@ -205,38 +206,24 @@ def main():
     frames_per_batch = args.num_envs * MAX_STEPS
     batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
 
-    model = args.model
+    # every variant on the same env, envs, seed and model options; only the PMIC options differ
+    variant = partial(Variant, num_envs=args.num_envs, seed=args.seed, env_name=args.env, model=args.model)
+    example = {"marginals": None, "estimator_keys": True, "one_step": True}
     variants = {
-        "maddpg": Variant(None, args.num_envs, args.seed, args.env, model),
+        "maddpg": variant(None),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
-        "pmic": Variant({"marginals": None, "estimator_keys": False}, args.num_envs, args.seed, args.env, model),
+        "pmic": variant({"marginals": None, "estimator_keys": False}),
         # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
         # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
-        "pmic-example": Variant(
-            {"marginals": None, "estimator_keys": True, "one_step": True}, args.num_envs, args.seed, args.env, model
-        ),
+        "pmic-example": variant(example),
         # the same with the fused forward's former softplus (pmic.mine.row_sums=softplus)
-        "pmic-softplus": Variant(
-            {"marginals": None, "estimator_keys": True, "one_step": True, "row_sums": "softplus"},
-            args.num_envs,
-            args.seed,
-            args.env,
-            model,
-        ),
+        "pmic-softplus": variant({**example, "row_sums": "softplus"}),
         # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
-        "pmic-unfused": Variant(
-            {"marginals": None, "estimator_keys": True, "one_step": True, "fused": False},
-            args.num_envs,
-            args.seed,
-            args.env,
-            model,
-        ),
-        "pmic-fast": Variant(
-            {"marginals": args.fast_marginals, "estimator_keys": True}, args.num_envs, args.seed, args.env, model
-        ),
+        "pmic-unfused": variant({**example, "fused": False}),
+        "pmic-fast": variant({"marginals": args.fast_marginals, "estimator_keys": True}),
     }
-    if OmegaConf.from_dotlist(model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
-        variants["maddpg-nn-tanh"] = Variant(None, args.num_envs, args.seed, args.env, [*model, "fast_tanh=false"])
+    if OmegaConf.from_dotlist(args.model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
+        variants["maddpg-nn-tanh"] = variant(None, model=[*args.model, "fast_tanh=false"])
     warmup_timer = Timer()
     for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
         while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
