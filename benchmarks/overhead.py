@@ -43,6 +43,8 @@ from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 from torchrl_pmic.experiments.timing import example_seconds
 
 N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
+#: the PMIC options of what examples/maddpg_pmic.py runs by default (:class:`Variant`'s ``pmic``)
+EXAMPLE_PMIC = {"marginals": None, "estimator_keys": True, "one_step": True}
 
 
 class Timer:
@@ -67,7 +69,8 @@ class Variant:
     for every other sample), ``estimator_keys`` (whether D+ and D- keep only the
     state and action entries), ``one_step`` (the example's one fused estimator step) and
     ``fused`` (``pmic.mine.fused``, default true) and ``row_sums`` (``pmic.mine.row_sums``, default
-    ``sigmoid_products``). Everything else is the example's default config
+    ``sigmoid_products``). ``batch_size`` and ``frames_per_update`` default to the authors'
+    cadence (1024, 100). Everything else is the example's default config
     (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
     """
 
@@ -78,6 +81,8 @@ class Variant:
         seed: int,
         env_name: str = "vmas_simple_spread",
         model: list[str] | None = None,
+        batch_size: int = BATCH,
+        frames_per_update: int = FRAMES_PER_UPDATE,
     ):
         torch.manual_seed(seed)
         self.pmic = pmic is not None
@@ -86,7 +91,7 @@ class Variant:
         cfg.model.merge_with_dotlist(list(model or []))
         cfg.seed, cfg.env.num_envs = seed, num_envs
         cfg.collector.frames_per_batch = num_envs * MAX_STEPS
-        cfg.train.batch_size, cfg.train.frames_per_update = BATCH, FRAMES_PER_UPDATE
+        cfg.train.batch_size, cfg.train.frames_per_update = batch_size, frames_per_update
         cfg.pmic.enabled = self.pmic
         cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
         if self.pmic:
@@ -111,7 +116,8 @@ class Variant:
             total_frames=-1,
             auto_register_policy_transforms=False,
         )
-        self.updates_per_batch = cfg.collector.frames_per_batch // FRAMES_PER_UPDATE
+        self.frames_per_batch = cfg.collector.frames_per_batch
+        self.updates_per_batch = self.frames_per_batch // frames_per_update
         self._batches = iter(self.collector)
 
     def run(self, n_batches: int, timer: Timer, train: bool = True) -> int:
@@ -151,6 +157,41 @@ class Variant:
 
     def close(self):
         self.collector.shutdown()
+
+
+def warm_up(variants) -> None:
+    """Collects without training until D holds four batches and PMIC's D+ is past its warm-up,
+    then until every variant's D is as long as the longest.
+
+    D's length sets what a sample costs (a gather from a larger storage misses the caches
+    more often), and PMIC's warm-up can take many more batches than plain MADDPG's: without
+    the second phase, plain MADDPG would be timed sampling from a smaller D.
+    """
+    variants, timer = list(variants), Timer()
+    for variant in variants:
+        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
+            variant.run(1, timer, train=False)
+    longest = max(len(variant.rb) for variant in variants)
+    for variant in variants:
+        while len(variant.rb) < longest:
+            variant.run(1, timer, train=False)
+
+
+def time_alternating(variants: dict, chunks: int, batches_per_chunk: int):
+    """Runs the variants chunk by chunk in turn, so that the machine's drift hits all alike.
+
+    Returns ``(timers, frames, elapsed)``, each keyed by the variants' names: the per-section
+    :class:`Timer`, the frames collected and the wall-clock seconds of all chunks.
+    """
+    timers = {name: Timer() for name in variants}
+    frames = dict.fromkeys(variants, 0)
+    elapsed = dict.fromkeys(variants, 0.0)
+    for _ in range(chunks):
+        for name, variant in variants.items():
+            start = time.perf_counter()
+            frames[name] += variant.run(batches_per_chunk, timers[name])
+            elapsed[name] += time.perf_counter() - start
+    return timers, frames, elapsed
 
 
 def main():
@@ -208,7 +249,7 @@ def main():
 
     # every variant on the same env, envs, seed and model options; only the PMIC options differ
     variant = partial(Variant, num_envs=args.num_envs, seed=args.seed, env_name=args.env, model=args.model)
-    example = {"marginals": None, "estimator_keys": True, "one_step": True}
+    example = EXAMPLE_PMIC
     variants = {
         "maddpg": variant(None),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
@@ -224,18 +265,8 @@ def main():
     }
     if OmegaConf.from_dotlist(args.model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
         variants["maddpg-nn-tanh"] = variant(None, model=[*args.model, "fast_tanh=false"])
-    warmup_timer = Timer()
-    for variant in variants.values():  # fill D past one batch and D+ past the 500-transition warm-up
-        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
-            variant.run(1, warmup_timer, train=False)
-    timers = {name: Timer() for name in variants}
-    frames = dict.fromkeys(variants, 0)
-    elapsed = dict.fromkeys(variants, 0.0)
-    for _ in range(args.chunks):
-        for name, variant in variants.items():
-            start = time.perf_counter()
-            frames[name] += variant.run(batches_per_chunk, timers[name])
-            elapsed[name] += time.perf_counter() - start
+    warm_up(variants.values())
+    timers, frames, elapsed = time_alternating(variants, args.chunks, batches_per_chunk)
     for variant in variants.values():
         variant.close()
 
