@@ -68,12 +68,14 @@ DEFAULT_SEEDS = "0,1,2,3,4"
 #: what one campaign's resume states should add to the repository at most
 RESUME_BUDGET_BYTES = 100 * 2**20
 
-#: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts), the estimates
-#: and CLUB's log-variance
+#: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts) and its MINE and
+#: CLUB terms, the estimates and CLUB's log-variance
 KEPT_TRAIN_LOGS = (
     "return.csv",
     "pmic_bonus.csv",
     "pmic_bonus_per_episode.csv",
+    "pmic_bonus_mine_per_episode.csv",
+    "pmic_bonus_club_per_episode.csv",
     "mi_mine.csv",
     "mi_club.csv",
     "club_log_var.csv",

@@ -74,7 +74,7 @@ def main(cfg) -> None:
                 batch = replay.sample()  # PMIC's transform has shaped its reward
                 record.update(masac.update(batch))
                 if pmic is not None:
-                    record["pmic_bonus"] = pmic.bonus(batch)
+                    record.update(pmic.bonus_record(batch))  # the bonus and its MINE and CLUB terms
                 records.append(record)
         run.end_batch(data, mean_metrics(records))
     run.finish(pmic=cfg.pmic.enabled, num_qvalue_nets=cfg.masac.num_qvalue_nets)

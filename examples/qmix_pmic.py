@@ -95,7 +95,7 @@ def main(cfg) -> None:
                 batch = replay.sample()  # PMIC's transform has shaped its team reward
                 record.update(qmix.update(batch))
                 if pmic is not None:
-                    record["pmic_bonus"] = pmic.bonus(batch)
+                    record.update(pmic.bonus_record(batch))  # the bonus and its MINE and CLUB terms
                 records.append(record)
         run.end_batch(data, {"train/epsilon": qmix.epsilon, **mean_metrics(records)})
     run.finish(pmic=cfg.pmic.enabled, mixer=cfg.qmix.mixer)

@@ -116,3 +116,5 @@ def test_transform_on_a_vmas_env_passes_check_env_specs():
     rollout = env.rollout(3)
     bonus = rollout["next", "pmic_reward"]
     assert bonus.shape == (NUM_ENVS, 3, 1) and (bonus != 0).all()
+    terms = rollout["next", "pmic_reward_mine"] + rollout["next", "pmic_reward_club"]
+    assert torch.equal(terms, bonus)  # the terms, written at collection time too, sum to the bonus

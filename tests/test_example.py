@@ -19,6 +19,10 @@ WITH_PMIC = [
     "train/pmic_bonus",
     "train/club_log_var",
     "train/pmic_bonus_per_episode",
+    "train/pmic_bonus_mine",
+    "train/pmic_bonus_club",
+    "train/pmic_bonus_mine_per_episode",
+    "train/pmic_bonus_club_per_episode",
     "pmic/threshold",
     "pmic/positive_min_return",
     "pmic/positive_size",
@@ -63,6 +67,13 @@ def test_summary_sets_the_bonus_per_episode_beside_the_training_return(tmp_path)
     info = summary(result)
     bonus, per_step = csv_rows(run_dir, "train/pmic_bonus_per_episode"), csv_rows(run_dir, "train/pmic_bonus")
     assert bonus[2000] == pytest.approx(25 * per_step[2000])  # env.max_steps = 25
+    # the bonus' two terms, logged apart, sum to it; with beta = 1e5 CLUB's is nearly all of it
+    mine, club = (
+        csv_rows(run_dir, "train/pmic_bonus_mine_per_episode"),
+        csv_rows(run_dir, "train/pmic_bonus_club_per_episode"),
+    )
+    assert mine[2000] + club[2000] == pytest.approx(bonus[2000], rel=1e-5, abs=1e-6)
+    assert club[2000] < 0 and abs(club[2000]) > 10 * abs(mine[2000])
     assert float(info["pmic_bonus_per_episode_last_fifth"]) == pytest.approx(bonus[2000], abs=1e-4)
     train_return = csv_rows(run_dir, "train/return")[2000]
     assert float(info["train_return_per_episode_last_fifth"]) == pytest.approx(train_return, abs=1e-4)

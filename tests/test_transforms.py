@@ -58,6 +58,22 @@ def test_exact_arithmetic_and_bonus_key():
     torch.testing.assert_close(out["next", "agents", "reward"], reward + expected_bonus.view(B, 1, 1))
 
 
+def test_the_bonus_terms_are_written_apart_and_sum_to_the_bonus():
+    td = transitions()
+    out = make_transform()(td.clone())  # alpha 0.5 on the state's sum, beta 2 on the action's
+    mine_term, club_term = out["next", "pmic_reward_mine"], out["next", "pmic_reward_club"]
+    assert mine_term.shape == club_term.shape == (B, 1)
+    assert torch.equal(mine_term.squeeze(-1), 0.5 * td["agents", "observation"].sum((-2, -1)))
+    assert torch.equal(club_term.squeeze(-1), -2.0 * td["agents", "action"].sum((-2, -1)))
+    assert torch.equal(mine_term + club_term, out["next", "pmic_reward"])  # the bonus is their sum, bit for bit
+    t = make_transform(beta=0.0)  # a zero weight: that term is zeros
+    out = t(td.clone())
+    assert (out["next", "pmic_reward_club"] == 0).all()
+    assert torch.equal(out["next", "pmic_reward_mine"], out["next", "pmic_reward"])
+    mine_term, club_term = make_transform().bonus_terms(td)
+    assert torch.equal(mine_term + club_term, make_transform().bonus(td))
+
+
 def test_team_reward_key():
     td = transitions(reward_key=("next", "reward"))
     t = make_transform(reward_key=("next", "reward"))
@@ -183,13 +199,17 @@ def test_no_warmup_outside_a_dual_buffer():
 def test_keys_are_one_record():
     t = make_transform(reward_key=("next", "agents", "reward"), bonus_key=("next", "bonus"))
     assert t.in_keys == [("agents", "observation"), ("agents", "action"), ("agents", "reward")]
-    assert t.out_keys == [("agents", "reward"), "bonus"]
+    assert t.out_keys == [("agents", "reward"), "bonus", "pmic_reward_mine", "pmic_reward_club"]
     assert (t.reward_key, t.bonus_key) == (("next", "agents", "reward"), ("next", "bonus"))
-    t.set_keys(reward=("next", "reward"), state="state")
+    t.set_keys(reward=("next", "reward"), state="state", mine_bonus=("next", "mine"))
     assert t.reward_key == ("next", "reward") and t.tensor_keys.reward == ("next", "reward")
-    assert t.in_keys == ["state", ("agents", "action"), "reward"] and t.out_keys == ["reward", "bonus"]
-    t.bonus_key = ("next", "pmic_reward")
+    assert t.in_keys == ["state", ("agents", "action"), "reward"]
+    assert t.out_keys == ["reward", "bonus", "mine", "pmic_reward_club"]
+    t.bonus_key, t.club_bonus_key = ("next", "pmic_reward"), ("next", "club")
     assert t.out_keys[1] == "pmic_reward" and t.tensor_keys.bonus == ("next", "pmic_reward")
+    assert (t.mine_bonus_key, t.tensor_keys.club_bonus) == (("next", "mine"), ("next", "club"))
+    t.set_keys(mine_bonus=None, club_bonus=None)
+    assert t.out_keys[2:] == ["pmic_reward_mine", "pmic_reward_club"]
     t.set_keys(state=None, reward=None)  # None: back to the defaults
     assert t.state_key == "state" and t.reward_key == ("next", "agents", "reward")
     with pytest.raises(AttributeError, match="set_keys"):

@@ -98,10 +98,13 @@ class PMICRewardTransform(Transform):
     under no-grad with the estimators as they are at that moment, added to the
     reward at ``reward_key`` (the same team bonus for every agent, broadcast
     over the reward's per-sample dims) and written to ``bonus_key`` with shape
-    ``[*batch, 1]``. ``s`` and ``u`` are read at ``state_key`` and ``action_key``;
+    ``[*batch, 1]``; its two terms, ``alpha * MINE(s, u)`` and ``-beta * CLUB(s, u)``,
+    go to ``mine_bonus_key`` and ``club_bonus_key`` (same shape; they sum to the
+    bonus), so that each one's size can be logged beside the return.
+    ``s`` and ``u`` are read at ``state_key`` and ``action_key``;
     an entry with per-agent dims such as ``("agents", "observation")`` is
     flattened to the joint vector (see :func:`~torchrl_pmic.entries.joint_entry`).
-    The four keys are one record, :attr:`tensor_keys` (change them with
+    The six keys are one record, :attr:`tensor_keys` (change them with
     :meth:`set_keys` or the ``*_key`` attributes); ``in_keys`` and ``out_keys``
     are derived from it.
     MINE and CLUB take the other samples of the batch as marginal samples, so a
@@ -137,6 +140,10 @@ class PMICRewardTransform(Transform):
         action_key (NestedKey): the joint action. Defaults to ``"action"``.
         reward_key (NestedKey): the reward to shape. Defaults to ``("next", "agents", "reward")``.
         bonus_key (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
+        mine_bonus_key (NestedKey): where MINE's term ``alpha * MINE(s, u)`` is written.
+            Defaults to ``("next", "pmic_reward_mine")``.
+        club_bonus_key (NestedKey): where CLUB's term ``-beta * CLUB(s, u)`` is written.
+            Defaults to ``("next", "pmic_reward_club")``.
         warmup (int): D+ transitions needed before the bonus switches on (only on a
             :class:`~torchrl_pmic.DualProgressiveReplayBuffer`, or with a
             ``warmup_source``). Defaults to 500.
@@ -171,6 +178,9 @@ class PMICRewardTransform(Transform):
         (torch.Size([16, 1]), torch.Size([16, 2, 1]))
         >>> torch.equal(sample["next", "agents", "reward"][:, 0], sample["next", "pmic_reward"])
         True
+        >>> terms = sample["next", "pmic_reward_mine"] + sample["next", "pmic_reward_club"]
+        >>> torch.allclose(terms, sample["next", "pmic_reward"])
+        True
     """
 
     class _AcceptedKeys(NamedTuple):
@@ -184,12 +194,16 @@ class PMICRewardTransform(Transform):
             action (NestedKey): the joint action. Defaults to ``"action"``.
             reward (NestedKey): the reward to shape. Defaults to ``("next", "agents", "reward")``.
             bonus (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
+            mine_bonus (NestedKey): MINE's term of the bonus. Defaults to ``("next", "pmic_reward_mine")``.
+            club_bonus (NestedKey): CLUB's term of the bonus. Defaults to ``("next", "pmic_reward_club")``.
         """
 
         state: NestedKey = "state"
         action: NestedKey = "action"
         reward: NestedKey = ("next", "agents", "reward")
         bonus: NestedKey = ("next", "pmic_reward")
+        mine_bonus: NestedKey = ("next", "pmic_reward_mine")
+        club_bonus: NestedKey = ("next", "pmic_reward_club")
 
     _warmup_source: Sized | None
 
@@ -204,13 +218,17 @@ class PMICRewardTransform(Transform):
         action_key: NestedKey = "action",
         reward_key: NestedKey = ("next", "agents", "reward"),
         bonus_key: NestedKey = ("next", "pmic_reward"),
+        mine_bonus_key: NestedKey = ("next", "pmic_reward_mine"),
+        club_bonus_key: NestedKey = ("next", "pmic_reward_club"),
         warmup: int = 500,
         warmup_source: Sized | None = None,
         scale_free: bool = False,
         scale_momentum: float = 0.99,
     ) -> None:
         super().__init__()
-        self.tensor_keys = self._AcceptedKeys(state_key, action_key, reward_key, bonus_key)
+        self.tensor_keys = self._AcceptedKeys(
+            state_key, action_key, reward_key, bonus_key, mine_bonus_key, club_bonus_key
+        )
         self.mine = mine
         self.club = club
         if not isinstance(warmup, int) or warmup < 0:
@@ -226,7 +244,8 @@ class PMICRewardTransform(Transform):
 
     # ---------------------------------------------------------- keys
     def set_keys(self, **kwargs: NestedKey | None) -> None:
-        """Sets the entries read and written: ``state``, ``action``, ``reward``, ``bonus``.
+        """Sets the entries read and written: ``state``, ``action``, ``reward``, ``bonus``,
+        ``mine_bonus``, ``club_bonus``.
 
         ``None`` restores a key's default, as :meth:`LossModule.set_keys
         <torchrl.objectives.LossModule.set_keys>` does.
@@ -242,6 +261,12 @@ class PMICRewardTransform(Transform):
     action_key = _key_property("action", "The joint action's entry (``tensor_keys.action``).")
     reward_key = _key_property("reward", "The reward shaped, replay-buffer form (``tensor_keys.reward``).")
     bonus_key = _key_property("bonus", "Where the bonus is written, replay-buffer form (``tensor_keys.bonus``).")
+    mine_bonus_key = _key_property(
+        "mine_bonus", "MINE's term of the bonus, replay-buffer form (``tensor_keys.mine_bonus``)."
+    )
+    club_bonus_key = _key_property(
+        "club_bonus", "CLUB's term of the bonus, replay-buffer form (``tensor_keys.club_bonus``)."
+    )
 
     @property
     def in_keys(self) -> list[NestedKey]:
@@ -255,9 +280,9 @@ class PMICRewardTransform(Transform):
 
     @property
     def out_keys(self) -> list[NestedKey]:
-        """``[reward_key, bonus_key]``, without their leading ``"next"``."""
+        """``[reward_key, bonus_key, mine_bonus_key, club_bonus_key]``, without their leading ``"next"``."""
         keys = self.tensor_keys
-        return [unravel_key(_strip_next(keys.reward)), unravel_key(_strip_next(keys.bonus))]
+        return [unravel_key(_strip_next(key)) for key in (keys.reward, keys.bonus, keys.mine_bonus, keys.club_bonus)]
 
     @out_keys.setter
     def out_keys(self, value: Sequence[NestedKey]) -> None:
@@ -324,20 +349,27 @@ class PMICRewardTransform(Transform):
         return source is None or len(source) >= self.warmup
 
     # ---------------------------------------------------------- computing
-    @torch.no_grad()
     def bonus(self, tensordict: TensorDictBase) -> torch.Tensor:
         """``alpha * MINE(s, u) - beta * CLUB(s, u)`` for every sample: shape ``[*batch]``
         (each term over its running RMS with ``scale_free``, which this call updates)."""
+        mine_term, club_term = self.bonus_terms(tensordict)
+        return mine_term + club_term
+
+    @torch.no_grad()
+    def bonus_terms(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(alpha * MINE(s, u), -beta * CLUB(s, u))`` for every sample, each ``[*batch]``: the
+        bonus' two terms (each over its running RMS with ``scale_free``, which this call updates);
+        a term whose weight is 0 is zeros, its estimator not called."""
         state = joint_entry(tensordict, self.state_key, what="the state PMICRewardTransform reads (state_key)")
         action = joint_entry(tensordict, self.action_key, what="the action PMICRewardTransform reads (action_key)")
-        bonus = torch.zeros(tensordict.batch_size, device=state.device)
+        mine_term = club_term = torch.zeros(tensordict.batch_size, device=state.device)
         if self.alpha:
             mine = _needed(self.mine, "alpha", self.alpha, "mine")(state, action)
-            bonus = bonus + self.alpha * self._scaled(mine, self.mine_scale)
+            mine_term = self.alpha * self._scaled(mine, self.mine_scale)
         if self.beta:
             club = _needed(self.club, "beta", self.beta, "club")(state, action)
-            bonus = bonus - self.beta * self._scaled(club, self.club_scale)
-        return bonus
+            club_term = -self.beta * self._scaled(club, self.club_scale)
+        return mine_term, club_term
 
     @staticmethod
     def _scaled(values: torch.Tensor, scale: RunningRMS | None) -> torch.Tensor:
@@ -345,48 +377,58 @@ class PMICRewardTransform(Transform):
             return values
         return values / scale.update(values).to(values).clamp_min(1e-8)
 
+    def _written_keys(self, strip_next: bool) -> tuple[NestedKey, NestedKey, NestedKey]:
+        """``(bonus_key, mine_bonus_key, club_bonus_key)``, without their leading ``"next"`` if ``strip_next``."""
+        keys = self.tensor_keys
+        written = (keys.bonus, keys.mine_bonus, keys.club_bonus)
+        return tuple(_strip_next(key) for key in written) if strip_next else written  # type: ignore[return-value]
+
     def _add_bonus(
-        self, source: TensorDictBase, target: TensorDictBase, reward_key: NestedKey, bonus_key: NestedKey
+        self, source: TensorDictBase, target: TensorDictBase, reward_key: NestedKey, written: tuple[NestedKey, ...]
     ) -> TensorDictBase:
-        """Adds the bonus of ``source``'s states and actions to ``target``'s reward."""
+        """Adds the bonus of ``source``'s states and actions to ``target``'s reward; writes it and its terms."""
         reward = read_entry(
             target, reward_key, "the reward PMICRewardTransform shapes", hint="Set reward_key=... to the right entry."
         )
         if not reward.is_floating_point():
             raise TypeError(f"The reward at {reward_key!r} must be floating point, got {reward.dtype}.")
         if self.active and (self.alpha or self.beta):
-            bonus = self.bonus(source)
+            mine_term, club_term = (term.to(reward.dtype) for term in self.bonus_terms(source))
         else:
-            bonus = torch.zeros(source.batch_size, device=reward.device)
-        bonus = bonus.to(reward.dtype)
+            mine_term = club_term = torch.zeros(source.batch_size, device=reward.device, dtype=reward.dtype)
+        bonus = mine_term + club_term
         extra_dims = reward.ndim - bonus.ndim
         # set, not add in place: the sample must never write back into storage.
         target.set(reward_key, reward + bonus.reshape(*bonus.shape, *([1] * extra_dims)))
-        target.set(bonus_key, bonus.unsqueeze(-1))
+        for key, value in zip(written, (bonus, mine_term, club_term)):
+            target.set(key, value.unsqueeze(-1))
         return target
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """The replay-buffer path: shape the rewards of a sampled batch."""
-        return self._add_bonus(tensordict, tensordict, self.reward_key, self.bonus_key)
+        return self._add_bonus(tensordict, tensordict, self.reward_key, self._written_keys(strip_next=False))
 
     _call = forward
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         """The environment path: state and action at t, reward of the step's output."""
-        return self._add_bonus(tensordict, next_tensordict, _strip_next(self.reward_key), _strip_next(self.bonus_key))
+        return self._add_bonus(
+            tensordict, next_tensordict, _strip_next(self.reward_key), self._written_keys(strip_next=True)
+        )
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        # no step yet, no bonus; the entry exists so that every output matches the specs
-        bonus = torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device)
-        tensordict_reset.set(_strip_next(self.bonus_key), bonus)
+        # no step yet, no bonus; the entries exist so that every output matches the specs
+        for key in self._written_keys(strip_next=True):
+            tensordict_reset.set(key, torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device))
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec):
-        observation_spec[_strip_next(self.bonus_key)] = Unbounded(
-            shape=(*observation_spec.shape, 1),
-            device=observation_spec.device,
-            dtype=torch.float32,
-        )
+        for key in self._written_keys(strip_next=True):
+            observation_spec[key] = Unbounded(
+                shape=(*observation_spec.shape, 1),
+                device=observation_spec.device,
+                dtype=torch.float32,
+            )
         return observation_spec
 
     def __repr__(self) -> str:

@@ -163,6 +163,8 @@ class PMIC:
         (50, True)
         >>> sorted(pmic.estimator_step())
         ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine']
+        >>> sorted(pmic.bonus_record(replay.sample(32)))
+        ['pmic_bonus', 'pmic_bonus_club', 'pmic_bonus_mine']
         >>> pmic.transform.beta = 0.0  # no CLUB term in the reward: CLUB stops training too
         >>> sorted(pmic.estimator_step())
         ['loss_mine', 'mi_mine']
@@ -210,6 +212,15 @@ class PMIC:
     def bonus(self, batch: TensorDictBase) -> torch.Tensor:
         """The mean bonus the transform added to a sampled batch's reward (detached)."""
         return batch.get(self.transform.bonus_key).mean().detach()
+
+    def bonus_record(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """The mean bonus of a sampled batch and of its two terms, for the update's record:
+        ``pmic_bonus``, ``pmic_bonus_mine`` (``alpha * MINE``) and ``pmic_bonus_club``
+        (``-beta * CLUB``), detached; the two terms sum to the bonus."""
+        transform = self.transform
+        keys = {"pmic_bonus": transform.bonus_key, "pmic_bonus_mine": transform.mine_bonus_key}
+        keys["pmic_bonus_club"] = transform.club_bonus_key
+        return {name: batch.get(key).mean().detach() for name, key in keys.items()}
 
     def routing_stats(self) -> dict[str, float]:
         """D+/D-'s routing statistics (:meth:`~torchrl_pmic.DualProgressiveReplayBuffer.routing_stats`),

@@ -309,12 +309,14 @@ class Run:
         checkpoints when due (the training clock stops first). With PMIC's
         ``train/pmic_bonus`` (the mean bonus per sampled transition) in ``metrics``, it
         also logs ``train/pmic_bonus_per_episode``: that mean times ``env.max_steps``, in
-        the units of ``train/return`` (both per agent, summed over an episode).
+        the units of ``train/return`` (both per agent, summed over an episode); the same
+        for the bonus' terms ``train/pmic_bonus_mine`` and ``train/pmic_bonus_club``.
         """
         self.train_seconds += time.perf_counter() - self._batch_start
         metrics = dict(metrics)
-        if "train/pmic_bonus" in metrics:
-            metrics["train/pmic_bonus_per_episode"] = float(metrics["train/pmic_bonus"]) * self.cfg.env.max_steps
+        for name in ("train/pmic_bonus", "train/pmic_bonus_mine", "train/pmic_bonus_club"):
+            if name in metrics:
+                metrics[f"{name}_per_episode"] = float(metrics[name]) * self.cfg.env.max_steps
         done = data["next", "done"].squeeze(-1)
         if done.any():
             metrics["train/return"] = team_reward(data, episode_reward_key)[done].mean()
