@@ -179,7 +179,7 @@ class PMICRewardTransform(Transform):
         >>> torch.equal(sample["next", "agents", "reward"][:, 0], sample["next", "pmic_reward"])
         True
         >>> terms = sample["next", "pmic_reward_mine"] + sample["next", "pmic_reward_club"]
-        >>> torch.allclose(terms, sample["next", "pmic_reward"])
+        >>> torch.equal(terms, sample["next", "pmic_reward"])
         True
     """
 
@@ -377,11 +377,11 @@ class PMICRewardTransform(Transform):
             return values
         return values / scale.update(values).to(values).clamp_min(1e-8)
 
-    def _written_keys(self, strip_next: bool) -> tuple[NestedKey, NestedKey, NestedKey]:
+    def _written_keys(self, strip_next: bool) -> tuple[NestedKey, ...]:
         """``(bonus_key, mine_bonus_key, club_bonus_key)``, without their leading ``"next"`` if ``strip_next``."""
         keys = self.tensor_keys
         written = (keys.bonus, keys.mine_bonus, keys.club_bonus)
-        return tuple(_strip_next(key) for key in written) if strip_next else written  # type: ignore[return-value]
+        return tuple(_strip_next(key) for key in written) if strip_next else written
 
     def _add_bonus(
         self, source: TensorDictBase, target: TensorDictBase, reward_key: NestedKey, written: tuple[NestedKey, ...]
