@@ -11,21 +11,22 @@ changing what a run computes, is measured here:
     the same embeddings.
 (b) Predator-Prey 3 at the authors' cadence (one update at batch 1024 per 100 frames), plain
     MADDPG and PMIC-MADDPG as ``examples/maddpg_pmic.py`` runs them (``overhead.py``'s
-    ``maddpg`` and ``pmic-example`` variants, alternating): plain MADDPG's cycle per update,
-    PMIC's part of the cycle, and what they imply. Target 2 (PMIC-MADDPG at most 1.25x
-    MADDPG): the ratio were PMIC's part only (a)'s floor, or only the package's all-pairs
-    terms. Target 3 (10x the authors' 600 frames/s): 16.7 ms per 100 frames, against plain
-    MADDPG's own cycle.
+    ``maddpg`` and ``pmic-example`` variants, from :mod:`torchrl_pmic.experiments.timing`,
+    alternating): plain MADDPG's cycle per update, PMIC's part of the cycle, and what they
+    imply. Target 2 (PMIC-MADDPG at most 1.25x MADDPG): the ratio were PMIC's part only (a)'s
+    floor, or only the package's all-pairs terms. Target 3 (10x the authors' 600 frames/s):
+    16.7 ms per 100 frames, against plain MADDPG's own cycle.
 (c) The share of MADDPG's update (TorchRL's ``DDPGLoss`` as ``build_maddpg`` builds it) spent
     in matrix products, by the torch profiler, on (b)'s workload and on ``throughput.py``'s
     (VMAS simple_spread, 204 envs, 256-cell Tanh networks, one shared actor, one update at
-    batch 1020 per 170 frames), with the cycle there. TorchRL's script runs the same stock
-    loss on the same networks, so on that workload ours with PMIC off can be at most
-    ``cycle / step`` times faster than it is now against TorchRL's script (were collecting and
-    sampling free), and with PMIC on at most ``cycle_on / (step + (a)'s floor)``: multiply
-    ``throughput.py``'s ratios by these for the ceilings of target 1.
+    batch 1020 per 170 frames), with the cycle there and VMAS's own cost (random actions, no
+    policy). TorchRL's script runs the same stock loss on the same networks and the same
+    VMAS, so were everything else free, ours with PMIC off would be at most
+    ``cycle / (update + VMAS)`` times faster than it is now against TorchRL's script, and
+    with PMIC on at most ``cycle_on / (update + VMAS + (a)'s floor)``: ``throughput.py``'s
+    ratios times these are the ceilings of target 1.
 
-    python benchmarks/floors.py                  # about 3 minutes on a 2-core CPU
+    python benchmarks/floors.py                  # about a minute on a 2-core CPU
     python benchmarks/floors.py --frames 8000    # a quick look
 """
 
@@ -37,11 +38,11 @@ import time
 from functools import partial
 
 import torch
-from overhead import BATCH, EXAMPLE_PMIC, MAX_STEPS, Variant, time_alternating, warm_up
 from torch.profiler import profile
 
 from torchrl_pmic.all_pairs import jsd_all_pairs
 from torchrl_pmic.experiments.memory import keep_freed_memory
+from torchrl_pmic.experiments.timing import BATCH, EXAMPLE_PMIC, MAX_STEPS, Variant, time_alternating, warm_up
 
 #: the authors' PMIC on Predator-Prey 3 here: 1.67 s per 1000 frames (REFERENCE-NOTES.md); target 3 is 10x that
 AUTHORS_FRAMES_PER_SECOND = 600

@@ -25,173 +25,23 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
-from collections import defaultdict
-from contextlib import contextmanager
 from functools import partial
 
 import torch
 from omegaconf import OmegaConf
-from torchrl.collectors import Collector
-from torchrl.envs import InitTracker
 
-from torchrl_pmic.envs import make_env
-from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic
-from torchrl_pmic.experiments.timing import example_seconds
-
-N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
-#: the PMIC options of what examples/maddpg_pmic.py runs by default (:class:`Variant`'s ``pmic``)
-EXAMPLE_PMIC = {"marginals": None, "estimator_keys": True, "one_step": True}
-
-
-class Timer:
-    """Accumulates wall-clock seconds per named section."""
-
-    def __init__(self):
-        self.seconds = defaultdict(float)
-        self.counts = defaultdict(int)
-
-    @contextmanager
-    def __call__(self, name):
-        start = time.perf_counter()
-        yield
-        self.seconds[name] += time.perf_counter() - start
-        self.counts[name] += 1
-
-
-class Variant:
-    """One training setup: the examples' MADDPG (``build_maddpg``), plus PMIC when ``pmic`` is a dict of options.
-
-    PMIC options: ``marginals`` (MINE's marginal samples per joint sample, ``None``
-    for every other sample), ``estimator_keys`` (whether D+ and D- keep only the
-    state and action entries), ``one_step`` (the example's one fused estimator step) and
-    ``fused`` (``pmic.mine.fused``, default true) and ``row_sums`` (``pmic.mine.row_sums``, default
-    ``sigmoid_products``). ``batch_size`` and ``frames_per_update`` default to the authors'
-    cadence (1024, 100). Everything else is the example's default config
-    (``torchrl_pmic.experiments.config``), whose cadence is the authors'.
-    """
-
-    def __init__(
-        self,
-        pmic: dict | None,
-        num_envs: int,
-        seed: int,
-        env_name: str = "vmas_simple_spread",
-        model: list[str] | None = None,
-        batch_size: int = BATCH,
-        frames_per_update: int = FRAMES_PER_UPDATE,
-    ):
-        torch.manual_seed(seed)
-        self.pmic = pmic is not None
-        cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        # the model node's options, e.g. ["hidden=256", "activation=tanh"]; an unknown key is refused
-        cfg.model.merge_with_dotlist(list(model or []))
-        cfg.seed, cfg.env.num_envs = seed, num_envs
-        cfg.collector.frames_per_batch = num_envs * MAX_STEPS
-        cfg.train.batch_size, cfg.train.frames_per_update = batch_size, frames_per_update
-        cfg.pmic.enabled = self.pmic
-        cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
-        if self.pmic:
-            cfg.pmic.mine.marginals = pmic["marginals"]
-            cfg.pmic.mine.fused = pmic.get("fused", True)
-            cfg.pmic.mine.row_sums = pmic.get("row_sums", "sigmoid_products")
-        self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
-        self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
-        self.maddpg = build_maddpg(self.env, cfg)
-        self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
-        self.pmic_parts, self.one_step = pmic_parts, bool(pmic and pmic.get("one_step"))
-        if self.pmic:
-            self.mi_loss, self.transform = pmic_parts.mi_loss, pmic_parts.transform
-            if not pmic["estimator_keys"]:
-                self.rb.estimator_keys = None  # D+ and D- keep every entry
-            self.mine_optim = torch.optim.Adam(self.mi_loss.mine_loss.parameters(), lr=cfg.pmic.lr)
-            self.club_optim = torch.optim.Adam(self.mi_loss.club_loss.parameters(), lr=cfg.pmic.lr)
-        self.collector = Collector(
-            self.env,
-            self.maddpg.policy_explore,
-            frames_per_batch=cfg.collector.frames_per_batch,
-            total_frames=-1,
-            auto_register_policy_transforms=False,
-        )
-        self.frames_per_batch = cfg.collector.frames_per_batch
-        self.updates_per_batch = self.frames_per_batch // frames_per_update
-        self._batches = iter(self.collector)
-
-    def run(self, n_batches: int, timer: Timer, train: bool = True) -> int:
-        frames = 0
-        for _ in range(n_batches):
-            with timer("collect"):
-                data = next(self._batches)
-            frames += data.numel()
-            with timer("extend (pmic: + routing)" if self.pmic else "extend"):
-                self.rb.extend(data.reshape(-1))
-            if not train:
-                continue
-            for _ in range(self.updates_per_batch):
-                if self.pmic:
-                    self._estimator_update(timer)
-                with timer("sample (pmic: + transform)" if self.pmic else "sample"):
-                    batch = self.rb.sample()
-                with timer("maddpg update"):
-                    self.maddpg.update(batch)
-        return frames
-
-    def _estimator_update(self, timer):
-        if self.one_step:  # what the example runs: one DualMILoss call, one fused Adam step
-            with timer("estimators (one step)"):
-                self.pmic_parts.estimator_step()
-            return
-        with timer("mine update on D+"):
-            out = self.mi_loss.mine_loss(self.rb.positive.sample())
-            out["loss_mine"].backward()
-            self.mine_optim.step()
-            self.mine_optim.zero_grad()
-        with timer("club update on D-"):
-            out = self.mi_loss.club_loss(self.rb.negative.sample())
-            out["loss_club"].backward()
-            self.club_optim.step()
-            self.club_optim.zero_grad()
-
-    def close(self):
-        self.collector.shutdown()
-
-
-def warm_up(variants) -> None:
-    """Collects without training until D holds four batches and PMIC's D+ is past its warm-up,
-    then until every variant's D is as long as the longest.
-
-    D's length sets what a sample costs (a gather from a larger storage misses the caches
-    more often), and PMIC's warm-up can take many more batches than plain MADDPG's: without
-    the second phase, plain MADDPG would be timed sampling from a smaller D.
-    """
-    variants, timer = list(variants), Timer()
-    for variant in variants:
-        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
-            variant.run(1, timer, train=False)
-    longest = max(len(variant.rb) for variant in variants)
-    for variant in variants:
-        while len(variant.rb) < longest:
-            variant.run(1, timer, train=False)
-
-
-def time_alternating(variants: dict, chunks: int, batches_per_chunk: int):
-    """Runs the variants chunk by chunk in turn, so that the machine's drift hits all alike.
-
-    Returns ``(timers, frames, elapsed)``, each keyed by the variants' names: the per-section
-    :class:`Timer`, the frames collected and the wall-clock seconds of all chunks.
-    """
-    timers = {name: Timer() for name in variants}
-    frames = dict.fromkeys(variants, 0)
-    elapsed = dict.fromkeys(variants, 0.0)
-    for _ in range(chunks):
-        for name, variant in variants.items():
-            start = time.perf_counter()
-            frames[name] += variant.run(batches_per_chunk, timers[name])
-            elapsed[name] += time.perf_counter() - start
-    return timers, frames, elapsed
+from torchrl_pmic.experiments.timing import (
+    BATCH,
+    EXAMPLE_PMIC,
+    FRAMES_PER_UPDATE,
+    MAX_STEPS,
+    N_AGENTS,
+    Variant,
+    example_seconds,
+    time_alternating,
+    warm_up,
+)
 
 
 def main():

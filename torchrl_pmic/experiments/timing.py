@@ -1,12 +1,28 @@
-"""Timing an example as a user runs it: a subprocess, and the training seconds its summary reports."""
+"""Timing the examples' training: as a user runs it (a subprocess, and the training seconds its
+summary reports), or part by part in one process, setups alternating (``benchmarks/overhead.py``,
+``benchmarks/floors.py``)."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+import time
+from collections import defaultdict
+from collections.abc import Iterable
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["example_seconds"]
+import torch
+from omegaconf import OmegaConf
+from torchrl.collectors import Collector
+from torchrl.envs import InitTracker
+
+from torchrl_pmic.envs import make_env
+from torchrl_pmic.experiments.config import MADDPGExperimentConfig
+from torchrl_pmic.experiments.maddpg import build_maddpg
+from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+
+__all__ = ["EXAMPLE_PMIC", "Timer", "Variant", "example_seconds", "time_alternating", "warm_up"]
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -34,3 +50,199 @@ def example_seconds(example: str, pmic: bool, frames: int, seed: int, overrides:
         raise SystemExit(f"{' '.join(command)} failed:\n{result.stderr[-2000:]}")
     line = next(line for line in result.stdout.splitlines() if line.startswith("summary: "))
     return float(dict(item.split("=", 1) for item in line.split()[1:])["train_seconds"])
+
+
+#: the side-by-side setups' agents, episode length, batch and frames per update (the authors' cadence)
+N_AGENTS, MAX_STEPS, BATCH, FRAMES_PER_UPDATE = 3, 25, 1024, 100
+#: the PMIC options of what examples/maddpg_pmic.py runs by default (:class:`Variant`'s ``pmic``)
+EXAMPLE_PMIC = {"marginals": None, "estimator_keys": True, "one_step": True}
+
+
+class Timer:
+    """Accumulates wall-clock seconds and entries per named section.
+
+    Examples:
+        >>> timer = Timer()
+        >>> for _ in range(3):
+        ...     with timer("work"):
+        ...         _ = sum(range(1000))
+        >>> timer.counts["work"], timer.seconds["work"] > 0
+        (3, True)
+    """
+
+    def __init__(self) -> None:
+        self.seconds: defaultdict[str, float] = defaultdict(float)
+        self.counts: defaultdict[str, int] = defaultdict(int)
+
+    @contextmanager
+    def __call__(self, name: str):
+        start = time.perf_counter()
+        yield
+        self.seconds[name] += time.perf_counter() - start
+        self.counts[name] += 1
+
+
+class Variant:
+    """One training setup: the examples' MADDPG (``build_maddpg``), plus PMIC when ``pmic`` is a dict of options.
+
+    :meth:`run` collects and trains as ``examples/maddpg_pmic.py`` does, timing each part
+    (collect, extend with the routing, the estimators' step, the sample with the bonus, the
+    MADDPG update) on a :class:`Timer`. Everything not set here is the example's default
+    config (:mod:`torchrl_pmic.experiments.config`).
+
+    Args:
+        pmic (dict or None): ``None`` for plain MADDPG; else PMIC's options: ``marginals``
+            (MINE's marginal samples per joint sample, ``None`` for every other sample),
+            ``estimator_keys`` (whether D+ and D- keep only the state and action entries),
+            ``one_step`` (the example's one fused estimator step; else a MINE and a CLUB step
+            apart), ``fused`` (``pmic.mine.fused``, default true) and ``row_sums``
+            (``pmic.mine.row_sums``, default ``sigmoid_products``). :data:`EXAMPLE_PMIC`
+            is what the example runs.
+        num_envs (int): vectorised envs; a collector batch is one episode of each.
+        seed (int): the seed of torch and the env.
+        env_name (str): a VMAS task of :func:`~torchrl_pmic.envs.make_env`, with
+            :data:`N_AGENTS` agents and :data:`MAX_STEPS`-step episodes. Defaults to
+            ``"vmas_simple_spread"``.
+        model (list of str, optional): options of the config's model node, e.g.
+            ``["hidden=256", "activation=tanh"]``.
+        batch_size (int): the update's batch. Defaults to the authors' 1024.
+        frames_per_update (int): collected frames per update. Defaults to the authors' 100.
+
+    Examples:
+        >>> variant = Variant(None, num_envs=8, seed=0, batch_size=32, frames_per_update=50)
+        >>> timer = Timer()
+        >>> variant.run(2, timer, train=False), len(variant.rb)  # two batches of 8 episodes
+        (400, 400)
+        >>> variant.run(1, timer), timer.counts["maddpg update"]  # 200 frames, 4 updates
+        (200, 4)
+        >>> variant.close()
+    """
+
+    def __init__(
+        self,
+        pmic: dict | None,
+        num_envs: int,
+        seed: int,
+        env_name: str = "vmas_simple_spread",
+        model: list[str] | None = None,
+        batch_size: int = BATCH,
+        frames_per_update: int = FRAMES_PER_UPDATE,
+    ):
+        torch.manual_seed(seed)
+        self.pmic = pmic is not None
+        cfg = OmegaConf.structured(MADDPGExperimentConfig)
+        # the model node's options, e.g. ["hidden=256", "activation=tanh"]; an unknown key is refused
+        cfg.model.merge_with_dotlist(list(model or []))
+        cfg.seed, cfg.env.num_envs = seed, num_envs
+        cfg.collector.frames_per_batch = num_envs * MAX_STEPS
+        cfg.train.batch_size, cfg.train.frames_per_update = batch_size, frames_per_update
+        cfg.pmic.enabled = self.pmic
+        cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
+        if pmic is not None:
+            cfg.pmic.mine.marginals = pmic["marginals"]
+            cfg.pmic.mine.fused = pmic.get("fused", True)
+            cfg.pmic.mine.row_sums = pmic.get("row_sums", "sigmoid_products")
+        self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
+        self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
+        self.maddpg = build_maddpg(self.env, cfg)
+        self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
+        self.pmic_parts, self.one_step = pmic_parts, bool(pmic and pmic.get("one_step"))
+        if pmic is not None:
+            self.mi_loss, self.transform = pmic_parts.mi_loss, pmic_parts.transform
+            if not pmic["estimator_keys"]:
+                self.rb.estimator_keys = None  # D+ and D- keep every entry
+            self.mine_optim = torch.optim.Adam(self.mi_loss.mine_loss.parameters(), lr=cfg.pmic.lr)
+            self.club_optim = torch.optim.Adam(self.mi_loss.club_loss.parameters(), lr=cfg.pmic.lr)
+        self.collector = Collector(
+            self.env,
+            self.maddpg.policy_explore,
+            frames_per_batch=cfg.collector.frames_per_batch,
+            total_frames=-1,
+            auto_register_policy_transforms=False,
+        )
+        self.frames_per_batch = cfg.collector.frames_per_batch
+        self.updates_per_batch = self.frames_per_batch // frames_per_update
+        self._batches = iter(self.collector)
+
+    def run(self, n_batches: int, timer: Timer, train: bool = True) -> int:
+        """Collects ``n_batches`` batches into D, each followed by its updates unless not ``train``;
+        returns the frames collected."""
+        frames = 0
+        for _ in range(n_batches):
+            with timer("collect"):
+                data = next(self._batches)
+            frames += data.numel()
+            with timer("extend (pmic: + routing)" if self.pmic else "extend"):
+                self.rb.extend(data.reshape(-1))
+            if not train:
+                continue
+            for _ in range(self.updates_per_batch):
+                if self.pmic:
+                    self._estimator_update(timer)
+                with timer("sample (pmic: + transform)" if self.pmic else "sample"):
+                    batch = self.rb.sample()
+                with timer("maddpg update"):
+                    self.maddpg.update(batch)
+        return frames
+
+    def _estimator_update(self, timer: Timer) -> None:
+        if self.one_step:  # what the example runs: one DualMILoss call, one fused Adam step
+            with timer("estimators (one step)"):
+                self.pmic_parts.estimator_step()
+            return
+        with timer("mine update on D+"):
+            out = self.mi_loss.mine_loss(self.rb.positive.sample())
+            out["loss_mine"].backward()
+            self.mine_optim.step()
+            self.mine_optim.zero_grad()
+        with timer("club update on D-"):
+            out = self.mi_loss.club_loss(self.rb.negative.sample())
+            out["loss_club"].backward()
+            self.club_optim.step()
+            self.club_optim.zero_grad()
+
+    def close(self) -> None:
+        """Shuts the collector down."""
+        self.collector.shutdown()
+
+
+def warm_up(variants: Iterable[Variant]) -> None:
+    """Collects without training until D holds 4 x 1024 transitions and PMIC's D+ is past its warm-up,
+    then until every variant's D is as long as the longest.
+
+    D's length sets what a sample costs (a gather from a larger storage misses the caches
+    more often), and PMIC's warm-up can take many more batches than plain MADDPG's: without
+    the second phase, plain MADDPG would be timed sampling from a smaller D.
+    """
+    variants, timer = list(variants), Timer()
+    for variant in variants:
+        while len(variant.rb) < 4 * BATCH or (variant.pmic and not variant.transform.active):
+            variant.run(1, timer, train=False)
+    longest = max(len(variant.rb) for variant in variants)
+    for variant in variants:
+        while len(variant.rb) < longest:
+            variant.run(1, timer, train=False)
+
+
+def time_alternating(
+    variants: dict[str, Variant], chunks: int, batches_per_chunk: int
+) -> tuple[dict[str, Timer], dict[str, int], dict[str, float]]:
+    """Runs the variants chunk by chunk in turn, so that the machine's drift hits all alike.
+
+    Args:
+        variants (dict): the setups by name, warmed up (:func:`warm_up`).
+        chunks (int): the rounds; each runs every variant once.
+        batches_per_chunk (int): collector batches (each with its updates) per variant and round.
+
+    Returns ``(timers, frames, elapsed)``, each keyed by the variants' names: the per-section
+    :class:`Timer`, the frames collected and the wall-clock seconds of all chunks.
+    """
+    timers = {name: Timer() for name in variants}
+    frames = dict.fromkeys(variants, 0)
+    elapsed = dict.fromkeys(variants, 0.0)
+    for _ in range(chunks):
+        for name, variant in variants.items():
+            start = time.perf_counter()
+            frames[name] += variant.run(batches_per_chunk, timers[name])
+            elapsed[name] += time.perf_counter() - start
+    return timers, frames, elapsed
