@@ -217,9 +217,11 @@ class PMIC:
         """The mean bonus of a sampled batch and of its two terms, for the update's record:
         ``pmic_bonus``, ``pmic_bonus_mine`` (``alpha * MINE``) and ``pmic_bonus_club``
         (``-beta * CLUB``), detached; the two terms sum to the bonus."""
-        transform = self.transform
-        keys = {"pmic_bonus": transform.bonus_key, "pmic_bonus_mine": transform.mine_bonus_key}
-        keys["pmic_bonus_club"] = transform.club_bonus_key
+        keys = {
+            "pmic_bonus": self.transform.bonus_key,
+            "pmic_bonus_mine": self.transform.mine_bonus_key,
+            "pmic_bonus_club": self.transform.club_bonus_key,
+        }
         return {name: batch.get(key).mean().detach() for name, key in keys.items()}
 
     def routing_stats(self) -> dict[str, float]:
