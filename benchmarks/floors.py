@@ -107,9 +107,7 @@ def all_pairs_floor(batch: int, dim: int, repeats: int) -> dict[str, float]:
 def cycles(variants: dict, chunks: int, frames: int) -> dict[str, dict[str, float]]:
     """(b): each variant's wall-clock ms per update and its sections', variants alternating."""
     warm_up(variants.values())
-    frames_per_batch = next(iter(variants.values())).frames_per_batch
-    batches_per_chunk = max(1, frames // (frames_per_batch * chunks))
-    timers, _, elapsed = time_alternating(variants, chunks, batches_per_chunk)
+    timers, _, elapsed = time_alternating(variants, chunks, frames)
     out = {}
     for name, timer in timers.items():
         updates = timer.counts["maddpg update"]

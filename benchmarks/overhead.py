@@ -35,7 +35,6 @@ from torchrl_pmic.experiments.timing import (
     BATCH,
     EXAMPLE_PMIC,
     FRAMES_PER_UPDATE,
-    MAX_STEPS,
     N_AGENTS,
     Variant,
     example_seconds,
@@ -94,29 +93,26 @@ def main():
     kept = keep_freed_memory(not args.malloc_defaults)  # as the examples do (keep_freed_memory=true)
     if args.threads:
         torch.set_num_threads(args.threads)
-    frames_per_batch = args.num_envs * MAX_STEPS
-    batches_per_chunk = max(1, args.frames // (frames_per_batch * args.chunks))
 
     # every variant on the same env, envs, seed and model options; only the PMIC options differ
     variant = partial(Variant, num_envs=args.num_envs, seed=args.seed, env_name=args.env, model=args.model)
-    example = EXAMPLE_PMIC
     variants = {
         "maddpg": variant(None),
         # the plugin's defaults: every other sample of the batch is a marginal sample, D+/D- keep everything
         "pmic": variant({"marginals": None, "estimator_keys": False}),
         # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
         # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
-        "pmic-example": variant(example),
+        "pmic-example": variant(EXAMPLE_PMIC),
         # the same with the fused forward's former softplus (pmic.mine.row_sums=softplus)
-        "pmic-softplus": variant({**example, "row_sums": "softplus"}),
+        "pmic-softplus": variant({**EXAMPLE_PMIC, "row_sums": "softplus"}),
         # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
-        "pmic-unfused": variant({**example, "fused": False}),
+        "pmic-unfused": variant({**EXAMPLE_PMIC, "fused": False}),
         "pmic-fast": variant({"marginals": args.fast_marginals, "estimator_keys": True}),
     }
     if OmegaConf.from_dotlist(args.model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
         variants["maddpg-nn-tanh"] = variant(None, model=[*args.model, "fast_tanh=false"])
     warm_up(variants.values())
-    timers, frames, elapsed = time_alternating(variants, args.chunks, batches_per_chunk)
+    timers, frames, elapsed = time_alternating(variants, args.chunks, args.frames)
     for variant in variants.values():
         variant.close()
 

@@ -225,24 +225,26 @@ def warm_up(variants: Iterable[Variant]) -> None:
 
 
 def time_alternating(
-    variants: dict[str, Variant], chunks: int, batches_per_chunk: int
+    variants: dict[str, Variant], chunks: int, frames: int
 ) -> tuple[dict[str, Timer], dict[str, int], dict[str, float]]:
     """Runs the variants chunk by chunk in turn, so that the machine's drift hits all alike.
 
     Args:
         variants (dict): the setups by name, warmed up (:func:`warm_up`).
         chunks (int): the rounds; each runs every variant once.
-        batches_per_chunk (int): collector batches (each with its updates) per variant and round.
+        frames (int): frames to time per variant, in whole collector batches (each with its
+            updates) spread over the rounds: at least one batch per round.
 
     Returns ``(timers, frames, elapsed)``, each keyed by the variants' names: the per-section
     :class:`Timer`, the frames collected and the wall-clock seconds of all chunks.
     """
     timers = {name: Timer() for name in variants}
-    frames = dict.fromkeys(variants, 0)
+    timed = dict.fromkeys(variants, 0)
     elapsed = dict.fromkeys(variants, 0.0)
     for _ in range(chunks):
         for name, variant in variants.items():
+            batches = max(1, frames // (variant.frames_per_batch * chunks))
             start = time.perf_counter()
-            frames[name] += variant.run(batches_per_chunk, timers[name])
+            timed[name] += variant.run(batches, timers[name])
             elapsed[name] += time.perf_counter() - start
-    return timers, frames, elapsed
+    return timers, timed, elapsed
