@@ -13,6 +13,8 @@
     python benchmarks/reproduce.py predator_prey --frames 4000000 --minutes 110   # a campaign: 110 min at most,
                                                             # then again (here or in a fresh clone) to go on
     python benchmarks/reproduce.py predator_prey --status   # per configuration and seed: frames done of N
+    python benchmarks/reproduce.py predator_prey --add-seeds 5,6,7 --minutes 110   # more seeds for a campaign,
+                                                            # its committed runs left as they are
 
 An experiment is a campaign: every run is trained to the next frame milestone
 (``--milestone``, every 500k frames, and the run's total), all of them, before any goes
@@ -53,7 +55,7 @@ from torchrl_pmic.experiments.campaign import (
     export_compact,
     folder_bytes,
     next_milestone,
-    plan_runs,
+    plan_seed_sets,
     resume_frames,
     seed_run_dir,
 )
@@ -272,7 +274,7 @@ def launches(
     whose runs are behind (a fresh clone's, say) has those runs launched one at a time.
 
     Examples:
-        >>> runs = plan_runs({"g": ["pmic.enabled=true,false"]}, "0,1,2")
+        >>> runs = plan_seed_sets({"g": ["pmic.enabled=true,false"]}, ["0,1,2"])
         >>> launches(runs, runs, 4)
         [('0,1', None), ('2', None)]
         >>> [(seeds, run and run.key) for seeds, run in launches(runs, runs[1:], None)]
@@ -369,6 +371,13 @@ def parse_args(argv):
         "--seeds", default=None, help=f"comma-separated (default: the campaign's, else {DEFAULT_SEEDS})"
     )
     parser.add_argument(
+        "--add-seeds",
+        default=None,
+        metavar="SEEDS",
+        help="comma-separated seeds added to the campaign under way or finished, with its settings; its runs so "
+        "far are left as they are (given again, the same seeds are a no-op)",
+    )
+    parser.add_argument(
         "--frames", type=int, default=None, help="frames per run (default: the campaign's, else the experiment's)"
     )
     parser.add_argument(
@@ -440,8 +449,35 @@ def campaign_settings(args, meta: dict | None, default_frames: int) -> None:
                 f"error: --{option}: the campaign of {args.experiment} under way (benchmarks/results/"
                 f"{args.experiment}/experiment.json) has {meta[key]!r}, got {given!r}; pass --restart to begin "
                 f"a new campaign (it deletes its resume state and run data)"
+                + ("; --add-seeds adds seeds to it" if option == "seeds" else "")
             )
     args.ongoing = ongoing
+    args.added_seeds = added_seeds(args, meta if ongoing else None)
+
+
+def added_seeds(args, meta: dict | None) -> list[str]:
+    """The seed sets added to the campaign so far (``experiment.json``'s ``added_seeds``), with
+    ``--add-seeds`` appended if it is new; refuses seeds the campaign has already."""
+    known = [item["seeds"] for item in (meta or {}).get("added_seeds", [])]
+    if args.add_seeds is None:
+        return known
+    if meta is None:
+        raise SystemExit(
+            f"error: --add-seeds {args.add_seeds}: {args.experiment} has no campaign to add seeds to "
+            f"({'--restart begins a new one' if args.restart else 'none under way or finished'}); give --seeds instead"
+        )
+    if not all(seed.isdigit() for seed in args.add_seeds.split(",")):
+        raise SystemExit(f"error: --add-seeds {args.add_seeds}: expected comma-separated whole numbers, like 5,6,7")
+    if args.add_seeds in known:
+        return known  # the same command again, on the campaign's next invocation
+    taken = {*args.seeds.split(","), *(seed for seeds in known for seed in seeds.split(","))}
+    repeated = sorted(taken & set(args.add_seeds.split(",")), key=int)
+    if repeated:
+        raise SystemExit(
+            f"error: --add-seeds {args.add_seeds}: the campaign of {args.experiment} has seeds "
+            f"{','.join(sorted(taken, key=int))} already (repeated: {','.join(repeated)})"
+        )
+    return [*known, args.add_seeds]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -458,7 +494,8 @@ def main(argv: list[str] | None = None) -> None:
         if unknown:
             raise SystemExit(f"error: --groups: {args.experiment} has the groups {sorted(all_groups)}, got {unknown}")
         groups = {group: all_groups[group] for group in chosen}
-    planned = plan_runs(all_groups, args.seeds)  # indices over every group: stable whatever --groups says
+    # indices over every group, stable whatever --groups says; seeds added later are planned after the others
+    planned = plan_seed_sets(all_groups, [args.seeds, *args.added_seeds])
     campaign = Campaign(
         args.experiment,
         [run for run in planned if run.group in groups],
@@ -496,6 +533,15 @@ def main(argv: list[str] | None = None) -> None:
         meta = {"groups": []}
     assert meta is not None
     started, commit = time.time(), code_commit()
+    recorded = [item["seeds"] for item in meta.get("added_seeds", [])]
+    for seeds in args.added_seeds[len(recorded) :]:
+        meta.setdefault("added_seeds", []).append(
+            {
+                "seeds": seeds,
+                "added": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
+                "commit": commit,
+            }
+        )
     reason, failure = "--copy-only", None
     everyone = Campaign(args.experiment, planned, args.frames, args.milestone, out, args.outputs / args.experiment)
     if not args.copy_only:
@@ -572,7 +618,9 @@ def summarise(
     invocations = meta.get("invocations", [])
     command = (
         f"python benchmarks/reproduce.py {args.experiment} --seeds {args.seeds} --frames {args.frames}"
-        f" --milestone {args.milestone}" + (f" --groups {args.groups}" if args.groups else "")
+        f" --milestone {args.milestone}"
+        + "".join(f" --add-seeds {seeds}" for seeds in args.added_seeds)
+        + (f" --groups {args.groups}" if args.groups else "")
     )
     meta.update(
         {

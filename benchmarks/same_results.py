@@ -7,8 +7,9 @@
 Checks out each commit into a temporary git worktree, trains the same short run of
 ``examples/maddpg_pmic.py`` there (one torch thread, PMIC on, checkpoints off; the overrides
 after ``--`` are added to both, ``--second-extra`` ones to the second only), and compares
-every CSV log the two runs wrote, byte for byte, but for the timing logs (``perf/``).
-Prints each file that differs and exits 1 if any does.
+every CSV log both runs wrote, byte for byte, but for the timing logs (``perf/``). Prints
+each file that differs, and each log only one of the runs wrote (a metric added or removed
+between the commits: listed, not compared), and exits 1 if any compared log differs.
 
 The ablations reuse the ``predator_prey`` campaign's runs (tag ``campaign-1``) while their own
 runs are made at a later tag: this is the measurement that says the rows set side by side
@@ -62,22 +63,23 @@ def train(commit: str, workdir: Path, frames: int, overrides: list[str]) -> Path
     return run_dir
 
 
-def differing_logs(first: Path, second: Path) -> tuple[int, list[str]]:
-    """``(files compared, those that differ or exist in one run only)``, the timing logs left out."""
-    names = {
-        path.relative_to(run).as_posix()
-        for run in (first, second)
-        for path in (run / "logs").rglob("*.csv")
-        if "perf" not in path.relative_to(run).parts
-    }
-    differ = [
-        name
-        for name in sorted(names)
-        if not (first / name).exists()
-        or not (second / name).exists()
-        or (first / name).read_bytes() != (second / name).read_bytes()
-    ]
-    return len(names), differ
+def compared_logs(first: Path, second: Path) -> tuple[list[str], list[str], dict[str, str]]:
+    """``(logs both runs wrote, those of them that differ, {log one run only wrote: "first" or "second"})``,
+    the timing logs (``perf/``) left out. A log one commit writes and the other does not (a metric
+    added since) is listed apart: it cannot be compared, and it does not say the arithmetic differs."""
+
+    def logs(run: Path) -> set[str]:
+        return {
+            path.relative_to(run).as_posix()
+            for path in (run / "logs").rglob("*.csv")
+            if "perf" not in path.relative_to(run).parts
+        }
+
+    first_logs, second_logs = logs(first), logs(second)
+    both = sorted(first_logs & second_logs)
+    differ = [name for name in both if (first / name).read_bytes() != (second / name).read_bytes()]
+    one_only = {name: "first" if name in first_logs else "second" for name in sorted(first_logs ^ second_logs)}
+    return both, differ, one_only
 
 
 def _short(commit: str) -> str:
@@ -104,14 +106,17 @@ def main(argv=None) -> int:
             train(args.first, Path(tmp) / "first", args.frames, args.overrides),
             train(args.second, Path(tmp) / "second", args.frames, [*args.overrides, *args.second_extra]),
         ]
-        compared, differ = differing_logs(*runs)
+        both, differ, one_only = compared_logs(*runs)
     for name in differ:
         print(f"differs: {name}")
+    for name, side in one_only.items():
+        print(f"only in the {side} run (not compared): {name}")
     verdict = "identical" if not differ else f"{len(differ)} differ"
     first, second = (f"{name} ({_short(name)})" for name in (args.first, args.second))
     second = " ".join([second, *args.second_extra])
-    print(f"{first} vs {second}, {args.frames} frames: {compared} CSV logs compared, {verdict}")
-    return 1 if differ or not compared else 0
+    extra = f"; {len(one_only)} written by one run only" if one_only else ""
+    print(f"{first} vs {second}, {args.frames} frames: {len(both)} CSV logs compared, {verdict}{extra}")
+    return 1 if differ or not both else 0
 
 
 if __name__ == "__main__":

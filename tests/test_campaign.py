@@ -607,3 +607,42 @@ def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_
         "The rows reused from `predator_prey` (now a campaign of 4000000 frames per run) are its earlier "
         "480000-frame runs, no longer in `benchmarks/results/`" in section
     )
+
+
+def _tree_bytes(folder: Path) -> dict[str, bytes]:
+    return {path.relative_to(folder).as_posix(): path.read_bytes() for path in folder.rglob("*") if path.is_file()}
+
+
+def test_seeds_added_to_a_finished_campaign_train_beside_its_runs_and_leave_them_alone(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("rliable")
+    out = _reproduce(tmp_path, "--seeds", "0", "--frames", "400", "--milestone", "400")
+    assert "stopped: every run finished" in out, out[-3000:]
+    results = tmp_path / "results" / "cooperative_navigation"
+    before = {index: _tree_bytes(results / "runs" / index) for index in ("000", "001")}
+
+    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--seeds", "0,1")
+    assert refused.returncode != 0 and "--add-seeds adds seeds to it" in refused.stderr
+    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--add-seeds", "1,0")
+    assert refused.returncode != 0
+    assert "error: --add-seeds 1,0: the campaign of cooperative_navigation has seeds 0 already (repeated: 0)" in (
+        refused.stderr
+    )
+
+    out = _reproduce(tmp_path, "--add-seeds", "1")
+    assert "stopped: every run finished" in out, out[-3000:]
+    sweeps = [line for line in out.splitlines() if line.startswith("$ ")]
+    assert len(sweeps) == 1 and " seed=1 " in sweeps[0], sweeps  # only the new seed trains
+    assert {index: _tree_bytes(results / "runs" / index) for index in ("000", "001")} == before
+    for index, enabled in (("002", "True"), ("003", "False")):  # planned after the campaign's own runs
+        overrides = (results / "runs" / index / ".hydra" / "overrides.yaml").read_text()
+        assert "seed=1" in overrides and f"pmic.enabled={enabled.lower()}" in overrides.lower()
+    meta = json.loads((results / "experiment.json").read_text())
+    assert (meta["seeds"], [item["seeds"] for item in meta["added_seeds"]]) == ("0", ["1"])
+    assert (meta["runs_planned"], meta["runs_finished"]) == (4, 4)
+    assert meta["commands"][-1].endswith("--seeds 0 --frames 400 --milestone 400 --add-seeds 1")
+    status = _reproduce(tmp_path, "--status")  # later invocations know the added seeds without being told
+    assert "4 of 4 runs finished" in status and "seed=1" in status
+    again = _reproduce(tmp_path, "--add-seeds", "1")  # the same command once more: nothing new to train
+    assert "stopped: every run finished" in again and "$ " not in again
+    assert len(json.loads((results / "experiment.json").read_text())["added_seeds"]) == 1

@@ -25,3 +25,25 @@ def test_the_same_commit_trains_the_same_run_and_another_seed_does_not():
     assert other.returncode == 1, other.stderr
     assert "differs: logs/maddpg_pmic/scalars/train/loss_value.csv" in other.stdout
     assert " vs HEAD (" in other.stdout and other.stdout.rstrip().count("seed=4") == 1
+
+
+def test_logs_one_run_only_wrote_are_listed_apart_not_counted_as_differences(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from same_results import compared_logs
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    first, second = tmp_path / "first", tmp_path / "second"
+    for run, files in (
+        (first, {"train/return.csv": "1,2\n", "train/loss.csv": "3\n", "perf/fps.csv": "10\n"}),
+        (second, {"train/return.csv": "1,2\n", "train/loss.csv": "4\n", "perf/fps.csv": "11\n", "train/new.csv": ""}),
+    ):
+        for name, text in files.items():
+            path = run / "logs" / "maddpg_pmic" / "scalars" / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+    both, differ, one_only = compared_logs(first, second)
+    prefix = "logs/maddpg_pmic/scalars/"
+    assert both == [prefix + "train/loss.csv", prefix + "train/return.csv"]  # perf/ left out
+    assert differ == [prefix + "train/loss.csv"]
+    assert one_only == {prefix + "train/new.csv": "second"}

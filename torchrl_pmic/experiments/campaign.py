@@ -36,6 +36,7 @@ __all__ = [
     "milestones",
     "next_milestone",
     "plan_runs",
+    "plan_seed_sets",
     "resume_frames",
     "seed_run_dir",
 ]
@@ -89,13 +90,15 @@ def _expand(overrides: list[str]) -> list[list[str]]:
     return expanded
 
 
-def plan_runs(groups: dict[str, list[str]], seeds: str) -> list[PlannedRun]:
+def plan_runs(groups: dict[str, list[str]], seeds: str, first_index: int = 0) -> list[PlannedRun]:
     """Every run of an experiment: per group, every swept value times every seed.
 
     Args:
         groups (dict): ``{group: overrides}``, the experiment's groups in order
             (:data:`~torchrl_pmic.experiments.paper.EXPERIMENTS`); ``"key=a,b"`` sweeps.
         seeds (str): comma-separated seeds.
+        first_index (int): the index of the first run (the runs planned before, when seeds are
+            added to a campaign: :func:`plan_seed_sets`).
 
     Examples:
         >>> runs = plan_runs({"maddpg_and_pmic": ["pmic.enabled=true,false"], "maximise_only": ["pmic.beta=0"]}, "0,1")
@@ -109,7 +112,36 @@ def plan_runs(groups: dict[str, list[str]], seeds: str) -> list[PlannedRun]:
     for group, overrides in groups.items():
         for combination in itertools.product(*_expand([*overrides, f"seed={seeds}"])):
             name = ",".join(sorted(combination))  # Hydra's override_dirname: sorted, joined by ","
-            runs.append(PlannedRun(len(runs), group, name, tuple(combination)))
+            runs.append(PlannedRun(first_index + len(runs), group, name, tuple(combination)))
+    return runs
+
+
+def plan_seed_sets(groups: dict[str, list[str]], seed_sets: list[str]) -> list[PlannedRun]:
+    """The runs of a campaign whose seeds came in sets: the first set its own, the others added to it later.
+
+    Each set is planned after the runs of the sets before it, so that adding seeds leaves every
+    run planned before at its index, and so its committed data at ``runs/<index>``.
+
+    Args:
+        groups (dict): as for :func:`plan_runs`.
+        seed_sets (list of str): comma-separated seeds per set, in the order they were given;
+            no seed in two sets.
+
+    Examples:
+        >>> groups = {"maddpg_and_pmic": ["pmic.enabled=true,false"]}
+        >>> [(run.index, run.name) for run in plan_seed_sets(groups, ["0", "5,6"])]  # doctest: +NORMALIZE_WHITESPACE
+        [(0, 'pmic.enabled=True,seed=0'), (1, 'pmic.enabled=False,seed=0'), (2, 'pmic.enabled=True,seed=5'),
+         (3, 'pmic.enabled=True,seed=6'), (4, 'pmic.enabled=False,seed=5'), (5, 'pmic.enabled=False,seed=6')]
+    """
+    seen: set[str] = set()
+    runs: list[PlannedRun] = []
+    for seeds in seed_sets:
+        chosen = seeds.split(",")
+        repeated = sorted(seen & set(chosen)) or sorted({seed for seed in chosen if chosen.count(seed) > 1})
+        if repeated:
+            raise ValueError(f"seeds {','.join(repeated)} appear twice in the campaign's seed sets {seed_sets}")
+        seen.update(chosen)
+        runs += plan_runs(groups, seeds, first_index=len(runs))
     return runs
 
 
