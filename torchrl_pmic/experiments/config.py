@@ -201,7 +201,10 @@ class MINEConfig(Node):
     activate_embeddings: bool = True  # the authors' Leaky ReLU on the embeddings; false: linear output
     marginals: Optional[int] = None  # None: every other sample of the batch
     fused: bool = True  # all pairs in one autograd node (jsd, marginals=None); false: the plain tensor path
-    row_sums: str = "sigmoid_products"  # the fused forward: sigmoid_products (relu(T) - log sigmoid(|T|)) | softplus
+    # the fused forward's row sums: softplus (torch's, the arithmetic of every committed campaign run) |
+    # sigmoid_products (relu(T) - log sigmoid(|T|), faster; same values up to float reassociation, but another
+    # run bit for bit: an option until the pre-registered campaigns that reuse committed runs have finished)
+    row_sums: str = "softplus"
 
     AT_LEAST_ONE = ("hidden", "embed_dim")
     CHOICES = {"bound": ("jsd", "dv"), "row_sums": ("sigmoid_products", "softplus")}
