@@ -17,6 +17,7 @@ NOT_RUN = (
     "torchrl_pmic/experiments/aggregate.py",
     "torchrl_pmic/experiments/campaign.py",
     "torchrl_pmic/experiments/paper.py",
+    "torchrl_pmic/experiments/statistics.py",
     "torchrl_pmic/experiments/timing.py",
 )
 ROOT = Path(__file__).resolve().parents[2]

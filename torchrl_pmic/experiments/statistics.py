@@ -1,0 +1,241 @@
+"""The pre-registered tests of two arms' per-seed values (docs/preregistration.md).
+
+A comparison's evidence is :func:`compare`: the two-sided Welch t-test with its t-interval
+of the difference, the exact permutation test beside it, each arm's mean with its t-interval
+and percentile-bootstrap interval, and the Mann-Whitney U test as a secondary measure.
+:func:`holm` corrects the primary comparisons' p-values together. The t distribution and
+the Mann-Whitney test come from SciPy (the ``sweeps`` extra, with the aggregation); the
+permutation test is exact, by enumerating every split of the pooled values (in halves, so
+that 15 seeds per arm, about 1.6e8 splits, take well under a second).
+
+No run imports this module (``NOT_RUN`` in :mod:`torchrl_pmic.experiments.provenance`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "Comparison",
+    "Interval",
+    "bootstrap_interval",
+    "compare",
+    "exact_permutation_test",
+    "holm",
+    "t_interval",
+    "welch_test",
+]
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A 95 % (or other) interval around an estimate."""
+
+    estimate: float
+    low: float
+    high: float
+
+    def __str__(self) -> str:
+        return f"{self.estimate:.2f} [{self.low:.2f}, {self.high:.2f}]"
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Arm ``a`` against arm ``b`` (the difference is ``mean(a) - mean(b)``).
+
+    Attributes:
+        n_a, n_b (int): the seeds per arm.
+        mean_a, mean_b (Interval): each arm's mean with its t-interval (n - 1 degrees of freedom).
+        bootstrap_a, bootstrap_b (Interval): each arm's mean with its percentile-bootstrap interval.
+        difference (Interval): the difference with its Welch t-interval.
+        difference_bootstrap (Interval): the difference with its percentile-bootstrap interval
+            (resampled within each arm).
+        t, df, p_welch (float): the Welch t statistic, its Welch-Satterthwaite degrees of
+            freedom and its two-sided p-value.
+        p_permutation (float): the exact two-sided permutation test's p-value.
+        p_mann_whitney (float): the two-sided Mann-Whitney U test's p-value (SciPy's ``"auto"``:
+            exact without ties at these sizes).
+    """
+
+    n_a: int
+    n_b: int
+    mean_a: Interval
+    mean_b: Interval
+    bootstrap_a: Interval
+    bootstrap_b: Interval
+    difference: Interval
+    difference_bootstrap: Interval
+    t: float
+    df: float
+    p_welch: float
+    p_permutation: float
+    p_mann_whitney: float
+
+
+def _values(values: Sequence[float], name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim != 1 or array.size < 2:
+        raise ValueError(f"{name}: expected at least two per-seed values in a flat sequence, got {values!r}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name}: every per-seed value must be finite, got {values!r}")
+    return array
+
+
+def t_interval(values: Sequence[float], confidence: float = 0.95) -> Interval:
+    """The mean with its t-interval (``n - 1`` degrees of freedom).
+
+    Examples:
+        >>> print(t_interval([1.0, 2.0, 3.0, 4.0]))
+        2.50 [0.45, 4.55]
+    """
+    from scipy import stats
+
+    x = _values(values, "values")
+    mean, sem = float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
+    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1)) * sem
+    return Interval(mean, mean - half, mean + half)
+
+
+def welch_test(
+    a: Sequence[float], b: Sequence[float], confidence: float = 0.95
+) -> tuple[float, float, float, Interval]:
+    """The two-sided Welch t-test of ``mean(a) - mean(b)``: ``(t, df, p, difference with its t-interval)``.
+
+    Examples:
+        >>> t, df, p, difference = welch_test([1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0])
+        >>> round(t, 3), round(df, 2), round(p, 4), str(difference)
+        (-1.732, 4.41, 0.1516, '-2.50 [-6.36, 1.36]')
+    """
+    from scipy import stats
+
+    x, y = _values(a, "a"), _values(b, "b")
+    va, vb = x.var(ddof=1) / x.size, y.var(ddof=1) / y.size
+    difference, se = float(x.mean() - y.mean()), math.sqrt(va + vb)
+    if se == 0:
+        raise ValueError("welch_test: both arms have zero variance; the t statistic is undefined")
+    df = float((va + vb) ** 2 / (va**2 / (x.size - 1) + vb**2 / (y.size - 1)))
+    t = difference / se
+    p = float(2 * stats.t.sf(abs(t), df))
+    half = float(stats.t.ppf(0.5 + confidence / 2, df)) * se
+    return t, df, p, Interval(difference, difference - half, difference + half)
+
+
+def _subset_sums(values: np.ndarray) -> list[np.ndarray]:
+    """``sums[k]``: the sums of every ``k``-subset of ``values``, sorted."""
+    sums = [np.zeros(1)]
+    for k in range(1, values.size + 1):
+        combos = np.array(list(itertools.combinations(range(values.size), k)), dtype=np.int64)
+        sums.append(np.sort(values[combos].sum(axis=1)))
+    return sums
+
+
+def exact_permutation_test(a: Sequence[float], b: Sequence[float], rtol: float = 1e-9) -> float:
+    """The exact two-sided permutation test of the difference of the means.
+
+    Every split of the pooled values into groups of the arms' sizes is enumerated; the
+    p-value is the share of splits whose ``|mean(first) - mean(second)|`` is at least the
+    observed one (within ``rtol`` of it, relative, counting as equal). The enumeration meets
+    in the middle: the pooled values are cut in two halves, and each half's subset sums,
+    sorted per size, are matched by binary search, so that ``2 * 2**(n/2)`` sums stand for the
+    ``C(n, n_a)`` splits.
+
+    Args:
+        a, b (sequence of float): the two arms' per-seed values.
+        rtol (float): the relative tolerance within which a split's difference counts as equal
+            to the observed one (float sums of the same values in another order).
+
+    Examples:
+        >>> exact_permutation_test([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])  # 2 of the 20 splits are as extreme
+        0.1
+    """
+    x, y = _values(a, "a"), _values(b, "b")
+    pooled, n_a, n_b = np.concatenate([x, y]), x.size, y.size
+    observed = abs(float(x.mean() - y.mean()))
+    if observed == 0:
+        return 1.0
+    total, scale = float(pooled.sum()), 1 / n_a + 1 / n_b
+    # difference(S) = sum(S) * (1/n_a + 1/n_b) - total / n_b, increasing in sum(S): extreme sums past these
+    threshold = observed * (1 - rtol)
+    high, low = (threshold + total / n_b) / scale, (-threshold + total / n_b) / scale
+    left, right = pooled[: pooled.size // 2], pooled[pooled.size // 2 :]
+    left_sums, right_sums = _subset_sums(left), _subset_sums(right)
+    extreme = 0
+    for k in range(max(0, n_a - right.size), min(n_a, left.size) + 1):
+        ours, theirs = left_sums[k], right_sums[n_a - k]
+        extreme += int((theirs.size - np.searchsorted(theirs, high - ours, side="left")).sum())
+        extreme += int(np.searchsorted(theirs, low - ours, side="right").sum())
+    return extreme / math.comb(pooled.size, n_a)
+
+
+def bootstrap_interval(values: Sequence[float], others: Sequence[float] | None = None, *, resamples: int = 10_000,
+                       seed: int = 0, confidence: float = 0.95) -> Interval:  # fmt: skip
+    """The mean (or, with ``others``, ``mean(values) - mean(others)``) with its percentile-bootstrap interval.
+
+    Each arm is resampled with replacement within itself, ``resamples`` times, from
+    ``numpy.random.default_rng(seed)``.
+
+    Examples:
+        >>> print(bootstrap_interval([1.0, 2.0, 3.0, 4.0]))
+        2.50 [1.50, 3.50]
+    """
+    rng = np.random.default_rng(seed)
+    x = _values(values, "values")
+    means = x[rng.integers(0, x.size, (resamples, x.size))].mean(axis=1)
+    estimate = float(x.mean())
+    if others is not None:
+        y = _values(others, "others")
+        means = means - y[rng.integers(0, y.size, (resamples, y.size))].mean(axis=1)
+        estimate -= float(y.mean())
+    low, high = np.quantile(means, [0.5 - confidence / 2, 0.5 + confidence / 2])
+    return Interval(estimate, float(low), float(high))
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, in the order given.
+
+    Examples:
+        >>> holm([0.01, 0.04, 0.03])
+        [0.03, 0.06, 0.06]
+    """
+    p = [float(value) for value in p_values]
+    if any(not 0 <= value <= 1 for value in p):
+        raise ValueError(f"holm: p-values must lie in [0, 1], got {p}")
+    order = sorted(range(len(p)), key=lambda i: p[i])
+    adjusted, running = [0.0] * len(p), 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def compare(a: Sequence[float], b: Sequence[float]) -> Comparison:
+    """Every figure the results page gives for arm ``a`` against arm ``b`` (docs/preregistration.md).
+
+    Examples:
+        >>> result = compare([1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0])
+        >>> round(result.p_welch, 4), result.p_permutation, str(result.mean_b)
+        (0.1516, 0.2, '5.00 [0.89, 9.11]')
+    """
+    from scipy import stats
+
+    t, df, p, difference = welch_test(a, b)
+    return Comparison(
+        n_a=len(a),
+        n_b=len(b),
+        mean_a=t_interval(a),
+        mean_b=t_interval(b),
+        bootstrap_a=bootstrap_interval(a),
+        bootstrap_b=bootstrap_interval(b),
+        difference=difference,
+        difference_bootstrap=bootstrap_interval(a, b),
+        t=t,
+        df=df,
+        p_welch=p,
+        p_permutation=exact_permutation_test(a, b),
+        p_mann_whitney=float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue),
+    )
