@@ -3,6 +3,7 @@
     python benchmarks/same_results.py campaign-1 HEAD
     python benchmarks/same_results.py campaign-1 HEAD --frames 40000 -- env=cooperative_navigation
     python benchmarks/same_results.py HEAD HEAD --second-extra pmic.beta=0   # does an override change the run?
+    python benchmarks/same_results.py --runs outputs/a outputs/b   # two runs already trained: their logs only
 
 Checks out each commit into a temporary git worktree, trains the same short run of
 ``examples/maddpg_pmic.py`` there (one torch thread, PMIC on, checkpoints off; the overrides
@@ -82,6 +83,18 @@ def compared_logs(first: Path, second: Path) -> tuple[list[str], list[str], dict
     return both, differ, one_only
 
 
+def report(differ: list[str], one_only: dict[str, str]) -> None:
+    for name in differ:
+        print(f"differs: {name}")
+    for name, side in one_only.items():
+        print(f"only in the {side} run (not compared): {name}")
+
+
+def verdict(differ: list[str], one_only: dict[str, str]) -> str:
+    extra = f"; {len(one_only)} written by one run only" if one_only else ""
+    return ("identical" if not differ else f"{len(differ)} differ") + extra
+
+
 def _short(commit: str) -> str:
     return subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "--short", f"{commit}^{{commit}}"],
@@ -93,29 +106,36 @@ def _short(commit: str) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("first", help="a commit, tag or branch")
-    parser.add_argument("second", help="a commit, tag or branch")
+    parser.add_argument("first", help="a commit, tag or branch (with --runs: a run directory)")
+    parser.add_argument("second", help="a commit, tag or branch (with --runs: a run directory)")
+    parser.add_argument(
+        "--runs", action="store_true", help="compare the logs of two runs already trained (no commits, no training)"
+    )
     parser.add_argument("--frames", type=int, default=40_000, help="frames of the short run (default 40000)")
     parser.add_argument(
         "--second-extra", action="append", default=[], metavar="OVERRIDE", help="an override for the second run only"
     )
     parser.add_argument("overrides", nargs="*", help="more overrides for both runs (after --)")
     args = parser.parse_intermixed_args(argv)  # the commits, then options, then -- and the overrides
+    if args.runs:
+        runs = [Path(args.first), Path(args.second)]
+        missing = [str(run) for run in runs if not (run / "logs").is_dir()]
+        if missing:
+            parser.error(f"--runs: expected run directories holding logs/, got {', '.join(missing)}")
+        both, differ, one_only = compared_logs(*runs)
+        report(differ, one_only)
+        print(f"{args.first} vs {args.second}: {len(both)} CSV logs compared, {verdict(differ, one_only)}")
+        return 1 if differ or not both else 0
     with tempfile.TemporaryDirectory(prefix="same-results-") as tmp:
         runs = [
             train(args.first, Path(tmp) / "first", args.frames, args.overrides),
             train(args.second, Path(tmp) / "second", args.frames, [*args.overrides, *args.second_extra]),
         ]
         both, differ, one_only = compared_logs(*runs)
-    for name in differ:
-        print(f"differs: {name}")
-    for name, side in one_only.items():
-        print(f"only in the {side} run (not compared): {name}")
-    verdict = "identical" if not differ else f"{len(differ)} differ"
+    report(differ, one_only)
     first, second = (f"{name} ({_short(name)})" for name in (args.first, args.second))
     second = " ".join([second, *args.second_extra])
-    extra = f"; {len(one_only)} written by one run only" if one_only else ""
-    print(f"{first} vs {second}, {args.frames} frames: {len(both)} CSV logs compared, {verdict}{extra}")
+    print(f"{first} vs {second}, {args.frames} frames: {len(both)} CSV logs compared, {verdict(differ, one_only)}")
     return 1 if differ or not both else 0
 
 

@@ -28,11 +28,6 @@ def test_the_same_commit_trains_the_same_run_and_another_seed_does_not():
 
 
 def test_logs_one_run_only_wrote_are_listed_apart_not_counted_as_differences(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from same_results import compared_logs
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
     first, second = tmp_path / "first", tmp_path / "second"
     for run, files in (
         (first, {"train/return.csv": "1,2\n", "train/loss.csv": "3\n", "perf/fps.csv": "10\n"}),
@@ -42,8 +37,15 @@ def test_logs_one_run_only_wrote_are_listed_apart_not_counted_as_differences(tmp
             path = run / "logs" / "maddpg_pmic" / "scalars" / name
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
-    both, differ, one_only = compared_logs(first, second)
+    compared = same_results("--runs", str(first), str(second))
+    assert compared.returncode == 1, compared.stderr
     prefix = "logs/maddpg_pmic/scalars/"
-    assert both == [prefix + "train/loss.csv", prefix + "train/return.csv"]  # perf/ left out
-    assert differ == [prefix + "train/loss.csv"]
-    assert one_only == {prefix + "train/new.csv": "second"}
+    assert compared.stdout.splitlines() == [
+        f"differs: {prefix}train/loss.csv",
+        f"only in the second run (not compared): {prefix}train/new.csv",
+        f"{first} vs {second}: 2 CSV logs compared, 1 differ; 1 written by one run only",  # perf/ left out
+    ]
+    (second / prefix / "train/loss.csv").write_text("3\n")
+    assert same_results("--runs", str(first), str(second)).returncode == 0  # the new log alone is no difference
+    refused = same_results("--runs", str(first), str(tmp_path / "nowhere"))
+    assert refused.returncode == 2 and "--runs: expected run directories holding logs/, got" in refused.stderr
