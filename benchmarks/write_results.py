@@ -17,6 +17,8 @@ import argparse
 import csv
 import json
 import os
+import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +26,7 @@ import numpy as np
 from torchrl_pmic.experiments.aggregate import bootstrap_mean_interval, collect
 from torchrl_pmic.experiments.campaign import NO_END_RECORDED
 from torchrl_pmic.experiments.paper import REUSE
+from torchrl_pmic.experiments.statistics import compare, holm
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -205,6 +208,221 @@ def earlier_sweep_section(
     )
 
 
+@dataclass(frozen=True)
+class Arm:
+    """One side of a pre-registered comparison: the runs of ``folder`` whose overrides hold ``overrides``
+    (and, with ``seeds``, whose seed is one of them)."""
+
+    name: str
+    folder: str
+    overrides: tuple[str, ...]
+    seeds: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A comparison of docs/preregistration.md: its heading there, the arms, and whether it is primary."""
+
+    key: str
+    title: str
+    a: Arm
+    b: Arm
+    primary: bool
+    #: the seeds on which no measure was chosen (secondary S1), where some were reused
+    fresh_seeds: tuple[int, ...] | None = None
+
+
+PMIC_PP3 = Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",))
+#: docs/preregistration.md's comparisons, in its order
+PREREGISTERED = [
+    Entry(
+        "P1",
+        "PMIC-MADDPG against MADDPG on Predator-Prey 3",
+        PMIC_PP3,
+        Arm("MADDPG", "predator_prey", ("pmic.enabled=False",)),
+        primary=True,
+        fresh_seeds=tuple(range(5, 15)),
+    ),
+    Entry(
+        "P2",
+        "PMIC-MADDPG against MADDPG on Predator-Prey 12",
+        Arm("PMIC-MADDPG", "predator_prey_12", ("pmic.enabled=True",)),
+        Arm("MADDPG", "predator_prey_12", ("pmic.enabled=False",)),
+        primary=True,
+    ),
+    Entry(
+        "P3",
+        "PMIC-QMIX against QMIX on Predator-Prey 3 with discrete moves",
+        Arm("PMIC-QMIX", "qmix_predator_prey", ("pmic.enabled=True",)),
+        Arm("QMIX", "qmix_predator_prey", ("pmic.enabled=False",)),
+        primary=True,
+    ),
+    *(
+        Entry(
+            f"A{i}",
+            f"{name} against the full method on Predator-Prey 3",
+            Arm(name, "ablations", (override,)),
+            Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",), seeds=tuple(range(5))),
+            primary=False,
+        )
+        for i, (name, override) in enumerate(
+            (
+                ("maximise-only", "pmic.beta=0"),
+                ("minimise-only", "pmic.alpha=0"),
+                ("w/o Du-PCB", "pmic.dual_buffer=False"),
+            ),
+            start=1,
+        )
+    ),
+]
+
+
+def _overrides(run_dir: Path) -> dict[str, str]:
+    lines = (run_dir / ".hydra" / "overrides.yaml").read_text().splitlines()
+    return dict(line.strip()[2:].split("=", 1) for line in lines if line.strip().startswith("- ") and "=" in line)
+
+
+def arm_runs(arm: Arm) -> tuple[dict[int, dict], int]:
+    """``({seed: {"final", "late"}}, runs planned)`` of an arm's finished runs: the final evaluation return
+    and the mean of the evaluations in the last fifth of the frames (S2)."""
+    folder = RESULTS / arm.folder
+    meta_file = folder / "experiment.json"
+    if not meta_file.exists():
+        return {}, 0
+    meta = json.loads(meta_file.read_text())
+    wanted = dict(item.split("=", 1) for item in arm.overrides)
+
+    def ours(overrides: dict[str, str]) -> bool:
+        seed_ok = arm.seeds is None or int(overrides.get("seed", -1)) in arm.seeds
+        return seed_ok and all(overrides.get(key, "").lower() == value.lower() for key, value in wanted.items())
+
+    planned = sum(
+        ours(dict(item.split("=", 1) for item in key.split("/", 1)[1].split(",")))
+        for key in meta.get("frames_done", {})
+    )
+    runs = {}
+    for summary_file in sorted(folder.glob("runs/*/summary.json")):
+        overrides, summary = _overrides(summary_file.parent), json.loads(summary_file.read_text())
+        if not ours(overrides) or summary["frames"] < meta["frames_per_run"]:
+            continue
+        curve = read_csv(next(summary_file.parent.glob("logs/*/scalars/eval/return.csv")).with_suffix(".csv"))
+        late = [float(row[list(row)[1]]) for row in curve if int(row[list(row)[0]]) > 0.8 * meta["frames_per_run"]]
+        runs[int(overrides["seed"])] = {"final": float(summary["final_eval_return"]), "late": float(np.mean(late))}
+    return runs, planned
+
+
+def entry_commit() -> str:
+    """The commit that added docs/preregistration.md's entries (from git; "not recorded" without history)."""
+    result = subprocess.run(
+        ["git", "-C", str(ROOT), "log", "--diff-filter=A", "--format=%h %ad", "--date=short", "--",
+         "docs/preregistration.md"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    lines = result.stdout.split("\n") if result.returncode == 0 else []
+    return next((line for line in reversed(lines) if line.strip()), "not recorded")
+
+
+def _p(value: float) -> str:
+    return f"{value:.3f}" if value >= 0.001 else f"{value:.1e}"
+
+
+def comparison_rows(entry: Entry, a: dict[int, dict], b: dict[int, dict], kind: str, seeds=None) -> list[str]:
+    """The table rows of one test: each arm's mean and the difference, t- and bootstrap intervals, p-values."""
+    xa = [a[seed]["final"] for seed in sorted(a) if seeds is None or seed in seeds]
+    xb = [b[seed]["final"] for seed in sorted(b) if seeds is None or seed in seeds]
+    result = compare(xa, xb)
+    return [
+        f"| {kind} | {entry.a.name} {result.n_a} / {entry.b.name} {result.n_b} | {result.mean_a} / {result.mean_b} "
+        f"| {result.bootstrap_a} / {result.bootstrap_b} | {result.difference} | {result.difference_bootstrap} "
+        f"| {_p(result.p_welch)} | {_p(result.p_permutation)} | {_p(result.p_mann_whitney)} |"
+    ]
+
+
+TEST_HEADER = [
+    "| test | seeds | final eval return: mean [95% t-interval] | mean [95% bootstrap] | difference [95% Welch "
+    "t-interval] | difference [95% bootstrap] | Welch p | exact permutation p | Mann-Whitney p |",
+    "|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def preregistered_section() -> list[str]:
+    """Each pre-registered comparison: its verdict by the test fixed before its runs, or how far its runs are;
+    with every p-value labelled primary, secondary or post hoc."""
+    lines = [
+        "## Pre-registered comparisons",
+        "",
+        f"Fixed before their runs in [preregistration.md](preregistration.md) (entries added in commit "
+        f"{entry_commit()}). Per-seed value: the final evaluation return; test: two-sided Welch at 0.05 with "
+        "the exact permutation test beside it; Holm's correction over the three primary comparisons, an "
+        "unfinished one entering at p = 1. Intervals: t-based beside percentile-bootstrap (10,000 resamples, "
+        "seed 0). A comparison gets a verdict only once every run it planned has finished.",
+        "",
+    ]
+    finished = {}
+    for entry in PREREGISTERED:
+        (a, planned_a), (b, planned_b) = arm_runs(entry.a), arm_runs(entry.b)
+        if planned_a and planned_b and len(a) == planned_a and len(b) == planned_b:
+            finished[entry.key] = (a, b)
+    primary = [entry for entry in PREREGISTERED if entry.primary]
+    welch = {
+        entry.key: compare([v["final"] for v in finished[entry.key][0].values()],
+                           [v["final"] for v in finished[entry.key][1].values()]).p_welch
+        if entry.key in finished else 1.0
+        for entry in primary
+    }  # fmt: skip
+    adjusted = dict(zip(welch, holm(list(welch.values()))))
+    for entry in PREREGISTERED:
+        (a, planned_a), (b, planned_b) = arm_runs(entry.a), arm_runs(entry.b)
+        lines += [f"### {entry.key}. {entry.title} ({'primary' if entry.primary else 'secondary'})", ""]
+        if entry.key not in finished:
+            lines += [
+                f"Not finished: {len(a)} of {planned_a} {entry.a.name} runs and {len(b)} of {planned_b} "
+                f"{entry.b.name} runs done"
+                + (" (none planned yet)" if not (planned_a and planned_b) else "")
+                + ". No verdict yet.",
+                "",
+            ]
+        else:
+            xa, xb = ([v["final"] for v in side.values()] for side in (a, b))
+            result = compare(xa, xb)
+            p_used = adjusted[entry.key] if entry.primary else result.p_welch
+            significant = p_used < 0.05
+            said = (
+                "PMIC better" if significant and result.difference.estimate > 0
+                else "PMIC worse" if significant else "no difference shown at 0.05"
+            )  # fmt: skip
+            what = f"Holm-adjusted Welch p {_p(p_used)}" if entry.primary else f"Welch p {_p(p_used)} (secondary)"
+            disagree = (result.p_permutation < 0.05) != (result.p_welch < 0.05)
+            lines += [
+                f"**Verdict: {said}** ({what}; difference {result.difference}).",
+                *(["The exact permutation test's p lies on the other side of 0.05 from the Welch test's."]
+                  if disagree else []),
+                "",
+            ]  # fmt: skip
+        if a and b:
+            lines += TEST_HEADER
+            label_ = "primary" if entry.key in finished and entry.primary else "secondary"
+            if entry.key not in finished:
+                label_ = "post hoc (interim: runs seen before or while the comparison runs)"
+            lines += comparison_rows(entry, a, b, label_)
+            fresh = entry.fresh_seeds
+            if fresh and entry.key in finished:
+                lines += comparison_rows(entry, a, b, "secondary (S1: the new seeds alone)", seeds=fresh)
+            common = sorted(set(a) & set(b))
+            late_a, late_b = [a[s]["late"] for s in sorted(a)], [b[s]["late"] for s in sorted(b)]
+            if len(common) >= 2:
+                late = compare(late_a, late_b)
+                kind = "secondary (S2)" if entry.key in finished else "post hoc (S2, interim)"
+                lines.append(
+                    f"| {kind}: mean of the last fifth's evaluations | {late.n_a} / {late.n_b} | {late.mean_a} / "
+                    f"{late.mean_b} | {late.bootstrap_a} / {late.bootstrap_b} | {late.difference} | "
+                    f"{late.difference_bootstrap} | {_p(late.p_welch)} | {_p(late.p_permutation)} | "
+                    f"{_p(late.p_mann_whitney)} |"
+                )
+            lines.append("")
+    return lines
+
+
 def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[str]:
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
@@ -218,7 +436,7 @@ def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[
     rows = {row["configuration"]: row for row in table}
     lines += [
         commands_line(name, meta),
-        f"- Budget: {meta['frames_per_run']} frames per run, seeds {meta['seeds']} "
+        f"- Budget: {meta['frames_per_run']} frames per run, seeds {seeds_of(meta)} "
         f"({meta['runs']} runs), launcher `{meta['launcher']}`; wall time {meta['wall_seconds'] / 60:.1f} min on "
         f"{meta.get('machine', 'this machine')}.",
         f"- Data: `benchmarks/results/{name}/runs/` (each run's config, overrides, summary, evaluation CSVs "
@@ -629,6 +847,12 @@ def _first_config(folder: Path):
     return next((c for c in map(_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
 
 
+def seeds_of(meta: dict) -> str:
+    """The campaign's seeds, and each set added to it later (``--add-seeds``) with its date."""
+    added = "".join(f", then {item['seeds']} (added {item['added'][:10]})" for item in meta.get("added_seeds", []))
+    return f"{meta['seeds']}{added}"
+
+
 def commands_line(name: str, meta: dict) -> str:
     """The command that made an experiment's runs or, where its invocations trained different
     groups (``--groups``), the command of each, rebuilt from ``experiment.json``."""
@@ -637,6 +861,8 @@ def commands_line(name: str, meta: dict) -> str:
         if invocation.get("groups") and invocation["groups"] not in group_sets:
             group_sets.append(invocation["groups"])
     if len(group_sets) <= 1:
+        if len(meta["commands"]) > 1:  # seeds added later (--add-seeds): each command as recorded
+            return f"- Commands: {', then '.join(f'`{command}`' for command in meta['commands'])}"
         return f"- Command: `{meta['commands'][0]}`"
     milestone = f" --milestone {meta['milestone_frames']}" if meta.get("milestone_frames") else ""
     commands = [
@@ -933,6 +1159,7 @@ def main(argv: list[str] | None = None) -> None:
         "",
     ]
     shaping = {name: shaping_rows(name) for name in EXPERIMENTS}
+    lines += preregistered_section()
     lines += experiment_section(
         "wildlife_rescue",
         "Wildlife Rescue (the paper's Fig. 1c and 1e)",
