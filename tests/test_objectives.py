@@ -5,6 +5,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
+from torchrl_pmic.entries import joint_entry
 from torchrl_pmic.estimators import (
     CLUB,
     MINE,
@@ -13,7 +14,7 @@ from torchrl_pmic.estimators import (
     marginal_log_mean_exp,
     split_scores,
 )
-from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss, joint_entry
+from torchrl_pmic.objectives import CLUBLoss, DualMILoss, MINELoss
 
 
 def flat_batch(n=32, state_dim=6, action_dim=2):
@@ -106,9 +107,11 @@ def test_missing_key_raises(index):
 def test_bad_input_raises():
     loss_fn = MINELoss(MINE(6, 2))
     td = flat_batch()
-    td["action"] = torch.zeros(32, 2, dtype=torch.long)
-    with pytest.raises(TypeError, match="'action' must hold floating-point data"):
+    td["action"] = torch.zeros(32, 3, dtype=torch.long)  # neither a one-hot of width 2 nor indices with sizes
+    with pytest.raises(TypeError, match=r"'action' holds integers.*\(32, 3\).*MINE.*a one-hot of width 2"):
         loss_fn(td)
+    with pytest.raises(ValueError, match="reduction must be one of .*'mean', 'sum', 'none'.*got 'max'"):
+        MINELoss(MINE(6, 2), reduction="max")
     with pytest.raises(ValueError, match="batch dimension"):
         loss_fn(TensorDict({"state": torch.randn(6), "action": torch.randn(2)}, batch_size=[]))
     with pytest.raises(ValueError, match="at least 2 samples"):
@@ -261,26 +264,93 @@ def test_dual_loss_returns_all_keys_and_skips_an_absent_entry():
         loss_fn(None)
 
 
-def test_dual_loss_two_batch_call_is_deprecated_and_gives_the_same_losses():
-    mine, club = MINE(6, 2, bound="dv"), CLUB(6, 2)
-    positive, negative = flat_batch(), flat_batch()
-    losses = []
-    for call in ("one", "two"):
-        loss_fn = DualMILoss(mine, club)  # fresh: the DV moving average starts the same
-        if call == "one":
-            losses.append(loss_fn(dual(positive, negative)))
-        else:
-            with pytest.warns(DeprecationWarning, match="TensorDict") as record:
-                losses.append(loss_fn(positive, negative))
-            assert record[0].filename == __file__  # names the caller's line, not torch's
-    torch.testing.assert_close(losses[0], losses[1], rtol=0, atol=0)
-    loss_fn = DualMILoss(mine, club)
-    with pytest.warns(DeprecationWarning):
-        assert set(loss_fn(None, negative).keys()) == {"loss_club", "mi_club", "club_log_var"}
-    with pytest.warns(DeprecationWarning):
-        assert set(loss_fn(positive_td=positive, negative_td=None).keys()) == {"loss_mine", "mi_mine"}
-    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="at least one"):
-        loss_fn(None, None)
+def test_dual_loss_takes_one_tensordict_only():
+    loss_fn = DualMILoss(MINE(6, 2), CLUB(6, 2))
+    with pytest.raises(TypeError):  # the former two-batch call is gone
+        loss_fn(flat_batch(), flat_batch())
+    with pytest.raises(TypeError):
+        loss_fn(positive_td=flat_batch())
+
+
+@pytest.mark.parametrize("club", ["gaussian", "categorical"])
+def test_dual_loss_out_keys_are_what_it_writes(club):
+    torch.manual_seed(0)
+    estimator = CLUB(6, 4) if club == "gaussian" else CategoricalCLUB(6, [2, 2])
+    loss_fn = DualMILoss(MINE(6, 4), estimator)
+    positive, negative = flat_batch(action_dim=4), flat_batch(action_dim=4)
+    if club == "categorical":
+        negative["action"] = torch.randint(2, (32, 2))
+    out = loss_fn(dual(positive, negative))
+    assert list(out.keys()) == loss_fn.out_keys  # every key listed is written, in that order
+    assert ("club_log_var" in loss_fn.out_keys) == (club == "gaussian")
+    loss_fn.select_out_keys("loss_mine", "loss_club")  # TorchRL's LossModule API over out_keys
+    assert set(loss_fn(dual(positive, negative)).keys()) == {"loss_mine", "loss_club"}
+
+
+# ---------------------------------------------------------------- reduction, as TorchRL's losses take it
+
+
+def reduced_losses(reduction, bound_or_club):
+    torch.manual_seed(0)
+    if bound_or_club == "club":
+        return CLUBLoss(CLUB(6, 2), reduction=reduction)
+    return MINELoss(MINE(6, 2, bound=bound_or_club), reduction=reduction)
+
+
+@pytest.mark.parametrize("estimator", ["jsd", "dv", "club"])
+def test_reduction_none_sum_and_mean(estimator):
+    td = TensorDict({"state": torch.randn(4, 8, 6), "action": torch.randn(4, 8, 2)}, [4, 8])
+    losses = {reduction: reduced_losses(reduction, estimator)(td) for reduction in ("mean", "sum", "none")}
+    key = "loss_club" if estimator == "club" else "loss_mine"
+    per_sample = losses["none"][key]
+    assert per_sample.shape == (4, 8) and per_sample.requires_grad  # one loss per sample, the batch's shape
+    torch.testing.assert_close(per_sample.mean(), losses["mean"][key])
+    torch.testing.assert_close(per_sample.sum(), losses["sum"][key])
+    mi_key = "mi_club" if estimator == "club" else "mi_mine"
+    for reduction in ("sum", "none"):  # the estimate is the batch's, whatever the reduction
+        torch.testing.assert_close(losses[reduction][mi_key], losses["mean"][mi_key])
+    grads = {}
+    for reduction in ("mean", "none"):  # "none" then a mean: the default's gradient
+        loss_fn = reduced_losses(reduction, estimator)
+        loss_fn(td)[key].mean().backward()
+        grads[reduction] = [p.grad for p in loss_fn.parameters()]
+    for mean_grad, none_grad in zip(grads["mean"], grads["none"]):
+        torch.testing.assert_close(mean_grad, none_grad)
+
+
+def test_reduction_none_of_the_jsd_bound_is_minus_each_samples_term():
+    td = flat_batch()
+    loss_fn = reduced_losses("none", "jsd")
+    torch.testing.assert_close(loss_fn(td)["loss_mine"], -loss_fn.mine(td["state"], td["action"]))
+
+
+def test_dual_loss_passes_its_reduction_on():
+    loss_fn = DualMILoss(MINE(6, 2), CLUB(6, 2), reduction="none")
+    out = loss_fn(dual(flat_batch(), flat_batch(n=16)))
+    assert out["loss_mine"].shape == (32,) and out["loss_club"].shape == (16,) and out["mi_mine"].shape == ()
+
+
+# ---------------------------------------------------------------- discrete actions, as TorchRL stores them
+
+
+def test_integer_actions_train_as_their_float_one_hot():
+    torch.manual_seed(0)
+    index = torch.randint(3, (32, 2))
+    one_hot = torch.nn.functional.one_hot(index, 3)  # int64, as VMAS stores it
+    state = torch.randn(32, 6)
+    mine, club = MINE(6, 6), CategoricalCLUB(6, [3, 3])
+    floats = TensorDict({"state": state, "action": one_hot.flatten(-2).float()}, [32])
+    reference = DualMILoss(mine, club)(dual(floats, floats))
+    for action in (index, one_hot):  # DualMILoss takes the sizes of its CategoricalCLUB for MINE
+        ints = TensorDict({"state": state, "action": action}, [32])
+        out = DualMILoss(mine, club)(dual(ints, ints))
+        torch.testing.assert_close(out, reference, rtol=0, atol=0)
+    gaussian = CLUBLoss(CLUB(6, 6))(TensorDict({"state": state, "action": one_hot}, [32]))
+    assert torch.isfinite(gaussian["loss_club"])  # an integer one-hot is cast for a Gaussian CLUB too
+    with pytest.raises(TypeError, match="pass action_sizes"):
+        MINELoss(mine)(TensorDict({"state": state, "action": index}, [32]))
+    out = MINELoss(mine, action_sizes=[3, 3])(TensorDict({"state": state, "action": index}, [32]))
+    torch.testing.assert_close(out["loss_mine"], reference["loss_mine"], rtol=0, atol=0)
 
 
 def test_dual_loss_matches_the_single_losses():

@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
 
-__all__ = ["missing_entry_error", "read_entry", "joint_entry", "team_reward"]
+__all__ = ["missing_entry_error", "read_entry", "joint_entry", "one_hot_joint", "float_joint_action", "team_reward"]
 
 
 def missing_entry_error(
@@ -115,6 +115,96 @@ def joint_entry(tensordict: TensorDictBase, key: NestedKey, *, floating: bool = 
     if value.ndim == tensordict.batch_dims:
         return value.unsqueeze(-1)
     return value.flatten(start_dim=tensordict.batch_dims)
+
+
+def one_hot_joint(index: Tensor, action_sizes: Sequence[int], dtype: torch.dtype = torch.float32) -> Tensor:
+    """Per-agent action indices ``[*batch, n_agents]`` as the concatenated one-hots ``[*batch, sum(action_sizes)]``.
+
+    Args:
+        index (Tensor): integer indices, agent ``a``'s in ``[0, action_sizes[a])``.
+        action_sizes (sequence of int): each agent's number of actions.
+        dtype (torch.dtype): the encoding's dtype. Defaults to ``torch.float32``.
+
+    Raises:
+        ValueError: if the last dim is not ``len(action_sizes)`` or an index is out of range.
+
+    Examples:
+        >>> import torch
+        >>> one_hot_joint(torch.tensor([[0, 2], [1, 0]]), [2, 3])
+        tensor([[1., 0., 0., 0., 1.],
+                [0., 1., 1., 0., 0.]])
+    """
+    sizes = torch.tensor(list(action_sizes), device=index.device)
+    if index.ndim == 0 or index.shape[-1] != len(sizes):
+        raise ValueError(
+            f"Action indices must have shape [*batch, {len(sizes)}] (one per agent, action_sizes="
+            f"{list(action_sizes)}), got {tuple(index.shape)}."
+        )
+    if ((index < 0) | (index >= sizes)).any():
+        raise ValueError(
+            f"Action indices must lie in [0, size) for action_sizes={list(action_sizes)}, "
+            f"got values in [{int(index.min())}, {int(index.max())}]."
+        )
+    offsets = torch.cat([sizes.new_zeros(1), sizes[:-1].cumsum(0)])
+    encoding = torch.zeros(*index.shape[:-1], int(sizes.sum()), dtype=dtype, device=index.device)
+    return encoding.scatter_(-1, index.long() + offsets, 1.0)
+
+
+def float_joint_action(
+    action: Tensor,
+    *,
+    key: NestedKey,
+    dtype: torch.dtype,
+    action_sizes: Sequence[int] | None = None,
+    action_dim: int | None = None,
+    reader: str = "the estimator",
+) -> Tensor:
+    """A joint action, as :func:`joint_entry` reads it, in the floats an estimator reads.
+
+    Floating-point actions are returned as they are. Integer actions are TorchRL's
+    discrete actions: a one-hot encoding (its width is ``sum(action_sizes)``, or
+    ``action_dim``) is cast to ``dtype``; one index per agent (width ``len(action_sizes)``)
+    is one-hot encoded by :func:`one_hot_joint`. Anything else is refused.
+
+    Args:
+        action (Tensor): the joint action ``[*batch, width]``.
+
+    Keyword Args:
+        key (NestedKey): the entry it was read from, named in errors.
+        dtype (torch.dtype): the floating dtype to return.
+        action_sizes (sequence of int, optional): each agent's number of actions.
+        action_dim (int, optional): the width the estimator reads.
+        reader (str): who reads it, named in errors.
+
+    Examples:
+        >>> import torch
+        >>> index = torch.tensor([[0, 2], [1, 1]])
+        >>> float_joint_action(index, key="action", dtype=torch.float32, action_sizes=[2, 3]).shape
+        torch.Size([2, 5])
+        >>> one_hot = torch.tensor([[1, 0, 0, 0, 1]])
+        >>> float_joint_action(one_hot, key="action", dtype=torch.float32, action_dim=5)
+        tensor([[1., 0., 0., 0., 1.]])
+    """
+    if action.is_floating_point():
+        return action
+    width = action.shape[-1] if action.ndim else 0
+    if action_sizes is not None:
+        if width == len(action_sizes) and (action_dim is None or action_dim == sum(action_sizes)):
+            return one_hot_joint(action, action_sizes, dtype)
+        if width == sum(action_sizes):
+            return action.to(dtype)
+    elif action_dim is not None and width == action_dim:
+        return action.to(dtype)
+    expected = (
+        f"one index per agent ([*batch, {len(action_sizes)}]) or a one-hot ([*batch, {sum(action_sizes)}]) "
+        f"for action_sizes={list(action_sizes)}"
+        if action_sizes is not None
+        else f"a one-hot of width {action_dim}, or indices with action_sizes=[...] given"
+    )
+    raise TypeError(
+        f"The action at {key!r} holds integers (dtype {action.dtype}, joint shape {tuple(action.shape)}): "
+        f"{reader} reads floats, so it takes {expected}."
+    )
 
 
 def team_reward(

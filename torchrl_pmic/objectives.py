@@ -13,42 +13,38 @@ flattened into one joint vector per sample by :func:`~torchrl_pmic.entries.joint
 from __future__ import annotations
 
 import math
-import sys
-import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from types import FrameType
-from typing import Any
+from typing import Literal
 
 import torch
 from tensordict import TensorDict, TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
-from torch import Tensor
+from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 
-from torchrl_pmic.entries import joint_entry  # re-exported: it lived here before
+from torchrl_pmic.entries import float_joint_action, joint_entry
 from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
 
-__all__ = ["joint_entry", "MINELoss", "CLUBLoss", "DualMILoss"]
+__all__ = ["MINELoss", "CLUBLoss", "DualMILoss"]
+
+#: the reductions every loss here takes, as TorchRL's losses do
+REDUCTIONS = ("mean", "sum", "none")
 
 
-def _caller_stacklevel() -> int:
-    """The ``stacklevel`` that names the caller's line, past torch's and TorchRL's frames.
-
-    ``nn.Module.__call__`` adds two or three frames (more with hooks) and TorchRL's
-    loss wrapper one: a fixed level would point into torch.
-    """
-    frame: FrameType | None = sys._getframe(1)  # level 1: the function that calls warnings.warn
-    level = 1
-    while frame is not None:
-        module = frame.f_globals.get("__name__", "")
-        if module != __name__ and module.split(".")[0] not in ("torch", "torchrl"):
-            return level
-        frame, level = frame.f_back, level + 1
-    return level
+def _check_reduction(reduction: str) -> str:
+    if reduction not in REDUCTIONS:
+        raise ValueError(f"reduction must be one of {REDUCTIONS}, got {reduction!r}.")
+    return reduction
 
 
-#: the default of DualMILoss.forward's arguments, telling "not passed" from ``None``
-_ABSENT: Any = object()
+def _reduce(per_sample: Tensor, reduction: str) -> Tensor:
+    """``per_sample`` summed, averaged or as it is (``"none"``)."""
+    if reduction == "mean":
+        return per_sample.mean()
+    if reduction == "sum":
+        return per_sample.sum()
+    return per_sample
 
 
 class _EstimatorLoss(LossModule):
@@ -76,7 +72,9 @@ class _EstimatorLoss(LossModule):
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
 
-    def _read(self, tensordict: TensorDictBase, *, floating_action: bool = True):
+    action_sizes: tuple[int, ...] | None = None
+
+    def _read(self, tensordict: TensorDictBase, estimator: nn.Module):
         if tensordict.batch_dims == 0:
             raise ValueError(
                 f"{type(self).__name__} needs a tensordict with a batch dimension, "
@@ -88,11 +86,18 @@ class _EstimatorLoss(LossModule):
             tensordict, self.tensor_keys.state, what=f"the state {name} reads (set_keys(state=...))"
         ).detach()
         action = joint_entry(
-            tensordict,
-            self.tensor_keys.action,
-            floating=floating_action,
-            what=f"the action {name} reads (set_keys(action=...))",
+            tensordict, self.tensor_keys.action, floating=False, what=f"the action {name} reads (set_keys(action=...))"
         ).detach()
+        if not action.is_floating_point() and not isinstance(estimator, CategoricalCLUB):
+            # TorchRL's discrete actions: a one-hot cast to floats, or indices one-hot encoded
+            action = float_joint_action(
+                action,
+                key=self.tensor_keys.action,
+                dtype=state.dtype,
+                action_sizes=self.action_sizes,
+                action_dim=getattr(estimator, "action_dim", None),
+                reader=f"{name}'s {type(estimator).__name__} (pass action_sizes=[...] for indices)",
+            )
         return state, action
 
 
@@ -110,7 +115,9 @@ class MINELoss(_EstimatorLoss):
     mode. The surrogate's value is not the bound: the bound, detached, is
     reported as ``"mi_mine"`` for both bounds.
 
-    States and actions are detached, so gradients only reach the estimator.
+    States and actions are detached, so gradients only reach the estimator. Integer
+    actions (TorchRL's discrete actions) are read as floats: a one-hot as it is, one index
+    per agent one-hot encoded with ``action_sizes``.
 
     Args:
         mine (MINE): the estimator to train.
@@ -118,6 +125,16 @@ class MINELoss(_EstimatorLoss):
     Keyword Args:
         ema_decay (float, optional): decay of the moving average used with
             ``bound="dv"``, in ``[0, 1)``. Defaults to ``0.99``.
+        reduction (str, optional): ``"mean"`` (default), ``"sum"`` or ``"none"``, as in
+            TorchRL's losses. With ``bound="jsd"`` ``"none"`` gives minus each sample's
+            bound term (:func:`~torchrl_pmic.estimators.jsd_per_sample`), ``[*batch]``.
+            The DV surrogate is not a mean of per-sample terms (its marginal term is one
+            log-mean-exp over the batch): there ``"none"`` gives
+            ``-(T_ii - exp(lme - log_ema))``, each sample's joint term less the batch's
+            marginal term, whose mean is the ``"mean"`` loss and whose sum is the ``"sum"``
+            one. ``"mi_mine"`` is the batch's bound whatever the reduction.
+        action_sizes (sequence of int, optional): each agent's number of actions, to read
+            integer action indices.
 
     Examples:
         >>> import torch
@@ -140,8 +157,17 @@ class MINELoss(_EstimatorLoss):
 
     out_keys = ["loss_mine", "mi_mine"]
 
-    def __init__(self, mine: MINE, *, ema_decay: float = 0.99):
+    def __init__(
+        self,
+        mine: MINE,
+        *,
+        ema_decay: float = 0.99,
+        reduction: Literal["mean", "sum", "none"] = "mean",
+        action_sizes: Sequence[int] | None = None,
+    ):
         super().__init__()
+        self.reduction = _check_reduction(reduction)
+        self.action_sizes = None if action_sizes is None else tuple(int(n) for n in action_sizes)
         if not isinstance(mine, MINE):
             raise TypeError(f"`mine` must be a MINE estimator, got {type(mine).__name__}.")
         if not 0.0 <= ema_decay < 1.0:
@@ -157,10 +183,11 @@ class MINELoss(_EstimatorLoss):
         self.log_ema.copy_(torch.where(torch.isnan(self.log_ema), lme, updated))
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        state, action = self._read(tensordict)
+        state, action = self._read(tensordict, self.mine)
         if self.mine.bound == "jsd":
-            bound = self.mine(state, action).mean()  # with MINE(fused=True), one autograd node over all pairs
-            loss = -bound
+            per_sample = self.mine(state, action)  # with the fused implementation, one autograd node over all pairs
+            bound = per_sample.mean()
+            loss = -bound if self.reduction == "mean" else _reduce(-per_sample, self.reduction)
         else:
             joint, marginal = self.mine.critic_terms(state, action)
             lme = self.mine.marginal_log_mean_exp(marginal)
@@ -168,7 +195,11 @@ class MINELoss(_EstimatorLoss):
                 self._update_log_ema(lme.detach())
             log_ema = torch.where(torch.isnan(self.log_ema), lme.detach(), self.log_ema)
             bound = joint.mean() - lme
-            loss = -(joint.mean() - torch.exp(lme - log_ema))
+            if self.reduction == "mean":
+                loss = -(joint.mean() - torch.exp(lme - log_ema))
+            else:
+                per_sample = -(joint - torch.exp(lme - log_ema)).reshape(state.shape[:-1])
+                loss = _reduce(per_sample, self.reduction)
         return TensorDict({"loss_mine": loss, "mi_mine": bound.detach()}, batch_size=[])
 
 
@@ -181,12 +212,19 @@ class CLUBLoss(_EstimatorLoss):
     log-variance of ``q(u | s)`` over the batch and the action dimensions (the
     per-sample bound scales as ``exp(-log_var)``: watch it beside ``"mi_club"``). With a
     :class:`~torchrl_pmic.estimators.CategoricalCLUB` the action entry may hold
-    integer indices or a one-hot encoding.
+    integer indices or a one-hot encoding; with a Gaussian ``CLUB`` an integer one-hot is
+    cast to floats.
 
     States and actions are detached, so gradients only reach the estimator.
 
     Args:
         club (CLUB or CategoricalCLUB): the estimator to train.
+
+    Keyword Args:
+        reduction (str, optional): ``"mean"`` (default), ``"sum"`` or ``"none"``: how
+            ``"loss_club"``'s per-sample negative log-likelihoods are reduced (``"none"``:
+            ``[*batch]``). ``"mi_club"`` and ``"club_log_var"`` are batch means whatever the
+            reduction.
 
     Examples:
         >>> import torch
@@ -205,8 +243,9 @@ class CLUBLoss(_EstimatorLoss):
 
     out_keys = ["loss_club", "mi_club", "club_log_var"]
 
-    def __init__(self, club: CLUB | CategoricalCLUB):
+    def __init__(self, club: CLUB | CategoricalCLUB, *, reduction: Literal["mean", "sum", "none"] = "mean"):
         super().__init__()
+        self.reduction = _check_reduction(reduction)
         if not isinstance(club, (CLUB, CategoricalCLUB)):
             raise TypeError(f"`club` must be a CLUB or CategoricalCLUB estimator, got {type(club).__name__}.")
         self.club = club
@@ -215,9 +254,10 @@ class CLUBLoss(_EstimatorLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         discrete = isinstance(self.club, CategoricalCLUB)  # integer action indices allowed
-        state, action = self._read(tensordict, floating_action=not discrete)
+        state, action = self._read(tensordict, self.club)
         terms = self.club.likelihood_and_bound(state, action, **({} if discrete else {"return_log_var": True}))
-        out = {"loss_club": -terms[0].mean(), "mi_club": terms[1].mean()}
+        loss = -terms[0].mean() if self.reduction == "mean" else _reduce(-terms[0], self.reduction)
+        out = {"loss_club": loss, "mi_club": terms[1].mean()}
         if not discrete:
             out["club_log_var"] = terms[2].mean()
         return TensorDict(out, batch_size=[])
@@ -235,10 +275,8 @@ class DualMILoss(_EstimatorLoss):
     ``"loss_club"``/``"mi_club"`` (negative batch); an absent entry skips its
     estimator and its keys (e.g. when ``alpha = 0`` or ``beta = 0``).
     Summing the ``"loss_*"`` entries gives the paper's Eq. (11).
-
-    The former call with two batches, ``loss(positive_td, negative_td)`` (either
-    may be ``None``), still works and gives the same losses, with a
-    :class:`DeprecationWarning`; it will be removed in the next release.
+    :attr:`out_keys` are the two losses' (no ``"club_log_var"`` with a
+    :class:`~torchrl_pmic.estimators.CategoricalCLUB`).
 
     Args:
         mine (MINE): the lower-bound estimator.
@@ -246,6 +284,9 @@ class DualMILoss(_EstimatorLoss):
 
     Keyword Args:
         ema_decay (float, optional): passed to :class:`MINELoss`. Defaults to ``0.99``.
+        reduction (str, optional): passed to both losses. Defaults to ``"mean"``.
+        action_sizes (sequence of int, optional): passed to :class:`MINELoss`, to read
+            integer action indices. Defaults to the ``action_sizes`` of a ``CategoricalCLUB``.
 
     Examples:
         >>> import torch
@@ -266,12 +307,22 @@ class DualMILoss(_EstimatorLoss):
         [('positive', 'state'), ('positive', 'action')]
     """
 
-    out_keys = ["loss_mine", "mi_mine", "loss_club", "mi_club", "club_log_var"]
-
-    def __init__(self, mine: MINE, club: CLUB | CategoricalCLUB, *, ema_decay: float = 0.99):
+    def __init__(
+        self,
+        mine: MINE,
+        club: CLUB | CategoricalCLUB,
+        *,
+        ema_decay: float = 0.99,
+        reduction: Literal["mean", "sum", "none"] = "mean",
+        action_sizes: Sequence[int] | None = None,
+    ):
         super().__init__()
-        self.mine_loss = MINELoss(mine, ema_decay=ema_decay)
-        self.club_loss = CLUBLoss(club)
+        if action_sizes is None and isinstance(club, CategoricalCLUB):
+            action_sizes = club.action_sizes
+        self.mine_loss = MINELoss(mine, ema_decay=ema_decay, reduction=reduction, action_sizes=action_sizes)
+        self.club_loss = CLUBLoss(club, reduction=reduction)
+        self.reduction = self.mine_loss.reduction
+        self.out_keys = [*self.mine_loss.out_keys, *self.club_loss.out_keys]
 
     @property
     def in_keys(self) -> list[NestedKey]:
@@ -283,44 +334,19 @@ class DualMILoss(_EstimatorLoss):
         self.mine_loss.set_keys(**kwargs)
         self.club_loss.set_keys(**kwargs)
 
-    def forward(
-        self,
-        tensordict: TensorDictBase | None = _ABSENT,
-        negative_td: TensorDictBase | None = _ABSENT,
-        *,
-        positive_td: TensorDictBase | None = _ABSENT,
-    ) -> TensorDictBase:
-        """MINE's loss on ``tensordict["positive"]``, CLUB's on ``tensordict["negative"]``.
-
-        ``negative_td`` and ``positive_td`` belong to the deprecated two-batch call.
-        """
-        if negative_td is _ABSENT and positive_td is _ABSENT:
-            if not isinstance(tensordict, TensorDictBase):
-                raise TypeError(
-                    "DualMILoss takes one tensordict, TensorDict({'positive': td_pos, "
-                    f"'negative': td_neg}}, []), got {type(tensordict).__name__}."
-                )
-            positive, negative = tensordict.get("positive", None), tensordict.get("negative", None)
-            if positive is None and negative is None:
-                raise ValueError(
-                    "DualMILoss needs at least one of the entries 'positive' and 'negative'; "
-                    f"keys present: {list(tensordict.keys())}."
-                )
-        else:
-            if positive_td is not _ABSENT and tensordict is not _ABSENT:
-                raise TypeError("DualMILoss got the positive batch twice (positionally and as positive_td).")
-            warnings.warn(
-                "DualMILoss(positive_td, negative_td) is deprecated and will be removed in the next "
-                "release: pass one tensordict, TensorDict({'positive': td_pos, 'negative': td_neg}, []), "
-                "leaving out the entry of an estimator to skip.",
-                DeprecationWarning,
-                stacklevel=_caller_stacklevel(),
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """MINE's loss on ``tensordict["positive"]``, CLUB's on ``tensordict["negative"]``."""
+        if not isinstance(tensordict, TensorDictBase):
+            raise TypeError(
+                "DualMILoss takes one tensordict, TensorDict({'positive': td_pos, "
+                f"'negative': td_neg}}, []), got {type(tensordict).__name__}."
             )
-            positive = tensordict if positive_td is _ABSENT else positive_td
-            positive = None if positive is _ABSENT else positive
-            negative = None if negative_td is _ABSENT else negative_td
-            if positive is None and negative is None:
-                raise ValueError("DualMILoss needs at least one of `positive_td` and `negative_td`, got two None.")
+        positive, negative = tensordict.get("positive", None), tensordict.get("negative", None)
+        if positive is None and negative is None:
+            raise ValueError(
+                "DualMILoss needs at least one of the entries 'positive' and 'negative'; "
+                f"keys present: {list(tensordict.keys())}."
+            )
         for side, batch in (("positive", positive), ("negative", negative)):
             if batch is not None and not isinstance(batch, TensorDictBase):
                 raise TypeError(f"DualMILoss's {side} batch must be a tensordict, got {type(batch).__name__}.")
