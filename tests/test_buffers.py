@@ -258,7 +258,8 @@ def _fill(rb, seed):
 def _same_buffers(a, b):
     for x, y in ((a, b), (a.positive, b.positive), (a.negative, b.negative)):
         assert len(x) == len(y)
-        assert (x.storage[: len(x)] == y.storage[: len(y)]).all()
+        if len(x):
+            assert (x.storage[: len(x)] == y.storage[: len(y)]).all()
     assert a.threshold == b.threshold
     assert list(a._returns) == list(b._returns)
     assert a._assembler.pending_lengths() == b._assembler.pending_lengths()
@@ -308,3 +309,168 @@ def test_estimator_keys_limit_what_d_plus_and_d_minus_keep():
     assert ("next", "agents", "reward") in rb.storage[: len(rb)].keys(True, True)
     with pytest.raises(KeyError, match="estimator_keys"):
         make_rb(estimator_keys=["state"]).extend(episodes_batch([1.0]))
+
+
+# ---------------------------------------------------------------- TorchRL's buffer contracts (test/rb)
+
+
+def collector_batch(envs, T=8, seed=0):
+    """``[envs, T]`` with 4-step episodes and random per-step rewards, as a collector hands them out."""
+    g = torch.Generator().manual_seed(seed)
+    done = torch.zeros(envs, T, 1, dtype=torch.bool)
+    done[:, 3::4] = True
+    reward = torch.randn(envs, T, 1, 1, generator=g).expand(envs, T, N_AGENTS, 1).clone()
+    obs = torch.randn(envs, T, 1, generator=g)
+    return TensorDict({"observation": obs, "next": {"done": done, "agents": {"reward": reward}}}, [envs, T])
+
+
+def test_empty_resets_everything_pmic_keeps():
+    rb = make_rb(positive=100, negative=100, window=3, min_window_episodes=1)
+    rb.extend(collector_batch(2, T=6))  # two envs, a pending tail each
+    assert len(rb.positive) and rb._assembler.pending_lengths()
+    rb.empty()
+    assert len(rb) == len(rb.positive) == len(rb.negative) == 0
+    assert rb.threshold == -math.inf and math.isnan(rb.moving_mean_return)
+    assert rb.routing_stats()["episodes_routed"] == 0 and rb._assembler.pending_lengths() == {}
+    other = collector_batch(3, seed=1)  # another env shape: a new stream, as in a fresh buffer
+    rb.extend(other)
+    fresh = make_rb(positive=100, negative=100, window=3, min_window_episodes=1)
+    fresh.extend(other)
+    _same_buffers(rb, fresh)
+
+
+def test_empty_restarts_the_warm_up():
+    from torchrl_pmic import CLUB, MINE, PMICRewardTransform
+
+    rb = make_rb(positive=100, negative=100)
+    t = PMICRewardTransform(MINE(1, 1), CLUB(1, 1), state_key="observation", action_key="observation", warmup=8)
+    rb.append_transform(t)
+    rb.extend(episodes_batch([1.0, 2.0, 3.0]))
+    assert t.active
+    rb.empty()
+    assert not t.active
+
+
+def test_add_routes_step_by_step_as_extend_routes_the_batch():
+    batch = episodes_batch([3.0, 1.0, 5.0, 2.0])
+    by_step, at_once = make_rb(positive=8, negative=8), make_rb(positive=8, negative=8)
+    for t in range(len(batch)):
+        assert by_step.add(batch[t]) == t
+    at_once.extend(batch)
+    _same_buffers(by_step, at_once)
+    assert sorted(by_step.positive.writer.returns()) == [3.0, 5.0] and len(by_step.negative) == 8
+    with pytest.raises(ValueError, match="add takes one transition.*pass batches to extend"):
+        by_step.add(batch[:2])
+
+
+def test_add_with_trajectory_ids_routes_interleaved_envs():
+    a, b = episodes_batch([1.0]), episodes_batch([5.0], start_obs=100.0)
+    a["collector", "traj_ids"] = torch.zeros(4, dtype=torch.long)
+    b["collector", "traj_ids"] = torch.ones(4, dtype=torch.long)
+    rb = make_rb(positive=100, negative=100)
+    for t in range(4):  # the two envs' steps alternate
+        rb.add(a[t])
+        rb.add(b[t])
+    assert sorted(rb.positive.writer.returns()) == [1.0, 5.0]
+    obs = rb.positive.storage[: len(rb.positive)]["observation"].squeeze(-1).tolist()
+    assert obs == [0.0, 1.0, 2.0, 3.0, 100.0, 101.0, 102.0, 103.0]  # each episode whole, in order
+
+
+@pytest.mark.parametrize("moment", ["before_any_episode_ends", "every_episode_in_d_plus", "both_filled"])
+def test_dumps_loads_at_any_moment(tmp_path, moment):
+    rb = make_rb(positive=100, negative=100)
+    if moment == "before_any_episode_ends":
+        rb.extend(episodes_batch([1.0])[:3])  # D+ and D- empty, a tail pending
+    elif moment == "every_episode_in_d_plus":
+        rb.extend(episodes_batch([1.0, 2.0, 3.0])[:-1])  # rising returns: D- empty
+    else:
+        _fill(rb, 2)
+    rb.dumps(tmp_path / "rb")
+    fresh = make_rb(positive=100, negative=100)
+    fresh.extend(episodes_batch([9.0, 0.0]))  # loads replaces whatever it held
+    fresh.loads(tmp_path / "rb")
+    _same_buffers(rb, fresh)
+    assert rb.negative.write_count == fresh.negative.write_count
+    more = episodes_batch([30.0, -8.0, 4.0], length=4)
+    rb.extend(more.clone())
+    fresh.extend(more.clone())
+    _same_buffers(rb, fresh)
+
+
+def test_dumps_loads_with_the_transform_appended(tmp_path):
+    from torchrl_pmic import CLUB, MINE, PMICRewardTransform
+
+    def build(seed):
+        torch.manual_seed(seed)
+        rb = make_rb(positive=12, negative=12)
+        t = PMICRewardTransform(MINE(1, 1), CLUB(1, 1), state_key="observation", action_key="observation", warmup=0)
+        rb.append_transform(t)
+        return rb, t
+
+    rb, t = build(0)
+    _fill(rb, 3)
+    rb.dumps(tmp_path / "rb")
+    assert (tmp_path / "rb" / "transform.t").exists()  # the dump holds the estimators' weights
+    fresh, fresh_t = build(1)  # other weights, which loads overwrites
+    assert not torch.equal(fresh_t.mine.state_encoder[0].weight, t.mine.state_encoder[0].weight)
+    fresh.loads(tmp_path / "rb")
+    _same_buffers(rb, fresh)
+    for name, value in t.state_dict().items():
+        assert torch.equal(fresh_t.state_dict()[name], value), name
+    torch.manual_seed(5)
+    first = rb.sample()
+    torch.manual_seed(5)
+    second = fresh.sample()
+    assert (first == second).all()  # the same shaped batch: same data, same estimators
+    bare = make_rb(positive=12, negative=12)  # a buffer without the transform cannot take the dump
+    with pytest.raises(RuntimeError, match=r"Unexpected key\(s\).*mine"):
+        bare.loads(tmp_path / "rb")
+
+
+def test_two_dim_storage_keeps_collector_batches_as_they_come():
+    from torchrl.data import SliceSampler
+
+    rb = DualProgressiveReplayBuffer(
+        storage=LazyTensorStorage(64, ndim=2),
+        sampler=SliceSampler(num_slices=2, traj_key="episode", strict_length=False),
+        batch_size=8,
+        positive_capacity=100,
+        negative_capacity=100,
+    )
+    flat = make_rb(positive=100, negative=100)
+    for seed in range(2):
+        batch = collector_batch(4, seed=seed)
+        batch["episode"] = torch.arange(4).unsqueeze(-1).expand(4, 8).clone() + 4 * seed
+        rb.extend(batch)
+        flat.extend(batch)
+    assert rb.storage.shape == (16, 4) and len(rb) == 64  # TorchRL's layout: [time, envs], extended along time
+    for x, y in ((rb.positive, flat.positive), (rb.negative, flat.negative)):  # the same routing
+        assert (x.storage[: len(x)] == y.storage[: len(y)]).all()
+    assert rb.sample().shape == (8,)
+    with pytest.raises(ValueError, match=r"ndim=2, so DualProgressiveReplayBuffer.extend takes \[envs, T\]"):
+        rb.extend(episodes_batch([1.0]))
+    with pytest.raises(ValueError, match="ndim=2 cannot hold"):
+        rb.add(episodes_batch([1.0])[0])
+
+
+def test_other_storage_dims_are_refused_at_construction():
+    with pytest.raises(
+        ValueError, match=r"flat transitions \(a storage with ndim=1\).*got a LazyTensorStorage with ndim=3"
+    ):
+        DualProgressiveReplayBuffer(storage=LazyTensorStorage(64, ndim=3))
+
+
+DEVICES = ["cpu", "auto"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_side_buffers_follow_the_device_of_d(device):
+    rb = DualProgressiveReplayBuffer(
+        storage=LazyTensorStorage(100, device=device), positive_capacity=20, negative_capacity=20
+    )
+    assert rb.positive.storage.device == rb.negative.storage.device == rb.storage.device
+    data = episodes_batch([3.0, 1.0, 2.0])  # one episode to D+, two to D-
+    rb.extend(data.to(device) if device == "cuda" else data)
+    for side in (rb, rb.positive, rb.negative):
+        stored = side.storage[: len(side)]["observation"]
+        assert stored.device.type == ("cpu" if device == "auto" else device)

@@ -1,13 +1,27 @@
-"""PMICRewardTransform: exact arithmetic, no grad, stored data untouched, warm-up, keys, key errors."""
+"""PMICRewardTransform: exact arithmetic, no grad, stored data untouched, warm-up, keys, key errors; TorchRL's
+transform protocol (TransformBase: env checks with float32 and float64 rewards, Compose, model, replay buffer),
+discrete actions, and the reward key a DualProgressiveReplayBuffer hands over."""
+
+from functools import partial
 
 import pytest
 import torch
 from tensordict import TensorDict
 from torch import nn
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import Bounded, Composite, LazyTensorStorage, TensorDictReplayBuffer, Unbounded
+from torchrl.envs import EnvBase, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.transforms import Compose
+from torchrl.envs.utils import check_env_specs
 
-from torchrl_pmic import CLUB, MINE, DualProgressiveReplayBuffer, PMICRewardTransform
+from torchrl_pmic import (
+    CLUB,
+    MINE,
+    CategoricalCLUB,
+    CLUBLoss,
+    DualProgressiveReplayBuffer,
+    MINELoss,
+    PMICRewardTransform,
+)
 
 B, N_AGENTS, OBS, ACT = 32, 3, 4, 2
 
@@ -40,6 +54,7 @@ def transitions(n=B, reward_key=("next", "agents", "reward")):
     )
     shape = (n, N_AGENTS, 1) if reward_key[-2:] == ("agents", "reward") else (n, 1)
     td[reward_key] = torch.randn(shape)
+    td["next", "done"] = (torch.arange(n) % 5 == 4).unsqueeze(-1)  # 5-step episodes, for a dual buffer
     return td
 
 
@@ -196,30 +211,55 @@ def test_no_warmup_outside_a_dual_buffer():
 # ---------------------------------------------------------------- keys
 
 
-def test_keys_are_one_record():
+def test_keys_are_torchrl_in_keys_and_out_keys():
     t = make_transform(reward_key=("next", "agents", "reward"), bonus_key=("next", "bonus"))
-    assert t.in_keys == [("agents", "observation"), ("agents", "action"), ("agents", "reward")]
-    assert t.out_keys == [("agents", "reward"), "bonus", "pmic_reward_mine", "pmic_reward_club"]
-    assert (t.reward_key, t.bonus_key) == (("next", "agents", "reward"), ("next", "bonus"))
-    t.set_keys(reward=("next", "reward"), state="state", mine_bonus=("next", "mine"))
-    assert t.reward_key == ("next", "reward") and t.tensor_keys.reward == ("next", "reward")
-    assert t.in_keys == ["state", ("agents", "action"), "reward"]
-    assert t.out_keys == ["reward", "bonus", "mine", "pmic_reward_club"]
-    t.bonus_key, t.club_bonus_key = ("next", "pmic_reward"), ("next", "club")
-    assert t.out_keys[1] == "pmic_reward" and t.tensor_keys.bonus == ("next", "pmic_reward")
-    assert (t.mine_bonus_key, t.tensor_keys.club_bonus) == (("next", "mine"), ("next", "club"))
-    t.set_keys(mine_bonus=None, club_bonus=None)
-    assert t.out_keys[2:] == ["pmic_reward_mine", "pmic_reward_club"]
-    t.set_keys(state=None, reward=None)  # None: back to the defaults
-    assert t.state_key == "state" and t.reward_key == ("next", "agents", "reward")
-    with pytest.raises(AttributeError, match="set_keys"):
-        t.in_keys = ["state"]
-    with pytest.raises(ValueError, match="observation"):
-        t.set_keys(observation="obs")
-    t.set_keys(state=("agents", "observation"))
+    assert t.in_keys == [("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")]
+    assert t.out_keys == [("next", "agents", "reward"), ("next", "bonus"), ("next", "pmic_reward_mine")] + [
+        ("next", "pmic_reward_club")
+    ]
+    assert not hasattr(t, "tensor_keys") and not hasattr(t, "set_keys")  # one key system
+    # the *_key attributes are views of the lists, both ways
+    t.reward_key, t.state_key, t.mine_bonus_key = ("next", "reward"), "state", ("next", "mine")
+    assert t.in_keys == ["state", ("agents", "action"), ("next", "reward")]
+    assert t.out_keys == [("next", "reward"), ("next", "bonus"), ("next", "mine"), ("next", "pmic_reward_club")]
+    t.in_keys = [("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")]
+    assert t.out_keys[0] == t.reward_key == ("next", "agents", "reward")  # shaped in place: one entry
+    t.out_keys = [("next", "team"), ("next", "pmic_reward"), ("next", "m"), ("next", "c")]
+    assert t.in_keys[2] == ("next", "team") and (t.mine_bonus_key, t.club_bonus_key) == (("next", "m"), ("next", "c"))
+    t.in_keys = [("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")]
+    out = t.clone()(transitions())  # the keys it names are the keys it reads and writes
+    assert {("next", "pmic_reward"), ("next", "m"), ("next", "c")} <= set(out.keys(True))
+
+
+def test_keys_through_transform_init():
+    lists = PMICRewardTransform(
+        StateSum(1.0),
+        ActionSum(1.0),
+        alpha=0.5,
+        beta=2.0,
+        in_keys=[("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")],
+        out_keys=[("next", "agents", "reward"), ("next", "b"), ("next", "m"), ("next", "c")],
+    )
+    named = make_transform(bonus_key=("next", "b"), mine_bonus_key=("next", "m"), club_bonus_key=("next", "c"))
+    assert (lists.in_keys, lists.out_keys) == (named.in_keys, named.out_keys)
     td = transitions()
-    out = t.clone()(td.clone())  # the keys it names are the keys it reads
-    assert ("next", "pmic_reward") in out.keys(True)
+    assert (lists(td.clone()) == named(td.clone())).all()
+    with pytest.raises(TypeError, match="in_keys=.*or state_key, not both"):
+        PMICRewardTransform(None, None, 0, 0, in_keys=["s", "a", ("next", "r")], state_key="s")
+    with pytest.raises(ValueError, match=r"in_keys must list 3 keys, \[state, action, reward\], got \['state'\]"):
+        PMICRewardTransform(None, None, 0, 0, in_keys="state")
+    with pytest.raises(ValueError, match=r"out_keys\[0\] must be in_keys\[2\]"):
+        PMICRewardTransform(None, None, 0, 0, out_keys=[("next", "r"), ("next", "b"), ("next", "m"), ("next", "c")])
+    with pytest.raises(ValueError, match="out_keys must list 4 keys"):
+        named.out_keys = [("next", "agents", "reward")]
+
+
+def test_default_keys_agree_with_the_losses_and_the_buffer():
+    t = PMICRewardTransform(MINE(4, 2), CLUB(4, 2))
+    for loss in (MINELoss(MINE(4, 2)), CLUBLoss(CLUB(4, 2))):
+        assert (t.state_key, t.action_key) == (loss.tensor_keys.state, loss.tensor_keys.action)
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10))
+    assert t.reward_key == rb.reward_key == ("next", "agents", "reward")  # TorchRL's multi-agent reward
 
 
 def test_missing_or_wrong_keys_give_clear_errors():
@@ -291,3 +331,228 @@ def test_scale_free_state_is_in_the_state_dict_and_off_by_default():
     assert "scale_free" not in repr(off) and "scale_free=True" in repr(on)
     with pytest.raises(ValueError, match=r"momentum must be in \[0, 1\), got 1.0"):
         make_transform(scale_free=True, scale_momentum=1.0)
+
+
+# ---------------------------------------------------------------- TorchRL's transform protocol (TransformBase)
+
+STATE = 4
+
+
+class PointEnv(EnvBase):
+    """A small env with a global ``"state"``, a continuous ``"action"`` and a reward of a chosen dtype."""
+
+    def __init__(self, reward_dtype=None, batch_size=()):
+        super().__init__(batch_size=torch.Size(batch_size))
+        shape = self.batch_size
+        self.observation_spec = Composite(state=Unbounded((*shape, STATE)), shape=shape)
+        self.action_spec = Bounded(-1.0, 1.0, (*shape, ACT))
+        self.reward_spec = Unbounded((*shape, 1), dtype=reward_dtype or torch.get_default_dtype())
+        self.rng = torch.Generator().manual_seed(0)
+
+    def _reset(self, tensordict):
+        shape = self.batch_size
+        flags = torch.zeros(*shape, 1, dtype=torch.bool)
+        state = torch.randn(*shape, STATE, generator=self.rng)
+        return TensorDict({"state": state, "done": flags, "terminated": flags.clone()}, shape)
+
+    def _step(self, tensordict):
+        shape = self.batch_size
+        state = tensordict["state"] + tensordict["action"].sum(-1, keepdim=True)
+        reward = state.sum(-1, keepdim=True).to(self.reward_spec.dtype)
+        flags = torch.zeros(*shape, 1, dtype=torch.bool)
+        return TensorDict({"state": state, "reward": reward, "done": flags, "terminated": flags.clone()}, shape)
+
+    def _set_seed(self, seed):
+        self.rng = torch.Generator().manual_seed(seed or 0)
+
+
+def point_transform(**kwargs):
+    kwargs.setdefault("reward_key", ("next", "reward"))
+    return PMICRewardTransform(StateSum(1.0), ActionSum(1.0), alpha=0.5, beta=2.0, warmup=0, **kwargs)
+
+
+def transformed_point_env(reward_dtype):
+    return TransformedEnv(PointEnv(reward_dtype), point_transform())
+
+
+def _check_bonus_on_a_rollout(env):
+    check_env_specs(env)
+    rollout = env.rollout(4)
+    bonus = rollout["next", "pmic_reward"]
+    assert bonus.shape == (*env.batch_size, 4, 1) and (bonus != 0).any()
+    assert bonus.dtype == rollout["next", "reward"].dtype
+    assert torch.equal(rollout["next", "pmic_reward_mine"] + rollout["next", "pmic_reward_club"], bonus)
+
+
+class TestPMICRewardTransformProtocol:
+    """The checks TorchRL's ``TransformBase`` asks of every transform (its test/transforms suite)."""
+
+    @pytest.mark.parametrize("reward_dtype", [torch.float32, torch.float64])
+    def test_single_trans_env_check(self, reward_dtype):
+        env = TransformedEnv(PointEnv(reward_dtype), point_transform())
+        _check_bonus_on_a_rollout(env)
+        assert env.observation_spec["pmic_reward"].dtype == reward_dtype  # the specs follow the reward
+
+    def test_single_trans_env_check_under_float64_default_dtype(self):
+        default = torch.get_default_dtype()
+        torch.set_default_dtype(torch.float64)
+        try:
+            env = TransformedEnv(PointEnv(), point_transform())
+            _check_bonus_on_a_rollout(env)
+            assert env.reset()["pmic_reward"].dtype == torch.float64
+        finally:
+            torch.set_default_dtype(default)
+
+    def test_serial_trans_env_check(self):
+        env = SerialEnv(2, lambda: TransformedEnv(PointEnv(torch.float64), point_transform()))
+        _check_bonus_on_a_rollout(env)
+
+    def test_trans_serial_env_check(self):
+        env = TransformedEnv(SerialEnv(2, lambda: PointEnv(torch.float64)), point_transform())
+        _check_bonus_on_a_rollout(env)
+
+    @pytest.mark.slow
+    def test_parallel_trans_env_check(self):
+        env = ParallelEnv(2, partial(transformed_point_env, torch.float64))
+        try:
+            _check_bonus_on_a_rollout(env)
+        finally:
+            env.close()
+
+    @pytest.mark.slow
+    def test_trans_parallel_env_check(self):
+        env = TransformedEnv(ParallelEnv(2, partial(PointEnv, torch.float64)), point_transform())
+        try:
+            _check_bonus_on_a_rollout(env)
+        finally:
+            env.close()
+
+    def test_transform_no_env(self):
+        td = transitions()
+        out = make_transform()(td.clone())
+        expected = 0.5 * td["agents", "observation"].sum((-2, -1)) - 2.0 * td["agents", "action"].sum((-2, -1))
+        torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected)
+
+    def test_transform_compose(self):
+        td = transitions()
+        alone, composed = make_transform(), Compose(make_transform())
+        assert (composed(td.clone()) == alone(td.clone())).all()
+
+    def test_transform_env(self):
+        env = TransformedEnv(PointEnv(torch.float64, batch_size=(3,)), point_transform())
+        reset = env.reset()
+        for key in ("pmic_reward", "pmic_reward_mine", "pmic_reward_club"):  # no step yet, no bonus
+            assert reset[key].shape == (3, 1) and reset[key].dtype == torch.float64 and (reset[key] == 0).all()
+        step = env.rand_step(reset)
+        state, action = reset["state"], step["action"]
+        expected = 0.5 * state.sum(-1) - 2.0 * action.sum(-1)  # s and u of the step's input
+        torch.testing.assert_close(step["next", "pmic_reward"].squeeze(-1), expected.double())
+        base = PointEnv(torch.float64, batch_size=(3,))
+        base_reward = base._step(step.select("state", "action"))["reward"]
+        torch.testing.assert_close(step["next", "reward"], base_reward + step["next", "pmic_reward"])
+
+    def test_transform_model(self):
+        model = nn.Sequential(make_transform(), nn.Identity())
+        td = transitions()
+        out = model(td.clone())
+        assert ("next", "pmic_reward") in out.keys(True)
+
+    @pytest.mark.parametrize("rb_type", [TensorDictReplayBuffer, DualProgressiveReplayBuffer])
+    def test_transform_rb(self, rb_type):
+        rb = rb_type(storage=LazyTensorStorage(100), batch_size=B)
+        rb.append_transform(make_transform(warmup=0))
+        rb.extend(transitions(100))
+        sample = rb.sample()
+        assert sample["next", "pmic_reward"].shape == (B, 1) and (sample["next", "pmic_reward"] != 0).all()
+
+    def test_transform_inverse(self):
+        td = transitions()
+        assert (make_transform().inv(td.clone()) == td).all()  # nothing on the way in: data is stored as given
+
+
+# ---------------------------------------------------------------- discrete actions, as TorchRL stores them
+
+N_ACTIONS = 5
+
+
+def discrete_transitions(n=B):
+    index = torch.randint(N_ACTIONS, (n, N_AGENTS))
+    td = transitions(n)
+    td["agents", "action"] = index
+    td["agents", "action_one_hot"] = torch.nn.functional.one_hot(index, N_ACTIONS)  # int64, as VMAS gives
+    return td
+
+
+@pytest.mark.parametrize("action", ["index", "one_hot"])
+def test_integer_actions_give_the_bonus_of_their_float_one_hot(action):
+    torch.manual_seed(0)
+    mine = MINE(N_AGENTS * OBS, N_AGENTS * N_ACTIONS)
+    club = CategoricalCLUB(N_AGENTS * OBS, N_ACTIONS, n_agents=N_AGENTS)
+    key = ("agents", "action") if action == "index" else ("agents", "action_one_hot")
+    td = discrete_transitions()
+    floats = td.clone()
+    floats[key] = torch.nn.functional.one_hot(td["agents", "action"], N_ACTIONS).float()
+    kwargs = dict(state_key=("agents", "observation"), action_key=key, alpha=0.3, beta=0.2, warmup=0)
+    integer_out = PMICRewardTransform(mine, club, **kwargs)(td.clone())
+    float_out = PMICRewardTransform(mine, club, **kwargs)(floats)
+    for name in ("pmic_reward", "pmic_reward_mine", "pmic_reward_club"):
+        torch.testing.assert_close(integer_out["next", name], float_out["next", name], rtol=0, atol=0)
+
+
+def test_integer_action_indices_with_alpha_zero_need_only_the_categorical_club():
+    club = CategoricalCLUB(N_AGENTS * OBS, N_ACTIONS, n_agents=N_AGENTS)
+    t = PMICRewardTransform(None, club, alpha=0.0, state_key=("agents", "observation"), action_key=("agents", "action"))
+    out = t(discrete_transitions())
+    assert torch.isfinite(out["next", "pmic_reward"]).all() and (out["next", "pmic_reward"] != 0).any()
+
+
+def test_integer_action_indices_without_sizes_are_refused_with_what_to_pass():
+    t = PMICRewardTransform(
+        MINE(N_AGENTS * OBS, N_AGENTS * N_ACTIONS),
+        CLUB(N_AGENTS * OBS, N_AGENTS * N_ACTIONS),
+        state_key=("agents", "observation"),
+        action_key=("agents", "action"),
+    )
+    with pytest.raises(TypeError, match=r"\('agents', 'action'\) holds integers.*\(32, 3\).*action_sizes="):
+        t(discrete_transitions())
+    t.action_sizes = (N_ACTIONS,) * N_AGENTS
+    assert torch.isfinite(t(discrete_transitions())["next", "pmic_reward"]).all()
+
+
+# ---------------------------------------------------------------- one reward key for the buffer and its transform
+
+
+@pytest.mark.parametrize("how", ["append_transform", "constructor", "compose_append", "insert"])
+def test_the_buffers_reward_key_reaches_a_transform_given_none(how):
+    team = ("next", "reward")
+    t = make_transform(warmup=0)
+    kwargs = {"transform": Compose(t)} if how == "constructor" else {}
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(100), batch_size=B, reward_key=team, **kwargs)
+    if how == "append_transform":
+        rb.append_transform(t)
+    elif how == "insert":
+        rb.insert_transform(0, t)
+    elif how == "compose_append":  # past the buffer's methods: the transform finds the key when it runs
+        rb.transform.append(t)
+    data = transitions(100, reward_key=team)
+    rb.extend(data)
+    sample = rb.sample()
+    assert t.reward_key == team and t.in_keys[2] == t.out_keys[0] == team
+    assert ("next", "agents", "reward") not in sample.keys(True)
+    torch.testing.assert_close(
+        sample["next", "reward"], data["next", "reward"][sample["index"]] + sample["next", "pmic_reward"]
+    )
+    rb.reward_key = ("next", "team_reward")  # the buffer's key, changed, reaches it too
+    assert t.reward_key == ("next", "team_reward")
+
+
+def test_a_reward_key_given_to_the_transform_stays():
+    t = make_transform(reward_key=("next", "agents", "reward"))
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), reward_key=("next", "reward"))
+    rb.append_transform(t)
+    assert t.reward_key == ("next", "agents", "reward")
+    free = make_transform()
+    rb.append_transform(free)
+    free.reward_key = ("next", "mine")  # set by hand: no longer the buffer's
+    rb.reward_key = ("next", "other")
+    assert free.reward_key == ("next", "mine")

@@ -9,13 +9,13 @@ from pathlib import Path
 from typing import Any, Literal, cast
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_pmic.entries import missing_entry_error, read_entry, team_reward
 from torchrl_pmic.episodes import EpisodeAssembler, RoutingPlan, stream_spans
-from torchrl_pmic.transforms import set_warmup_source
+from torchrl_pmic.transforms import share_with_chain
 from torchrl_pmic.writers import TopReturnWriter
 
 
@@ -24,8 +24,12 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     The buffer *is* the main replay buffer D: it takes every storage, sampler,
     writer and transform argument of :class:`~torchrl.data.TensorDictReplayBuffer`
-    and :meth:`sample` returns D's transitions. It also owns two TorchRL replay
-    buffers that the MI estimators train on:
+    and :meth:`sample` returns D's transitions. D's storage holds either flat
+    transitions (``ndim=1``, any batch is flattened before it is written) or, with
+    ``ndim=2`` (e.g. ``LazyTensorStorage(N, ndim=2)`` for a
+    :class:`~torchrl.data.SliceSampler`), ``[envs, T]`` collector batches as they come;
+    other ``ndim`` are refused. It also owns two TorchRL replay
+    buffers that the MI estimators train on, on D's storage device:
 
     - :attr:`positive` (D+): the best episodes seen so far. A finished episode
       whose return is strictly greater than :attr:`threshold`
@@ -49,6 +53,12 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     The return is the team return: the time sum of the reward at ``reward_key``,
     reduced over its per-sample dims (the agents) by ``reward_reduction``.
     Episodes routed to D+ and D- carry it at ``return_key``.
+
+    :meth:`add` routes too (one transition, the next step of a flat stream);
+    :meth:`empty` empties D, D+ and D- and forgets the return window and the
+    unfinished episodes. A :class:`~torchrl_pmic.PMICRewardTransform` among D's
+    transforms warms up on D+ and, given no ``reward_key`` of its own, shapes this
+    buffer's ``reward_key``.
 
     Args:
         storage, sampler, writer, transform, batch_size, ...: D's components, as in
@@ -133,20 +143,29 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         if not callable(reward_reduction) and reward_reduction not in ("mean", "sum"):
             raise ValueError(f"reward_reduction must be 'mean', 'sum' or a callable, got {reward_reduction!r}.")
         super().__init__(**kwargs)
-        self.reward_key = reward_key
+        storage_ndim = getattr(self.storage, "ndim", 1)
+        if storage_ndim not in (1, 2):
+            raise ValueError(
+                f"DualProgressiveReplayBuffer writes flat transitions (a storage with ndim=1) or [envs, T] "
+                f"batches (ndim=2), got a {type(self.storage).__name__} with ndim={storage_ndim}."
+            )
+        self._reward_key = unravel_key(reward_key)
         self.done_key = done_key
         self.return_key = return_key
         self.traj_key = traj_key
         self.reward_reduction = reward_reduction
         self.estimator_keys = None if estimator_keys is None else list(estimator_keys)
         self.min_window_episodes = min_window_episodes
+        # D+ and D- live where D does: episodes routed from a CUDA D stay on the GPU
+        device = getattr(self.storage, "device", None)
+        device = "cpu" if device is None else device
         self.positive = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(positive_capacity),
+            storage=LazyTensorStorage(positive_capacity, device=device),
             writer=TopReturnWriter(rank_key=return_key),
             batch_size=positive_batch_size or self._batch_size,
         )
         self.negative = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(negative_capacity),
+            storage=LazyTensorStorage(negative_capacity, device=device),
             batch_size=negative_batch_size or self._batch_size,
         )
         self._assembler = EpisodeAssembler(segment_length)
@@ -154,10 +173,36 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._returns_sum = 0.0  # running, and checkpointed, so that a resume is exact
         self._episodes_routed = 0
         self._stream_shape: torch.Size | None = None
-        # a PMICRewardTransform anywhere in D's transforms reads its warm-up from D+
-        set_warmup_source(self.transform, self.positive)
+        # a PMICRewardTransform anywhere in D's transforms warms up on D+ and shapes our reward key
+        share_with_chain(self.transform, warmup_source=self.positive, reward_key=self._reward_key)
+
+    # ---------------------------------------------------------- transforms
+    def append_transform(self, transform, *, invert: bool = False):
+        """As :meth:`ReplayBuffer.append_transform <torchrl.data.ReplayBuffer.append_transform>`;
+        a :class:`~torchrl_pmic.PMICRewardTransform` given no ``reward_key`` takes this buffer's at once."""
+        out = super().append_transform(transform, invert=invert)
+        share_with_chain(self.transform)
+        return out
+
+    def insert_transform(self, index: int, transform, *, invert: bool = False):
+        """As :meth:`ReplayBuffer.insert_transform <torchrl.data.ReplayBuffer.insert_transform>`;
+        a :class:`~torchrl_pmic.PMICRewardTransform` given no ``reward_key`` takes this buffer's at once."""
+        out = super().insert_transform(index, transform, invert=invert)
+        share_with_chain(self.transform)
+        return out
 
     # ---------------------------------------------------------- properties
+    @property
+    def reward_key(self) -> NestedKey:
+        """The reward entry episodes are routed by; also the reward the PMIC transforms on D shape,
+        where they were given none."""
+        return self._reward_key
+
+    @reward_key.setter
+    def reward_key(self, key: NestedKey) -> None:
+        self._reward_key = unravel_key(key)
+        share_with_chain(self.transform, reward_key=self._reward_key)
+
     @property
     def segment_length(self) -> int | None:
         return self._assembler.segment_length
@@ -227,10 +272,55 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
                 f"(positive_capacity={self.positive.writer.capacity}): raise "
                 "positive_capacity or set segment_length."
             )
-        index = super().extend(flat.copy(), update_priority=update_priority)
+        index = super().extend(self._as_stored(batch, flat).copy(), update_priority=update_priority)
         self._route(plan)
         self._assembler.commit(plan)
         return index
+
+    def add(self, data: TensorDictBase) -> int:
+        """Writes one transition to D and routes it, as :meth:`extend` routes a flat batch of one.
+
+        Successive calls are one environment's steps in time order (or, where ``data`` carries
+        ``traj_key``, the steps of its trajectory): an episode is routed when its done step arrives.
+        Returns D's write index.
+        """
+        if not isinstance(data, TensorDictBase):
+            raise TypeError(f"{type(self).__name__}.add takes a TensorDict, got {type(data).__name__}.")
+        if data.batch_dims != 0:
+            raise ValueError(
+                f"{type(self).__name__}.add takes one transition (batch_size=[]), got "
+                f"batch_size={tuple(data.batch_size)}: pass batches to extend."
+            )
+        if getattr(self.storage, "ndim", 1) != 1:
+            raise ValueError(
+                f"{type(self).__name__}.add writes one transition, which a storage with "
+                f"ndim={self.storage.ndim} cannot hold: pass [envs, T] batches to extend."
+            )
+        return int(self.extend(data.unsqueeze(0)).reshape(-1)[0])
+
+    def empty(self, empty_write_count: bool = True) -> None:
+        """Empties D, D+ and D-, and forgets the return window, the episodes routed and the
+        unfinished episodes: the buffer is as new, except for its transforms."""
+        super().empty(empty_write_count=empty_write_count)
+        self.positive.empty(empty_write_count=empty_write_count)
+        self.negative.empty(empty_write_count=empty_write_count)
+        self._assembler = EpisodeAssembler(self.segment_length)
+        self._returns.clear()
+        self._returns_sum = 0.0
+        self._episodes_routed = 0
+        self._stream_shape = None
+
+    def _as_stored(self, batch: TensorDictBase, flat: TensorDictBase) -> TensorDictBase:
+        """What D's storage takes: the flat transitions, or the [envs, T] batch for a 2-dim storage."""
+        ndim = getattr(self.storage, "ndim", 1)
+        if ndim == 1:
+            return flat
+        if batch.batch_dims != ndim:
+            raise ValueError(
+                f"D's storage has ndim={ndim}, so {type(self).__name__}.extend takes [envs, T] batches, "
+                f"got batch_size={tuple(batch.batch_size)}."
+            )
+        return batch
 
     def _estimator_view(self, flat: TensorDictBase) -> TensorDictBase:
         """The entries that D+ and D- keep."""
@@ -322,16 +412,43 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._load_routing_state(state_dict["routing"])
 
     def dumps(self, path) -> None:
-        """Saves D, D+, D- and the routing state under ``path`` (see :meth:`loads`)."""
+        """Saves D, D+, D- and the routing state under ``path``, at any moment after D's first write.
+
+        What the folder holds: D as :meth:`ReplayBuffer.dumps <torchrl.data.ReplayBuffer.dumps>`
+        writes it (storage, sampler, writer and, in ``transform.t``, the ``state_dict`` of D's
+        transforms: with a :class:`~torchrl_pmic.PMICRewardTransform` appended, MINE's and CLUB's
+        weights and the running scales), D+ and D- in ``positive/`` and ``negative/`` (a side
+        buffer that has received nothing is recorded as empty: TorchRL cannot dump a storage
+        that was never written), and ``routing.pt``: the return window, the episodes routed
+        and the unfinished episodes. An empty D raises, as TorchRL's buffers do.
+        """
         path = Path(path)
         super().dumps(path)
-        self.positive.dumps(path / "positive")
-        self.negative.dumps(path / "negative")
-        torch.save(self._routing_state(), path / "routing.pt")
+        never_written = []
+        for name, side in (("positive", self.positive), ("negative", self.negative)):
+            if getattr(side.storage, "initialized", True):
+                side.dumps(path / name)
+            else:
+                never_written.append(name)
+        torch.save({**self._routing_state(), "never_written": never_written}, path / "routing.pt")
 
     def loads(self, path) -> None:
+        """Restores what :meth:`dumps` saved under ``path``: D, D+, D-, the routing state, and the
+        state of D's transforms.
+
+        The buffer must be built as the saved one was, with the same transforms: TorchRL's
+        ``loads`` loads ``transform.t`` into them, so a buffer without the saved
+        :class:`~torchrl_pmic.PMICRewardTransform` fails ("Unexpected key(s) ...
+        transforms.0.mine..."), and one with it has the estimators' weights (the modules the
+        transform shares with the losses training them) overwritten by the saved ones.
+        """
         path = Path(path)
         super().loads(path)
-        self.positive.loads(path / "positive")
-        self.negative.loads(path / "negative")
-        self._load_routing_state(torch.load(path / "routing.pt", weights_only=True))
+        routing = torch.load(path / "routing.pt", weights_only=True)
+        never_written = routing.get("never_written", [])
+        for name, side in (("positive", self.positive), ("negative", self.negative)):
+            if name in never_written:
+                side.empty()
+            else:
+                side.loads(path / name)
+        self._load_routing_state(routing)

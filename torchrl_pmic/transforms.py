@@ -2,60 +2,119 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence, Sized
-from typing import NamedTuple
+import weakref
+from collections.abc import Iterator, Sequence, Sized
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torch import nn
-from torchrl.data import Unbounded
+from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Compose, Transform
 
-from torchrl_pmic.entries import joint_entry, read_entry
+from torchrl_pmic.entries import float_joint_action, joint_entry, read_entry
+from torchrl_pmic.estimators import CategoricalCLUB
 from torchrl_pmic.scaling import RunningRMS
 
-__all__ = ["PMICRewardTransform", "set_warmup_source"]
+__all__ = ["PMICRewardTransform", "set_warmup_source", "share_with_chain"]
 
-#: the attribute of a Compose that set_warmup_source writes and PMICRewardTransform reads
-_WARMUP_SOURCE_ATTR = "pmic_warmup_source"
+#: the reward PMIC shapes when nothing else says which: TorchRL's multi-agent per-agent reward
+DEFAULT_REWARD_KEY: NestedKey = ("next", "agents", "reward")
+_DEFAULT_OUT_KEYS: tuple[NestedKey, ...] = (
+    ("next", "pmic_reward"),
+    ("next", "pmic_reward_mine"),
+    ("next", "pmic_reward_club"),
+)
+
+#: what the owner of a chain of transforms hands to the PMICRewardTransforms in it (a replay
+#: buffer's Compose -> {"warmup_source": ..., "reward_key": ...}); weak, so a chain that goes
+#: away leaves nothing behind, and nothing is written onto TorchRL's Compose
+_CHAIN_DEFAULTS: weakref.WeakKeyDictionary[Compose, dict[str, Any]] = weakref.WeakKeyDictionary()
 
 
 def _strip_next(key: NestedKey) -> NestedKey:
     """``("next", "agents", "reward")`` -> ``("agents", "reward")``: the key inside a step's output."""
+    key = unravel_key(key)
     if isinstance(key, tuple) and len(key) > 1 and key[0] == "next":
         return key[1:] if len(key) > 2 else key[1]
     return key
 
 
-def _container_of(transform: Transform) -> object:
-    """The Compose (or env) that holds ``transform``, or ``None``.
+def _holding_composes(transform: Transform) -> Iterator[Compose]:
+    """The Composes that hold ``transform``, innermost first.
 
-    TorchRL keeps it as a weakref in ``__dict__["_container"]``; the public
-    ``container`` property skips Composes to reach an env, which a replay
-    buffer's transforms do not have.
+    The one place the plugin reads a TorchRL internal of transforms. TorchRL has no public
+    hook for "the Compose that holds this transform": ``Transform.container`` skips
+    Composes on its way to an env (and raises on a replay buffer's chain, which has none),
+    ``Transform.parent`` builds an env. So this follows the weak reference TorchRL keeps in
+    ``Transform.__dict__["_container"]`` (set by ``Compose`` and ``set_container``).
     """
     ref = transform.__dict__.get("_container")
-    return ref() if ref is not None else None
+    chain = ref() if ref is not None else None
+    while isinstance(chain, Compose):
+        yield chain
+        ref = chain.__dict__.get("_container")
+        chain = ref() if ref is not None else None
 
 
-def _needed(estimator: nn.Module | None, name: str, weight: float, estimator_name: str) -> nn.Module:
-    """The estimator a nonzero weight uses (replaced by ``None`` after construction: an error)."""
-    if estimator is None:
-        raise ValueError(f"{name}={weight} needs an estimator, but {estimator_name} is None.")
-    return estimator
+def _chain_default(transform: Transform, name: str) -> Any:
+    """What the innermost marked chain holding ``transform`` says for ``name`` (``None``: nothing)."""
+    for compose in _holding_composes(transform):
+        value = _CHAIN_DEFAULTS.get(compose, {}).get(name)
+        if value is not None:
+            return value
+    return None
 
 
-def _key_property(name: str, doc: str) -> property:
-    """A ``*_key`` attribute that reads and writes one field of ``tensor_keys``."""
+def _pmic_transforms(transforms: Transform) -> Iterator[PMICRewardTransform]:
+    """Every :class:`PMICRewardTransform` in a chain, nested Composes included."""
+    if isinstance(transforms, PMICRewardTransform):
+        yield transforms
+    elif isinstance(transforms, Compose):
+        for transform in transforms.transforms:
+            yield from _pmic_transforms(transform)
 
-    def get(self: PMICRewardTransform) -> NestedKey:
-        return getattr(self.tensor_keys, name)
 
-    def set_(self: PMICRewardTransform, key: NestedKey) -> None:
-        self.set_keys(**{name: key})
+def share_with_chain(
+    transforms: Compose, *, warmup_source: Sized | None = None, reward_key: NestedKey | None = None
+) -> None:
+    """Marks a chain: its :class:`PMICRewardTransform`\\ s, now and later, default to these.
 
-    return property(get, set_, doc=doc)
+    What :class:`~torchrl_pmic.DualProgressiveReplayBuffer` calls on its own transforms:
+    a transform given no ``warmup_source`` counts ``warmup_source`` (its positive buffer),
+    and one given no ``reward_key`` shapes ``reward_key`` (the entry the buffer routes by).
+    A transform added to the chain later (with ``rb.append_transform`` or TorchRL's
+    ``Compose.append``) finds the mark when it runs.
+
+    Args:
+        transforms (Compose): the chain, e.g. a replay buffer's ``rb.transform``.
+
+    Keyword Args:
+        warmup_source (Sized, optional): what the warm-up counts.
+        reward_key (NestedKey, optional): the reward to shape, replay-buffer form.
+
+    Examples:
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl_pmic import CLUB, MINE, PMICRewardTransform
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+        >>> t = PMICRewardTransform(MINE(4, 2), CLUB(4, 2))  # no reward_key: the chain's, once marked
+        >>> _ = rb.append_transform(t)
+        >>> share_with_chain(rb.transform, reward_key=("next", "reward"))
+        >>> t.reward_key
+        ('next', 'reward')
+    """
+    if not isinstance(transforms, Compose):
+        raise TypeError(f"share_with_chain marks a Compose, got {type(transforms).__name__}.")
+    if warmup_source is not None and not hasattr(warmup_source, "__len__"):
+        raise TypeError(f"The warm-up source must have a len(), got {type(warmup_source).__name__}.")
+    marks = _CHAIN_DEFAULTS.setdefault(transforms, {})
+    if warmup_source is not None:
+        marks["warmup_source"] = warmup_source
+    if reward_key is not None:
+        marks["reward_key"] = unravel_key(reward_key)
+    for transform in _pmic_transforms(transforms):
+        transform._adopt_chain_keys()
 
 
 def set_warmup_source(transforms: Compose, source: Sized) -> None:
@@ -88,7 +147,28 @@ def set_warmup_source(transforms: Compose, source: Sized) -> None:
         raise TypeError(f"set_warmup_source marks a Compose, got {type(transforms).__name__}.")
     if not hasattr(source, "__len__"):
         raise TypeError(f"The warm-up source must have a len(), got {type(source).__name__}.")
-    transforms.__dict__[_WARMUP_SOURCE_ATTR] = source  # not a submodule, even if it is an nn.Module
+    share_with_chain(transforms, warmup_source=source)
+
+
+def _needed(estimator: nn.Module | None, name: str, weight: float, estimator_name: str) -> nn.Module:
+    """The estimator a nonzero weight uses (replaced by ``None`` after construction: an error)."""
+    if estimator is None:
+        raise ValueError(f"{name}={weight} needs an estimator, but {estimator_name} is None.")
+    return estimator
+
+
+def _entry_property(which: str, index: int, doc: str) -> property:
+    """A ``*_key`` attribute: a view of one entry of ``in_keys`` or ``out_keys``, the one key record."""
+
+    def get(self: PMICRewardTransform) -> NestedKey:
+        return getattr(self, which)[index]
+
+    def set_(self: PMICRewardTransform, key: NestedKey) -> None:
+        keys = list(getattr(self, which))
+        keys[index] = key
+        setattr(self, which, keys)
+
+    return property(get, set_, doc=doc)
 
 
 class PMICRewardTransform(Transform):
@@ -104,28 +184,41 @@ class PMICRewardTransform(Transform):
     ``s`` and ``u`` are read at ``state_key`` and ``action_key``;
     an entry with per-agent dims such as ``("agents", "observation")`` is
     flattened to the joint vector (see :func:`~torchrl_pmic.entries.joint_entry`).
-    The six keys are one record, :attr:`tensor_keys` (change them with
-    :meth:`set_keys` or the ``*_key`` attributes); ``in_keys`` and ``out_keys``
-    are derived from it.
     MINE and CLUB take the other samples of the batch as marginal samples, so a
     batch needs at least two samples.
+
+    **Keys.** The transform's keys are TorchRL's :attr:`in_keys` and :attr:`out_keys`,
+    written as a sampled batch holds them:
+    ``in_keys = [state_key, action_key, reward_key]`` and
+    ``out_keys = [reward_key, bonus_key, mine_bonus_key, club_bonus_key]`` (the reward is
+    shaped in place, so it is both; setting it in one list sets it in the other). Pass
+    either the lists or the ``*_key`` arguments; the ``*_key`` attributes read and write
+    entries of the lists.
+
+    **Discrete actions.** The action may be floating point, or integers as TorchRL
+    stores discrete actions: a one-hot encoding, or one index per agent. A
+    :class:`~torchrl_pmic.estimators.CategoricalCLUB` reads either as it is; an estimator
+    that reads floats (MINE, CLUB) gets an integer one-hot cast to floats, and indices
+    one-hot encoded with ``action_sizes`` (which defaults to a ``CategoricalCLUB``'s).
 
     **On a replay buffer** (``rb.append_transform(t)``, the paper's way) it runs at
     sample time on the sampled batch: the bonus always reflects the current
     estimators and the stored data is never modified (the sample is a copy).
     On a :class:`~torchrl_pmic.DualProgressiveReplayBuffer` a warm-up keeps the
-    bonus at zero until the positive buffer holds ``warmup`` transitions (the
-    buffer marks its transforms with :func:`set_warmup_source`, which the
-    transform finds through its TorchRL container, also inside a
-    :class:`~torchrl.envs.transforms.Compose`); on any other buffer the bonus
-    applies from the first sample, unless ``warmup_source`` says what to count.
+    bonus at zero until the positive buffer holds ``warmup`` transitions, and a
+    transform given no ``reward_key`` shapes the buffer's ``reward_key`` (the buffer
+    marks its transforms with :func:`share_with_chain`, which the transform finds
+    through its TorchRL container, also inside a :class:`~torchrl.envs.transforms.Compose`);
+    on any other buffer the bonus applies from the first sample, unless
+    ``warmup_source`` says what to count.
 
     **On an environment** (``TransformedEnv(env, t)``) it runs at collection time
     on each step: ``s``, ``u`` come from the step's input and the reward from its
-    output (the leading ``"next"`` of ``reward_key`` and ``bonus_key`` is
+    output (the leading ``"next"`` of ``reward_key`` and of the bonus keys is
     dropped), the batch is the vectorised environments of that step, the
     bonus is frozen into the collected data with the estimators of that time, and
-    no warm-up applies unless ``warmup_source`` is given.
+    no warm-up applies unless ``warmup_source`` is given. The specs of the bonus
+    entries have the reward's dtype, as :class:`~torchrl.envs.transforms.RewardSum`'s do.
 
     Args:
         mine (nn.Module or None): the lower-bound estimator, ``mine(s, u) -> [*batch]``.
@@ -136,14 +229,22 @@ class PMICRewardTransform(Transform):
         beta (float): weight of the CLUB penalty. Defaults to 0.1.
 
     Keyword Args:
+        in_keys (list of NestedKey, optional): ``[state_key, action_key, reward_key]``.
+        out_keys (list of NestedKey, optional): ``[reward_key, bonus_key, mine_bonus_key,
+            club_bonus_key]``.
         state_key (NestedKey): the global state. Defaults to ``"state"``.
         action_key (NestedKey): the joint action. Defaults to ``"action"``.
-        reward_key (NestedKey): the reward to shape. Defaults to ``("next", "agents", "reward")``.
+        reward_key (NestedKey): the reward to shape. Defaults to the ``reward_key`` of the
+            :class:`~torchrl_pmic.DualProgressiveReplayBuffer` the transform sits on, else
+            ``("next", "agents", "reward")``.
         bonus_key (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
         mine_bonus_key (NestedKey): where MINE's term ``alpha * MINE(s, u)`` is written.
             Defaults to ``("next", "pmic_reward_mine")``.
         club_bonus_key (NestedKey): where CLUB's term ``-beta * CLUB(s, u)`` is written.
             Defaults to ``("next", "pmic_reward_club")``.
+        action_sizes (sequence of int, optional): each agent's number of actions, to one-hot
+            encode integer action indices for MINE or CLUB. Defaults to the ``action_sizes``
+            of a :class:`~torchrl_pmic.estimators.CategoricalCLUB` ``club``.
         warmup (int): D+ transitions needed before the bonus switches on (only on a
             :class:`~torchrl_pmic.DualProgressiveReplayBuffer`, or with a
             ``warmup_source``). Defaults to 500.
@@ -169,6 +270,8 @@ class PMICRewardTransform(Transform):
         ...     MINE(8, 4), CLUB(8, 4), alpha=0.01, beta=0.1,
         ...     state_key=("agents", "observation"), action_key=("agents", "action")))  # doctest: +ELLIPSIS
         TensorDictReplayBuffer(...)
+        >>> rb.transform[0].in_keys
+        [('agents', 'observation'), ('agents', 'action'), ('next', 'agents', 'reward')]
         >>> rb.extend(TensorDict({
         ...     "agents": {"observation": torch.randn(100, 2, 4), "action": torch.randn(100, 2, 2)},
         ...     "next": {"agents": {"reward": torch.zeros(100, 2, 1)}}}, [100]))  # doctest: +ELLIPSIS
@@ -183,29 +286,8 @@ class PMICRewardTransform(Transform):
         True
     """
 
-    class _AcceptedKeys(NamedTuple):
-        """The entries the transform reads and writes, in their replay-buffer form.
-
-        ``in_keys`` and ``out_keys`` are derived from them (TorchRL's env
-        convention, without the leading ``"next"``), so the two cannot disagree.
-
-        Attributes:
-            state (NestedKey): the global state. Defaults to ``"state"``.
-            action (NestedKey): the joint action. Defaults to ``"action"``.
-            reward (NestedKey): the reward to shape. Defaults to ``("next", "agents", "reward")``.
-            bonus (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
-            mine_bonus (NestedKey): MINE's term of the bonus. Defaults to ``("next", "pmic_reward_mine")``.
-            club_bonus (NestedKey): CLUB's term of the bonus. Defaults to ``("next", "pmic_reward_club")``.
-        """
-
-        state: NestedKey = "state"
-        action: NestedKey = "action"
-        reward: NestedKey = ("next", "agents", "reward")
-        bonus: NestedKey = ("next", "pmic_reward")
-        mine_bonus: NestedKey = ("next", "pmic_reward_mine")
-        club_bonus: NestedKey = ("next", "pmic_reward_club")
-
     _warmup_source: Sized | None
+    _inherit_reward_key: bool
 
     def __init__(
         self,
@@ -214,23 +296,52 @@ class PMICRewardTransform(Transform):
         alpha: float = 0.01,
         beta: float = 0.1,
         *,
-        state_key: NestedKey = "state",
-        action_key: NestedKey = "action",
-        reward_key: NestedKey = ("next", "agents", "reward"),
-        bonus_key: NestedKey = ("next", "pmic_reward"),
-        mine_bonus_key: NestedKey = ("next", "pmic_reward_mine"),
-        club_bonus_key: NestedKey = ("next", "pmic_reward_club"),
+        in_keys: Sequence[NestedKey] | None = None,
+        out_keys: Sequence[NestedKey] | None = None,
+        state_key: NestedKey | None = None,
+        action_key: NestedKey | None = None,
+        reward_key: NestedKey | None = None,
+        bonus_key: NestedKey | None = None,
+        mine_bonus_key: NestedKey | None = None,
+        club_bonus_key: NestedKey | None = None,
+        action_sizes: Sequence[int] | None = None,
         warmup: int = 500,
         warmup_source: Sized | None = None,
         scale_free: bool = False,
         scale_momentum: float = 0.99,
     ) -> None:
-        super().__init__()
-        self.tensor_keys = self._AcceptedKeys(
-            state_key, action_key, reward_key, bonus_key, mine_bonus_key, club_bonus_key
-        )
+        inherit_reward_key = reward_key is None and in_keys is None
+        named_in = {"state_key": state_key, "action_key": action_key, "reward_key": reward_key}
+        named_out = {"bonus_key": bonus_key, "mine_bonus_key": mine_bonus_key, "club_bonus_key": club_bonus_key}
+        for listed, list_name, named in ((in_keys, "in_keys", named_in), (out_keys, "out_keys", named_out)):
+            both = [name for name, key in named.items() if key is not None]
+            if listed is not None and both:
+                raise TypeError(
+                    f"Pass {list_name}=[...] or {' and '.join(both)}, not both: got {list_name}={listed!r}."
+                )
+        if in_keys is None:
+            in_keys = [
+                "state" if state_key is None else state_key,
+                "action" if action_key is None else action_key,
+                DEFAULT_REWARD_KEY if reward_key is None else reward_key,
+            ]
+        in_keys = _listed_keys("in_keys", in_keys, ("state", "action", "reward"))
+        if out_keys is None:
+            out_keys = [in_keys[2]] + [
+                default if key is None else key for key, default in zip(named_out.values(), _DEFAULT_OUT_KEYS)
+            ]
+        out_keys = _listed_keys("out_keys", out_keys, ("reward", "bonus", "mine_bonus", "club_bonus"))
+        if out_keys[0] != in_keys[2]:
+            raise ValueError(
+                "The reward is shaped in place: out_keys[0] must be in_keys[2], "
+                f"got in_keys[2]={in_keys[2]!r} and out_keys[0]={out_keys[0]!r}."
+            )
+        super().__init__(in_keys=in_keys, out_keys=out_keys)
+        # the reward follows the replay buffer this transform sits on, unless it was said
+        self._inherit_reward_key = inherit_reward_key
         self.mine = mine
         self.club = club
+        self.action_sizes = None if action_sizes is None else tuple(int(n) for n in action_sizes)
         if not isinstance(warmup, int) or warmup < 0:
             raise ValueError(f"warmup must be a non-negative int, got {warmup!r}.")
         self.warmup = warmup
@@ -243,50 +354,49 @@ class PMICRewardTransform(Transform):
         self.club_scale = RunningRMS(scale_momentum) if self.scale_free else None
 
     # ---------------------------------------------------------- keys
-    def set_keys(self, **kwargs: NestedKey | None) -> None:
-        """Sets the entries read and written: ``state``, ``action``, ``reward``, ``bonus``,
-        ``mine_bonus``, ``club_bonus``.
-
-        ``None`` restores a key's default, as :meth:`LossModule.set_keys
-        <torchrl.objectives.LossModule.set_keys>` does.
-        """
-        unknown = set(kwargs) - set(self._AcceptedKeys._fields)
-        if unknown:
-            raise ValueError(f"{sorted(unknown)} not accepted: the keys are {list(self._AcceptedKeys._fields)}.")
-        defaults = self._AcceptedKeys()
-        changes = {name: getattr(defaults, name) if key is None else key for name, key in kwargs.items()}
-        self.tensor_keys = self.tensor_keys._replace(**changes)
-
-    state_key = _key_property("state", "The global state's entry (``tensor_keys.state``).")
-    action_key = _key_property("action", "The joint action's entry (``tensor_keys.action``).")
-    reward_key = _key_property("reward", "The reward shaped, replay-buffer form (``tensor_keys.reward``).")
-    bonus_key = _key_property("bonus", "Where the bonus is written, replay-buffer form (``tensor_keys.bonus``).")
-    mine_bonus_key = _key_property(
-        "mine_bonus", "MINE's term of the bonus, replay-buffer form (``tensor_keys.mine_bonus``)."
-    )
-    club_bonus_key = _key_property(
-        "club_bonus", "CLUB's term of the bonus, replay-buffer form (``tensor_keys.club_bonus``)."
-    )
-
     @property
     def in_keys(self) -> list[NestedKey]:
-        """``[state_key, action_key, reward_key]``, the reward without its leading ``"next"``."""
-        keys = self.tensor_keys
-        return [unravel_key(keys.state), unravel_key(keys.action), unravel_key(_strip_next(keys.reward))]
+        """``[state_key, action_key, reward_key]``: the entries read, as a sampled batch holds them."""
+        return list(Transform.in_keys.fget(self))  # type: ignore[attr-defined]
 
     @in_keys.setter
     def in_keys(self, value: Sequence[NestedKey]) -> None:
-        raise AttributeError("PMICRewardTransform derives in_keys from its keys: use set_keys(...).")
+        keys = _listed_keys("in_keys", value, ("state", "action", "reward"))
+        Transform.in_keys.fset(self, keys)  # type: ignore[attr-defined]
+        out = self.__dict__.get("_out_keys")
+        if out and out[0] != keys[2]:  # one entry, read and written
+            Transform.out_keys.fset(self, [keys[2], *out[1:]])  # type: ignore[attr-defined]
+        self.__dict__["_inherit_reward_key"] = False
 
     @property
     def out_keys(self) -> list[NestedKey]:
-        """``[reward_key, bonus_key, mine_bonus_key, club_bonus_key]``, without their leading ``"next"``."""
-        keys = self.tensor_keys
-        return [unravel_key(_strip_next(key)) for key in (keys.reward, keys.bonus, keys.mine_bonus, keys.club_bonus)]
+        """``[reward_key, bonus_key, mine_bonus_key, club_bonus_key]``: the entries written."""
+        return list(Transform.out_keys.fget(self))  # type: ignore[attr-defined]
 
     @out_keys.setter
     def out_keys(self, value: Sequence[NestedKey]) -> None:
-        raise AttributeError("PMICRewardTransform derives out_keys from its keys: use set_keys(...).")
+        keys = _listed_keys("out_keys", value, ("reward", "bonus", "mine_bonus", "club_bonus"))
+        Transform.out_keys.fset(self, keys)  # type: ignore[attr-defined]
+        ins = self.__dict__.get("_in_keys")
+        if ins and ins[2] != keys[0]:
+            Transform.in_keys.fset(self, [*ins[:2], keys[0]])  # type: ignore[attr-defined]
+            self.__dict__["_inherit_reward_key"] = False
+
+    state_key = _entry_property("in_keys", 0, "The global state's entry (``in_keys[0]``).")
+    action_key = _entry_property("in_keys", 1, "The joint action's entry (``in_keys[1]``).")
+    reward_key = _entry_property("in_keys", 2, "The reward shaped (``in_keys[2]``, also ``out_keys[0]``).")
+    bonus_key = _entry_property("out_keys", 1, "Where the bonus is written (``out_keys[1]``).")
+    mine_bonus_key = _entry_property("out_keys", 2, "MINE's term of the bonus (``out_keys[2]``).")
+    club_bonus_key = _entry_property("out_keys", 3, "CLUB's term of the bonus (``out_keys[3]``).")
+
+    def _adopt_chain_keys(self) -> None:
+        """Takes the reward key of the chain it sits on, if it was given none."""
+        if not self.__dict__.get("_inherit_reward_key", False):
+            return
+        key = _chain_default(self, "reward_key")
+        if key is not None and key != self.in_keys[2]:
+            Transform.in_keys.fset(self, [*self.in_keys[:2], key])  # type: ignore[attr-defined]
+            Transform.out_keys.fset(self, [key, *self.out_keys[1:]])  # type: ignore[attr-defined]
 
     # ---------------------------------------------------------- weights
     @property
@@ -326,15 +436,8 @@ class PMICRewardTransform(Transform):
         holding this transform, as a :class:`~torchrl_pmic.DualProgressiveReplayBuffer`
         marks its transforms with its positive buffer; otherwise ``None`` (no warm-up).
         """
-        if self._warmup_source is not None:
-            return self._warmup_source
-        chain = _container_of(self)
-        while isinstance(chain, Compose):
-            source = chain.__dict__.get(_WARMUP_SOURCE_ATTR)
-            if source is not None:
-                return source
-            chain = _container_of(chain)
-        return None
+        own = self.__dict__.get("_warmup_source")
+        return own if own is not None else _chain_default(self, "warmup_source")
 
     @warmup_source.setter
     def warmup_source(self, source: Sized | None) -> None:
@@ -361,15 +464,36 @@ class PMICRewardTransform(Transform):
         bonus' two terms (each over its running RMS with ``scale_free``, which this call updates);
         a term whose weight is 0 is zeros, its estimator not called."""
         state = joint_entry(tensordict, self.state_key, what="the state PMICRewardTransform reads (state_key)")
-        action = joint_entry(tensordict, self.action_key, what="the action PMICRewardTransform reads (action_key)")
+        action = joint_entry(
+            tensordict, self.action_key, floating=False, what="the action PMICRewardTransform reads (action_key)"
+        )
         mine_term = club_term = torch.zeros(tensordict.batch_size, device=state.device)
         if self.alpha:
-            mine = _needed(self.mine, "alpha", self.alpha, "mine")(state, action)
-            mine_term = self.alpha * self._scaled(mine, self.mine_scale)
+            mine = _needed(self.mine, "alpha", self.alpha, "mine")
+            mine_values = mine(state, self._action_for(mine, action, state.dtype))
+            mine_term = self.alpha * self._scaled(mine_values, self.mine_scale)
         if self.beta:
-            club = _needed(self.club, "beta", self.beta, "club")(state, action)
-            club_term = -self.beta * self._scaled(club, self.club_scale)
+            club = _needed(self.club, "beta", self.beta, "club")
+            club_values = club(state, self._action_for(club, action, state.dtype))
+            club_term = -self.beta * self._scaled(club_values, self.club_scale)
         return mine_term, club_term
+
+    def _action_for(self, estimator: nn.Module, action: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+        """The action as ``estimator`` reads it: floats as they are, integers for a CategoricalCLUB as
+        they are, else a float one-hot (see :func:`~torchrl_pmic.entries.float_joint_action`)."""
+        if action.is_floating_point() or isinstance(estimator, CategoricalCLUB):
+            return action
+        sizes = self.action_sizes
+        if sizes is None and isinstance(self.club, CategoricalCLUB):
+            sizes = self.club.action_sizes
+        return float_joint_action(
+            action,
+            key=self.action_key,
+            dtype=dtype,
+            action_sizes=sizes,
+            action_dim=getattr(estimator, "action_dim", None),
+            reader=f"{type(estimator).__name__} (through PMICRewardTransform; pass action_sizes=[...] for indices)",
+        )
 
     @staticmethod
     def _scaled(values: torch.Tensor, scale: RunningRMS | None) -> torch.Tensor:
@@ -379,8 +503,7 @@ class PMICRewardTransform(Transform):
 
     def _written_keys(self, strip_next: bool) -> tuple[NestedKey, ...]:
         """``(bonus_key, mine_bonus_key, club_bonus_key)``, without their leading ``"next"`` if ``strip_next``."""
-        keys = self.tensor_keys
-        written = (keys.bonus, keys.mine_bonus, keys.club_bonus)
+        written = tuple(self.out_keys[1:])
         return tuple(_strip_next(key) for key in written) if strip_next else written
 
     def _add_bonus(
@@ -406,6 +529,7 @@ class PMICRewardTransform(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """The replay-buffer path: shape the rewards of a sampled batch."""
+        self._adopt_chain_keys()
         return self._add_bonus(tensordict, tensordict, self.reward_key, self._written_keys(strip_next=False))
 
     _call = forward
@@ -418,18 +542,38 @@ class PMICRewardTransform(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         # no step yet, no bonus; the entries exist so that every output matches the specs
+        parent = self.parent
+        dtype = self._bonus_dtype(parent.full_reward_spec) if parent is not None else torch.get_default_dtype()
         for key in self._written_keys(strip_next=True):
-            tensordict_reset.set(key, torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device))
+            zeros = torch.zeros(*tensordict_reset.batch_size, 1, device=tensordict_reset.device, dtype=dtype)
+            tensordict_reset.set(key, zeros)
         return tensordict_reset
 
-    def transform_observation_spec(self, observation_spec):
+    def _bonus_dtype(self, reward_spec: Composite) -> torch.dtype:
+        """The reward's dtype, which the bonus entries take (as RewardSum's entries do)."""
+        key = _strip_next(self.reward_key)
+        if key not in reward_spec.keys(True, True):
+            raise KeyError(
+                f"PMICRewardTransform shapes the reward at {key!r} of each step, which the env's reward "
+                f"spec lacks: its reward keys are {list(reward_spec.keys(True, True))}. Set reward_key=... "
+                "to one of them, with its leading 'next'."
+            )
+        return reward_spec[key].dtype
+
+    def transform_output_spec(self, output_spec: Composite) -> Composite:
+        """Adds the bonus entries, ``[*env batch, 1]`` with the reward's dtype, to the observation spec.
+
+        Written in full rather than through :meth:`Transform.transform_output_spec`, whose check
+        reads the ``out_keys`` in the env's form; here they are in the replay-buffer form.
+        """
+        output_spec = output_spec.clone()
+        dtype = self._bonus_dtype(output_spec["full_reward_spec"])
+        observation_spec = output_spec["full_observation_spec"]
         for key in self._written_keys(strip_next=True):
             observation_spec[key] = Unbounded(
-                shape=(*observation_spec.shape, 1),
-                device=observation_spec.device,
-                dtype=torch.float32,
+                shape=(*observation_spec.shape, 1), device=observation_spec.device, dtype=dtype
             )
-        return observation_spec
+        return output_spec
 
     def __repr__(self) -> str:
         return (
@@ -438,3 +582,13 @@ class PMICRewardTransform(Transform):
             f"reward_key={self.reward_key!r}, bonus_key={self.bonus_key!r}, warmup={self.warmup}"
             + (", scale_free=True)" if self.scale_free else ")")
         )
+
+
+def _listed_keys(name: str, value: Sequence[NestedKey], entries: tuple[str, ...]) -> list[NestedKey]:
+    """``value`` as a list of unravelled keys, one per entry, or an error naming what is expected."""
+    if isinstance(value, str) or (isinstance(value, tuple) and all(isinstance(v, str) for v in value)):
+        value = [value]  # one key, where a list is expected
+    keys = [unravel_key(key) for key in value]
+    if len(keys) != len(entries):
+        raise ValueError(f"{name} must list {len(entries)} keys, [{', '.join(entries)}], got {list(value)!r}.")
+    return keys

@@ -15,6 +15,17 @@ from torchrl.data.replay_buffers.writers import Writer
 from torchrl_pmic.entries import read_entry
 
 
+def _set_storage_length(storage, length: int) -> None:
+    """Sets how many of ``storage``'s leading slots hold data, so that samplers draw only those.
+
+    The one place the plugin writes a TorchRL storage internal. TorchRL has no public hook
+    for a storage to shrink: ``Storage.set`` only ever raises its length, and ``_empty``
+    drops everything. A writer that compacts after evictions (this one) needs the length
+    set to the live transitions, which is TorchRL's private ``TensorStorage._len``.
+    """
+    storage._len = length
+
+
 class TopReturnWriter(Writer):
     """Keeps the top episodes by return, with the capacity counted in transitions.
 
@@ -69,7 +80,7 @@ class TopReturnWriter(Writer):
         self._slot_owner = torch.full((0,), -1, dtype=torch.long)
         if self._storage is not None:
             self._slot_owner = torch.full((self._storage.max_size,), -1, dtype=torch.long)
-            self._storage._len = 0
+            _set_storage_length(self._storage, 0)
 
     def register_storage(self, storage) -> None:
         if storage.ndim != 1:
@@ -127,9 +138,7 @@ class TopReturnWriter(Writer):
         self._slot_owner[slots] = episode_id
         heapq.heappush(self._heap, (episode_return, episode_id, length))
         self._size += length
-        # The storage's own length counter only ever grows (set() adds to it); this
-        # writer owns it, so that samplers see exactly the live transitions.
-        self._storage._len = self._size
+        _set_storage_length(self._storage, self._size)
         return slots
 
     def has_room_for(self, length: int, episode_return: float) -> bool:
