@@ -406,7 +406,7 @@ def preregistered_section() -> list[str]:
                 label_ = "post hoc (interim: runs seen before or while the comparison runs)"
             lines += comparison_rows(entry, a, b, label_)
             fresh = entry.fresh_seeds
-            if fresh and entry.key in finished:
+            if fresh and entry.key in finished and min(len(set(a) & set(fresh)), len(set(b) & set(fresh))) >= 2:
                 lines += comparison_rows(entry, a, b, "secondary (S1: the new seeds alone)", seeds=fresh)
             common = sorted(set(a) & set(b))
             late_a, late_b = [a[s]["late"] for s in sorted(a)], [b[s]["late"] for s in sorted(b)]

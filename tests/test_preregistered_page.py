@@ -1,0 +1,79 @@
+"""docs/RESULTS.md's pre-registered comparisons: a verdict by the fixed test only once every planned run finished."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("scipy")
+
+from torchrl_pmic.experiments.statistics import compare, holm  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PMIC = [10.0, 6.0, 12.5, 8.0]
+MADDPG = [1.0, 4.0, 2.5, 5.0]
+
+
+def _campaign(results: Path, finals: dict[str, list[float]], planned_seeds: int) -> None:
+    experiment = results / "predator_prey"
+    frames_done = {}
+    index = 0
+    for enabled, values in finals.items():
+        for seed in range(planned_seeds):
+            frames_done[f"maddpg_and_pmic/pmic.enabled={enabled},seed={seed}"] = 600 if seed < len(values) else 200
+            if seed >= len(values):
+                continue
+            run = experiment / "runs" / f"{index:03d}"
+            index += 1
+            (run / ".hydra").mkdir(parents=True)
+            (run / ".hydra" / "overrides.yaml").write_text(
+                f"- seed={seed}\n- pmic.enabled={enabled}\n- env=predator_prey\n"
+            )
+            (run / "summary.json").write_text(json.dumps({"frames": 600, "final_eval_return": values[seed]}))
+            curve = run / "logs" / "maddpg_pmic" / "scalars" / "eval" / "return.csv"
+            curve.parent.mkdir(parents=True)
+            # evaluations at 0, 300, 500 and 600 frames: the last fifth (after 480) holds 500 and 600
+            curve.write_text(f"0,0.0\n300,1.0\n500,{values[seed] - 1}\n600,{values[seed]}\n")
+    meta = {"frames_per_run": 600, "milestone_frames": 300, "seeds": "0", "frames_done": frames_done}
+    experiment.mkdir(parents=True, exist_ok=True)
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+
+
+def _page(tmp_path: Path) -> str:
+    page = tmp_path / "RESULTS.md"
+    subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(tmp_path / "results"),
+         "--out", str(page)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    text = page.read_text()
+    return text[text.index("### P1.") : text.index("### P2.")]
+
+
+def test_a_finished_primary_comparison_gets_its_verdict_from_holm_over_the_three(tmp_path):
+    _campaign(tmp_path / "results", {"True": PMIC, "False": MADDPG}, planned_seeds=4)
+    section = _page(tmp_path)
+    result = compare(PMIC, MADDPG)
+    adjusted = holm([result.p_welch, 1.0, 1.0])[0]  # P2 and P3 have not run: they enter at p = 1
+    assert adjusted == pytest.approx(3 * result.p_welch) and adjusted < 0.05
+    assert f"**Verdict: PMIC better** (Holm-adjusted Welch p {adjusted:.3f}; difference {result.difference})." in (
+        section
+    )
+    assert (
+        f"| primary | PMIC-MADDPG 4 / MADDPG 4 | {result.mean_a} / {result.mean_b} | {result.bootstrap_a} / "
+        f"{result.bootstrap_b} | {result.difference} | {result.difference_bootstrap} |"
+    ) in section
+    late = compare([v - 0.5 for v in PMIC], [v - 0.5 for v in MADDPG])  # the mean of the 500- and 600-frame ones
+    assert (
+        f"| secondary (S2): mean of the last fifth's evaluations | 4 / 4 | {late.mean_a} / {late.mean_b} |" in section
+    )
+
+
+def test_an_unfinished_comparison_has_no_verdict_and_its_interim_figures_are_post_hoc(tmp_path):
+    _campaign(tmp_path / "results", {"True": PMIC[:3], "False": MADDPG[:3]}, planned_seeds=4)
+    section = _page(tmp_path)
+    assert "Not finished: 3 of 4 PMIC-MADDPG runs and 3 of 4 MADDPG runs done. No verdict yet." in section
+    assert "Verdict" not in section
+    assert "| post hoc (interim: runs seen before or while the comparison runs) | PMIC-MADDPG 3 / MADDPG 3 |" in section
