@@ -6,7 +6,7 @@
     python examples/maddpg_pmic.py pmic.alpha=0             # ablation: minimise only (CLUB on D-)
     python examples/maddpg_pmic.py pmic.beta=0              # ablation: maximise only (MINE on D+)
     python examples/maddpg_pmic.py pmic.dual_buffer=false   # ablation: "w/o Du-PCB", both estimators on D
-    python examples/maddpg_pmic.py resume=outputs/<date>/<time>   # continue a run from its last checkpoint
+    python examples/maddpg_pmic.py resume=outputs/<date>/<time>   # continue a run (its own options) in its folder
 
 MADDPG: one deterministic tanh actor per agent, one centralised critic on every
 agent's observation and action (``MultiAgentMLP(centralized=True)``),
@@ -31,7 +31,13 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 
-from torchrl_pmic.experiments.config import check_config, errors_as_one_line, register_configs
+from torchrl_pmic.experiments.config import (
+    check_config,
+    errors_as_one_line,
+    hydra_errors_as_one_line,
+    register_configs,
+    resumed_config,
+)
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.memory import keep_freed_memory
@@ -44,6 +50,7 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg) -> None:
     with errors_as_one_line():
+        cfg = resumed_config(cfg)  # with resume=: the options the run was started with, read from its checkpoint
         check_config(cfg)
     set_threads(cfg)
     keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
@@ -96,4 +103,5 @@ def main(cfg) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with hydra_errors_as_one_line():  # a misspelled option, a wrong type, an unknown env=: one error: line
+        main()

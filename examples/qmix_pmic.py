@@ -28,7 +28,13 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from torchrl.data import Categorical
 
-from torchrl_pmic.experiments.config import check_config, errors_as_one_line, register_configs
+from torchrl_pmic.experiments.config import (
+    check_config,
+    errors_as_one_line,
+    hydra_errors_as_one_line,
+    register_configs,
+    resumed_config,
+)
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
@@ -40,6 +46,8 @@ register_configs()
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="qmix_pmic")
 def main(cfg) -> None:
+    with errors_as_one_line():  # with resume=: the options the run was started with, read from its checkpoint
+        cfg = resumed_config(cfg)
     set_threads(cfg)
     keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
     with errors_as_one_line(ValueError, RuntimeError):
@@ -102,4 +110,5 @@ def main(cfg) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with hydra_errors_as_one_line():  # a misspelled option, a wrong type, an unknown env=: one error: line
+        main()

@@ -182,8 +182,14 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
 @pytest.mark.parametrize(
     "override, message",
     [
-        ("pmic.alpah=0.1", "Key 'alpah' not in 'PMICConfig'"),
-        ("env=no_such_env", "Could not find 'env/no_such_env'"),
+        ("pmic.alpah=0.1", "error: pmic.alpah: no such option; did you mean pmic.alpha?"),
+        ("pmc.alpha=0.1", "error: pmc.alpha: no such option; did you mean pmic.alpha?"),
+        ("+pmic.alphaa=0.1", "error: pmic.alphaa: this example has no such option; did you mean pmic.alpha?"),
+        ("pmic.alpha=abc", "error: pmic.alpha=abc: expected a number, got 'abc'"),
+        ("train.batch_size=1.5", "error: train.batch_size=1.5: expected a whole number, got 1.5"),
+        ("env=simple_tagg", "error: env=simple_tagg: no such env config (the choices: cooperative_navigation, "),
+        ("env=predator_pray", "error: env=predator_pray: no such env config; did you mean predator_prey or"),
+        ("logger=wandbb", "error: logger=wandbb: no such logger config; did you mean wandb? (the choices: csv, none"),
         ("pmic.alpha=-0.1", "error: pmic.alpha must be >= 0, got -0.1"),
         ("train.batch_size=20000", "error: train.batch_size (20000) must not exceed the replay capacity"),
         ("collector.frames_per_batch=300", "error: collector.frames_per_batch (300) must be a multiple of"),
@@ -192,18 +198,27 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
             "total_frames=100",
             "error: total_frames (100) must be at least one collector batch (collector.frames_per_batch=400)",
         ),
-        ("resume=no_such_run", "error: resume='no_such_run' holds no checkpoint"),
+        ("resume=no_such_run", "error: resume='no_such_run': no such folder"),
+        ("resume=.", "error: resume='.' holds no checkpoint"),
         ("pmic.warmup=0", "error: pmic.warmup is now pmic.warmup_transitions; set pmic.warmup_transitions=0 instead"),
         ("pmic.interval=2", "error: pmic.interval is now pmic.estimator_interval"),
     ],
 )
-def test_bad_options_are_refused_with_one_clear_line(tmp_path, override, message):
-    result, _ = run(tmp_path, override, check=False)
-    assert result.returncode != 0
-    assert message in result.stderr
-    if message.startswith("error:"):  # ours: one line, no traceback
-        assert "Traceback" not in result.stderr
-        assert len([line for line in result.stderr.splitlines() if line.startswith("error:")]) == 1
+def test_bad_options_are_refused_with_one_clear_line_and_leave_nothing(tmp_path, override, message):
+    result, run_dir = run(tmp_path, override, check=False)
+    assert result.returncode == 1
+    assert result.stderr.strip().startswith(message) and len(result.stderr.strip().splitlines()) == 1
+    assert "_schema" not in result.stderr
+    assert not run_dir.exists() and [path.name for path in tmp_path.iterdir()] == []  # no folder left behind
+
+
+def test_a_total_frames_between_batches_is_rounded_up_and_said(tmp_path):
+    result, _ = run(tmp_path, "total_frames=1000")
+    assert (
+        "note: total_frames=1000 is not a whole number of collector batches (collector.frames_per_batch=400): "
+        "the run trains 1200 frames (3 batches)" in result.stdout
+    )
+    assert summary(result)["frames"] == "1200"
 
 
 def test_resume_continues_exactly(tmp_path):
@@ -221,10 +236,21 @@ def test_resume_continues_exactly(tmp_path):
     assert a["eval_history"] == b["eval_history"]
     rows = (first / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().splitlines()
     assert [row.split(",")[0] for row in rows] == ["0", "800", "1600"]  # one curve, no seam
-    # resuming with options that need state the checkpoint lacks: one error line
+    # resuming with options that change what the run computes: one error line naming the run's value
     refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.scale_free=true", name="x", check=False)
     assert refused.returncode != 0 and "Traceback" not in refused.stderr
-    assert f"error: resume={str(first)!r}: Cannot read the replay buffers of checkpoint" in refused.stderr
-    assert "club_scale" in refused.stderr
+    assert (
+        f"error: resume={str(first)!r}: pmic.scale_free=True would change what the run computes (the run has "
+        f"pmic.scale_free=False)" in refused.stderr
+    )
     refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.enabled=false", name="y", check=False)
     assert refused.returncode != 0 and "Traceback" not in refused.stderr
+    assert "pmic.enabled=False would change what the run computes (the run has pmic.enabled=True)" in refused.stderr
+    # a checkpoint made before runs kept their options: its buffers of another shape, in one line
+    state_file = first / "checkpoints/frames_000000001600/state.pt"
+    state = torch.load(state_file, weights_only=True)
+    del state["config"]
+    torch.save(state, state_file)
+    refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.scale_free=true", name="z", check=False)
+    assert f"error: resume={str(first)!r}: Cannot read the replay buffers of checkpoint" in refused.stderr
+    assert "club_scale" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1

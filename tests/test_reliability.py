@@ -1,7 +1,10 @@
 """A run that is killed resumes exactly; a kill while saving never breaks the latest checkpoint;
 the same seed gives the same logs."""
 
+import json
 import os
+import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -117,3 +120,179 @@ def test_same_seed_same_logs(tmp_path):
     assert a.keys() == b.keys() and len(a) > 10
     timing = {key for key in a if key.parts[-2] == "perf"}  # frames/s is a wall-clock measurement
     assert timing and all(a[key] == b[key] for key in a.keys() - timing)
+
+
+# ---------------------------------------------------------------- stopping with a signal, and resuming
+def start(tmp_path: Path, run_dir: Path, *overrides: str) -> subprocess.Popen:
+    """The example with the tiny settings, in the background (as a user's terminal runs it)."""
+    return subprocess.Popen(
+        [sys.executable, str(EXAMPLE), *TINY, *overrides, f"hydra.run.dir={run_dir}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"},
+        cwd=tmp_path,
+    )
+
+
+def logged_batches(run_dir: Path) -> int:
+    try:
+        return len((run_dir / "logs/maddpg_pmic/scalars/train/return.csv").read_text().splitlines())
+    except FileNotFoundError:
+        return 0
+
+
+def wait_for(process: subprocess.Popen, ready, what: str) -> None:
+    deadline = time.monotonic() + 300
+    while not ready() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert process.poll() is None, f"the run ended before {what}: {process.communicate()[1][-2000:]}"
+
+
+def same_training_state(a: Path, b: Path) -> None:
+    first, second = (torch.load(path, weights_only=True) for path in (a, b))
+    for part in ("loss", "mi_loss", "policy", "actor_optim", "critic_optim", "mi_optim"):
+        for key, value in first[part].items():
+            if isinstance(value, torch.Tensor):
+                torch.testing.assert_close(value, second[part][key], rtol=0, atol=0, equal_nan=True)
+    assert first["eval_history"] == second["eval_history"]
+
+
+def test_ctrl_c_finishes_the_batch_writes_checkpoint_curve_summary_and_the_command_that_continues(tmp_path):
+    stopped = tmp_path / "stopped"
+    process = start(tmp_path, stopped, "total_frames=2800")  # checkpoint.interval_frames=0: at the end only
+    wait_for(process, lambda: logged_batches(stopped) >= 2, "it could be stopped")
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=300)
+    assert process.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert "SIGINT: stopping once this batch's updates finish" in err
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("stopped by SIGINT at ") and "continue with: " in last, out[-2000:]
+    frames = int(last.split(" at ")[1].split()[0])
+    assert 800 <= frames < 2800 and frames % 400 == 0
+    # the checkpoint the stop wrote, the curve and the summary so far
+    assert latest_frames(stopped) == frames and f"checkpoint {stopped}/checkpoints/frames_{frames:012d}" in last
+    info = json.loads((stopped / "summary.json").read_text())
+    assert info["frames"] == frames and info["stopped_by"] == "SIGINT"
+    assert (stopped / "learning_curve.png").stat().st_size > 1000
+    overrides = (stopped / ".hydra/overrides.yaml").read_text()
+
+    # an uninterrupted run with a checkpoint where the stop came (a checkpoint starts a new collector)
+    _, straight = run(tmp_path, "total_frames=2800", f"checkpoint.interval_frames={frames}", name="straight")
+    # the printed command continues it: its own options (the tiny settings), in its own folder
+    command = shlex.split(last.split("continue with: ", 1)[1])
+    assert command[1:] == [str(EXAMPLE), f"resume={stopped}"]
+    resumed = subprocess.run(
+        [sys.executable, *command[1:], f"checkpoint.interval_frames={frames}"],  # an interval may change
+        capture_output=True,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    info = json.loads((stopped / "summary.json").read_text())
+    assert info["frames"] == 2800 and "stopped_by" not in info and info["run_dir"] == str(stopped)
+    assert info["resumes"] == [{"frames": frames, "changed": {"checkpoint.interval_frames": [0, frames]}}]
+    same_training_state(
+        straight / "checkpoints/frames_000000002800/state.pt", stopped / "checkpoints/frames_000000002800/state.pt"
+    )
+    rows = (stopped / "logs/maddpg_pmic/scalars/train/return.csv").read_text().splitlines()
+    assert [int(row.split(",")[0]) for row in rows] == list(range(400, 2801, 400))  # one curve, no seam
+    assert (stopped / ".hydra/overrides.yaml").read_text() == overrides  # the run's record as it was made
+    assert not (tmp_path / "outputs").exists()  # the resume made no folder of its own
+
+
+def test_sigterm_stops_the_same_way_and_a_second_signal_stops_at_once(tmp_path):
+    term = tmp_path / "term"
+    process = start(tmp_path, term, "total_frames=4000")
+    wait_for(process, lambda: logged_batches(term) >= 1, "SIGTERM")
+    process.send_signal(signal.SIGTERM)
+    out, err = process.communicate(timeout=300)
+    assert process.returncode == 143 and "Traceback" not in err, err[-2000:]
+    assert out.strip().splitlines()[-1].startswith("stopped by SIGTERM at ")
+    assert json.loads((term / "summary.json").read_text())["stopped_by"] == "SIGTERM"
+
+    twice = tmp_path / "twice"
+    process = start(tmp_path, twice, "total_frames=40000", "checkpoint.interval_frames=400", "checkpoint.keep=50")
+    wait_for(process, lambda: latest_frames(twice) >= 800, "a second Ctrl-C")
+    process.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 130 and "Traceback" not in err, err[-2000:]
+    assert "SIGINT again: stopped at once; the last checkpoint" in err
+    from torchrl_pmic.experiments import checkpoint
+
+    state = checkpoint.read_state(twice)  # the last checkpoint is intact
+    assert state["frames"] >= 800 and not (twice / "summary.json").exists()
+    assert checkpoint.latest_checkpoint(twice).name == f"frames_{state['frames']:012d}"
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    """A finished run of 800 frames, on the tiny settings (each test copies it)."""
+    folder = tmp_path_factory.mktemp("made")
+    return run(folder, "total_frames=800", name="run")[1]
+
+
+def copied(made: Path, to: Path) -> Path:
+    shutil.copytree(made, to, symlinks=True)
+    return to
+
+
+def resume(tmp_path: Path, *overrides: str):
+    """``python examples/maddpg_pmic.py <overrides>``, as a user types it: no tiny settings, no run directory."""
+    return subprocess.run(
+        [sys.executable, str(EXAMPLE), *overrides],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"},
+        cwd=tmp_path,
+        timeout=300,
+    )
+
+
+def test_resume_keeps_the_runs_own_options_and_refuses_one_that_changes_what_it_computes(tmp_path, made):
+    runs = copied(made, tmp_path / "run")
+    before = {path: path.read_bytes() for path in runs.rglob("*") if path.is_file()}
+    refused = resume(tmp_path, f"resume={runs}", "pmic.alpha=0.5", "seed=4")
+    assert refused.returncode == 1 and "Traceback" not in refused.stderr
+    assert refused.stderr.strip() == (
+        f"error: resume={str(runs)!r}: seed=4, pmic.alpha=0.5 would change what the run computes (the run has "
+        f"seed=0, pmic.alpha=0.0001); leave them out to continue the run as it was made, or start a new run"
+    )
+    # another environment: one line naming both
+    refused = resume(tmp_path, f"resume={runs}", "env=predator_prey")
+    assert refused.returncode == 1 and len(refused.stderr.strip().splitlines()) == 1
+    assert "the checkpoint was made on another environment: the run's is vmas_simple_spread" in refused.stderr
+    assert "this command asks for predator_prey" in refused.stderr
+    assert {path: path.read_bytes() for path in runs.rglob("*") if path.is_file()} == before  # nothing touched
+    assert not (tmp_path / "outputs").exists()
+    # what extends or observes the run is accepted and recorded; the rest is the run's own (its 8 envs)
+    resumed = resume(tmp_path, f"resume={runs}", "total_frames=1200", "progress=false")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    info = json.loads((runs / "summary.json").read_text())
+    assert info["frames"] == 1200 and info["run_dir"] == str(runs)
+    assert info["resumes"] == [{"frames": 800, "changed": {"total_frames": [800, 1200]}}]
+    state = torch.load(runs / "checkpoints/frames_000000001200/state.pt", weights_only=True)
+    assert state["config"]["env"]["num_envs"] == 8 and state["config"]["total_frames"] == 1200
+    from torchrl_pmic.experiments.config import load_run_config
+
+    assert load_run_config(runs).total_frames == 1200 and load_run_config(runs).resume is None
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_a_copied_or_moved_run_resumes_in_the_folder_given_to_resume(tmp_path, made):
+    original = copied(made, tmp_path / "original")
+    copy = copied(original, tmp_path / "copy")
+    original.rename(tmp_path / "moved")
+    resumed = resume(tmp_path, f"resume={copy}", "total_frames=1200")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert not original.exists()  # not recreated where the run was made
+    assert json.loads((copy / "summary.json").read_text())["run_dir"] == str(copy)
+    assert json.loads((tmp_path / "moved/summary.json").read_text())["frames"] == 800  # the original untouched
+    assert latest_frames(copy) == 1200 and latest_frames(tmp_path / "moved") == 800
+    rows = (copy / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in rows] == ["0", "800", "1200"]  # the logs in one folder, no seam

@@ -49,8 +49,21 @@ def test_corrupt_checkpoint_names_the_file(tmp_path):
     (path / "state.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(RuntimeError, match="state.pt"):
         checkpoint.load_checkpoint(path, filled_buffer())
-    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+    with pytest.raises(FileNotFoundError, match="no such folder"):
         checkpoint.latest_checkpoint(tmp_path / "nowhere")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="holds no checkpoint"):
+        checkpoint.latest_checkpoint(tmp_path / "empty")
+
+
+def test_run_folder_is_the_run_a_resume_path_names(tmp_path):
+    rb = filled_buffer()
+    path = checkpoint.save_checkpoint(tmp_path / "run" / "checkpoints", 5, {"frames": 5}, rb)
+    for given in (tmp_path / "run", tmp_path / "run" / "checkpoints", path):
+        assert checkpoint.run_folder(given) == tmp_path / "run"
+    elsewhere = tmp_path / "state"  # a checkpoint folder in no run (a compact state exported elsewhere)
+    path.rename(elsewhere)
+    assert checkpoint.run_folder(elsewhere) is None and checkpoint.run_folder(tmp_path / "nowhere") is None
 
 
 def test_rng_capture_restores_every_stream():

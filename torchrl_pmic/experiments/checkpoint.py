@@ -23,6 +23,8 @@ __all__ = [
     "latest_checkpoint",
     "load_checkpoint",
     "load_compact_replay_state",
+    "read_state",
+    "run_folder",
     "save_checkpoint",
 ]
 
@@ -134,14 +136,76 @@ def _fsync_tree(path: Path) -> None:
 
 
 def latest_checkpoint(path: str | Path) -> Path:
-    """``path`` if it is a checkpoint, else the one its ``checkpoints/latest`` names."""
+    """``path`` if it is a checkpoint, else the one its ``checkpoints/latest`` names.
+
+    Raises:
+        FileNotFoundError: one line: ``path`` does not exist, or holds no checkpoint.
+
+    Examples:
+        >>> import tempfile
+        >>> latest_checkpoint("/no/such/run")
+        Traceback (most recent call last):
+        ...
+        FileNotFoundError: resume='/no/such/run': no such folder
+        >>> latest_checkpoint(tempfile.mkdtemp(prefix="empty-"))  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        FileNotFoundError: resume='.../empty-...' holds no checkpoint (no state.pt, no latest pointer).
+    """
     path = Path(path)
     if (path / "state.pt").exists():
         return path
     for pointer in (path / "latest", path / "checkpoints" / "latest"):
         if pointer.exists():
             return pointer.parent / pointer.read_text().strip()
+    if not path.exists():
+        raise FileNotFoundError(f"resume={str(path)!r}: no such folder")
     raise FileNotFoundError(f"resume={str(path)!r} holds no checkpoint (no state.pt, no latest pointer).")
+
+
+def run_folder(path: str | Path) -> Path | None:
+    """The run directory that ``resume=path`` names, where the resumed run goes on; ``None`` if none.
+
+    That is ``path`` itself when it holds ``checkpoints/latest``, its parent for a
+    ``checkpoints/`` folder, and for one checkpoint ``<run>/checkpoints/frames_<N>/``
+    the ``<run>`` it sits in. A checkpoint folder that sits in no run (a compact resume
+    state exported elsewhere) names none: the run goes on in the directory it is started in.
+
+    Args:
+        path (str or Path): what ``resume=`` was given.
+
+    Examples:
+        >>> import tempfile
+        >>> run = Path(tempfile.mkdtemp())
+        >>> (run / "checkpoints" / "frames_000000000800").mkdir(parents=True)
+        >>> _ = (run / "checkpoints" / "latest").write_text("frames_000000000800")
+        >>> run_folder(run) == run_folder(run / "checkpoints") == run_folder(run / "checkpoints/frames_000000000800")
+        True
+        >>> run_folder(run) == run, run_folder(run / "elsewhere")
+        (True, None)
+    """
+    path = Path(path)
+    if (path / "checkpoints" / "latest").exists():
+        return path
+    if path.name == "checkpoints" and (path / "latest").exists():
+        return path.parent
+    if path.parent.name == "checkpoints" and path.name.startswith(CHECKPOINT_PREFIX) and path.is_dir():
+        return path.parent.parent
+    return None
+
+
+def read_state(path: str | Path) -> dict:
+    """The run state (``state.pt``) of the checkpoint ``resume=path`` names, without its buffers.
+
+    Raises:
+        FileNotFoundError: as :func:`latest_checkpoint`.
+        RuntimeError: ``state.pt`` cannot be read (truncated, tampered); the message names it.
+    """
+    file = latest_checkpoint(path) / "state.pt"
+    try:
+        return torch.load(file, weights_only=True)
+    except Exception as err:  # a truncated or tampered file
+        raise RuntimeError(f"Cannot read checkpoint {file}: {err}") from err
 
 
 class _PlainUnpickler(pickle.Unpickler):
@@ -174,10 +238,7 @@ def load_checkpoint(path: str | Path, buffer) -> dict:
     restored and D itself is left as it was.
     """
     path = latest_checkpoint(path)
-    try:
-        state = torch.load(path / "state.pt", weights_only=True)
-    except Exception as err:  # a truncated or tampered file
-        raise RuntimeError(f"Cannot read checkpoint {path / 'state.pt'}: {err}") from err
+    state = read_state(path)
     if not (path / "replay").is_dir():
         if not (path / COMPACT_REPLAY).exists():
             raise RuntimeError(f"Checkpoint {path} holds neither replay/ nor {COMPACT_REPLAY}: it is incomplete")

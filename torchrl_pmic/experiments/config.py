@@ -13,9 +13,13 @@ logger, checkpoints) and add their algorithm's nodes: :class:`MADDPGExperimentCo
 
 from __future__ import annotations
 
+import difflib
+import os
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any, ClassVar, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -43,9 +47,15 @@ __all__ = [
     "QMIXExperimentConfig",
     "TrainConfig",
     "check_config",
+    "RESUME_MAY_CHANGE",
     "errors_as_one_line",
+    "hydra_errors_as_one_line",
     "load_run_config",
     "register_configs",
+    "resume_options",
+    "resume_output_subdir",
+    "resume_run_dir",
+    "resumed_config",
     "smac_weight",
 ]
 
@@ -58,6 +68,12 @@ def _need(ok: bool, message: str) -> None:
 def _one_of(allowed: tuple[str, ...]) -> str:
     """``("a", "b", "c")`` -> ``"a, b or c"``."""
     return " or ".join([", ".join(allowed[:-1]), allowed[-1]] if len(allowed) > 1 else allowed)
+
+
+def _did_you_mean(word: str, choices, prefix: str = "") -> str:
+    """``"; did you mean pmic.alpha?"`` for the closest of ``choices`` to ``word``, else ``""``."""
+    close = difflib.get_close_matches(word, [str(choice) for choice in choices], n=2, cutoff=0.6)
+    return f"; did you mean {' or '.join(prefix + choice for choice in close)}?" if close else ""
 
 
 @dataclass
@@ -88,8 +104,8 @@ class Node:
         for key in node:  # Hydra's "+key=value" adds what the schema does not have
             _need(
                 key in known,
-                f"{name(key)}: this example has no such option (its {path or 'config'} "
-                f"is {cls.__name__}: {', '.join(current)})",
+                f"{name(key)}: this example has no such option{_did_you_mean(str(key), current, name(''))} "
+                f"(its {path or 'config'} is {cls.__name__}: {', '.join(current)})",
             )
         for old, new in cls.RENAMED.items():
             _need(node[old] is None, f"{name(old)} is now {name(new)}; set {name(new)}={node[old]} instead")
@@ -486,12 +502,371 @@ def _nodes(cfg, path: str) -> Iterator[tuple[str, Any, type[Node]]]:
 @contextmanager
 def errors_as_one_line(*errors: type[Exception]) -> Iterator[None]:
     """Turns the given errors (default ``ValueError``) into the examples' one ``error: ...`` line
-    and exit status 1, without a traceback."""
+    and exit status 1, without a traceback.
+
+    A refused command leaves nothing behind: the run directory Hydra made for it is removed
+    when it holds only what Hydra wrote there (``.hydra/`` and the job's log), and so are the
+    folders above it that this leaves empty (``outputs/<date>/``), up to the working directory.
+
+    Args:
+        errors (type): the exceptions to turn into the line.
+
+    Examples:
+        >>> with errors_as_one_line():
+        ...     raise ValueError("pmic.alpha must be >= 0, got -1.0")
+        Traceback (most recent call last):
+        ...
+        SystemExit: error: pmic.alpha must be >= 0, got -1.0
+    """
     caught = errors or (ValueError,)
     try:
         yield
     except caught as err:
+        _remove_refused_run_dir()
         raise SystemExit(f"error: {err}") from None
+
+
+def _remove_refused_run_dir() -> None:
+    """Removes the directory Hydra made for a refused single run (not a sweep's job), if it holds only Hydra's files."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized():
+        return
+    hydra_cfg = HydraConfig.get()
+    if hydra_cfg.mode != RunMode.RUN:
+        return
+    run_dir, cwd = Path(hydra_cfg.runtime.output_dir), Path(hydra_cfg.runtime.cwd)
+    own = {".hydra", f"{hydra_cfg.job.name}.log"}
+    if not run_dir.is_dir() or any(path.name not in own for path in run_dir.iterdir()):
+        return
+    shutil.rmtree(run_dir, ignore_errors=True)
+    for parent in run_dir.parents:
+        if parent == cwd or not parent.is_relative_to(cwd):
+            break
+        try:
+            parent.rmdir()  # only when empty
+        except OSError:
+            break
+
+
+@contextmanager
+def hydra_errors_as_one_line() -> Iterator[None]:
+    """Hydra's own refusals as one ``error:`` line each, exit status 1: wrap the call of a ``@hydra.main`` app.
+
+    - a misspelled option (``pmic.alpah=0.1``): the option and the closest valid ones;
+    - a wrong type (``pmic.alpha=abc``): the option, the value and the type expected;
+    - an unknown config choice (``env=simple_tagg``): the real choices (not the schemas
+      registered beside them), and the closest;
+    - a malformed override: Hydra's first line;
+    - Ctrl-C before training began: one line saying nothing was written to continue from.
+
+    Other exceptions pass unchanged. Hydra raises these, instead of printing them over
+    several lines, under ``HYDRA_FULL_ERROR=1``, which this sets while the app runs;
+    with ``HYDRA_FULL_ERROR=1`` already set, nothing is changed: the user asked for full errors.
+
+    Examples:
+        >>> import hydra
+        >>> from omegaconf import DictConfig
+        >>> @hydra.main(version_base="1.3", config_path=None, config_name=None)
+        ... def app(cfg: DictConfig) -> None:
+        ...     pass
+        >>> import sys
+        >>> from hydra.core.global_hydra import GlobalHydra
+        >>> argv, sys.argv = sys.argv, ["app.py", "seeed=1"]
+        >>> try:
+        ...     with hydra_errors_as_one_line():
+        ...         app()
+        ... except SystemExit as stop:
+        ...     print(stop)
+        error: seeed: no such option
+        >>> sys.argv = argv
+        >>> GlobalHydra.instance().clear()
+    """
+    from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
+
+    previous = os.environ.get("HYDRA_FULL_ERROR")
+    if previous == "1":
+        yield
+        return
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        yield
+    except MissingConfigException as err:  # a ConfigCompositionException too
+        raise SystemExit(f"error: {_missing_config_error(err)}") from None
+    except ConfigCompositionException as err:
+        raise SystemExit(f"error: {_composition_error(err)}") from None
+    except OverrideParseException as err:
+        raise SystemExit(f"error: {str(err).splitlines()[0]}") from None
+    except KeyboardInterrupt:
+        raise SystemExit("interrupted before training began: nothing was written to continue from") from None
+    finally:
+        if previous is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = previous
+
+
+#: the words for the type an option expects, by OmegaConf's node class
+_EXPECTED = {
+    "FloatNode": "a number",
+    "IntegerNode": "a whole number",
+    "BooleanNode": "true or false",
+    "StringNode": "a string",
+}
+
+
+def _composition_error(err: Exception) -> str:
+    """One line for Hydra's ``Could not override ...`` (a key the config lacks) and ``Error merging override ...``
+    (a value of the wrong type)."""
+    from omegaconf import DictConfig
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
+
+    cause = err.__cause__
+    message = str(err).splitlines()[0]
+    typed = message.split("'")[1] if message.count("'") >= 2 else None  # the option as typed
+    if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and cause.full_key:
+        parent = cause.parent_node
+        bad = str(cause.full_key)
+        known = [str(key) for key in parent if key != "hydra"] if isinstance(parent, DictConfig) else []
+        prefix = bad.rsplit(".", 1)[0] + "." if "." in bad else ""
+        rest = typed[len(bad) :] if typed and typed.startswith(bad) else ""
+        close = difflib.get_close_matches(str(cause.key), known, n=2, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(prefix + key + rest for key in close)}?" if close else ""
+        return f"{typed or bad}: no such option{hint}"
+    if isinstance(cause, ValidationError) and cause.full_key:
+        expected = _EXPECTED.get(type(cause.child_node).__name__)
+        if expected is None:
+            detail = str(cause.msg).splitlines()[0] if cause.msg else message
+            return f"{cause.full_key}={cause.value}: {detail}"
+        return f"{cause.full_key}={cause.value}: expected {expected}, got {cause.value!r}"
+    return message if cause is None else f"{message}: {str(cause).splitlines()[0]}"
+
+
+def _missing_config_error(err) -> str:
+    """One line for an unknown config choice (``env=simple_tagg``): the real choices, not the ``*_schema`` entries."""
+    missing = getattr(err, "missing_cfg_file", None)
+    options = [option for option in (getattr(err, "options", None) or []) if not option.endswith("_schema")]
+    if not missing or "/" not in missing or not options:
+        return str(err).splitlines()[0]
+    group, choice = missing.rsplit("/", 1)
+    return (
+        f"{group}={choice}: no such {group} config{_did_you_mean(choice, options)} "
+        f"(the choices: {', '.join(sorted(options))})"
+    )
+
+
+# ---------------------------------------------------------------- resume: the run's own options
+#: what a resume may change (an option, or a node ending in "."): what only extends the run
+#: (``total_frames``) or observes it (the intervals, logging, the bar, checkpoints, threads, memory);
+#: every other option is the run's own, read from its checkpoint
+RESUME_MAY_CHANGE = (
+    "total_frames",
+    "resume",
+    "resume_force",
+    "progress",
+    "threads",
+    "keep_freed_memory",
+    "eval.interval_frames",
+    "checkpoint.",
+    "logger.",
+)
+#: the leaf that names a config group's choice, for ``group=choice`` overrides
+_GROUP_CHOICE = {"env": "env.name", "logger": "logger.backend"}
+_ABSENT = object()
+
+
+def _may_change(name: str) -> bool:
+    return any(name == option or (option.endswith(".") and name.startswith(option)) for option in RESUME_MAY_CHANGE)
+
+
+def _options(cfg, path: str = "") -> Iterator[tuple[str, Any]]:
+    """``(dotted name, value)`` of every option of a structured config; a plain dict or list is one option."""
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    for key in cfg:
+        name = f"{path}.{key}" if path else str(key)
+        node = cfg._get_node(key)
+        schema = OmegaConf.get_type(node) if isinstance(node, DictConfig) else None
+        if isinstance(node, DictConfig) and isinstance(schema, type) and issubclass(schema, Node):
+            yield from _options(node, name)
+        elif isinstance(node, (DictConfig, ListConfig)):
+            yield name, OmegaConf.to_container(node, resolve=True)
+        else:
+            yield name, cfg[key]
+
+
+def _saved(saved: dict, name: str):
+    node: Any = saved
+    for part in name.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return _ABSENT
+        node = node[part]
+    return node
+
+
+def resume_options(saved: dict | None, cfg, *, where: str, frames: int, given: set[str] | None = None):
+    """The options a resumed run continues with: its own (``saved``), but for what ``cfg`` may change.
+
+    Args:
+        saved (dict or None): the options the run was started with (its checkpoint's ``config``);
+            ``None`` for a checkpoint made before runs kept them: ``cfg`` is returned as it is.
+        cfg: this command's config (structured).
+        where (str): what the message names, e.g. ``"resume='outputs/run'"``.
+        frames (int): the frames the run has trained (``total_frames`` may not be below them).
+        given (set of str, optional): the options this command sets (the others are taken from
+            ``saved``); ``None``: every option of ``cfg`` counts as given.
+
+    Returns:
+        ``(config, changed)``: the config to run with, and ``{option: [the run's value, this
+        command's]}`` for each option that :data:`RESUME_MAY_CHANGE` lets this command change.
+
+    Raises:
+        ValueError: one line: the run was made on another environment (both named), or an option
+            given would change what the run computes (named with the run's value), or
+            ``total_frames`` is below the frames trained.
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> saved = OmegaConf.to_container(OmegaConf.structured(QMIXExperimentConfig))
+        >>> saved["pmic"]["alpha"] = 0.5
+        >>> cfg = OmegaConf.structured(QMIXExperimentConfig)
+        >>> cfg.total_frames = 960_000
+        >>> resumed, changed = resume_options(saved, cfg, where="resume='run'", frames=3200, given={"total_frames"})
+        >>> resumed.pmic.alpha, changed
+        (0.5, {'total_frames': [480000, 960000]})
+        >>> resume_options(saved, cfg, where="resume='run'", frames=3200)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: resume='run': pmic.alpha=0.01 would change what the run computes (the run has pmic.alpha=0.5); ...
+    """
+    import copy
+
+    from omegaconf import OmegaConf
+
+    if saved is None:
+        return cfg, {}
+    resumed = copy.deepcopy(cfg)
+    conflicts, changed = [], {}
+    for name, value in _options(cfg):
+        before = _saved(saved, name)
+        if before is _ABSENT or value == before:  # an option the run's code did not have yet, or unchanged
+            continue
+        if given is not None and name not in given:
+            OmegaConf.update(resumed, name, before, merge=False)
+        elif _may_change(name):
+            if name not in ("resume", "resume_force"):
+                changed[name] = [before, value]
+        else:
+            conflicts.append((name, value, before))
+    if any(name == "env.name" for name, _, _ in conflicts):
+        before, value = _saved(saved, "env.name"), cfg.env.name
+        raise ValueError(
+            f"{where}: the checkpoint was made on another environment: the run's is {before} (env.name), and "
+            f"this command asks for {value}; resume without env=, or start a new run on {value}"
+        )
+    if conflicts:
+        asked = ", ".join(f"{name}={value}" for name, value, _ in conflicts)
+        has = ", ".join(f"{name}={before}" for name, _, before in conflicts)
+        them = "it" if len(conflicts) == 1 else "them"
+        raise ValueError(
+            f"{where}: {asked} would change what the run computes (the run has {has}); leave {them} out "
+            f"to continue the run as it was made, or start a new run"
+        )
+    if resumed.total_frames < frames:
+        raise ValueError(
+            f"{where}: total_frames={resumed.total_frames} is below the {frames} frames the run has trained; "
+            f"give total_frames >= {frames}"
+        )
+    return resumed, changed
+
+
+def resumed_config(cfg):
+    """With ``resume=``, the options of the run it continues; else ``cfg`` as it is.
+
+    A run keeps its options in its checkpoints. A resume continues with them: an option this
+    command does not set is the run's, whatever its default here; one it sets may change only
+    if it extends or observes the run (:data:`RESUME_MAY_CHANGE`: ``total_frames``, the
+    intervals, logging, ``progress``); any other is refused (:func:`resume_options`). What
+    this command sets is read from Hydra (its overrides, and what they change from the
+    defaults); outside a Hydra app every option of ``cfg`` counts as set.
+
+    Args:
+        cfg: the composed config (structured).
+
+    Raises:
+        ValueError: one line: ``resume=`` names no folder or no checkpoint, or one that cannot
+            be read, or a refused option (see :func:`resume_options`).
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
+        >>> resumed_config(cfg) is cfg  # no resume=
+        True
+        >>> cfg.resume = "/no/such/run"
+        >>> resumed_config(cfg)
+        Traceback (most recent call last):
+        ...
+        ValueError: resume='/no/such/run': no such folder
+    """
+    from torchrl_pmic.experiments.checkpoint import latest_checkpoint, read_state
+
+    if cfg.resume is None:
+        return cfg
+    where = f"resume={cfg.resume!r}"
+    if cfg.resume == "auto":
+        from hydra.core.hydra_config import HydraConfig
+
+        if not HydraConfig.initialized():
+            return cfg
+        path: str | Path = HydraConfig.get().runtime.output_dir
+        try:
+            latest_checkpoint(path)
+        except FileNotFoundError:
+            return cfg  # nothing to resume yet: the run starts afresh
+    else:
+        path = cfg.resume
+    try:
+        state = read_state(path)
+    except FileNotFoundError as err:
+        raise ValueError(str(err)) from None
+    except RuntimeError as err:
+        raise ValueError(f"{where}: {err}") from None
+    resumed, _ = resume_options(state.get("config"), cfg, where=where, frames=state["frames"], given=_given(cfg))
+    return resumed
+
+
+def _given(cfg) -> set[str] | None:
+    """The options the running Hydra app's command sets: those its overrides name (every option
+    under a node they name; a config group's choice for ``group=choice``) and those that differ
+    from the defaults; ``None`` outside a Hydra app."""
+    from hydra import compose
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import DictConfig, OmegaConf
+
+    if not HydraConfig.initialized():
+        return None
+    hydra_cfg = HydraConfig.get()
+    overrides = list(hydra_cfg.overrides.task)
+    options = dict(_options(cfg))
+    given: set[str] = set()
+    for override in OverridesParser.create().parse_overrides(overrides):
+        key = override.key_or_group
+        if "/" in key or key.startswith("hydra"):
+            continue
+        node = OmegaConf.select(cfg, key, default=None)
+        if isinstance(node, DictConfig) and isinstance(override.value(), str):  # env=predator_prey: a group
+            if key in _GROUP_CHOICE:
+                given.add(_GROUP_CHOICE[key])
+        given.update(name for name in options if name == key or name.startswith(key + "."))
+    try:
+        defaults = compose(config_name=hydra_cfg.job.config_name, overrides=[])
+    except Exception:  # no composition here (a launcher's job process without Hydra's global state)
+        return None  # every option counts as given: the command's options must be the run's
+    default_options = dict(_options(defaults))
+    given.update(name for name, value in options.items() if default_options.get(name, _ABSENT) != value)
+    return given
 
 
 def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
@@ -564,16 +939,61 @@ def smac_weight(map_name: str, which: str) -> float:
     return SMAC_WEIGHTS[map_name][("alpha", "beta").index(which)]
 
 
-def register_configs() -> None:
-    """Registers the schemas (``maddpg_pmic_schema``, ``qmix_pmic_schema``, ``masac_pmic_schema``,
-    the group schemas) and the ``smac_weight`` resolver."""
+def resume_run_dir(resume: str | None, default: str) -> str:
+    """``hydra.run.dir``'s resolver: the run's folder that ``resume=`` names, else ``default``.
+
+    A resume goes on in the folder given to ``resume=``, and Hydra's job log with it; ``auto``,
+    no resume and a folder in no run (a compact state exported elsewhere) get ``default``.
+
+    Examples:
+        >>> resume_run_dir(None, "outputs/now"), resume_run_dir("/no/such/run", "outputs/now")
+        ('outputs/now', 'outputs/now')
+    """
+    from torchrl_pmic.experiments.checkpoint import run_folder
+
+    folder = run_folder(resume) if resume not in (None, "", "auto") else None
+    return default if folder is None else str(folder)
+
+
+def resume_output_subdir(resume: str | None) -> str | None:
+    """``hydra.output_subdir``'s resolver: ``None`` (Hydra writes no ``.hydra/``) when ``resume=`` names a run's
+    folder, whose ``.hydra/`` keeps the options it was started with; else Hydra's ``.hydra``.
+
+    Examples:
+        >>> resume_output_subdir(None)
+        '.hydra'
+    """
+    from torchrl_pmic.experiments.checkpoint import run_folder
+
+    return None if resume not in (None, "", "auto") and run_folder(resume) is not None else ".hydra"
+
+
+def _register_resolvers() -> None:
     from omegaconf import OmegaConf
 
+    for name, resolver in (
+        ("smac_weight", smac_weight),
+        ("resume_run_dir", resume_run_dir),
+        ("resume_output_subdir", resume_output_subdir),
+    ):
+        if not OmegaConf.has_resolver(name):
+            OmegaConf.register_new_resolver(name, resolver)
+
+
+def register_configs() -> None:
+    """Registers the schemas (``maddpg_pmic_schema``, ``qmix_pmic_schema``, ``masac_pmic_schema``,
+    the group schemas) and the resolvers ``smac_weight``, ``resume_run_dir`` and ``resume_output_subdir``.
+
+    The resolvers are registered when this module is imported, too: a sweep's job process
+    (submitit's) imports it with the example's task function, and resolves
+    ``hydra.output_subdir`` before any of the example's code runs."""
     cs = ConfigStore.instance()
     cs.store(name="maddpg_pmic_schema", node=MADDPGExperimentConfig)
     cs.store(name="qmix_pmic_schema", node=QMIXExperimentConfig)
     cs.store(name="masac_pmic_schema", node=MASACExperimentConfig)
-    if not OmegaConf.has_resolver("smac_weight"):
-        OmegaConf.register_new_resolver("smac_weight", smac_weight)
+    _register_resolvers()
     cs.store(group="env", name="env_schema", node=EnvConfig, package="env")
     cs.store(group="logger", name="logger_schema", node=LoggerConfig, package="logger")
+
+
+_register_resolvers()

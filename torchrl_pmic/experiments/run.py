@@ -14,25 +14,42 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
 - the deterministic evaluation every ``eval.interval_frames`` (with the env's own episode
   metrics, e.g. Wildlife Rescue's joint behaviours) and the random-policy baseline;
 - atomic checkpoints every ``checkpoint.interval_frames`` and at the end;
-- the tqdm bar, the learning-curve PNG, ``summary.json`` and the ``summary:`` line.
+- Ctrl-C (SIGINT) or SIGTERM: the batch's updates finish, then a checkpoint, the curve and the
+  summary so far are written and one line says where and which command continues the run; a
+  second signal stops at once (the last checkpoint stays intact, as after a SIGKILL);
+- the tqdm bar (one rate, its mean over the run; library logging printed above it), the
+  learning-curve PNG, ``summary.json`` and the ``summary:`` line.
+
+A resume continues in the folder given to ``resume=`` (:func:`~torchrl_pmic.experiments.checkpoint.run_folder`),
+with the options the run was started with, which every checkpoint keeps
+(:func:`~torchrl_pmic.experiments.config.resumed_config`).
 """
 
 from __future__ import annotations
 
 import json
+import logging as pylogging
+import os
+import shlex
 import shutil
+import signal
+import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import cast
 
 from omegaconf import OmegaConf
 from torchrl.data import TensorDictReplayBuffer
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from torchrl_pmic.entries import team_reward
 from torchrl_pmic.envs import episode_metrics
 from torchrl_pmic.experiments import checkpoint, logging
+from torchrl_pmic.experiments.config import resume_options
 from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
 from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
 from torchrl_pmic.experiments.rng import capture_rng, restore_rng
@@ -76,7 +93,8 @@ class Run:
         cfg: the example's config (``seed``, ``total_frames``, ``resume``, ``progress``,
             ``env``, ``collector``, ``eval``, ``logger``, ``checkpoint`` nodes).
         run_dir (Path): where logs, checkpoints and the summary go (Hydra's run directory);
-            a resumed run continues in its own directory instead.
+            a run resumed from a run's folder (``resume=<run>``, or one of its checkpoints)
+            continues in that folder instead.
         name (str): the experiment name (logs go to ``logs/<name>/``).
         stateful (dict): ``{checkpoint key: object with state_dict/load_state_dict}``:
             policies, losses, optimisers; ``None`` values are skipped.
@@ -93,8 +111,9 @@ class Run:
 
     Raises:
         ValueError: ``resume=`` names a checkpoint that cannot be read, one made with other
-            options (a missing entry, or buffers and transforms of another shape), or one
-            made with other code (without ``resume_force=true``).
+            options (``cfg`` differs from the options the checkpoint keeps in an option that
+            changes what the run computes; a missing entry, or buffers and transforms of
+            another shape), or one made with other code (without ``resume_force=true``).
 
     Attributes:
         frames, updates (int), train_seconds (float): the counters, restored on resume.
@@ -106,6 +125,21 @@ class Run:
             saved with every checkpoint.
         forced_resumes, compact_resumes (list of dict): the resumes on other code
             (``resume_force``) and from compact state (with the refill), in ``summary.json``.
+        resumes (list of dict): the resumes that changed an option a resume may change
+            (``{"frames": ..., "changed": {option: [before, after]}}``), in ``summary.json``.
+        stopped_by (str or None): ``"SIGINT"`` or ``"SIGTERM"`` once a signal stopped the run
+            before its end.
+
+    Examples:
+        The examples' loop, in short (``examples/maddpg_pmic.py`` has it whole)::
+
+            run = Run(cfg, run_dir, name="maddpg_pmic", stateful=..., replay=replay, eval_env=eval_env,
+                      eval_policy=policy, title="PMIC-MADDPG")
+            for data in run.batches(lambda: make_collector(env, policy_explore, cfg)):
+                replay.extend(data.reshape(-1))
+                ...  # the updates
+                run.end_batch(data, metrics)
+            run.finish()
     """
 
     def __init__(
@@ -129,6 +163,12 @@ class Run:
         self.commit = code_commit()
         self.forced_resumes: list[dict] = []
         self.compact_resumes: list[dict] = []
+        self.resumes: list[dict] = []
+        self.stopped_by: str | None = None
+        self._stop_signal: int | None = None
+        self._saved_frames = -1  # the frames of the last checkpoint written or resumed from
+        self._last_checkpoint: Path | None = None
+        self._config = cast(dict, OmegaConf.to_container(cfg, resolve=True))  # kept in every checkpoint
         self._refill_to = 0
         self.eval_env, self.eval_policy, self.reward_key = eval_env, eval_policy, reward_key
         self.frames = self.updates = 0
@@ -145,8 +185,16 @@ class Run:
             except RuntimeError as err:  # unreadable, or made with other options (the buffers differ)
                 raise ValueError(f"resume={cfg.resume!r}: {err}") from err
             compact = state["replay_restored"] == "compact"
-            if cfg.resume != "auto" and not compact:  # continue in the run's own directory
-                self.run_dir = Path(state["run_dir"])
+            folder = checkpoint.run_folder(cfg.resume) if cfg.resume != "auto" else None
+            if folder is not None:  # a run resumes in the folder given to resume=, wherever it was made
+                self.run_dir = folder
+            _, changed = resume_options(
+                state.get("config"), cfg, where=f"resume={cfg.resume!r}", frames=state["frames"]
+            )
+            self.resumes = list(state.get("resumes", []))
+            if changed:
+                self.resumes.append({"frames": state["frames"], "changed": changed})
+            self._last_checkpoint, self._saved_frames = checkpoint.latest_checkpoint(resume), state["frames"]
             self.forced_resumes = list(state.get("forced_resumes", []))
             forced = check_resume_commit(
                 state.get("commit"), self.commit, force=cfg.resume_force, where=f"the checkpoint {resume}"
@@ -165,11 +213,17 @@ class Run:
                         f"made with other options (pmic.enabled, pmic.scale_free, ...); resume with the "
                         f"options it was made with"
                     )
-                module.load_state_dict(state[key])
+                try:
+                    module.load_state_dict(state[key])
+                except RuntimeError as err:  # e.g. a size mismatch: networks of another shape
+                    raise ValueError(
+                        f"resume={cfg.resume!r}: its checkpoint's {key!r} does not fit this run: it was made with "
+                        f"other options or on another environment ({str(err).splitlines()[0]})"
+                    ) from None
             self.frames, self.updates, self.train_seconds = state["frames"], state["updates"], state["train_seconds"]
             self.eval_history, self.random_return = state["eval_history"], state["random_return"]
             self.shaping_history = state.get("shaping_history", [])
-            logger_state = state["logger"]
+            logger_state = state["logger"] if "logger.backend" not in changed else None  # another backend: anew
             if logger_state is not None:  # the logs continue where the run does (a compact state's came from elsewhere)
                 logger_state = {**logger_state, "log_dir": str(self.run_dir / "logs")}
             if compact:  # its logs so far continue in this run's directory
@@ -180,6 +234,8 @@ class Run:
             elif self.done and cfg.eval.interval_frames:  # a checkpoint made before it kept them: evaluate again
                 self.final_eval = self._metrics(self._evaluate_episodes())
             logging.truncate_csv_logs(self.run_dir, self.frames)  # rows a killed run logged after it
+            if changed and cfg.resume != "auto":
+                self._record_options(state["config"])
         self.logger = logging.make_logger(
             cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
         )
@@ -190,8 +246,25 @@ class Run:
             self.log({"eval/random_return": self.random_return}, 0)
             if cfg.eval.interval_frames:
                 self.evaluate()
+        batch_frames = cfg.collector.frames_per_batch
+        if cfg.total_frames % batch_frames:
+            batches = -(-cfg.total_frames // batch_frames)
+            print(
+                f"note: total_frames={cfg.total_frames} is not a whole number of collector batches "
+                f"(collector.frames_per_batch={batch_frames}): the run trains {batches * batch_frames} "
+                f"frames ({batches} batches)",
+                flush=True,
+            )
+        self._outputs = ExitStack()
+        if cfg.progress:  # library logging (TorchRL's INFO lines) printed above the bar, not through it
+            self._outputs.enter_context(logging_redirect_tqdm(loggers=[pylogging.root, pylogging.getLogger("torchrl")]))
         self.bar = tqdm(
-            total=cfg.total_frames, initial=self.frames, unit="frames", disable=not cfg.progress, dynamic_ncols=True
+            total=cfg.total_frames,
+            initial=self.frames,
+            unit="frames",
+            disable=not cfg.progress,
+            dynamic_ncols=True,
+            smoothing=0,  # the rate and the ETA from the mean over the run: they settle instead of swinging
         )
         self._batch_start = 0.0
         self._new_collector = False
@@ -253,9 +326,60 @@ class Run:
             "commit": self.commit,
             "forced_resumes": self.forced_resumes,
             "compact_resumes": self.compact_resumes,
+            "resumes": self.resumes,
+            "config": self._config,
         }
-        checkpoint.save_checkpoint(
+        self._last_checkpoint = checkpoint.save_checkpoint(
             self.run_dir / "checkpoints", self.frames, state, self.replay, keep=self.cfg.checkpoint.keep
+        )
+        self._saved_frames = self.frames
+
+    def _record_options(self, saved: dict) -> None:
+        """Writes the options the run now continues with into its ``.hydra/config.yaml``, if it has one
+        (a resume into the run's folder leaves Hydra's record of it as it was otherwise)."""
+        record = self.run_dir / ".hydra" / "config.yaml"
+        if not record.exists():
+            return
+        options = OmegaConf.create(
+            {**self._config, "resume": saved.get("resume"), "resume_force": saved.get("resume_force", False)}
+        )
+        tmp = record.with_suffix(".tmp")
+        OmegaConf.save(options, tmp)
+        os.replace(tmp, record)
+
+    @contextmanager
+    def _stop_signals(self) -> Iterator[None]:
+        """SIGINT and SIGTERM set :attr:`stopped_by`'s signal, for the loop to stop at the end of its
+        batch; a second one stops at once. Signals another framework handles (submitit's) are left to it."""
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                handler = signal.getsignal(signum)
+                if handler in (signal.default_int_handler, signal.SIG_DFL):
+                    previous[signum] = handler
+                    signal.signal(signum, self._on_stop_signal)
+        try:
+            yield
+        finally:
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
+
+    def _on_stop_signal(self, signum, frame) -> None:
+        name = signal.Signals(signum).name
+        again = "Ctrl-C" if signum == signal.SIGINT else name
+        if self._stop_signal is not None:
+            kept = (
+                f"the last checkpoint, {self._last_checkpoint}, is intact"
+                if self._last_checkpoint is not None
+                else "no checkpoint was written"
+            )
+            os.write(2, f"\n{name} again: stopped at once; {kept}\n".encode())
+            os._exit(128 + signum)
+        self._stop_signal = signum
+        os.write(
+            2,
+            f"\n{name}: stopping once this batch's updates finish, then writing a checkpoint, the curve and "
+            f"the summary ({again} again stops at once)\n".encode(),
         )
 
     def batches(self, make_collector):
@@ -265,30 +389,41 @@ class Run:
         that :meth:`end_batch` writes before the end (its first reset then draws from the
         RNG state the checkpoint saved), so a resumed run collects exactly what this one
         does. Call :meth:`end_batch` once per batch.
+
+        After SIGINT or SIGTERM the batch under way is collected, trained on and ended
+        (:meth:`end_batch`), then a checkpoint is written and no batch follows: call
+        :meth:`finish` as after the last one.
         """
         collector = make_collector()
-        try:
-            iterator = iter(collector)
-            if self._refill_to and not self.done:  # nothing to refill for where no training follows
-                self._refill(iterator)
-            while not self.done:
-                self._batch_start = time.perf_counter()
-                data = next(iterator)
-                self.frames += data.numel()
-                yield data
-                if self._new_collector:
-                    self._new_collector = False
-                    collector.shutdown()
-                    collector = make_collector()
-                    iterator = iter(collector)
-        finally:
-            collector.shutdown()
+        with self._stop_signals():
+            try:
+                iterator = iter(collector)
+                if self._refill_to and not self.done:  # nothing to refill for where no training follows
+                    self._refill(iterator)
+                while not self.done and self._stop_signal is None:
+                    self._batch_start = time.perf_counter()
+                    data = next(iterator)
+                    self.frames += data.numel()
+                    yield data  # the loop's updates and end_batch() run here, whatever signal comes
+                    if self._new_collector and self._stop_signal is None:
+                        self._new_collector = False
+                        collector.shutdown()
+                        collector = make_collector()
+                        iterator = iter(collector)
+                if self._stop_signal is not None and not self.done:  # stopped: checkpoint what is trained
+                    self.stopped_by = signal.Signals(self._stop_signal).name
+                    if self.cfg.checkpoint.enabled and self.frames != self._saved_frames:
+                        self.save_checkpoint()
+            finally:
+                collector.shutdown()
 
     def _refill(self, iterator) -> None:
         """After a compact resume: collects with the restored exploring policy into D alone
         (not D+/D-, not the frame count, not the noise schedule) until D holds what it held."""
         start, target, added = time.perf_counter(), self._refill_to, 0
         while len(self.replay) < target:
+            if self._stop_signal is not None:  # stopped while refilling: the checkpoint resumed from stays the last
+                return
             data = next(iterator)
             # the base class's extend: D+/D- and the return window stay as the checkpoint had them
             TensorDictReplayBuffer.extend(self.replay, self.to_replay(data))
@@ -328,7 +463,7 @@ class Run:
         metrics["perf/fps"] = self.frames / max(self.train_seconds, 1e-9)
         self.log(metrics)
         self.bar.update(data.numel())
-        postfix = {"fps": f"{metrics['perf/fps']:.0f}"}
+        postfix = {}  # the bar's own rate is the one rate shown
         if "train/return" in metrics:
             postfix["return"] = f"{float(metrics['train/return']):.1f}"
         if self.eval_history:
@@ -345,8 +480,37 @@ class Run:
             self._new_collector = not last
 
     def finish(self, **extra) -> dict:
-        """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary."""
+        """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary.
+
+        Every return in the summary is rounded to 4 decimals; ``train_seconds`` to the
+        millisecond and ``fps`` to 0.1 frame/s.
+
+        Raises:
+            SystemExit: after a stop by a signal (:attr:`stopped_by`), once everything is
+                written and a last line has said where and which command continues the run:
+                status 128 + the signal's number (130 for Ctrl-C), as a shell reports it.
+        """
+        with self._stop_signals():  # a signal now: the run is finishing anyway (a second one stops at once)
+            summary = self._finish(extra)
+        if self.stopped_by is not None:
+            print(self._stopped_line(), flush=True)
+            raise SystemExit(128 + signal.Signals[self.stopped_by].value)
+        return summary
+
+    def _stopped_line(self) -> str:
+        stopped = f"stopped by {self.stopped_by} at {self.frames} of {self.cfg.total_frames} frames"
+        if self._last_checkpoint is None:
+            return (
+                f"{stopped}: the curve and summary so far are in {self.run_dir}; no checkpoint "
+                f"(checkpoint.enabled=false), so the run cannot be continued"
+            )
+        command = f"python {shlex.quote(sys.argv[0])} resume={shlex.quote(str(self.run_dir))}"
+        where = f"checkpoint {self._last_checkpoint}, curve and summary in {self.run_dir}"
+        return f"{stopped}: {where}; continue with: {command}"
+
+    def _finish(self, extra: dict) -> dict:
         self.bar.close()
+        self._outputs.close()
         history = self.eval_history
         shaping = [row for row in self.shaping_history if row[2] is not None]
         if history:
@@ -366,9 +530,9 @@ class Run:
             "frames": self.frames,
             "train_seconds": round(self.train_seconds, 3),
             "fps": round(self.frames / max(self.train_seconds, 1e-9), 1),
-            "final_eval_return": history[-1][1] if history else None,
-            "best_eval_return": max(r for _, r in history) if history else None,
-            "random_return": self.random_return,
+            "final_eval_return": _round(history[-1][1]) if history else None,
+            "best_eval_return": _round(max(r for _, r in history)) if history else None,
+            "random_return": _round(self.random_return),
             "train_return_per_episode_last_fifth": train_return,
             **({"pmic_bonus_per_episode_last_fifth": bonus} if bonus is not None else {}),
             **extra,
@@ -376,8 +540,10 @@ class Run:
             "commit": self.commit,
             **({"forced_resumes": self.forced_resumes} if self.forced_resumes else {}),
             **({"compact_resumes": self.compact_resumes} if self.compact_resumes else {}),
+            **({"resumes": self.resumes} if self.resumes else {}),
+            **({"stopped_by": self.stopped_by} if self.stopped_by is not None else {}),
             "run_dir": str(self.run_dir),
-            **{f"final_eval_{name}": round(value, 4) for name, value in self.final_eval.items()},
+            **{f"final_eval_{name}": _round(value) for name, value in self.final_eval.items()},
         }
         logging.write_json(self.run_dir / "summary.json", summary)
         if self.logger is not None and hasattr(self.logger.experiment, "finish"):
@@ -425,5 +591,10 @@ def _one_word(value) -> str:
     return json.dumps(value, separators=(",", ":")) if isinstance(value, (list, dict)) else str(value)
 
 
+def _round(value: float | None) -> float | None:
+    """The summary's one rounding of a return or metric: 4 decimals."""
+    return None if value is None else round(value, 4)
+
+
 def _mean(values: list[float]) -> float | None:
-    return round(sum(values) / len(values), 4) if values else None
+    return _round(sum(values) / len(values)) if values else None
