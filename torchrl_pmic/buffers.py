@@ -162,11 +162,11 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self.positive = TensorDictReplayBuffer(
             storage=LazyTensorStorage(positive_capacity, device=device),
             writer=TopReturnWriter(rank_key=return_key),
-            batch_size=positive_batch_size or self._batch_size,
+            batch_size=positive_batch_size or self.batch_size,
         )
         self.negative = TensorDictReplayBuffer(
             storage=LazyTensorStorage(negative_capacity, device=device),
-            batch_size=negative_batch_size or self._batch_size,
+            batch_size=negative_batch_size or self.batch_size,
         )
         self._assembler = EpisodeAssembler(segment_length)
         self._returns: deque[float] = deque(maxlen=window)

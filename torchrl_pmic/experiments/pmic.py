@@ -43,7 +43,8 @@ def build_replay_and_pmic(
         env (EnvBase): the training env (for the entry sizes).
         cfg: the example's config (``train``, ``pmic`` and ``device`` nodes): D's storage, the
             estimators, the reward transform and the estimators' loss live on ``cfg.device``.
-        action_key (NestedKey): the joint action the estimators read (a floating entry).
+        action_key (NestedKey): the joint action the estimators read: floats, or TorchRL's integer
+            discrete actions (a one-hot, or one index per agent with ``action_sizes``).
         reward_key (NestedKey): the reward PMIC routes by and shapes.
         action_sizes (list of int, optional): the number of actions of each agent, for
             discrete actions: CLUB is then :class:`~torchrl_pmic.CategoricalCLUB` and
