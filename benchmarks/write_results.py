@@ -423,6 +423,114 @@ def preregistered_section() -> list[str]:
     return lines
 
 
+def _curve(path: Path) -> list[tuple[int, float]]:
+    return [(int(row[0]), float(row[1])) for row in csv.reader(path.open()) if row]
+
+
+def positive_buffer_lines(name: str) -> list[str]:
+    """What D+ held over each PMIC run of ``name``: its lowest, mean and highest return at the end of each
+    fifth of training (the routing logs' last value in that fifth), and the frame from which its lowest
+    and highest return were the same until the end (D+ frozen on one return)."""
+    folder = RESULTS / name
+    meta_file = folder / "experiment.json"
+    if not meta_file.exists():
+        return []
+    frames = json.loads(meta_file.read_text())["frames_per_run"]
+    fifths = [frames * k // 5 for k in range(1, 6)]
+    rows, frozen = [], []
+    for run in sorted(folder.glob("runs/*")):
+        routing = next(run.glob("logs/*/scalars/pmic"), None)
+        if routing is None or not (routing / "positive_min_return.csv").exists():
+            continue
+        overrides = _overrides(run)
+        low, mean, high = (_curve(routing / f"positive_{kind}_return.csv") for kind in ("min", "mean", "max"))
+        cells = []
+        for end in fifths:
+            at = [i for i, (step, _) in enumerate(low) if step <= end]
+            cells.append(f"{low[at[-1]][1]:g} / {mean[at[-1]][1]:.1f} / {high[at[-1]][1]:g}" if at else "empty")
+        same_from = None
+        for (step, lowest), (_, highest) in zip(reversed(low), reversed(high)):
+            if lowest != highest:
+                break
+            same_from = (step, lowest)
+        configuration = " ".join(f"{k}={v}" for k, v in overrides.items() if k.startswith("pmic."))
+        method = label(configuration)
+        rows.append(f"| {method} | {overrides.get('seed')} | " + " | ".join(cells) + " |")
+        if same_from is not None and same_from[0] < frames:
+            frozen.append((method, overrides.get("seed"), *same_from))
+    if not rows:
+        return []
+    lines = [
+        "What D+ held in each PMIC run (from the routing logs, `runs/*/logs/*/scalars/pmic/`): its lowest / mean / "
+        "highest episode return at the end of each fifth of training.",
+        "",
+        "| method | seed | " + " | ".join(f"{end / 1000:g}k" for end in fifths) + " |",
+        "|" + "---|" * (len(fifths) + 2),
+        *rows,
+        "",
+    ]
+    for method in dict.fromkeys(item[0] for item in frozen):
+        of_method = [item for item in frozen if item[0] == method]
+        runs_of_method = sum(f"| {method} |" in row for row in rows)
+        detail = "; ".join(
+            f"seed {seed}: {value:g} from {step / 1000:.1f}k frames" for _, seed, step, value in of_method
+        )
+        lines += [
+            f"In {len(of_method)} of the {runs_of_method} {method} runs, D+'s lowest and highest return were the same "
+            f"from some point until the end ({detail}): from then on D+ held episodes of that one return, and MINE "
+            f"was trained to raise I(s;u) on that behaviour alone"
+            + (WILDLIFE_RETURNS if name.startswith("wildlife") else "."),
+            "",
+        ]
+    return lines
+
+
+#: what the frozen returns mean on Wildlife Rescue (its payment matrix, torchrl_pmic/envs/wildlife_rescue.py)
+WILDLIFE_RETURNS = (
+    ", a sub-optimal one wherever it is below 11: the matrix pays 11 for tiger/tiger, 7 for deer/deer, 6 for "
+    "one rescuer on the deer and one on the cat, 5 for cat/cat."
+)
+#: committed results folders that are not an experiment's section above: what each is, and where it is read
+OTHER_RESULTS = {
+    "num_envs": "Collection speed against the number of vectorised environments ([costs.md](costs.md)).",
+    "num_envs_256": "Predator-Prey 3 with 128 against 256 environments: PMIC's bonus three times larger with 256, "
+    "not adopted ([costs.md](costs.md)).",
+    "predator_prey_beta_0.01": "PMIC-MADDPG with beta 0.01 instead of the paper's 0.1 on Predator-Prey 3, 5 seeds "
+    "at 480k frames (2026-12-12, commit not recorded). Its aggregate is of its own runs alone: the MADDPG and "
+    "beta-0.1 runs it was first set beside were those then in `predator_prey/runs/`, since replaced by the "
+    "campaign (git history keeps them: `git show 8d499e7 --stat`); the nearest comparison, "
+    "`predator_prey_480k/` above, was made later on other code, so the two are not set side by side here.",
+    "speed_paths": "Three seeds learning with and without the faster MINE forward and FastTanh ([costs.md](costs.md)).",
+    "wildlife_rescue_calibration": "The MADDPG screens that calibrated Wildlife Rescue's free parameters "
+    "([wildlife-rescue.md](wildlife-rescue.md#calibration)).",
+    "wildlife_rescue_beta_screen": "The screens that chose Wildlife Rescue's beta 0.01 "
+    "([wildlife-rescue.md](wildlife-rescue.md)).",
+    "wildlife_rescue_bonus": "PMIC's bonus per joint behaviour on Wildlife Rescue "
+    "([wildlife-rescue.md](wildlife-rescue.md)).",
+    "wildlife_rescue_pmic_screen": "Short PMIC-MADDPG screens on Wildlife Rescue "
+    "([wildlife-rescue.md](wildlife-rescue.md)).",
+}
+
+
+#: of :data:`OTHER_RESULTS`, those whose final table the page shows
+TABLED = ("predator_prey_beta_0.01",)
+
+
+def other_results_section() -> list[str]:
+    """Every committed results folder that has no section of its own: what it is and where it is read."""
+    shown = {*EXPERIMENTS, *EARLIER, "ablations_cooperative_navigation_480k"}
+    lines = ["## Other committed results", ""]
+    for folder in sorted(path for path in RESULTS.iterdir() if path.is_dir() and path.name not in shown):
+        meta_file = folder / "experiment.json"
+        title = json.loads(meta_file.read_text()).get("title") if meta_file.exists() else None
+        what = OTHER_RESULTS.get(folder.name) or (f"{title}." if title else "No description recorded.")
+        lines.append(f"- `benchmarks/results/{folder.name}/`: {what}")
+        final = folder / "final.md"
+        if (folder.name not in OTHER_RESULTS or folder.name in TABLED) and final.exists():
+            lines += ["", *("  " + line for line in final.read_text().strip().splitlines()), ""]
+    return lines + [""]
+
+
 def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[str]:
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
@@ -1169,6 +1277,7 @@ def main(argv: list[str] | None = None) -> None:
         shaping["wildlife_rescue"],
     )
     lines += gate_lines("wildlife_rescue") + idle_lines("wildlife_rescue") + warmup_lines("wildlife_rescue")
+    lines += positive_buffer_lines("wildlife_rescue")
     lines += earlier_sweep_section(
         "wildlife_rescue_uncalibrated",
         "Wildlife Rescue",
@@ -1250,6 +1359,7 @@ def main(argv: list[str] | None = None) -> None:
         + ["predator_prey", "predator_prey_480k"]
     )
     lines += time_section()
+    lines += other_results_section()
     lines += [
         "## Where we differ from the paper, and why",
         "",
