@@ -531,6 +531,23 @@ def other_results_section() -> list[str]:
     return lines + [""]
 
 
+def halfcheetah_budget_lines(runs_per_method: int = 5, frames: int = 1_000_000) -> list[str]:
+    """Why HalfCheetah stays out of the campaigns here: its wall time at ``frames`` per run, from the time table."""
+    path = RESULTS / "time-table.csv"
+    row = next((row for row in read_csv(path) if row["env"] == "halfcheetah_6x1"), None) if path.exists() else None
+    if row is None:
+        return []
+    hours = {key: float(row[key]) * frames / 1000 / 3600 for key in ("maddpg_s_per_1000", "pmic_maddpg_s_per_1000")}
+    total = runs_per_method * sum(hours.values())
+    return [
+        f"HalfCheetah stays out of the campaigns on this machine: the time table "
+        f"(`benchmarks/results/time-table.csv`) gives {hours['maddpg_s_per_1000']:.1f} h (MADDPG) and "
+        f"{hours['pmic_maddpg_s_per_1000']:.1f} h (PMIC-MADDPG) per {frames / 1e6:g}M frames for one run alone, "
+        f"so {2 * runs_per_method} runs would take about {total:.0f} h.",
+        "",
+    ]
+
+
 def experiment_section(name: str, heading: str, notes: str, shaping=()) -> list[str]:
     folder = RESULTS / name
     lines = [f"## {heading}", ""]
@@ -1328,6 +1345,7 @@ def main(argv: list[str] | None = None) -> None:
             "paper's MA-MuJoCo plot, so no paper figure stands beside ours.",
             shaping[name],
         )
+    lines += halfcheetah_budget_lines()
     lines += experiment_section(
         "exploration",
         "MADDPG's exploration noise on Predator-Prey, 3 predators",
