@@ -3,6 +3,7 @@ transform protocol (TransformBase: env checks with float32 and float64 rewards, 
 discrete actions, and the reward key a DualProgressiveReplayBuffer hands over."""
 
 from functools import partial
+from pathlib import Path
 
 import pytest
 import torch
@@ -556,3 +557,24 @@ def test_a_reward_key_given_to_the_transform_stays():
     free.reward_key = ("next", "mine")  # set by hand: no longer the buffer's
     rb.reward_key = ("next", "other")
     assert free.reward_key == ("next", "mine")
+
+
+def test_torchrl_internals_are_touched_in_one_function_each():
+    """The container of a transform and a storage's length have no public hook in TorchRL: each is
+    read or written in one function that says so, and nowhere else in the plugin."""
+    import ast
+    import inspect
+
+    import torchrl_pmic
+
+    where: dict[str, set[str]] = {"_container": set(), "_len": set()}
+    package = Path(inspect.getfile(torchrl_pmic)).parent
+    for path in package.glob("*.py"):
+        for function in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(function, ast.FunctionDef):
+                continue
+            for node in ast.walk(function):
+                name = node.value if isinstance(node, ast.Constant) else getattr(node, "attr", None)
+                if name in where:
+                    where[name].add(f"{path.name}:{function.name}")
+    assert where == {"_container": {"transforms.py:_holding_composes"}, "_len": {"writers.py:_set_storage_length"}}
