@@ -7,6 +7,8 @@
                                                             # predator_prey's runs (OU noise, the default)
     python benchmarks/reproduce.py ablations                # predator-prey 3: w/o Du-PCB, alpha=0, beta=0
                                                             # (with predator_prey's runs as the full method)
+    python benchmarks/reproduce.py qmix_gate --seeds 0,1,2  # QMIX alone on predator-prey 3 (examples/qmix_pmic.py),
+    python benchmarks/reproduce.py qmix_predator_prey       # then QMIX vs PMIC-QMIX there
     python benchmarks/reproduce.py EXPERIMENT --seeds 0,1 --frames 48000 --launcher local   # smaller
     python benchmarks/reproduce.py wildlife_rescue --groups maddpg   # some of its groups only (here MADDPG alone)
     python benchmarks/reproduce.py EXPERIMENT --copy-only   # re-copy and re-aggregate runs already made
@@ -59,7 +61,7 @@ from torchrl_pmic.experiments.campaign import (
     resume_frames,
     seed_run_dir,
 )
-from torchrl_pmic.experiments.paper import EXPERIMENTS, REUSE
+from torchrl_pmic.experiments.paper import EXPERIMENTS, REUSE, example_of
 from torchrl_pmic.experiments.provenance import code_commit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,7 +223,7 @@ def sweep_command(
     excluded = sorted({item.split("=", 1)[0] for item in [*fixed, *args.extra]} | set(CAMPAIGN_KEYS) | {"resume_force"})
     return [
         sys.executable,
-        str(ROOT / "examples" / "maddpg_pmic.py"),
+        str(ROOT / "examples" / f"{example_of(args.experiment)}.py"),
         "-m",
         *swept,
         *fixed,

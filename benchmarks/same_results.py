@@ -4,9 +4,10 @@
     python benchmarks/same_results.py campaign-1 HEAD --frames 40000 -- env=cooperative_navigation
     python benchmarks/same_results.py HEAD HEAD --second-extra pmic.beta=0   # does an override change the run?
     python benchmarks/same_results.py --runs outputs/a outputs/b   # two runs already trained: their logs only
+    python benchmarks/same_results.py campaign-6 HEAD --example qmix_pmic   # the QMIX example's run instead
 
 Checks out each commit into a temporary git worktree, trains the same short run of
-``examples/maddpg_pmic.py`` there (one torch thread, PMIC on, checkpoints off; the overrides
+``examples/maddpg_pmic.py`` (``--example`` another example) there (one torch thread, PMIC on, checkpoints off; the overrides
 after ``--`` are added to both, ``--second-extra`` ones to the second only), and compares
 every CSV log both runs wrote, byte for byte, but for the timing logs (``perf/``). Prints
 each file that differs, and each log only one of the runs wrote (a metric added or removed
@@ -29,7 +30,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def train(commit: str, workdir: Path, frames: int, overrides: list[str]) -> Path:
+EXAMPLES = ("maddpg_pmic", "qmix_pmic", "masac_pmic")
+
+
+def train(commit: str, workdir: Path, frames: int, overrides: list[str], example: str = "maddpg_pmic") -> Path:
     """Trains the short run at ``commit`` in a worktree under ``workdir`` (itself the run's own
     folder: the same commit may be given twice); returns the run directory."""
     tree, run_dir = workdir / "tree", workdir / "run"
@@ -43,7 +47,7 @@ def train(commit: str, workdir: Path, frames: int, overrides: list[str]) -> Path
         subprocess.run(
             [
                 sys.executable,
-                "examples/maddpg_pmic.py",
+                f"examples/{example}.py",
                 "env=predator_prey",
                 "pmic.enabled=true",
                 "seed=3",
@@ -109,6 +113,9 @@ def main(argv=None) -> int:
     parser.add_argument("first", help="a commit, tag or branch (with --runs: a run directory)")
     parser.add_argument("second", help="a commit, tag or branch (with --runs: a run directory)")
     parser.add_argument(
+        "--example", default="maddpg_pmic", choices=EXAMPLES, help="the example app to train (default maddpg_pmic)"
+    )
+    parser.add_argument(
         "--runs", action="store_true", help="compare the logs of two runs already trained (no commits, no training)"
     )
     parser.add_argument("--frames", type=int, default=40_000, help="frames of the short run (default 40000)")
@@ -128,8 +135,8 @@ def main(argv=None) -> int:
         return 1 if differ or not both else 0
     with tempfile.TemporaryDirectory(prefix="same-results-") as tmp:
         runs = [
-            train(args.first, Path(tmp) / "first", args.frames, args.overrides),
-            train(args.second, Path(tmp) / "second", args.frames, [*args.overrides, *args.second_extra]),
+            train(args.first, Path(tmp) / "first", args.frames, args.overrides, args.example),
+            train(args.second, Path(tmp) / "second", args.frames, [*args.overrides, *args.second_extra], args.example),
         ]
         both, differ, one_only = compared_logs(*runs)
     report(differ, one_only)

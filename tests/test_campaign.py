@@ -646,3 +646,21 @@ def test_seeds_added_to_a_finished_campaign_train_beside_its_runs_and_leave_them
     again = _reproduce(tmp_path, "--add-seeds", "1")  # the same command once more: nothing new to train
     assert "stopped: every run finished" in again and "$ " not in again
     assert len(json.loads((results / "experiment.json").read_text())["added_seeds"]) == 1
+
+
+def test_the_qmix_gate_is_a_campaign_of_the_qmix_example(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("rliable")
+    extra = [item for item in TINY if not item.startswith(("eval.interval_frames", "checkpoint.", "progress"))]
+    command = [sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), "qmix_gate", "--seeds", "0", "--frames",
+               "400", "--milestone", "400", "--results", str(tmp_path / "results"), "--outputs",
+               str(tmp_path / "outputs"), "--extra", *extra]  # fmt: skip
+    result = subprocess.run(
+        command, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"}
+    )
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
+    (sweep,) = [line for line in result.stdout.splitlines() if line.startswith("$ ")]
+    assert "examples/qmix_pmic.py -m seed=0 env=predator_prey pmic.enabled=false" in sweep
+    run = tmp_path / "results" / "qmix_gate" / "runs" / "000"
+    assert json.loads((run / "summary.json").read_text())["mixer"] == "qmix"
+    assert (run / "logs" / "qmix_pmic" / "scalars" / "eval" / "return.csv").exists()

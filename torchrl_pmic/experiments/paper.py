@@ -12,7 +12,7 @@ otherwise (docs/reproducing.md); ``--frames`` sets another.
 
 from __future__ import annotations
 
-__all__ = ["EXPERIMENTS", "REUSE"]
+__all__ = ["EXAMPLE", "EXPERIMENTS", "REUSE", "example_of"]
 
 #: experiment -> (fixed overrides, {group: overrides swept or set}, default frames, title)
 EXPERIMENTS = {
@@ -75,3 +75,33 @@ EXPERIMENTS = {
 }
 #: experiments whose runs an experiment's aggregate includes (the full method and MADDPG, run once)
 REUSE = {"ablations": ["predator_prey"], "exploration": ["predator_prey"]}
+
+EXPERIMENTS.update(
+    {
+        # docs/preregistration.md, P3: QMIX alone must beat the random policy before PMIC-QMIX is compared with it
+        "qmix_gate": (
+            ["env=predator_prey", "pmic.enabled=false"],
+            {"qmix": []},
+            500_000,
+            "Predator-Prey 3 with discrete moves, QMIX alone: the gate before PMIC-QMIX against QMIX",
+        ),
+        "qmix_predator_prey": (
+            ["env=predator_prey"],
+            {"qmix_and_pmic": ["pmic.enabled=true,false"]},
+            2_000_000,
+            "Predator-Prey 3 with discrete moves: QMIX vs PMIC-QMIX",
+        ),
+    }
+)
+#: the example an experiment runs, where it is not examples/maddpg_pmic.py
+EXAMPLE = {"qmix_gate": "qmix_pmic", "qmix_predator_prey": "qmix_pmic"}
+
+
+def example_of(experiment: str) -> str:
+    """The example app (``examples/<name>.py``) whose runs make up ``experiment``.
+
+    Examples:
+        >>> example_of("predator_prey"), example_of("qmix_predator_prey")
+        ('maddpg_pmic', 'qmix_pmic')
+    """
+    return EXAMPLE.get(experiment, "maddpg_pmic")
