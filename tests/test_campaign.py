@@ -648,6 +648,7 @@ def test_seeds_added_to_a_finished_campaign_train_beside_its_runs_and_leave_them
     assert len(json.loads((results / "experiment.json").read_text())["added_seeds"]) == 1
 
 
+@pytest.mark.slow
 def test_the_qmix_gate_is_a_campaign_of_the_qmix_example(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     pytest.importorskip("rliable")
