@@ -16,6 +16,7 @@ from __future__ import annotations
 import difflib
 import os
 import shutil
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
@@ -502,7 +503,8 @@ def _nodes(cfg, path: str) -> Iterator[tuple[str, Any, type[Node]]]:
 @contextmanager
 def errors_as_one_line(*errors: type[Exception]) -> Iterator[None]:
     """Turns the given errors (default ``ValueError``) into the examples' one ``error: ...`` line
-    and exit status 1, without a traceback.
+    and exit status 1, without a traceback (a message over several lines, as a library's may be,
+    is joined into one).
 
     A refused command leaves nothing behind: the run directory Hydra made for it is removed
     when it holds only what Hydra wrote there (``.hydra/`` and the job's log), and so are the
@@ -523,7 +525,8 @@ def errors_as_one_line(*errors: type[Exception]) -> Iterator[None]:
         yield
     except caught as err:
         _remove_refused_run_dir()
-        raise SystemExit(f"error: {err}") from None
+        lines = [line.strip() for line in str(err).splitlines() if line.strip()]  # a library's message over lines
+        raise SystemExit(f"error: {'; '.join(lines)}") from None
 
 
 def _remove_refused_run_dir() -> None:
@@ -559,7 +562,7 @@ def hydra_errors_as_one_line() -> Iterator[None]:
     - an unknown config choice (``env=simple_tagg``): the real choices (not the schemas
       registered beside them), and the closest;
     - a malformed override: Hydra's first line;
-    - Ctrl-C before training began: one line saying nothing was written to continue from.
+    - Ctrl-C before training began: one line saying nothing was written to continue from, exit status 130.
 
     Other exceptions pass unchanged. Hydra raises these, instead of printing them over
     several lines, under ``HYDRA_FULL_ERROR=1``, which this sets while the app runs;
@@ -598,8 +601,9 @@ def hydra_errors_as_one_line() -> Iterator[None]:
         raise SystemExit(f"error: {_composition_error(err)}") from None
     except OverrideParseException as err:
         raise SystemExit(f"error: {str(err).splitlines()[0]}") from None
-    except KeyboardInterrupt:
-        raise SystemExit("interrupted before training began: nothing was written to continue from") from None
+    except KeyboardInterrupt:  # before the run's own handler (training) or after it: nothing to save then
+        print("stopped by Ctrl-C before training began: nothing was written to continue from", file=sys.stderr)
+        raise SystemExit(130) from None
     finally:
         if previous is None:
             os.environ.pop("HYDRA_FULL_ERROR", None)
