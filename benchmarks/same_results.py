@@ -7,8 +7,8 @@
     python benchmarks/same_results.py campaign-6 HEAD --example qmix_pmic   # the QMIX example's run instead
 
 Checks out each commit into a temporary git worktree, trains the same short run of
-``examples/maddpg_pmic.py`` (``--example`` another example) there (one torch thread, PMIC on, checkpoints off; the overrides
-after ``--`` are added to both, ``--second-extra`` ones to the second only), and compares
+``examples/maddpg_pmic.py`` (``--example``: another example) there (one torch thread, PMIC on,
+checkpoints off; the overrides after ``--`` are added to both, ``--second-extra`` ones to the second only), and compares
 every CSV log both runs wrote, byte for byte, but for the timing logs (``perf/``). Prints
 each file that differs, and each log only one of the runs wrote (a metric added or removed
 between the commits: listed, not compared), and exits 1 if any compared log differs.
