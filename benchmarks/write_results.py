@@ -290,6 +290,8 @@ def arm_runs(arm: Arm) -> tuple[dict[int, dict], int]:
     if not meta_file.exists():
         return {}, 0
     meta = json.loads(meta_file.read_text())
+    if "frames_done" not in meta:  # not a campaign: no plan to finish
+        return {}, 0
     wanted = dict(item.split("=", 1) for item in arm.overrides)
 
     def ours(overrides: dict[str, str]) -> bool:
@@ -303,11 +305,14 @@ def arm_runs(arm: Arm) -> tuple[dict[int, dict], int]:
     runs = {}
     for summary_file in sorted(folder.glob("runs/*/summary.json")):
         overrides, summary = _overrides(summary_file.parent), json.loads(summary_file.read_text())
-        if not ours(overrides) or summary["frames"] < meta["frames_per_run"]:
+        if not ours(overrides) or summary.get("frames", 0) < meta["frames_per_run"]:
             continue
-        curve = read_csv(next(summary_file.parent.glob("logs/*/scalars/eval/return.csv")).with_suffix(".csv"))
-        late = [float(row[list(row)[1]]) for row in curve if int(row[list(row)[0]]) > 0.8 * meta["frames_per_run"]]
-        runs[int(overrides["seed"])] = {"final": float(summary["final_eval_return"]), "late": float(np.mean(late))}
+        curves = list(summary_file.parent.glob("logs/*/scalars/eval/return.csv"))
+        late = [value for step, value in _curve(curves[0]) if step > 0.8 * meta["frames_per_run"]] if curves else []
+        runs[int(overrides["seed"])] = {
+            "final": float(summary["final_eval_return"]),
+            "late": float(np.mean(late)) if late else None,
+        }
     return runs, planned
 
 
@@ -410,7 +415,7 @@ def preregistered_section() -> list[str]:
                 lines += comparison_rows(entry, a, b, "secondary (S1: the new seeds alone)", seeds=fresh)
             common = sorted(set(a) & set(b))
             late_a, late_b = [a[s]["late"] for s in sorted(a)], [b[s]["late"] for s in sorted(b)]
-            if len(common) >= 2:
+            if len(common) >= 2 and all(side[seed]["late"] is not None for side in (a, b) for seed in side):
                 late = compare(late_a, late_b)
                 kind = "secondary (S2)" if entry.key in finished else "post hoc (S2, interim)"
                 lines.append(
@@ -440,10 +445,11 @@ def positive_buffer_lines(name: str) -> list[str]:
     rows, frozen = [], []
     for run in sorted(folder.glob("runs/*")):
         routing = next(run.glob("logs/*/scalars/pmic"), None)
-        if routing is None or not (routing / "positive_min_return.csv").exists():
+        kinds = ("min", "mean", "max")
+        if routing is None or not all((routing / f"positive_{kind}_return.csv").exists() for kind in kinds):
             continue
         overrides = _overrides(run)
-        low, mean, high = (_curve(routing / f"positive_{kind}_return.csv") for kind in ("min", "mean", "max"))
+        low, mean, high = (_curve(routing / f"positive_{kind}_return.csv") for kind in kinds)
         cells = []
         for end in fifths:
             at = [i for i, (step, _) in enumerate(low) if step <= end]
