@@ -299,7 +299,7 @@ def arm_runs(arm: Arm) -> tuple[dict[int, dict], int]:
         return seed_ok and all(overrides.get(key, "").lower() == value.lower() for key, value in wanted.items())
 
     planned = sum(
-        ours(dict(item.split("=", 1) for item in key.split("/", 1)[1].split(",")))
+        ours(dict(item.split("=", 1) for item in key.rsplit("/", 1)[-1].split(",") if "=" in item))
         for key in meta.get("frames_done", {})
     )
     runs = {}
