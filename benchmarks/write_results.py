@@ -232,13 +232,12 @@ class Entry:
     fresh_seeds: tuple[int, ...] | None = None
 
 
-PMIC_PP3 = Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",))
 #: docs/preregistration.md's comparisons, in its order
 PREREGISTERED = [
     Entry(
         "P1",
         "PMIC-MADDPG against MADDPG on Predator-Prey 3",
-        PMIC_PP3,
+        Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",)),
         Arm("MADDPG", "predator_prey", ("pmic.enabled=False",)),
         primary=True,
         fresh_seeds=tuple(range(5, 15)),
@@ -363,11 +362,12 @@ def preregistered_section() -> list[str]:
         "seed 0). A comparison gets a verdict only once every run it planned has finished.",
         "",
     ]
-    finished = {}
-    for entry in PREREGISTERED:
-        (a, planned_a), (b, planned_b) = arm_runs(entry.a), arm_runs(entry.b)
-        if planned_a and planned_b and len(a) == planned_a and len(b) == planned_b:
-            finished[entry.key] = (a, b)
+    read = {entry.key: (arm_runs(entry.a), arm_runs(entry.b)) for entry in PREREGISTERED}  # each arm's runs once
+    finished = {
+        key: (a, b)
+        for key, ((a, planned_a), (b, planned_b)) in read.items()
+        if planned_a and planned_b and len(a) == planned_a and len(b) == planned_b
+    }
     primary = [entry for entry in PREREGISTERED if entry.primary]
     welch = {
         entry.key: compare([v["final"] for v in finished[entry.key][0].values()],
@@ -377,7 +377,7 @@ def preregistered_section() -> list[str]:
     }  # fmt: skip
     adjusted = dict(zip(welch, holm(list(welch.values()))))
     for entry in PREREGISTERED:
-        (a, planned_a), (b, planned_b) = arm_runs(entry.a), arm_runs(entry.b)
+        (a, planned_a), (b, planned_b) = read[entry.key]
         lines += [f"### {entry.key}. {entry.title} ({'primary' if entry.primary else 'secondary'})", ""]
         if entry.key not in finished:
             lines += [
