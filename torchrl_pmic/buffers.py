@@ -84,8 +84,10 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             Defaults to ``"episode_return"``.
         traj_key (NestedKey): trajectory ids used to split flat batches.
             Defaults to ``("collector", "traj_ids")``.
-        positive_batch_size, negative_batch_size (int, optional): default sample
-            sizes of D+ and D- (drawn with replacement). Default to ``batch_size``.
+        positive_batch_size (int, optional): the default sample size of D+ (drawn
+            with replacement). Defaults to ``batch_size``.
+        negative_batch_size (int, optional): the default sample size of D- (drawn
+            with replacement). Defaults to ``batch_size``.
         estimator_keys (list of NestedKey, optional): the entries D+ and D- keep
             (plus ``return_key``), e.g. the state and action keys the estimators
             read: less to copy when routing and sampling. ``None`` (default) keeps
@@ -218,7 +220,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     @property
     def threshold(self) -> float:
-        """``max(R_low, R_bar)``: an episode must beat it strictly to enter D+.
+        """The bar of D+, ``max(R_low, R_bar)``; an episode must beat it strictly to enter D+.
 
         ``R_bar`` (the mean of the last ``window`` returns) counts once
         ``min_window_episodes`` episodes were routed in all, also when ``window``

@@ -356,7 +356,7 @@ class PMICRewardTransform(Transform):
     # ---------------------------------------------------------- keys
     @property
     def in_keys(self) -> list[NestedKey]:
-        """``[state_key, action_key, reward_key]``: the entries read, as a sampled batch holds them."""
+        """The entries read, as a sampled batch holds them (``[state_key, action_key, reward_key]``)."""
         return list(Transform.in_keys.fget(self))  # type: ignore[attr-defined]
 
     @in_keys.setter
@@ -370,7 +370,7 @@ class PMICRewardTransform(Transform):
 
     @property
     def out_keys(self) -> list[NestedKey]:
-        """``[reward_key, bonus_key, mine_bonus_key, club_bonus_key]``: the entries written."""
+        """The entries written (``[reward_key, bonus_key, mine_bonus_key, club_bonus_key]``)."""
         return list(Transform.out_keys.fget(self))  # type: ignore[attr-defined]
 
     @out_keys.setter
@@ -429,7 +429,8 @@ class PMICRewardTransform(Transform):
     # ---------------------------------------------------------- warm-up
     @property
     def warmup_source(self) -> Sized | None:
-        """What the warm-up counts: ``len(warmup_source)`` transitions switch the bonus on.
+        """The sized object the warm-up counts (a replay buffer, say); ``len(warmup_source)``
+        transitions switch the bonus on.
 
         The one given to the constructor (or assigned); otherwise the one that
         :func:`set_warmup_source` marked on a :class:`~torchrl.envs.transforms.Compose`
