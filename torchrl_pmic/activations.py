@@ -1,15 +1,13 @@
-"""``tanh`` as ``2 sigmoid(2x) - 1`` on the CPU: the same values to float32 rounding, in about half the time.
+"""``tanh`` as ``2 sigmoid(2x) - 1`` on the CPU: the same values to float32 rounding, in less time.
 
-On a CPU torch's ``tanh`` kernel is several times slower than its ``sigmoid`` (measured
-with torch 2.13 on this project's AMD EPYC, one thread: 3.5 ms against 1.0 ms on a
-1020 x 1020 float32 matrix), while ``tanh(x) = 2 sigmoid(2x) - 1`` exactly. Computed that
-way, in place after one scaled copy, the activation takes about 2.0 ms there; the two
-differ by float32's rounding near 1, at most about ``2e-7`` absolute
-(``tests/test_activations.py``). The backward is torch's own ``tanh`` backward on the
-output, ``grad * (1 - y^2)``. On other devices (a GPU's ``tanh`` is one fast instruction)
-and inside ``torch.vmap`` (``MultiAgentMLP(share_params=False)``'s per-agent networks, where
-the custom function's dispatch costs more than it saves) :class:`FastTanh` calls
-``torch.tanh``.
+On a CPU torch's ``tanh`` kernel is several times slower than its ``sigmoid``, while
+``tanh(x) = 2 sigmoid(2x) - 1`` exactly. Computed that way, in place after one scaled copy,
+the activation is faster (the timings: ``docs/costs.md``); the two differ by float32's
+rounding near 1, at most about ``2e-7`` absolute (``tests/test_activations.py``). The
+backward is torch's own ``tanh`` backward on the output, ``grad * (1 - y^2)``. On other
+devices (a GPU's ``tanh`` is one fast instruction) and inside ``torch.vmap``
+(``MultiAgentMLP(share_params=False)``'s per-agent networks, where the custom function's
+dispatch costs more than it saves) :class:`FastTanh` calls ``torch.tanh``.
 """
 
 from __future__ import annotations
@@ -58,7 +56,7 @@ def fast_tanh(x: Tensor) -> Tensor:
 
 def _is_batched(x: Tensor) -> bool:
     """Whether ``x`` is a tensor inside ``torch.vmap``: there the custom function's dispatch costs more than the
-    saving (MultiAgentMLP(share_params=False) at 256 units: 31 ms against torch.tanh's 28 per forward and backward).
+    saving (``MultiAgentMLP(share_params=False)``, timed in ``docs/costs.md``).
     """
     is_batched = getattr(torch._C._functorch, "is_batchedtensor", None)  # private: no public test exists
     return bool(is_batched(x)) if is_batched is not None else False
