@@ -10,17 +10,24 @@
 
 MADDPG: one deterministic tanh actor per agent, one centralised critic on every
 agent's observation and action (``MultiAgentMLP(centralized=True)``),
-``DDPGLoss`` with target networks, TD(0), ``SoftUpdate``. PMIC adds:
+``DDPGLoss`` with target networks, TD(0), ``SoftUpdate``. PMIC adds, each built below:
 
-1. ``DualProgressiveReplayBuffer``: the replay D, plus D+ (best episodes) and D- (the rest);
-2. ``DualMILoss``: MINE trained on D+, CLUB on D-, every ``pmic.estimator_interval`` updates;
+1. ``MINE`` and ``CLUB``: the estimators of the mutual information of the state ``s`` and
+   the joint action ``u``;
+2. ``DualProgressiveReplayBuffer``: the replay D, plus D+ (best episodes) and D- (the rest);
 3. ``PMICRewardTransform`` on D: every sampled batch's reward gets
-   ``alpha * MINE(s, u) - beta * CLUB(s, u)`` before the critic sees it.
+   ``alpha * MINE(s, u) - beta * CLUB(s, u)`` before the critic sees it;
+4. ``DualMILoss``: MINE trained on D+, CLUB on D-, every ``pmic.estimator_interval`` updates
+   (:meth:`~torchrl_pmic.experiments.pmic.PMIC.estimator_step`: one loss, one backward, one
+   Adam step).
 
-The loop below is the whole of training. MADDPG is built in one call
-(``torchrl_pmic/experiments/maddpg.py``), PMIC's parts in another
-(``torchrl_pmic/experiments/pmic.py``); :class:`~torchrl_pmic.experiments.run.Run` keeps
-the logs, evaluations, checkpoints and resume. Configs: ``conf/config.yaml`` (schema:
+MADDPG is built in one call (``torchrl_pmic/experiments/maddpg.py``);
+:class:`~torchrl_pmic.experiments.run.Run` keeps the counters, logs, evaluations,
+checkpoints and resume. The loop below is the whole of training but for what
+:meth:`~torchrl_pmic.experiments.run.Run.batches` does between the batches it yields: it
+builds the collector anew after every checkpoint (so that a resumed run collects what an
+uninterrupted one does) and, on a resume from a compact checkpoint (one without D), first
+refills D by collecting with the restored policy. Configs: ``conf/config.yaml`` (schema:
 ``torchrl_pmic/experiments/config.py``). A run writes its logs, checkpoints,
 ``learning_curve.png`` and ``summary.json`` into Hydra's run directory.
 """
@@ -30,7 +37,10 @@ from __future__ import annotations
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
+from torchrl_pmic.experiments.checkpoint import compact_storage_checkpoints
 from torchrl_pmic.experiments.config import (
     check_config,
     errors_as_one_line,
@@ -41,16 +51,20 @@ from torchrl_pmic.experiments.config import (
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+from torchrl_pmic.experiments.networks import adam
+from torchrl_pmic.experiments.pmic import PMIC, state_key_of
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
 register_configs()
 
+ACTION, REWARD = ("agents", "action"), ("next", "agents", "reward")
+
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg) -> None:
+    # ---- the options (with resume=: those the run was started with, read from its checkpoint)
     with errors_as_one_line():
-        cfg = resumed_config(cfg)  # with resume=: the options the run was started with, read from its checkpoint
+        cfg = resumed_config(cfg)
         check_config(cfg)
     set_threads(cfg)
     keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
@@ -60,13 +74,71 @@ def main(cfg) -> None:
     with errors_as_one_line(ValueError, RuntimeError):  # e.g. an env whose simulator is not installed
         env, eval_env = make_envs(cfg)
 
-    # ---- MADDPG, the replay buffer D and PMIC (D+ and D-, MINE and CLUB, the reward transform on D)
+    # ---- MADDPG: the actors, their exploration noise, the critic, DDPGLoss, the optimisers
     maddpg = build_maddpg(env, cfg)
-    replay, pmic = build_replay_and_pmic(
-        env, cfg, action_key=("agents", "action"), reward_key=("next", "agents", "reward")
-    )
 
-    # ---- logs, evaluation, checkpoints; with resume=, the state of the run we continue
+    # ---- the replay D and PMIC: MINE and CLUB, D+ and D- beside D, the reward transform on D, their loss
+    storage = LazyTensorStorage(cfg.train.replay_size, device=cfg.device)
+    pmic = None
+    if not cfg.pmic.enabled:  # plain MADDPG
+        replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
+    else:
+        state_key = state_key_of(env)  # s: the env's global "state" where it has one, else every agent's observation
+        state_dim = env.observation_spec[state_key].shape[env.batch_dims :].numel()
+        action_dim = env.full_action_spec[ACTION].shape[env.batch_dims :].numel()  # u: the joint action
+        club = CLUB(state_dim, action_dim, hidden_dim=cfg.pmic.club.hidden, log_var_bound=cfg.pmic.club.log_var_bound)
+        mine = MINE(
+            state_dim,
+            action_dim,
+            hidden_dim=cfg.pmic.mine.hidden,
+            embed_dim=cfg.pmic.mine.embed_dim,
+            bound=cfg.pmic.mine.bound,
+            activate_embeddings=cfg.pmic.mine.activate_embeddings,
+            marginals=cfg.pmic.mine.marginals,
+            fused=cfg.pmic.mine.fused,
+            row_sums=cfg.pmic.mine.row_sums,
+        )
+        if cfg.pmic.dual_buffer:
+            replay = DualProgressiveReplayBuffer(
+                storage=storage,
+                batch_size=cfg.train.batch_size,
+                positive_capacity=cfg.pmic.positive_capacity,
+                negative_capacity=cfg.pmic.negative_capacity,
+                window=cfg.pmic.window,
+                segment_length=cfg.pmic.segment_length,
+                reward_key=REWARD,
+                done_key=("next", "done"),
+                positive_batch_size=cfg.pmic.batch_size,
+                negative_batch_size=cfg.pmic.batch_size,
+                estimator_keys=[state_key, ACTION],  # D+ and D- keep only what the estimators read
+            )
+        else:  # the ablation "w/o Du-PCB": one ordinary buffer feeds both estimators
+            replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
+        transform = PMICRewardTransform(
+            mine,
+            club,
+            alpha=cfg.pmic.alpha,
+            beta=cfg.pmic.beta,
+            state_key=state_key,
+            action_key=ACTION,
+            reward_key=REWARD,
+            warmup=cfg.pmic.warmup_transitions,
+            scale_free=cfg.pmic.scale_free,
+            scale_momentum=cfg.pmic.scale_momentum,
+        ).to(cfg.device)
+        replay.append_transform(transform)  # shapes the reward of every batch D samples
+        mi_loss = DualMILoss(mine, club).to(cfg.device)  # on the device before Adam takes its parameters
+        mi_loss.set_keys(state=state_key, action=ACTION)
+        pmic = PMIC(
+            replay,
+            transform,
+            mi_loss,
+            adam(mi_loss.parameters(), cfg.pmic.lr),
+            estimator_interval=cfg.pmic.estimator_interval,
+        )
+    compact_storage_checkpoints(replay)  # checkpoints hold D's filled part only
+
+    # ---- counters, logs, evaluation, checkpoints; with resume=, the state of the run we continue
     with errors_as_one_line():  # e.g. resume= a checkpoint made with other options
         run = Run(
             cfg,
@@ -76,7 +148,7 @@ def main(cfg) -> None:
             replay=replay,
             eval_env=eval_env,
             eval_policy=maddpg.policy,
-            reward_key=("next", "agents", "reward"),
+            reward_key=REWARD,
             title=f"{'PMIC-MADDPG' if cfg.pmic.enabled else 'MADDPG'} on {cfg.env.name}",
             pmic=pmic,
         )
@@ -88,11 +160,10 @@ def main(cfg) -> None:
         replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         records = []
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
-            for _ in range(updates_per_batch):
-                run.updates += 1
+            for update in run.count_updates(updates_per_batch):
                 record = {}
-                if pmic is not None and pmic.due(run.updates):
-                    record.update(pmic.estimator_step())  # MINE on D+, CLUB on D-
+                if pmic is not None and pmic.due(update):
+                    record.update(pmic.estimator_step())  # DualMILoss: MINE on D+, CLUB on D-; backward, Adam step
                 batch = replay.sample()  # PMIC's transform has shaped its reward
                 record.update(maddpg.update(batch))
                 if pmic is not None:

@@ -9,11 +9,16 @@ MASAC: one stochastic tanh-Gaussian actor per agent (``ProbabilisticActor`` with
 ``TanhNormal``), a centralised Q critic on every agent's observation and action
 (``MultiAgentMLP(centralized=True)``, ``masac.num_qvalue_nets`` copies: 2 is SAC's
 double Q), ``SACLoss`` with a learned entropy temperature, TD(0), ``SoftUpdate``.
-PMIC adds the dual buffer, MINE on D+, CLUB on D- and the reward transform on the
-sampled batches, exactly as in ``maddpg_pmic.py``. MASAC is built in one call
-(``torchrl_pmic/experiments/masac.py``); everything else is built as in that example
-(``conf/masac_pmic.yaml``, schema ``MASACExperimentConfig``: no ``exploration`` node,
-SAC explores with its stochastic policy).
+PMIC adds, exactly as in ``maddpg_pmic.py`` and each built below, MINE and CLUB, the dual
+buffer (D+ and D- beside the replay D), the reward transform on D's sampled batches and
+``DualMILoss``, MINE trained on D+ and CLUB on D-.
+
+MASAC is built in one call (``torchrl_pmic/experiments/masac.py``); the set-up order, the
+loop and what :class:`~torchrl_pmic.experiments.run.Run` does around it (counters, logs,
+evaluation, checkpoints, resume; the collector built anew after each checkpoint and D
+refilled on a compact resume, by ``Run.batches``) are those of the MADDPG example.
+``conf/masac_pmic.yaml`` (schema ``MASACExperimentConfig``: no ``exploration`` node, SAC
+explores with its stochastic policy).
 """
 
 from __future__ import annotations
@@ -21,7 +26,10 @@ from __future__ import annotations
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
+from torchrl_pmic.experiments.checkpoint import compact_storage_checkpoints
 from torchrl_pmic.experiments.config import (
     check_config,
     errors_as_one_line,
@@ -32,29 +40,94 @@ from torchrl_pmic.experiments.config import (
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.masac import build_masac
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+from torchrl_pmic.experiments.networks import adam
+from torchrl_pmic.experiments.pmic import PMIC, state_key_of
 from torchrl_pmic.experiments.run import Run, mean_metrics, set_threads
 
 register_configs()
 
+ACTION, REWARD = ("agents", "action"), ("next", "agents", "reward")
+
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="masac_pmic")
 def main(cfg) -> None:
-    with errors_as_one_line():  # with resume=: the options the run was started with, read from its checkpoint
+    # ---- the options (with resume=: those the run was started with, read from its checkpoint)
+    with errors_as_one_line():
         cfg = resumed_config(cfg)
+        check_config(cfg)
     set_threads(cfg)
     keep_freed_memory(cfg.keep_freed_memory)  # no page faults on each step's large temporary tensors
-    with errors_as_one_line(ValueError, RuntimeError):
-        check_config(cfg)
-        env, eval_env = make_envs(cfg)
     torch.manual_seed(cfg.seed)
 
-    # ---- MASAC, the replay buffer D and PMIC
-    masac = build_masac(env, cfg)
-    replay, pmic = build_replay_and_pmic(
-        env, cfg, action_key=("agents", "action"), reward_key=("next", "agents", "reward")
-    )
+    # ---- environments: training (vectorised) and evaluation (one episode per env)
+    with errors_as_one_line(ValueError, RuntimeError):  # e.g. an env whose simulator is not installed
+        env, eval_env = make_envs(cfg)
 
+    # ---- MASAC: the stochastic actors, the Q critics, SACLoss, the optimisers
+    masac = build_masac(env, cfg)
+
+    # ---- the replay D and PMIC: MINE and CLUB, D+ and D- beside D, the reward transform on D, their loss
+    storage = LazyTensorStorage(cfg.train.replay_size, device=cfg.device)
+    pmic = None
+    if not cfg.pmic.enabled:  # plain MASAC
+        replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
+    else:
+        state_key = state_key_of(env)  # s: the env's global "state" where it has one, else every agent's observation
+        state_dim = env.observation_spec[state_key].shape[env.batch_dims :].numel()
+        action_dim = env.full_action_spec[ACTION].shape[env.batch_dims :].numel()  # u: the joint action
+        club = CLUB(state_dim, action_dim, hidden_dim=cfg.pmic.club.hidden, log_var_bound=cfg.pmic.club.log_var_bound)
+        mine = MINE(
+            state_dim,
+            action_dim,
+            hidden_dim=cfg.pmic.mine.hidden,
+            embed_dim=cfg.pmic.mine.embed_dim,
+            bound=cfg.pmic.mine.bound,
+            activate_embeddings=cfg.pmic.mine.activate_embeddings,
+            marginals=cfg.pmic.mine.marginals,
+            fused=cfg.pmic.mine.fused,
+            row_sums=cfg.pmic.mine.row_sums,
+        )
+        if cfg.pmic.dual_buffer:
+            replay = DualProgressiveReplayBuffer(
+                storage=storage,
+                batch_size=cfg.train.batch_size,
+                positive_capacity=cfg.pmic.positive_capacity,
+                negative_capacity=cfg.pmic.negative_capacity,
+                window=cfg.pmic.window,
+                segment_length=cfg.pmic.segment_length,
+                reward_key=REWARD,
+                done_key=("next", "done"),
+                positive_batch_size=cfg.pmic.batch_size,
+                negative_batch_size=cfg.pmic.batch_size,
+                estimator_keys=[state_key, ACTION],  # D+ and D- keep only what the estimators read
+            )
+        else:  # the ablation "w/o Du-PCB": one ordinary buffer feeds both estimators
+            replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
+        transform = PMICRewardTransform(
+            mine,
+            club,
+            alpha=cfg.pmic.alpha,
+            beta=cfg.pmic.beta,
+            state_key=state_key,
+            action_key=ACTION,
+            reward_key=REWARD,
+            warmup=cfg.pmic.warmup_transitions,
+            scale_free=cfg.pmic.scale_free,
+            scale_momentum=cfg.pmic.scale_momentum,
+        ).to(cfg.device)
+        replay.append_transform(transform)  # shapes the reward of every batch D samples
+        mi_loss = DualMILoss(mine, club).to(cfg.device)  # on the device before Adam takes its parameters
+        mi_loss.set_keys(state=state_key, action=ACTION)
+        pmic = PMIC(
+            replay,
+            transform,
+            mi_loss,
+            adam(mi_loss.parameters(), cfg.pmic.lr),
+            estimator_interval=cfg.pmic.estimator_interval,
+        )
+    compact_storage_checkpoints(replay)  # checkpoints hold D's filled part only
+
+    # ---- counters, logs, evaluation, checkpoints; with resume=, the state of the run we continue
     with errors_as_one_line():  # e.g. resume= a checkpoint made with other options
         run = Run(
             cfg,
@@ -64,6 +137,7 @@ def main(cfg) -> None:
             replay=replay,
             eval_env=eval_env,
             eval_policy=masac.policy,
+            reward_key=REWARD,
             title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}",
             pmic=pmic,
         )
@@ -71,14 +145,13 @@ def main(cfg) -> None:
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update
     for data in run.batches(lambda: make_collector(env, masac.policy, cfg)):
-        replay.extend(data.reshape(-1))
+        replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         records = []
         if run.frames >= cfg.train.warmup_frames and len(replay) >= cfg.train.batch_size:
-            for _ in range(updates_per_batch):
-                run.updates += 1
+            for update in run.count_updates(updates_per_batch):
                 record = {}
-                if pmic is not None and pmic.due(run.updates):
-                    record.update(pmic.estimator_step())  # MINE on D+, CLUB on D-
+                if pmic is not None and pmic.due(update):
+                    record.update(pmic.estimator_step())  # DualMILoss: MINE on D+, CLUB on D-; backward, Adam step
                 batch = replay.sample()  # PMIC's transform has shaped its reward
                 record.update(masac.update(batch))
                 if pmic is not None:

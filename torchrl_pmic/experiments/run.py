@@ -92,7 +92,7 @@ class Run:
     Args:
         cfg: the example's config (``seed``, ``total_frames``, ``resume``, ``progress``,
             ``env``, ``collector``, ``eval``, ``logger``, ``checkpoint`` nodes).
-        run_dir (Path): where logs, checkpoints and the summary go (Hydra's run directory);
+        run_dir (str or Path): where logs, checkpoints and the summary go (Hydra's run directory);
             a run resumed from a run's folder (``resume=<run>``, or one of its checkpoints)
             continues in that folder instead.
         name (str): the experiment name (logs go to ``logs/<name>/``).
@@ -116,7 +116,8 @@ class Run:
             another shape), or one made with other code (without ``resume_force=true``).
 
     Attributes:
-        frames, updates (int), train_seconds (float): the counters, restored on resume.
+        frames, updates (int), train_seconds (float): the counters, restored on resume; :meth:`batches`
+            counts the frames, :meth:`count_updates` the updates.
         final_eval (dict): the last evaluation's episode metrics (the summary's ``final_eval_*``),
             restored on resume: a run killed between its last checkpoint and its summary keeps them.
         shaping_history (list): ``[frames, training return per episode, PMIC bonus per
@@ -137,7 +138,8 @@ class Run:
                       eval_policy=policy, title="PMIC-MADDPG")
             for data in run.batches(lambda: make_collector(env, policy_explore, cfg)):
                 replay.extend(data.reshape(-1))
-                ...  # the updates
+                for update in run.count_updates(updates_per_batch):
+                    ...  # the estimators' step when due, the algorithm's update
                 run.end_batch(data, metrics)
             run.finish()
     """
@@ -145,7 +147,7 @@ class Run:
     def __init__(
         self,
         cfg,
-        run_dir: Path,
+        run_dir: str | Path,
         *,
         name: str,
         stateful: dict,
@@ -416,6 +418,22 @@ class Run:
                         self.save_checkpoint()
             finally:
                 collector.shutdown()
+
+    def count_updates(self, count: int) -> Iterator[int]:
+        """Counts ``count`` updates into :attr:`updates`, yielding each one's number (from 1, over the
+        whole run, resumes included) before the update runs.
+
+        Examples:
+            The examples' updates of one batch::
+
+                for update in run.count_updates(updates_per_batch):
+                    if pmic is not None and pmic.due(update):
+                        ...  # the estimators' step
+                    ...  # the algorithm's update
+        """
+        for _ in range(count):
+            self.updates += 1
+            yield self.updates
 
     def _refill(self, iterator) -> None:
         """After a compact resume: collects with the restored exploring policy into D alone
