@@ -1,10 +1,13 @@
-"""PMIC in a training run: its parts built from the config, held by one owner, and its step.
+"""PMIC in a training run: the estimators' step, the bonus and routing records, and one builder.
 
-Every example (MADDPG, QMIX, MASAC) builds PMIC the same way; only the keys differ
-(QMIX's team reward sits at ``("next", "reward")`` and its estimators read a one-hot
-joint action). :class:`PMIC` holds the replay, the reward transform, the estimators'
-loss and optimiser; an example calls :meth:`PMIC.estimator_step` every
-``pmic.estimator_interval`` updates and reads :meth:`PMIC.bonus` off each shaped batch.
+The examples (MADDPG, QMIX, MASAC) build the plugin's parts in their own lines (MINE,
+CLUB, ``DualProgressiveReplayBuffer``, ``PMICRewardTransform``, ``DualMILoss``) and hand
+them to :class:`PMIC`, which holds them for the training loop: the loop calls
+:meth:`PMIC.estimator_step` every ``pmic.estimator_interval`` updates and
+:meth:`PMIC.bonus_record` on each shaped batch, and :class:`~torchrl_pmic.experiments.run.Run`
+logs :meth:`PMIC.routing_stats`. :func:`build_replay_and_pmic` builds the same parts from
+the config in one call, for scripts that need PMIC's parts without an example's loop
+(benchmarks, tests).
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ def build_replay_and_pmic(
     action_sizes: list[int] | None = None,
 ):
     """The replay buffer D and, with ``cfg.pmic.enabled``, D+/D-, MINE, CLUB and the reward transform.
+
+    What the examples build in their own lines, in the same order (so the same seed gives the
+    same networks), in one call: for scripts that need PMIC's parts without an example's loop.
 
     Args:
         env (EnvBase): the training env (for the entry sizes).
@@ -143,7 +149,7 @@ class PMIC:
             replay buffer both estimators train on.
         transform (PMICRewardTransform): the reward transform on ``replay``; its ``alpha``
             and ``beta`` decide which estimator trains (a weight of 0 stops that side), its
-            ``bonus_key`` is where :meth:`bonus` reads.
+            ``bonus_key`` and its terms' keys are where :meth:`bonus_record` reads.
         mi_loss (DualMILoss): MINE's and CLUB's losses, on the transform's estimators.
         optimizer (torch.optim.Optimizer): the estimators' optimiser.
 
@@ -209,10 +215,6 @@ class PMIC:
         self.optimizer.step()
         self.optimizer.zero_grad()
         return {key: value.detach() for key, value in out.items()}
-
-    def bonus(self, batch: TensorDictBase) -> torch.Tensor:
-        """The mean bonus the transform added to a sampled batch's reward (detached)."""
-        return batch.get(self.transform.bonus_key).mean().detach()
 
     def bonus_record(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """The mean bonus of a sampled batch and of its two terms, for the update's record:
