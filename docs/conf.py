@@ -4,6 +4,8 @@ Only the reStructuredText pages under ``docs/api/`` are built; the Markdown guid
 (``docs/*.md``) are read on their own and are not part of this build.
 """
 
+import importlib.util
+
 import torchrl_pmic
 
 project = "torchrl-pmic"
@@ -23,6 +25,8 @@ autodoc_typehints = "signature"
 # a method that overrides TorchRL's and has no docstring of its own shows none, not TorchRL's
 autodoc_inherit_docstrings = False
 autodoc_default_options = {"members": True, "show-inheritance": True}
+# the Wildlife Rescue scenario subclasses VMAS's; with only the docs extra installed, VMAS is mocked
+autodoc_mock_imports = [] if importlib.util.find_spec("vmas") else ["vmas"]
 
 html_theme = "alabaster"
 html_title = f"torchrl-pmic {release}"
