@@ -207,8 +207,9 @@ class PMICRewardTransform(Transform):
     On a :class:`~torchrl_pmic.DualProgressiveReplayBuffer` a warm-up keeps the
     bonus at zero until the positive buffer holds ``warmup`` transitions, and a
     transform given no ``reward_key`` shapes the buffer's ``reward_key`` (the buffer
-    marks its transforms with :func:`share_with_chain`, which the transform finds
-    through its TorchRL container, also inside a :class:`~torchrl.envs.transforms.Compose`);
+    marks its transforms with :func:`~torchrl_pmic.transforms.share_with_chain`, which
+    the transform finds through its TorchRL container, also inside a
+    :class:`~torchrl.envs.transforms.Compose`);
     on any other buffer the bonus applies from the first sample, unless
     ``warmup_source`` says what to count.
 
@@ -433,8 +434,9 @@ class PMICRewardTransform(Transform):
         transitions switch the bonus on.
 
         The one given to the constructor (or assigned); otherwise the one that
-        :func:`set_warmup_source` marked on a :class:`~torchrl.envs.transforms.Compose`
-        holding this transform, as a :class:`~torchrl_pmic.DualProgressiveReplayBuffer`
+        :func:`~torchrl_pmic.transforms.set_warmup_source` marked on a
+        :class:`~torchrl.envs.transforms.Compose` holding this transform, as a
+        :class:`~torchrl_pmic.DualProgressiveReplayBuffer`
         marks its transforms with its positive buffer; otherwise ``None`` (no warm-up).
         """
         own = self.__dict__.get("_warmup_source")
