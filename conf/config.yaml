@@ -1,18 +1,11 @@
 # PMIC-MADDPG (examples/maddpg_pmic.py). Every key is checked against the schema in
 # torchrl_pmic/experiments/config.py: a mistyped override is refused before anything runs.
+# env=<task> picks the task (conf/env/) and with it the settings tuned for the task (conf/tuned/).
 defaults:
   - maddpg_pmic_schema
+  - run_folders
   - env: vmas_simple_spread
-  - optional actor_critic: ${env}  # conf/actor_critic/<env>.yaml: settings only actor-critic examples read
+  - optional tuned: ${env}  # conf/tuned/<task>.yaml: the task's settings every example reads
+  - optional tuned/maddpg: ${env}  # conf/tuned/maddpg/<task>.yaml: the task's MADDPG settings
   - logger: csv
   - _self_
-
-hydra:
-  run:
-    # a new folder; resume=<a run's folder> goes on in that folder (the resolvers: torchrl_pmic/experiments/config.py)
-    dir: ${resume_run_dir:${resume},outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}}
-  # no .hydra/ when resuming into a run's folder: its .hydra/ keeps the options the run was started with
-  output_subdir: ${resume_output_subdir:${resume}}
-  sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}

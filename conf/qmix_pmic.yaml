@@ -1,17 +1,11 @@
-# PMIC-QMIX (examples/qmix_pmic.py). The env/ and logger/ groups are the MADDPG example's;
-# every key is checked against the schema in torchrl_pmic/experiments/config.py.
+# PMIC-QMIX (examples/qmix_pmic.py). Every key is checked against the schema in
+# torchrl_pmic/experiments/config.py: a mistyped override is refused before anything runs.
+# env=<task> picks the task (conf/env/) and with it the settings tuned for the task (conf/tuned/).
 defaults:
   - qmix_pmic_schema
+  - run_folders
   - env: vmas_simple_spread
+  - optional tuned: ${env}  # conf/tuned/<task>.yaml: the task's settings every example reads
+  - optional tuned/qmix: ${env}  # conf/tuned/qmix/<task>.yaml: the task's QMIX settings (none yet)
   - logger: csv
   - _self_
-
-hydra:
-  run:
-    # a new folder; resume=<a run's folder> goes on in that folder (the resolvers: torchrl_pmic/experiments/config.py)
-    dir: ${resume_run_dir:${resume},outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}}
-  # no .hydra/ when resuming into a run's folder: its .hydra/ keeps the options the run was started with
-  output_subdir: ${resume_output_subdir:${resume}}
-  sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}

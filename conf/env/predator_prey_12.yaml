@@ -1,14 +1,9 @@
 # @package _global_
-# Predator-Prey (torchrl_pmic/envs/predator_prey.py) with 12 learning predators, one scripted
-# prey, view radius 0.25, +10 per contact, 25-step episodes; VMAS, vectorised.
-# alpha and beta: the paper's table ("Predator Prey (12 Agents)", PMIC-MADDPG).
+# Predator-Prey (conf/env/predator_prey.yaml) with 12 learning predators.
+# The paper's settings for it: conf/tuned/predator_prey_12.yaml.
+defaults:
+  - predator_prey
+  - _self_
+
 env:
-  name: predator_prey
-  num_envs: 128
-  max_steps: 25
   n_agents: 12
-collector:
-  frames_per_batch: 3200
-pmic:
-  alpha: 0.1
-  beta: 0.1
