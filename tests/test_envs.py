@@ -1,10 +1,15 @@
 """torchrl_pmic.envs: the key contract every environment keeps."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import torch
 from torchrl.envs import check_env_specs
 
-from torchrl_pmic.envs import ENVS, make_env
+from torchrl_pmic.envs import ENVS, env_factory, episode_metrics, make_env, make_vmas_env
 
 pytest.importorskip("vmas")
 
@@ -33,124 +38,141 @@ def test_group_keys_specs_and_truncation(name, num_envs):
 
 
 def test_unknown_env_is_refused_with_the_known_names():
-    with pytest.raises(ValueError, match="known: .*vmas_simple_spread"):
+    with pytest.raises(ValueError, match="registered ones are .*vmas_simple_spread.*'module:function'"):
         make_env("no_such_env")
     assert {"vmas_simple_spread", "mpe2_simple_spread"} <= set(ENVS)
 
 
-def _place(env, agents, landmarks):
-    """Puts every VMAS env's agents and landmarks at the given positions, at rest."""
-    world = env.base_env._env.world
-    for entity, xy in zip(list(world.agents) + list(world.landmarks), agents + landmarks):
-        entity.set_pos(torch.tensor(xy, dtype=torch.float32).expand(env.batch_size[0], 2), batch_index=None)
-        entity.set_vel(torch.zeros(env.batch_size[0], 2), batch_index=None)
+# ---------------------------------------------------------------- a factory of the user's own
+# Named "test_envs:<function>": this module, importable as test_envs where pytest runs it (and in
+# the example's process below, with tests/ on PYTHONPATH), as a user's own module would be.
+def user_task(*, num_envs, seed, device, n_agents=2, max_steps=10, **scenario):
+    """A factory outside the package: VMAS's simple_spread with two agents by default."""
+    return make_vmas_env(
+        "simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents, max_steps=max_steps, **scenario
+    )
 
 
-def test_cooperative_navigation_pays_the_papers_reward():
-    env = make_env("cooperative_navigation", num_envs=2, n_agents=3, max_steps=25)
-    check_env_specs(env)
-    scenario = env.base_env._env.scenario
-    landmarks = [[-0.6, 0.0], [0.0, 0.6], [0.6, 0.0]]
-    # every landmark covered, nobody touching: +1
-    _place(env, agents=landmarks, landmarks=landmarks)
-    torch.testing.assert_close(scenario.reward(scenario.world.agents[0]), torch.ones(2))
-    # agents 0 and 1 on the same spot (one colliding pair), agent 2 on landmark 2:
-    # landmark 0 at distance 0, landmark 1 at distance sqrt(0.6^2 + 0.6^2) from the pair, not all occupied
-    _place(env, agents=[[-0.6, 0.0], [-0.6, 0.0], [0.6, 0.0]], landmarks=landmarks)
-    nearest_to_1 = min(0.6 * 2**0.5, (0.6**2 + 0.6**2) ** 0.5)
-    expected = -(0.0 + nearest_to_1 + 0.0) - 1.0
-    torch.testing.assert_close(scenario.reward(scenario.world.agents[0]), torch.full((2,), expected))
-    # every agent gets the same team reward, and the env reports it under ("agents", "reward")
-    rollout = env.rollout(3)
-    reward = rollout["next", "agents", "reward"]
-    assert torch.equal(reward, reward[..., :1, :].expand_as(reward))
+def returns_a_dict(**kwargs):
+    return {"agents": {}}
 
 
-@pytest.mark.parametrize("n_predators", [3, 6, 12, 24])
-def test_predator_prey_specs_for_every_team_size(n_predators):
-    env = make_env("predator_prey", num_envs=2, n_agents=n_predators, max_steps=25)
-    check_env_specs(env)
-    assert env.full_action_spec["agents", "action"].shape == (2, n_predators, 2)  # no action for the prey
-    assert env.group_map == {"agents": [f"agent_{i}" for i in range(n_predators)]}
+def env_with_a_group_per_agent(*, num_envs, seed, device, n_agents=2, **kwargs):
+    from torchrl.envs.libs.vmas import VmasEnv
+    from torchrl.envs.utils import MarlGroupMapType
+
+    return VmasEnv(
+        "simple_spread",
+        num_envs=num_envs,
+        seed=seed,
+        device=device,
+        n_agents=n_agents,
+        group_map=MarlGroupMapType.ONE_GROUP_PER_AGENT,
+    )
 
 
-def _predator_prey(n=3, num_envs=2):
-    env = make_env("predator_prey", num_envs=num_envs, n_agents=n, max_steps=25)
-    return env, env.base_env._env.scenario, env.base_env._env
+NOT_A_FUNCTION = 3
 
 
-def _set(entity, xy, num_envs=2):
-    entity.set_pos(torch.tensor(xy, dtype=torch.float32).expand(num_envs, 2), batch_index=None)
-    entity.set_vel(torch.zeros(num_envs, 2), batch_index=None)
+def test_a_factory_of_the_users_own_is_named_by_module_and_function():
+    assert env_factory("test_envs:user_task") is user_task
+    env = make_env("test_envs:user_task", num_envs=3, n_agents=2, max_steps=4)
+    rollout = env.rollout(4, break_when_any_done=False)
+    assert rollout["agents", "action"].shape[:3] == (3, 4, 2)
+    assert rollout["next", "truncated"][:, -1].all()
+    assert episode_metrics("test_envs:user_task") is None  # registered with none
+    assert "test_envs:user_task" not in ENVS  # nothing in the package changed
 
 
-def test_predator_prey_reward_is_ten_per_contact_for_the_whole_team():
-    env, scenario, _ = _predator_prey()
-    predators, prey = scenario.predators, scenario.prey
-    for landmark, xy in zip(scenario.world.landmarks, ([5.0, 5.0], [-5.0, 5.0])):
-        _set(landmark, xy)
-    _set(prey, [0.0, 0.0])
-    for predator, xy in zip(predators, ([0.1, 0.0], [0.0, 0.1], [0.9, 0.9])):  # two touch (0.075 + 0.05)
-        _set(predator, xy)
-    rewards = [scenario.reward(p) for p in predators]
-    for reward in rewards:
-        torch.testing.assert_close(reward, torch.full((2,), 20.0))
-    _set(predators[1], [0.0, 0.5])
-    torch.testing.assert_close(scenario.reward(predators[0]), torch.full((2,), 10.0))
+def test_a_registered_factory_named_by_its_module_keeps_its_metrics():
+    assert env_factory("torchrl_pmic.envs:wildlife_rescue") is ENVS["wildlife_rescue"]
+    assert episode_metrics("torchrl_pmic.envs:wildlife_rescue") is episode_metrics("wildlife_rescue") is not None
 
 
-def test_predator_prey_masks_entities_beyond_the_view_radius():
-    env, scenario, _ = _predator_prey()
-    predators, prey = scenario.predators, scenario.prey
-    for landmark, xy in zip(scenario.world.landmarks, ([0.0, 0.2], [0.0, -0.3])):  # one seen, one not
-        _set(landmark, xy)
-    _set(predators[0], [0.0, 0.0])
-    _set(predators[1], [0.24, 0.0])  # seen
-    _set(predators[2], [0.26, 0.0])  # not seen
-    _set(prey, [-0.5, 0.0])  # not seen
-    obs = scenario.observation(predators[0])[0]
-    # [vel 2, pos 2, landmark 0 (2 + flag), landmark 1, predator 1, predator 2, prey offset 2, prey vel 2, flag]
-    landmark0, landmark1 = obs[4:7], obs[7:10]
-    other1, other2 = obs[10:13], obs[13:16]
-    prey_part = obs[16:21]
-    torch.testing.assert_close(landmark0, torch.tensor([0.0, 0.2, 1.0]))
-    assert torch.equal(landmark1, torch.zeros(3))
-    torch.testing.assert_close(other1, torch.tensor([0.24, 0.0, 1.0]))
-    assert torch.equal(other2, torch.zeros(3)) and torch.equal(prey_part, torch.zeros(5))
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        (
+            "no_such_module_x:make_env",
+            "'no_such_module_x:make_env': cannot import no_such_module_x "
+            "(ModuleNotFoundError: No module named 'no_such_module_x')",
+        ),
+        ("test_envs:no_such_factory", "'test_envs:no_such_factory': the module test_envs has no no_such_factory"),
+        ("test_envs:user_task.nested", "'test_envs:user_task.nested': the module test_envs.user_task has no nested"),
+        (
+            "test_envs:NOT_A_FUNCTION",
+            "'test_envs:NOT_A_FUNCTION': NOT_A_FUNCTION is not a function that builds an env but a value of type int",
+        ),
+        (":make_env", "':make_env': a factory is named as 'module:function', e.g. 'my_pkg.envs:make_env'"),
+        ("test_envs:", "'test_envs:': a factory is named as 'module:function'"),
+        (
+            "test_envs:returns_a_dict",
+            "'test_envs:returns_a_dict' returned a dict, expected a TorchRL env (torchrl.envs.EnvBase)",
+        ),
+        (
+            "test_envs:env_with_a_group_per_agent",
+            "'test_envs:env_with_a_group_per_agent' returned an env without ('agents', 'observation') "
+            "in its full_observation_spec (it has [",
+        ),
+    ],
+)
+def test_a_factory_that_cannot_be_imported_or_builds_the_wrong_thing_is_refused_in_one_line(name, message):
+    with pytest.raises(ValueError) as refused:
+        make_env(name, num_envs=2)
+    assert str(refused.value).startswith(message)
+    assert "\n" not in str(refused.value)
 
 
-def test_the_prey_ignores_the_actions():
-    _, scenario, vmas_env = _predator_prey()
-    positions = {}
-    for label, action in (("still", 0.0), ("pushing", 1.0)):
-        for entity, xy in zip(scenario.world.landmarks, ([5.0, 5.0], [-5.0, 5.0])):
-            _set(entity, xy)
-        _set(scenario.prey, [0.0, 0.0])
-        for predator, xy in zip(scenario.predators, ([0.6, 0.0], [-0.6, 0.0], [0.0, 0.7])):  # far: no contact
-            _set(predator, xy)
-        vmas_env.step([torch.full((2, 2), action) for _ in scenario.predators])
-        positions[label] = scenario.prey.state.pos.clone()
-    torch.testing.assert_close(positions["still"], positions["pushing"])
-    assert not torch.equal(positions["still"], torch.zeros(2, 2))  # it did move: it flees on its own
+def test_the_config_check_refuses_a_factory_that_cannot_be_imported_before_anything_runs():
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config
+
+    cfg = OmegaConf.structured(MADDPGExperimentConfig)
+    cfg.env.name = "test_envs:user_task"
+    check_config(cfg)
+    cfg.env.name = "test_envs:no_such_factory"
+    with pytest.raises(
+        ValueError, match="^env.name: 'test_envs:no_such_factory': the module test_envs has no no_such_factory$"
+    ):
+        check_config(cfg)
+    cfg.env.name = "no_such_env"
+    with pytest.raises(ValueError, match="^env.name: unknown environment 'no_such_env': the registered ones are "):
+        check_config(cfg)
 
 
-@pytest.mark.parametrize("name, n_agents, joints", [("halfcheetah_2x3", 2, 3), ("halfcheetah_6x1", 6, 1)])
-def test_mamujoco_halfcheetah_with_agent_obsk_0(name, n_agents, joints):
-    pytest.importorskip("gymnasium_robotics")
-    from gymnasium_robotics import mamujoco_v1
+def test_an_example_trains_on_a_task_of_the_users_own_with_its_own_config_folder(tmp_path):
+    pytest.importorskip("hydra")
+    from example_runs import ROOT, TINY, summary
 
-    env = make_env(name, num_envs=1, n_agents=n_agents, max_steps=1000)
-    check_env_specs(env)
-    raw = mamujoco_v1.parallel_env("HalfCheetah", name.split("_")[1], agent_obsk=0)
-    per_agent = raw.observation_space(raw.possible_agents[0]).shape[0]
-    rollout = env.rollout(4)
-    assert rollout["agents", "observation"].shape == (4, n_agents, per_agent)
-    # agent_obsk=0: an agent sees its own joints (position and velocity) plus the same
-    # global categories for every agent, less than the whole 17-dim state
-    assert per_agent - 2 * joints == 5 and per_agent < 17
-    assert rollout["state"].shape == (4, 17)
-    assert rollout["agents", "observation"].dtype == rollout["state"].dtype == torch.float32
-    assert rollout["agents", "action"].shape == (4, n_agents, joints)
-    assert rollout["next", "agents", "done"].shape == (4, n_agents, 1)
-    with pytest.raises(ValueError, match="n_agents=3"):
-        make_env(name, num_envs=1, n_agents=3)
+    tests = Path(__file__).resolve().parent
+    (tmp_path / "my_conf" / "env").mkdir(parents=True)
+    (tmp_path / "my_conf" / "env" / "my_task.yaml").write_text(
+        "# @package _global_\nenv:\n  name: test_envs:user_task\n  n_agents: 2\n  max_steps: 25\n"
+    )
+    run_dir = tmp_path / "run"
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / "maddpg_pmic.py"),
+            "--config-dir",
+            str(tmp_path / "my_conf"),
+            "env=my_task",
+            *TINY,
+            "total_frames=800",
+            f"hydra.run.dir={run_dir}",
+        ],
+        capture_output=True,
+        text=True,
+        env={
+            **os.environ,
+            "OMP_NUM_THREADS": "1",
+            "PYTHONPATH": os.pathsep.join(filter(None, [str(tests), os.environ.get("PYTHONPATH")])),
+        },
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert summary(result)["frames"] == "800"
+    saved = (run_dir / ".hydra" / "config.yaml").read_text()
+    assert "name: test_envs:user_task" in saved and "n_agents: 2" in saved

@@ -200,8 +200,12 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
         ),
         ("resume=no_such_run", "error: resume='no_such_run': no such folder"),
         ("resume=.", "error: resume='.' holds no checkpoint"),
-        ("pmic.warmup=0", "error: pmic.warmup is now pmic.warmup_transitions; set pmic.warmup_transitions=0 instead"),
-        ("pmic.interval=2", "error: pmic.interval is now pmic.estimator_interval"),
+        ("pmic.warmup=0", "error: pmic.warmup: no such option; did you mean pmic.warmup_transitions?"),
+        ("pmic.interval=2", "error: pmic.interval: no such option; did you mean pmic.estimator_interval?"),
+        (
+            "env.name=no_such_module_x:make_env",
+            "error: env.name: 'no_such_module_x:make_env': cannot import no_such_module_x (ModuleNotFoundError: ",
+        ),
     ],
 )
 def test_bad_options_are_refused_with_one_clear_line_and_leave_nothing(tmp_path, override, message):

@@ -4,12 +4,14 @@ Every env has one agent group, ``"agents"``, with ``("agents", "observation")``,
 ``("agents", "action")``, ``("agents", "reward")`` and group-level ``done`` /
 ``terminated`` / ``truncated`` flags, and reports time limits as truncation
 (:class:`~torchrl.envs.StepCounter`), so TD targets bootstrap through them.
-Adding an environment is one factory function registered here plus one
-``conf/env/<name>.yaml``.
+An environment of your own needs no change here: name its factory as
+``"my_pkg.envs:make_env"`` (``env.name=my_pkg.envs:make_env`` in the examples), or register
+it with :func:`register_env` (docs/adding-an-environment.md).
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, TransformedEnv
@@ -20,6 +22,7 @@ __all__ = [
     "ENVS",
     "EPISODE_METRICS",
     "GroupDoneTransform",
+    "env_factory",
     "episode_metrics",
     "make_env",
     "make_vmas_env",
@@ -48,19 +51,69 @@ def register_env(name: str, *, metrics: Callable | None = None):
     return decorate
 
 
+def env_factory(name: str) -> Callable[..., EnvBase]:
+    """The factory ``name`` names: a registered one (:data:`ENVS`), or one of your own as ``"module:function"``.
+
+    ``"my_pkg.envs:make_env"`` imports ``my_pkg.envs`` and takes its ``make_env``, as Hydra's
+    ``_target_`` does; the part after the colon may be dotted (``"my_pkg.envs:Tasks.build"``).
+
+    Args:
+        name (str): a key of :data:`ENVS`, or ``"module:function"``.
+
+    Raises:
+        ValueError: one line: ``name`` is not registered, or its module cannot be imported
+            (with the import's own error), or has no such attribute, or that is not callable.
+
+    Examples:
+        >>> env_factory("predator_prey") is ENVS["predator_prey"]
+        True
+        >>> env_factory("torchrl_pmic.envs:make_vmas_env") is make_vmas_env
+        True
+        >>> env_factory("torchrl_pmic.envs:make_vmas_envs")
+        Traceback (most recent call last):
+        ...
+        ValueError: 'torchrl_pmic.envs:make_vmas_envs': the module torchrl_pmic.envs has no make_vmas_envs
+    """
+    if ":" not in name:
+        if name not in ENVS:
+            raise ValueError(
+                f"unknown environment {name!r}: the registered ones are {sorted(ENVS)}; "
+                f"name a factory of your own as 'module:function' (e.g. 'my_pkg.envs:make_env')"
+            )
+        return ENVS[name]
+    module_name, _, attribute = name.partition(":")
+    if not module_name or not attribute or ":" in attribute:
+        raise ValueError(f"{name!r}: a factory is named as 'module:function', e.g. 'my_pkg.envs:make_env'")
+    try:
+        factory = importlib.import_module(module_name)
+    except ImportError as err:  # the module, or one it imports
+        raise ValueError(f"{name!r}: cannot import {module_name} ({type(err).__name__}: {err})") from None
+    where = f"the module {module_name}"
+    for part in attribute.split("."):
+        if not hasattr(factory, part):
+            raise ValueError(f"{name!r}: {where} has no {part}")
+        factory, where = getattr(factory, part), f"{where}.{part}"
+    if not callable(factory):
+        raise ValueError(
+            f"{name!r}: {attribute} is not a function that builds an env but a value of type {type(factory).__name__}"
+        )
+    return factory
+
+
 def episode_metrics(name: str) -> Callable | None:
     """The env's episode metrics, ``rollout -> {name: float}``, or ``None`` if it has none.
 
     Wildlife Rescue reports the fraction of ended episodes in each joint behaviour
-    (``tiger_tiger``, ``deer_deer``, ``cat_cat``, ``other``).
+    (``tiger_tiger``, ``deer_deer``, ``cat_cat``, ``other``). A factory of your own
+    (``"module:function"``) has the metrics it was registered with, if it was.
 
     Examples:
         >>> episode_metrics("vmas_simple_spread") is None
         True
     """
-    if name not in ENVS:
-        raise ValueError(f"Unknown environment {name!r}; known: {sorted(ENVS)}.")
-    return EPISODE_METRICS.get(name)
+    factory = env_factory(name)
+    registered = next((key for key, value in ENVS.items() if value is factory), None)
+    return EPISODE_METRICS.get(registered) if registered is not None else None
 
 
 def _wildlife_behaviours(rollout) -> dict[str, float]:
@@ -70,11 +123,16 @@ def _wildlife_behaviours(rollout) -> dict[str, float]:
 
 
 def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu", **kwargs) -> EnvBase:
-    """Builds the environment registered as ``name``.
+    """Builds the environment registered as ``name``, or the one a factory of your own builds.
+
+    A factory of your own (``name="my_pkg.envs:make_env"``, see :func:`env_factory`) is called
+    as the registered ones are, and must return a TorchRL env with the agent group
+    ``"agents"`` (``("agents", "observation")``, ``("agents", "action")``,
+    ``("agents", "reward")``), which the examples read.
 
     Args:
         name (str): one of :data:`ENVS` (``"vmas_simple_spread"``, ``"cooperative_navigation"``,
-            ``"mpe2_simple_spread"``).
+            ``"mpe2_simple_spread"``, ...), or ``"module:function"``.
 
     Keyword Args:
         num_envs (int): vectorised environments (the env's batch size). Defaults to 1.
@@ -87,10 +145,33 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
         >>> env = make_env("vmas_simple_spread", num_envs=4, max_steps=25)
         >>> env.rollout(3)["next", "agents", "done"].shape
         torch.Size([4, 3, 3, 1])
+
+    Raises:
+        ValueError: one line: see :func:`env_factory`; or a factory of your own returned
+            something other than a TorchRL env, or one without the ``"agents"`` entries.
     """
-    if name not in ENVS:
-        raise ValueError(f"Unknown environment {name!r}; known: {sorted(ENVS)}.")
-    return ENVS[name](num_envs=num_envs, seed=seed, device=device, **kwargs)
+    factory = env_factory(name)
+    env = factory(num_envs=num_envs, seed=seed, device=device, **kwargs)
+    if ":" in name:
+        _check_contract(name, env)
+    return env
+
+
+def _check_contract(name: str, env) -> None:
+    """What the examples read of an env, checked for a factory of the user's own."""
+    if not isinstance(env, EnvBase):
+        raise ValueError(f"{name!r} returned a {type(env).__name__}, expected a TorchRL env (torchrl.envs.EnvBase)")
+    for spec, key in (
+        ("full_observation_spec", ("agents", "observation")),
+        ("full_action_spec", ("agents", "action")),
+        ("full_reward_spec", ("agents", "reward")),
+    ):
+        keys = getattr(env, spec).keys(True, True)
+        if key not in keys:
+            raise ValueError(
+                f"{name!r} returned an env without {key} in its {spec} (it has {sorted(map(str, keys))}); "
+                f"the examples read one agent group 'agents' (docs/adding-an-environment.md)"
+            )
 
 
 def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, continuous_actions=True, **scenario_kwargs):

@@ -71,9 +71,23 @@ def _one_of(allowed: tuple[str, ...]) -> str:
     return " or ".join([", ".join(allowed[:-1]), allowed[-1]] if len(allowed) > 1 else allowed)
 
 
+def _closest(word: str, choices) -> list[str]:
+    """The (at most two) ``choices`` closest to ``word``: spelled alike, or holding it as a part
+    (``warmup`` -> ``warmup_transitions``)."""
+    choices = [str(choice) for choice in choices]
+    close = difflib.get_close_matches(word, choices, n=2, cutoff=0.6)
+    holding = [choice for choice in choices if word and word in choice.split("_") and choice not in close]
+    return (close + holding)[:2]
+
+
 def _did_you_mean(word: str, choices, prefix: str = "") -> str:
-    """``"; did you mean pmic.alpha?"`` for the closest of ``choices`` to ``word``, else ``""``."""
-    close = difflib.get_close_matches(word, [str(choice) for choice in choices], n=2, cutoff=0.6)
+    """``"; did you mean pmic.alpha?"`` for the closest of ``choices`` to ``word``, else ``""``.
+
+    Examples:
+        >>> _did_you_mean("warmup", ["warmup_transitions", "window"], "pmic.")
+        '; did you mean pmic.warmup_transitions?'
+    """
+    close = _closest(word, choices)
     return f"; did you mean {' or '.join(prefix + choice for choice in close)}?" if close else ""
 
 
@@ -87,29 +101,23 @@ class Node:
         AT_LEAST_ONE: fields that must be >= 1.
         NON_NEGATIVE: fields that must be >= 0.
         CHOICES: ``{field: allowed values}``.
-        RENAMED: ``{former field: its new name}``; the former field stays in the schema as
-            ``None`` so that setting it gets an error naming the new one.
     """
 
     AT_LEAST_ONE: ClassVar[tuple[str, ...]] = ()
     NON_NEGATIVE: ClassVar[tuple[str, ...]] = ()
     CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {}
-    RENAMED: ClassVar[dict[str, str]] = {}
 
     @classmethod
     def check(cls, node, path: str) -> None:
         """Raises ``ValueError`` naming the option (``path.field``), what was expected and what came."""
         name = (lambda key: f"{path}.{key}") if path else (lambda key: key)
-        known = {option.name for option in fields(cls)}
-        current = sorted(known - set(cls.RENAMED))
+        known = sorted(option.name for option in fields(cls))
         for key in node:  # Hydra's "+key=value" adds what the schema does not have
             _need(
                 key in known,
-                f"{name(key)}: this example has no such option{_did_you_mean(str(key), current, name(''))} "
-                f"(its {path or 'config'} is {cls.__name__}: {', '.join(current)})",
+                f"{name(key)}: this example has no such option{_did_you_mean(str(key), known, name(''))} "
+                f"(its {path or 'config'} is {cls.__name__}: {', '.join(known)})",
             )
-        for old, new in cls.RENAMED.items():
-            _need(node[old] is None, f"{name(old)} is now {name(new)}; set {name(new)}={node[old]} instead")
         for key in cls.AT_LEAST_ONE:
             _need(node[key] >= 1, f"{name(key)} must be >= 1, got {node[key]}")
         for key in cls.NON_NEGATIVE:
@@ -126,7 +134,7 @@ class Node:
 # ---------------------------------------------------------------- shared nodes
 @dataclass
 class EnvConfig(Node):
-    name: str = "vmas_simple_spread"  # a key of torchrl_pmic.envs.ENVS
+    name: str = "vmas_simple_spread"  # a key of torchrl_pmic.envs.ENVS, or a factory of your own: my_pkg.envs:make_env
     num_envs: int = 128  # vectorised training envs (3200-frame batches: one 25-step episode of each)
     max_steps: int = 25  # episode length (a truncation)
     n_agents: int = 3
@@ -137,9 +145,12 @@ class EnvConfig(Node):
 
     @classmethod
     def check_more(cls, node, name) -> None:
-        from torchrl_pmic.envs import ENVS
+        from torchrl_pmic.envs import env_factory
 
-        _need(node.name in ENVS, f"{name('name')} must be one of {sorted(ENVS)}, got {node.name!r}")
+        try:
+            env_factory(node.name)  # a factory of the user's own is imported here, before anything runs
+        except ValueError as err:
+            raise ValueError(f"{name('name')}: {err}") from None
 
 
 @dataclass
@@ -264,12 +275,9 @@ class PMICConfig(Node):
     scale_momentum: float = 0.99  # the running RMS's decay per sampled batch
     mine: MINEConfig = field(default_factory=MINEConfig)
     club: CLUBConfig = field(default_factory=CLUBConfig)
-    warmup: Optional[int] = None  # renamed warmup_transitions
-    interval: Optional[int] = None  # renamed estimator_interval
 
     AT_LEAST_ONE = ("positive_capacity", "negative_capacity", "window", "estimator_interval", "batch_size")
     NON_NEGATIVE = ("alpha", "beta", "warmup_transitions", "lr")
-    RENAMED = {"warmup": "warmup_transitions", "interval": "estimator_interval"}
 
     @classmethod
     def check_more(cls, node, name) -> None:
@@ -635,7 +643,7 @@ def _composition_error(err: Exception) -> str:
         known = [str(key) for key in parent if key != "hydra"] if isinstance(parent, DictConfig) else []
         prefix = bad.rsplit(".", 1)[0] + "." if "." in bad else ""
         rest = typed[len(bad) :] if typed and typed.startswith(bad) else ""
-        close = difflib.get_close_matches(str(cause.key), known, n=2, cutoff=0.6)
+        close = _closest(str(cause.key), known)
         hint = f"; did you mean {' or '.join(prefix + key + rest for key in close)}?" if close else ""
         return f"{typed or bad}: no such option{hint}"
     if isinstance(cause, ValidationError) and cause.full_key:
@@ -897,13 +905,17 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
     with open_dict(saved):
         pmic = saved.get("pmic")
         if pmic is not None:
-            for old, new in PMICConfig.RENAMED.items():
+            for old, new in _FORMER_PMIC_NAMES.items():
                 if pmic.get(old) is not None:
                     pmic[new] = pmic.pop(old)
             if "mine" in pmic and "embed_dim" not in pmic.mine:
                 pmic.mine.embed_dim = pmic.mine.get("hidden", MINEConfig.hidden)
     base = OmegaConf.structured(schema or MADDPGExperimentConfig)
     return OmegaConf.merge(base, _known_only(saved, base))
+
+
+#: ``pmic`` options that runs made before their renaming have under their former names
+_FORMER_PMIC_NAMES = {"warmup": "warmup_transitions", "interval": "estimator_interval"}
 
 
 def _known_only(saved, base):
