@@ -140,15 +140,15 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
         device (str): the device. Defaults to ``"cpu"``.
         **kwargs: passed to the factory (e.g. ``n_agents``, ``max_steps``).
 
+    Raises:
+        ValueError: one line: see :func:`env_factory`; or a factory of your own returned
+            something other than a TorchRL env, or one without the ``"agents"`` entries.
+
     Examples:
         >>> from torchrl_pmic.envs import make_env
         >>> env = make_env("vmas_simple_spread", num_envs=4, max_steps=25)
         >>> env.rollout(3)["next", "agents", "done"].shape
         torch.Size([4, 3, 3, 1])
-
-    Raises:
-        ValueError: one line: see :func:`env_factory`; or a factory of your own returned
-            something other than a TorchRL env, or one without the ``"agents"`` entries.
     """
     factory = env_factory(name)
     env = factory(num_envs=num_envs, seed=seed, device=device, **kwargs)
