@@ -2,11 +2,12 @@
 
     python benchmarks/aggregate.py multirun/2026-12-12/10-00-00
     python benchmarks/aggregate.py SWEEP [SWEEP ...] --out benchmarks/results/cooperative-navigation --title "..."
+    python benchmarks/aggregate.py --replot benchmarks/results/exploration   # curves.png again, from curves.csv
 
-What it writes, and how runs are grouped: :mod:`torchrl_pmic.experiments.aggregate`.
+What it writes, and how runs are grouped: :mod:`reproduction.aggregate`.
 """
 
-from torchrl_pmic.experiments.aggregate import main
+from reproduction.aggregate import main
 
 if __name__ == "__main__":
     main()

@@ -6,7 +6,7 @@
 Per seed, PMIC-MADDPG on VMAS simple_spread runs ``--frames`` uninterrupted (with a
 checkpoint halfway, which is what an exact resume continues from, bit for bit); a second run
 continues that halfway checkpoint as a fresh clone would, from its compact state
-(``torchrl_pmic.experiments.campaign.export_compact`` and ``seed_run_dir``). The table gives
+(``reproduction.campaign.export_compact`` and ``seed_run_dir``). The table gives
 both runs' evaluation returns after the cut, the training return over the last fifth and the
 refill's size and time, then the mean difference over seeds with a 95 % bootstrap interval.
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_pmic.experiments.campaign import export_compact, seed_run_dir
+from reproduction.campaign import export_compact, seed_run_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the tests' tiny settings (tests/example_runs.py), with more evaluation episodes

@@ -11,7 +11,7 @@ changing what a run computes, is measured here:
     the same embeddings.
 (b) Predator-Prey 3 at the authors' cadence (one update at batch 1024 per 100 frames), plain
     MADDPG and PMIC-MADDPG as ``examples/maddpg_pmic.py`` runs them (``overhead.py``'s
-    ``maddpg`` and ``pmic-example`` variants, from :mod:`torchrl_pmic.experiments.timing`,
+    ``maddpg`` and ``pmic-example`` variants, from :mod:`reproduction.timing`,
     alternating): plain MADDPG's cycle per update, PMIC's part of the cycle, and what they
     imply. Target 2 (PMIC-MADDPG at most 1.25x MADDPG): the ratio were PMIC's part only (a)'s
     floor, or only the package's all-pairs terms. Target 3 (10x the authors' 600 frames/s):
@@ -40,9 +40,9 @@ from functools import partial
 import torch
 from torch.profiler import profile
 
+from reproduction.timing import BATCH, EXAMPLE_PMIC, MAX_STEPS, Variant, time_alternating, warm_up
 from torchrl_pmic.all_pairs import jsd_all_pairs
 from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.timing import BATCH, EXAMPLE_PMIC, MAX_STEPS, Variant, time_alternating, warm_up
 
 #: the authors' PMIC on Predator-Prey 3 here: 1.67 s per 1000 frames (REFERENCE-NOTES.md); target 3 is 10x that
 AUTHORS_FRAMES_PER_SECOND = 600

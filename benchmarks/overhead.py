@@ -30,8 +30,7 @@ from functools import partial
 import torch
 from omegaconf import OmegaConf
 
-from torchrl_pmic.experiments.memory import keep_freed_memory
-from torchrl_pmic.experiments.timing import (
+from reproduction.timing import (
     BATCH,
     EXAMPLE_PMIC,
     FRAMES_PER_UPDATE,
@@ -41,6 +40,7 @@ from torchrl_pmic.experiments.timing import (
     time_alternating,
     warm_up,
 )
+from torchrl_pmic.experiments.memory import keep_freed_memory
 
 
 def main():

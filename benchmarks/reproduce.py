@@ -49,7 +49,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from torchrl_pmic.experiments.campaign import (
+from reproduction.campaign import (
     NO_END_RECORDED,
     RUN_SUBDIR,
     PlannedRun,
@@ -61,7 +61,7 @@ from torchrl_pmic.experiments.campaign import (
     resume_frames,
     seed_run_dir,
 )
-from torchrl_pmic.experiments.paper import EXPERIMENTS, REUSE, example_of
+from reproduction.paper import EXPERIMENTS, REUSE, example_of
 from torchrl_pmic.experiments.provenance import code_commit
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from torchrl_pmic.experiments.timing import example_seconds
+from reproduction.timing import example_seconds
 
 ENVS = {"vmas_simple_spread": 64_000, "halfcheetah_6x1": 10_000}  # env -> frames per run
 

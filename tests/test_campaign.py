@@ -1,5 +1,8 @@
-"""Campaigns: compact resume state (all but the main replay, refilled on resume), resume=auto after a
-requeue, the resume commit check, and benchmarks/reproduce.py stopping at milestones and going on."""
+"""Campaigns end to end: compact resume state (all but the main replay, refilled on resume), resume=auto after a
+requeue, the resume commit check, and benchmarks/reproduce.py training, stopping at milestones and going on.
+
+What needs no training (the compact export, reproduce.py's refusals and plans) is tested beside the campaign's
+module, in benchmarks/reproduction/tests/test_campaign.py."""
 
 import json
 import os
@@ -108,8 +111,18 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     batches.close()
 
 
+def export_compact(run_dir: Path, destination: Path) -> None:
+    """The run's compact resume state as a campaign exports it (``reproduction.campaign``, imported as the
+    scripts of ``benchmarks/`` import it)."""
+    code = (
+        "import sys; from pathlib import Path; from reproduction.campaign import export_compact; "
+        "export_compact(*map(Path, sys.argv[1:]))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "benchmarks")}
+    subprocess.run([sys.executable, "-c", code, str(run_dir), str(destination)], check=True, env=env, timeout=120)
+
+
 def test_a_compact_state_resumed_into_a_new_run_directory_continues_its_logs(tmp_path, first):
-    from torchrl_pmic.experiments.campaign import export_compact
     from torchrl_pmic.experiments.config import load_run_config
 
     def rows(run_dir, name):
@@ -206,56 +219,6 @@ def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_fina
     del state["final_eval"]
     torch.save(state, state_file)
     assert build(cfg, tmp_path / "run")[0].final_eval == first.final_eval
-
-
-def _fake_run(run_dir: Path, frames: int) -> Path:
-    """A run directory whose latest checkpoint is at ``frames``, with an evaluation CSV (nothing trained)."""
-    checkpoint = run_dir / "checkpoints" / f"frames_{frames:012d}"
-    checkpoint.mkdir(parents=True)
-    torch.save({"frames": frames, "commit": "c" * 40, "logger": None}, checkpoint / "state.pt")
-    torch.save({"_transforms": []}, checkpoint / "replay_compact.pt")
-    (run_dir / "checkpoints" / "latest").write_text(checkpoint.name)
-    log = run_dir / "logs/maddpg_pmic/scalars/eval/return.csv"
-    log.parent.mkdir(parents=True)
-    log.write_text("".join(f"{step},-1.0\n" for step in range(0, frames + 1, 400)))
-    return run_dir
-
-
-def test_an_interrupted_compact_export_leaves_the_former_state_or_the_new_one_whole(tmp_path, monkeypatch):
-    from torchrl_pmic.experiments import campaign
-
-    def killed(*args, **kwargs):
-        raise KeyboardInterrupt
-
-    destination = tmp_path / "resume" / "run"
-    campaign.export_compact(_fake_run(tmp_path / "a", 800), destination)
-    later = _fake_run(tmp_path / "b", 1600)
-    with monkeypatch.context() as patch:  # killed while it writes the new state
-        patch.setattr(campaign, "truncate_csv_logs", killed)
-        with pytest.raises(KeyboardInterrupt):
-            campaign.export_compact(later, destination)
-    assert campaign.resume_frames(destination) == 800
-    assert {"state.pt", "replay_compact.pt", "logs"} <= {path.name for path in destination.iterdir()}
-
-    rename = os.rename
-
-    def killed_after_moving_the_former_away(source, target):
-        rename(source, target)
-        if Path(target).name.endswith(".old"):
-            raise KeyboardInterrupt
-
-    with monkeypatch.context() as patch:  # killed between its two renames: the next reader completes it
-        patch.setattr(campaign.os, "rename", killed_after_moving_the_former_away)
-        with pytest.raises(KeyboardInterrupt):
-            campaign.export_compact(later, destination)
-    assert campaign.resume_frames(destination) == 1600
-    rows = (destination / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().split()
-    assert [row.split(",")[0] for row in rows] == ["0", "400", "800", "1200", "1600"]
-    assert [path.name for path in destination.parent.iterdir()] == ["run"]  # nothing left beside it
-
-    campaign.export_compact(_fake_run(tmp_path / "c", 2400), destination)
-    assert campaign.resume_frames(destination) == 2400
-    assert [path.name for path in destination.parent.iterdir()] == ["run"]
 
 
 def _task_pids(marker: str) -> list[int]:
@@ -463,13 +426,6 @@ def test_parallel_caps_the_runs_side_by_side_with_whole_seeds_per_sweep(tmp_path
     assert meta["seconds_per_frame"]["maddpg_and_pmic"] > 0  # the whole group's, from each half's share
 
 
-def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
-    assert refused.returncode != 0
-    assert "error: --parallel 1: a sweep holds whole seeds, and a seed of maddpg_and_pmic has 2 runs" in refused.stderr
-    assert not (tmp_path / "outputs" / "predator_prey" / "maddpg_and_pmic").exists()  # nothing launched
-
-
 def _results_page(tmp_path, results: Path) -> str:
     """docs/RESULTS.md as benchmarks/write_results.py writes it from ``results``."""
     page = tmp_path / "RESULTS.md"
@@ -508,82 +464,6 @@ def _reproduce_refusal(tmp_path, *argv):
          "--outputs", str(tmp_path / "outputs")],
         capture_output=True, text=True,
     )  # fmt: skip
-
-
-def test_a_sweep_from_before_campaigns_is_kept_unless_restart_is_asked_for(tmp_path):
-    experiment = tmp_path / "results" / "predator_prey"
-    (experiment / "runs" / "000").mkdir(parents=True)
-    (experiment / "experiment.json").write_text(json.dumps({"frames_per_run": 480_000, "commit": "f774478"}))
-    (experiment / "final.csv").write_text("configuration,final_mean\n")
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--frames", "4000000")
-    assert refused.returncode != 0
-    assert "holds a sweep made before campaigns (480000 frames per run, commit f774478); pass --restart" in (
-        refused.stderr
-    )
-    assert (experiment / "runs" / "000").is_dir() and (experiment / "final.csv").exists()  # nothing deleted
-
-
-def test_a_campaign_without_checkpoints_is_refused_before_training(tmp_path):
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--extra", "train.tau=0.01", "checkpoint.enabled=False")
-    assert refused.returncode != 0
-    assert "error: --extra checkpoint.enabled=False: a campaign's runs stop at each milestone" in refused.stderr
-    assert "Leave checkpoint.enabled out of --extra" in refused.stderr
-    assert not (tmp_path / "outputs").exists() and not (tmp_path / "results").exists()  # nothing trained or written
-
-
-def test_an_experiment_reusing_runs_of_another_budget_is_refused_before_training(tmp_path):
-    reused = tmp_path / "results" / "predator_prey"
-    reused.mkdir(parents=True)
-    (reused / "experiment.json").write_text(json.dumps({"frames_per_run": 4_000_000, "milestone_frames": 500_000}))
-    refused = _reproduce_refusal(tmp_path, "exploration", "--frames", "480000")
-    assert refused.returncode != 0
-    assert "exploration reuses predator_prey's runs, which have 4000000 frames per run, not 480000" in refused.stderr
-    assert not (tmp_path / "outputs").exists()  # nothing trained
-
-
-def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_path):
-    from torchrl_pmic.experiments.campaign import plan_runs
-    from torchrl_pmic.experiments.paper import EXPERIMENTS
-
-    run = plan_runs(EXPERIMENTS["predator_prey"][1], "0,1")[1]
-    experiment = tmp_path / "results" / "predator_prey"
-    (experiment / "runs" / "001" / ".hydra").mkdir(parents=True)
-    (experiment / "experiment.json").write_text(
-        json.dumps({"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0,1", "extra": []})
-    )
-    (experiment / "runs" / "001" / "summary.json").write_text(json.dumps({"frames": 4000}))
-    overrides = experiment / "runs" / "001" / ".hydra" / "overrides.yaml"
-
-    def status_of_run_1():
-        out = _reproduce_refusal(tmp_path, "predator_prey", "--status")
-        assert out.returncode == 0, out.stderr[-2000:]
-        return next(line for line in out.stdout.splitlines() if line.strip().startswith("1 "))
-
-    # data of another run of the plan (another seed) at runs/001: not this run's
-    other = [item.replace("seed=", "seed=1") if item.startswith("seed=") else item for item in run.overrides]
-    overrides.write_text("".join(f"- {item}\n" for item in ["env=predator_prey", *other]))
-    assert "      0 / 4000" in status_of_run_1()
-    overrides.write_text("".join(f"- {item}\n" for item in ["env=predator_prey", *run.overrides]))
-    assert "   4000 / 4000" in status_of_run_1()
-
-
-def test_runs_launched_one_at_a_time_are_budgeted_at_the_speed_of_a_run_alone(tmp_path):
-    from torchrl_pmic.experiments.campaign import plan_runs
-    from torchrl_pmic.experiments.paper import EXPERIMENTS
-
-    ahead, behind = plan_runs(EXPERIMENTS["predator_prey"][1], "0")  # behind unevenly: one at 800 frames, one at 0
-    outputs = tmp_path / "outputs" / "predator_prey" / ahead.group
-    _fake_run(outputs / ahead.name, 800)
-    experiment = tmp_path / "results" / "predator_prey"
-    experiment.mkdir(parents=True)
-    meta = {"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0", "extra": [], "groups": [ahead.group]}
-    # the group's sweep (its runs side by side) measured fast, a run of it alone slow: 800 frames take 800 s
-    meta |= {"seconds_per_frame": {ahead.group: 1e-6}, "seconds_per_frame_alone": {ahead.group: 1.0}}
-    (experiment / "experiment.json").write_text(json.dumps(meta))
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--minutes", "0.1")
-    assert refused.returncode != 0
-    assert f"error: --minutes 0.1: a segment of {behind.key} alone (800 frames) takes about 13 min" in refused.stderr
-    assert not (outputs / behind.name).exists()  # nothing launched
 
 
 def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_path):

@@ -1,4 +1,5 @@
-"""The package's shape: the plugin stands alone, the runner wing is separate, no import cycles."""
+"""The repository's shape: the plugin stands alone, the runner wing is separate, the reproduction side
+(``benchmarks/``) stays out of the package, no import cycles."""
 
 import ast
 import subprocess
@@ -8,6 +9,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "torchrl_pmic"
 WING = "torchrl_pmic.experiments"
+#: the reproduction side's shared modules, imported by its scripts as ``reproduction``
+SHARED = ROOT / "benchmarks" / "reproduction"
 #: what only the runner wing (and the env factories, lazily) may load
 OPTIONAL = (
     "hydra",
@@ -72,14 +75,26 @@ def test_nothing_outside_the_wing_imports_it_or_what_only_it_may_use():
             assert not heavy, f"{name} imports {sorted(heavy)}"
 
 
-def test_no_module_a_run_executes_imports_one_the_commit_check_leaves_out():
+def scripts() -> set[str]:
+    """The reproduction side's scripts, by the name a script would import another by."""
+    return {path.stem for path in (ROOT / "benchmarks").glob("*.py")}
+
+
+def test_nothing_installed_or_run_imports_the_reproduction_side():
+    reproduction_side = {"reproduction", *scripts()}
+    for path in [*PACKAGE.rglob("*.py"), *(ROOT / "examples").glob("*.py")]:
+        used = {m.split(".")[0] for m in imports(path)}
+        assert not used & reproduction_side, f"{path.relative_to(ROOT)} imports {sorted(used & reproduction_side)}"
+    # the install's packages are torchrl_pmic's alone: an environment without benchmarks/ on its path has none
+    code = "import importlib.util; print(importlib.util.find_spec('reproduction'))"
+    found = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert found.stdout.strip() == "None"
+
+
+def test_the_commit_check_leaves_out_only_paths_no_longer_in_the_package():
     from torchrl_pmic.experiments.provenance import NOT_RUN
 
-    left_out = {module_name(ROOT / path) for path in NOT_RUN}
-    assert left_out <= set(package_modules())
-    run_code = [path for name, path in package_modules().items() if name not in left_out]
-    for path in [*run_code, *(ROOT / "examples").glob("*.py")]:
-        assert not imports(path) & left_out, f"{path.relative_to(ROOT)} imports {sorted(imports(path) & left_out)}"
+    assert NOT_RUN and not [path for path in NOT_RUN if (ROOT / path).exists()]
 
 
 def test_the_package_has_no_import_cycle():
@@ -104,11 +119,11 @@ def test_the_package_has_no_import_cycle():
         visit(name)
 
 
-def test_benchmarks_and_tests_import_the_package_not_each_other_by_path():
-    benchmarks = {path.stem for path in (ROOT / "benchmarks").glob("*.py")}
+def test_scripts_and_tests_import_packages_never_a_file_by_path():
     modules = package_modules()
     for path in [
         *(ROOT / "benchmarks").glob("*.py"),
+        *SHARED.rglob("*.py"),
         *(ROOT / "tests").glob("*.py"),
         *(ROOT / "examples").glob("*.py"),
     ]:
@@ -121,5 +136,21 @@ def test_benchmarks_and_tests_import_the_package_not_each_other_by_path():
         private = {m for m in ours if any(part.startswith("_") for part in m.split(".")[1:])}
         assert not private, f"{path.name} imports private names {sorted(private)}"
         assert all(m in modules or m.rsplit(".", 1)[0] in modules for m in ours), f"{path.name}: {sorted(ours)}"
-        if path.parent.name == "benchmarks":
-            assert not {m.split(".")[0] for m in used} & benchmarks, f"{path.name} imports another benchmark script"
+
+
+def shared_modules() -> dict[str, Path]:
+    """The shared package's modules by the names the scripts import them by (``reproduction.campaign``)."""
+    names = {}
+    for path in SHARED.rglob("*.py"):
+        parts = path.relative_to(SHARED.parent).with_suffix("").parts
+        names[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return names
+
+
+def test_scripts_share_the_reproduction_module_and_never_import_each_other():
+    shared = shared_modules()
+    for path in [*(ROOT / "benchmarks").glob("*.py"), *shared.values()]:
+        used = imports(path)
+        assert not {m.split(".")[0] for m in used} & scripts(), f"{path.name} imports a benchmark script"
+        mine = {m for m in used if m.split(".")[0] == "reproduction"}
+        assert all(m in shared or m.rsplit(".", 1)[0] in shared for m in mine), f"{path.name}: {sorted(mine)}"

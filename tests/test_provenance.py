@@ -1,10 +1,11 @@
-"""The code a run is made with: its commit, uncommitted changes, untracked files, shallow clones."""
+"""The code a run is made with: its repository, its commit, uncommitted changes, untracked files, shallow clones."""
 
 import subprocess
+import sys
 
 import pytest
 
-from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
+from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit, find_repository
 
 commit_of = code_commit.__wrapped__  # not cached: each test changes its repository between calls
 
@@ -81,6 +82,29 @@ def test_modules_no_run_executes_leave_the_code_as_it_was(repo):
     (repo / "torchrl_pmic" / "core.py").write_text("x = 2\n")
     changed = commit(repo, "code")
     assert commit_of(repo) == changed != clean
+
+
+def test_the_reproduction_modules_moving_out_of_the_package_leaves_the_code_as_it_was(repo):
+    clean = commit_of(repo)
+    (repo / "benchmarks" / "reproduction").mkdir(parents=True)
+    git(repo, "mv", "torchrl_pmic/experiments/aggregate.py", "benchmarks/reproduction/aggregate.py")
+    moved = commit(repo, "aggregate.py to the reproduction side")
+    assert commit_of(repo) == clean != moved
+    assert check_resume_commit(clean, commit_of(repo), force=False, where="c/", root=repo) is None
+
+
+def test_the_repository_is_the_running_script_s_else_the_current_directory_s(repo, tmp_path, monkeypatch):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (repo / "torchrl_pmic" / "run.py").write_text("")
+    monkeypatch.chdir(elsewhere)
+    monkeypatch.setattr(sys, "argv", [str(repo / "torchrl_pmic" / "run.py")])
+    assert find_repository() == repo.resolve()
+    assert commit_of().startswith(commit_of(repo).split("+")[0])
+    monkeypatch.setattr(sys, "argv", ["-c"])  # python -c, or a launcher's job: no script of ours
+    assert find_repository() is None and commit_of() == "unknown"
+    monkeypatch.chdir(repo / "torchrl_pmic")
+    assert find_repository() == find_repository(repo / "torchrl_pmic" / "experiments") == repo.resolve()
 
 
 def test_a_shallow_clone_compares_code_and_says_when_its_history_is_too_short(repo, tmp_path):

@@ -1,4 +1,4 @@
-"""The experiment runner: what the examples and benchmarks run PMIC with (Hydra, logs, checkpoints).
+"""The experiment runner: what the examples run PMIC with (Hydra, logs, checkpoints).
 
 The plugin (``torchrl_pmic``: buffers, estimators, losses, transform) needs none of this;
 this wing is how this repository trains with it. One module per role:
@@ -13,9 +13,11 @@ this wing is how this repository trains with it. One module per role:
   :mod:`~torchrl_pmic.experiments.evaluation`, :mod:`~torchrl_pmic.experiments.logging`,
   :mod:`~torchrl_pmic.experiments.exploration`, :mod:`~torchrl_pmic.experiments.networks`: Run's tools
   and the algorithms' shared pieces;
-- :mod:`~torchrl_pmic.experiments.paper`: the paper's experiments, as ``benchmarks/reproduce.py`` runs them.
-- :mod:`~torchrl_pmic.experiments.campaign`: an experiment's runs over several invocations (milestones,
-  compact resume state), :mod:`~torchrl_pmic.experiments.provenance`: the commit a run is made with.
+- :mod:`~torchrl_pmic.experiments.memory`: the allocator option the examples use;
+- :mod:`~torchrl_pmic.experiments.provenance`: the commit a run is made with, checked on resume.
+
+The paper's experiments, campaigns, aggregation, statistics and timing are the reproduction side's, in a
+checkout's ``benchmarks/reproduction/``: no run needs them, and the installed package does not hold them.
 
 Nothing is imported here: ``import torchrl_pmic.experiments.maddpg`` loads what MADDPG needs only.
 """

@@ -9,9 +9,9 @@ import pytest
 
 pytest.importorskip("scipy")
 
-from torchrl_pmic.experiments.statistics import compare, holm  # noqa: E402
+from reproduction.statistics import compare, holm  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 PMIC = [10.0, 6.0, 12.5, 8.0]
 MADDPG = [1.0, 4.0, 2.5, 5.0]
 

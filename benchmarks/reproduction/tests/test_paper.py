@@ -1,6 +1,6 @@
-"""The paper's experiments (``torchrl_pmic.experiments.paper``): what a reused comparison may mix."""
+"""The paper's experiments (``reproduction.paper``): what a reused comparison may mix."""
 
-from torchrl_pmic.experiments.paper import EXPERIMENTS, REUSE
+from reproduction.paper import EXPERIMENTS, REUSE
 
 
 def _env(experiment: str) -> str:

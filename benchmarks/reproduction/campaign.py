@@ -95,7 +95,7 @@ def plan_runs(groups: dict[str, list[str]], seeds: str, first_index: int = 0) ->
 
     Args:
         groups (dict): ``{group: overrides}``, the experiment's groups in order
-            (:data:`~torchrl_pmic.experiments.paper.EXPERIMENTS`); ``"key=a,b"`` sweeps.
+            (:data:`~reproduction.paper.EXPERIMENTS`); ``"key=a,b"`` sweeps.
         seeds (str): comma-separated seeds.
         first_index (int): the index of the first run (the runs planned before, when seeds are
             added to a campaign: :func:`plan_seed_sets`).

@@ -12,7 +12,7 @@ otherwise (docs/reproducing.md); ``--frames`` sets another.
 
 from __future__ import annotations
 
-__all__ = ["EXAMPLE", "EXPERIMENTS", "REUSE", "example_of"]
+__all__ = ["EXAMPLE", "EXPERIMENTS", "METHODS", "REUSE", "example_of", "method_name"]
 
 #: experiment -> (fixed overrides, {group: overrides swept or set}, default frames, title)
 EXPERIMENTS = {
@@ -105,3 +105,30 @@ def example_of(experiment: str) -> str:
         ('maddpg_pmic', 'qmix_pmic')
     """
     return EXAMPLE.get(experiment, "maddpg_pmic")
+
+
+#: the methods by the names the paper and the results page give them, from a configuration's overrides
+#: (as the aggregate groups runs: the overrides that set them apart, ``" "``-joined)
+METHODS = {
+    "pmic.enabled=False": "MADDPG",
+    "pmic.enabled=True": "PMIC-MADDPG",
+    "pmic.beta=0": "maximise-only (beta=0)",
+    "pmic.alpha=0": "minimise-only (alpha=0)",
+    "pmic.dual_buffer=False": "w/o Du-PCB",
+    "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=False": (
+        "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"
+    ),
+}
+
+
+def method_name(configuration: str) -> str:
+    """The method a configuration's overrides make (:data:`METHODS`), else the overrides themselves.
+
+    Args:
+        configuration (str): a configuration as the aggregate names it (its distinguishing overrides).
+
+    Examples:
+        >>> method_name("pmic.enabled=True"), method_name("pmic.beta=0.01")
+        ('PMIC-MADDPG', 'pmic.beta=0.01')
+    """
+    return METHODS.get(configuration, configuration)

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _aggregate():
-    from torchrl_pmic.experiments import aggregate
+    from reproduction import aggregate
 
     return aggregate
 

@@ -7,8 +7,6 @@ and percentile-bootstrap interval, and the Mann-Whitney U test as a secondary me
 the Mann-Whitney test come from SciPy (the ``sweeps`` extra, with the aggregation); the
 permutation test is exact, by enumerating every split of the pooled values (in halves, so
 that 15 seeds per arm, about 1.6e8 splits, take well under a second).
-
-No run imports this module (``NOT_RUN`` in :mod:`torchrl_pmic.experiments.provenance`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The pre-registered tests (torchrl_pmic.experiments.statistics) against SciPy and brute force on known inputs."""
+"""The pre-registered tests (reproduction.statistics) against SciPy and brute force on known inputs."""
 
 import itertools
 import math
@@ -8,7 +8,7 @@ import pytest
 
 stats = pytest.importorskip("scipy.stats")
 
-from torchrl_pmic.experiments.statistics import (  # noqa: E402
+from reproduction.statistics import (  # noqa: E402
     bootstrap_interval,
     compare,
     exact_permutation_test,

@@ -20,6 +20,11 @@ Writes into ``--out`` (default: the sweep folder):
   other ``final_eval_*`` entry of the summaries (e.g. Wildlife Rescue's joint-behaviour
   fractions) its mean over seeds with a 95 % bootstrap interval;
 - ``final.md``: the same table in Markdown, also printed.
+
+The curves' legend names each configuration by its method where it has one
+(:func:`reproduction.paper.method_name`: ``pmic.enabled=True`` is PMIC-MADDPG). ``--replot`` draws an
+aggregate's ``curves.png`` again from its ``curves.csv`` alone (``python benchmarks/aggregate.py --replot
+benchmarks/results/exploration``).
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from reproduction.paper import method_name
 
 BOOTSTRAP_SAMPLES = 2000
 IGNORED_OVERRIDES = ("seed=", "hydra/launcher=", "hydra.", "progress=", "logger=")
@@ -195,7 +202,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     for config in dict.fromkeys(row["configuration"] for row in rows):
         mine = [row for row in rows if row["configuration"] == config]
         frames = [row["frames"] for row in mine]
-        ax.plot(frames, [row["mean"] for row in mine], label=f"{config} (n={mine[0]['seeds']})")
+        ax.plot(frames, [row["mean"] for row in mine], label=f"{method_name(config)} (n={mine[0]['seeds']})")
         ax.fill_between(frames, [row["ci_low"] for row in mine], [row["ci_high"] for row in mine], alpha=0.25)
     ax.set_xlabel("frames")
     ax.set_ylabel("evaluation return")
@@ -207,13 +214,44 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def replot(folder: Path, title: str | None = None) -> Path:
+    """Draws an aggregate's ``curves.png`` again from its ``curves.csv``, nothing else rewritten.
+
+    Args:
+        folder (Path): an aggregate's folder (``benchmarks/results/<experiment>/``).
+        title (str, optional): the plot's title. Defaults to the ``title`` of the folder's
+            ``experiment.json``, else the folder's name.
+
+    Returns:
+        The picture's path.
+    """
+    meta = folder / "experiment.json"
+    title = title or (json.loads(meta.read_text()).get("title") if meta.exists() else None) or folder.name
+    with (folder / "curves.csv").open() as handle:
+        rows = [
+            {**row, **{key: float(row[key]) for key in ("frames", "mean", "ci_low", "ci_high")}}
+            for row in csv.DictReader(handle)
+        ]
+    plot(rows, folder / "curves.png", title)
+    return folder / "curves.png"
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweeps", type=Path, nargs="+", help="multirun folders (one sub-folder per run)")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: the sweep folder)")
     parser.add_argument("--title", default=None, help="the plot's title (default: the sweep folder's name)")
     parser.add_argument("--seed", type=int, default=0, help="the bootstrap's seed")
+    parser.add_argument(
+        "--replot",
+        action="store_true",
+        help="the folders given are aggregates: draw their curves.png again from their curves.csv",
+    )
     args = parser.parse_args(argv)
+    if args.replot:
+        for folder in args.sweeps:
+            print(f"wrote {replot(folder, args.title)}")
+        return []
     out = args.out or args.sweeps[0]
     out.mkdir(parents=True, exist_ok=True)
     runs = collect(*args.sweeps)

@@ -1,0 +1,230 @@
+"""What the results page reads from ``benchmarks/results/``: the runs' logs, configs and summaries, the
+experiments' ``experiment.json`` and aggregates, reduced to the values the page shows.
+
+Every function takes the results folder (or a folder in it) explicitly, so that a page can be written from
+any copy of the results (``benchmarks/write_results.py --results``). The statistics over these values are
+:mod:`reproduction.results_statistics`'s, the page's words :mod:`reproduction.results_page`'s.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from reproduction.aggregate import collect
+from reproduction.paper import REUSE
+
+__all__ = [
+    "Arm",
+    "arm_runs",
+    "curve",
+    "current_defaults",
+    "entry_commit",
+    "first_config",
+    "last_value",
+    "mean_random_return",
+    "nearest",
+    "random_mean",
+    "read_csv",
+    "run_config",
+    "run_overrides",
+    "same_commit",
+    "shaping_rows",
+    "warmup_of",
+    "window_mean",
+]
+
+
+def read_csv(path: Path) -> list[dict]:
+    """A CSV file's rows, as dicts by its header."""
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def curve(path: Path) -> list[tuple[int, float]]:
+    """A logged scalar's ``frames,value`` rows."""
+    return [(int(row[0]), float(row[1])) for row in csv.reader(path.open()) if row]
+
+
+def run_overrides(run_dir: Path) -> dict[str, str]:
+    """A run's Hydra overrides (``.hydra/overrides.yaml``), as ``{key: value}``."""
+    lines = (run_dir / ".hydra" / "overrides.yaml").read_text().splitlines()
+    return dict(line.strip()[2:].split("=", 1) for line in lines if line.strip().startswith("- ") and "=" in line)
+
+
+def run_config(run_dir: Path):
+    """A run's composed config (``.hydra/config.yaml``); ``None`` without one."""
+    from omegaconf import OmegaConf
+
+    path = run_dir / ".hydra" / "config.yaml"
+    return OmegaConf.load(path) if path.exists() else None
+
+
+def first_config(folder: Path):
+    """The config of an experiment's first kept run (``None`` without one)."""
+    return next((c for c in map(run_config, sorted((folder / "runs").glob("*"))) if c is not None), None)
+
+
+def window_mean(path: Path, fraction: float = 0.2) -> float | None:
+    """Mean of a logged scalar (``frames,value`` rows) over the last ``fraction`` of its frames."""
+    if not path.exists():
+        return None
+    rows = [(float(frames), float(value)) for frames, value in csv.reader(path.open())]
+    if not rows:
+        return None
+    start = (1 - fraction) * rows[-1][0]
+    values = [value for frames, value in rows if frames >= start]
+    return sum(values) / len(values)
+
+
+def last_value(path: Path) -> float | None:
+    """The last value of a ``frames,value`` CSV; ``None`` where it is missing or empty."""
+    rows = [row for row in csv.reader(path.open()) if row] if path.exists() else []
+    return float(rows[-1][1]) if rows else None
+
+
+def nearest(path: Path, frames: int, tolerance: int) -> float | None:
+    """The logged value nearest to ``frames`` (within ``tolerance``) of a ``frames,value`` CSV."""
+    if not path.exists():
+        return None
+    rows = [(abs(float(f) - frames), float(v)) for f, v in csv.reader(path.open())]
+    near = [row for row in rows if row[0] <= tolerance]
+    return min(near)[1] if near else None
+
+
+def mean_random_return(summaries: list[dict]) -> float | None:
+    """The mean of the summaries' ``random_return`` where they have one; ``None`` where none has."""
+    values = [summary["random_return"] for summary in summaries if summary.get("random_return") is not None]
+    return sum(values) / len(values) if values else None
+
+
+def random_mean(folder: Path) -> float | None:
+    """The random policy's mean return over an experiment's runs (each run measures its own)."""
+    return mean_random_return([json.loads(path.read_text()) for path in sorted(folder.glob("runs/*/summary.json"))])
+
+
+def same_commit(results: Path, name: str, other: str) -> bool:
+    """Whether two experiments' runs were made at the same commit (their ``experiment.json``)."""
+    commits = [
+        json.loads(path.read_text()).get("commit") if path.exists() else None
+        for path in (results / name / "experiment.json", results / other / "experiment.json")
+    ]
+    return commits[0] == commits[1]
+
+
+def current_defaults(results: Path, name: str) -> bool:
+    """Whether an experiment's runs were made with the estimator-scale options (CLUB's log-variance
+    range, MINE's embedding activation, the exploration noise) in their config."""
+    from omegaconf import OmegaConf
+
+    config = first_config(results / name)
+    return config is not None and OmegaConf.select(config, "pmic.club.log_var_bound", default=None) is not None
+
+
+def warmup_of(config) -> int:
+    """The D+ warm-up of a run's config, under today's name or the former ``pmic.warmup``."""
+    return config.pmic.get("warmup_transitions", config.pmic.get("warmup"))
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One side of a pre-registered comparison: the runs of ``folder`` whose overrides hold ``overrides``
+    (and, with ``seeds``, whose seed is one of them)."""
+
+    name: str
+    folder: str
+    overrides: tuple[str, ...]
+    seeds: tuple[int, ...] | None = None
+
+
+def arm_runs(results: Path, arm: Arm) -> tuple[dict[int, dict], int]:
+    """``({seed: {"final", "late"}}, runs planned)`` of an arm's finished runs: the final evaluation return
+    and the mean of the evaluations in the last fifth of the frames (S2)."""
+    folder = results / arm.folder
+    meta_file = folder / "experiment.json"
+    if not meta_file.exists():
+        return {}, 0
+    meta = json.loads(meta_file.read_text())
+    if "frames_done" not in meta:  # not a campaign: no plan to finish
+        return {}, 0
+    wanted = dict(item.split("=", 1) for item in arm.overrides)
+
+    def ours(overrides: dict[str, str]) -> bool:
+        seed_ok = arm.seeds is None or int(overrides.get("seed", -1)) in arm.seeds
+        return seed_ok and all(overrides.get(key, "").lower() == value.lower() for key, value in wanted.items())
+
+    planned = sum(
+        ours(dict(item.split("=", 1) for item in key.rsplit("/", 1)[-1].split(",") if "=" in item))
+        for key in meta.get("frames_done", {})
+    )
+    runs = {}
+    for summary_file in sorted(folder.glob("runs/*/summary.json")):
+        overrides, summary = run_overrides(summary_file.parent), json.loads(summary_file.read_text())
+        if not ours(overrides) or summary.get("frames", 0) < meta["frames_per_run"]:
+            continue
+        curves = list(summary_file.parent.glob("logs/*/scalars/eval/return.csv"))
+        late = [value for step, value in curve(curves[0]) if step > 0.8 * meta["frames_per_run"]] if curves else []
+        runs[int(overrides["seed"])] = {
+            "final": float(summary["final_eval_return"]),
+            "late": float(np.mean(late)) if late else None,
+        }
+    return runs, planned
+
+
+def shaping_rows(results: Path, name: str) -> list[tuple]:
+    """``(configuration, seeds, bonus per episode, training return, CLUB log-variance, MINE on D+,
+    CLUB on D-)`` per PMIC configuration, over the last fifth of training, mean over seeds: the
+    bonus's mean per step (on the sampled batches) times the episode length, the training return
+    per episode, and the estimators' logs (``None`` where a run did not log them). Runs of a reused
+    experiment count only when made at the same commit."""
+    reused = [other for other in REUSE.get(name, []) if same_commit(results, name, other)]
+    folders = [results / name / "runs"] + [results / other / "runs" for other in reused]
+    if not all(folder.exists() for folder in folders):
+        return []
+    rows = []
+    for configuration, runs in collect(*folders).items():
+        values: dict[str, list[float]] = {key: [] for key in ("bonus", "return", "club_log_var", "mi_mine", "mi_club")}
+        for run in runs:
+            scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
+            config = run_config(run["dir"])
+            if scalars is None or config is None or not config.pmic.enabled:
+                continue
+            per_step, ret = window_mean(scalars / "pmic_bonus.csv"), window_mean(scalars / "return.csv")
+            if per_step is None or ret is None:
+                continue
+            values["bonus"].append(per_step * config.env.max_steps)
+            values["return"].append(ret)
+            for key in ("club_log_var", "mi_mine", "mi_club"):
+                value = window_mean(scalars / f"{key}.csv")
+                if value is not None:
+                    values[key].append(value)
+        if values["bonus"]:
+            means = {key: sum(v) / len(v) if v else None for key, v in values.items()}
+            rows.append(
+                (
+                    configuration,
+                    len(values["bonus"]),
+                    means["bonus"],
+                    means["return"],
+                    means["club_log_var"],
+                    means["mi_mine"],
+                    means["mi_club"],
+                )
+            )
+    return rows
+
+
+def entry_commit(root: Path) -> str:
+    """The commit that added docs/preregistration.md's entries (from git; "not recorded" without history)."""
+    result = subprocess.run(
+        ["git", "-C", str(root), "log", "--diff-filter=A", "--format=%h %ad", "--date=short", "--",
+         "docs/preregistration.md"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    lines = result.stdout.split("\n") if result.returncode == 0 else []
+    return next((line for line in reversed(lines) if line.strip()), "not recorded")

@@ -1,0 +1,159 @@
+"""The results page's statistics: which intervals overlap, the mean of the last fifth's evaluations with
+its bootstrap interval, and the pre-registered comparisons' verdicts.
+
+The tests themselves (Welch, the exact permutation test, Holm's correction) are :mod:`reproduction.statistics`';
+this module applies them to what :mod:`reproduction.results_data` reads, as docs/preregistration.md fixed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from reproduction.aggregate import bootstrap_mean_interval, collect
+from reproduction.results_data import Arm
+from reproduction.statistics import Comparison, compare, holm
+
+__all__ = [
+    "PREREGISTERED",
+    "Entry",
+    "LateMeans",
+    "finished_comparisons",
+    "holm_adjusted_welch",
+    "intervals_apart",
+    "late_fifth_means",
+    "overlap",
+    "said",
+]
+
+
+def overlap(ra: dict, rb: dict) -> bool:
+    """Whether two rows' 95 % intervals of the final mean overlap."""
+    return float(ra["final_mean_ci_low"]) <= float(rb["final_mean_ci_high"]) and float(
+        rb["final_mean_ci_low"]
+    ) <= float(ra["final_mean_ci_high"])
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A comparison of docs/preregistration.md: its heading there, the arms, and whether it is primary."""
+
+    key: str
+    title: str
+    a: Arm
+    b: Arm
+    primary: bool
+    #: the seeds on which no measure was chosen (secondary S1), where some were reused
+    fresh_seeds: tuple[int, ...] | None = None
+
+
+#: docs/preregistration.md's comparisons, in its order
+PREREGISTERED = [
+    Entry(
+        "P1",
+        "PMIC-MADDPG against MADDPG on Predator-Prey 3",
+        Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",)),
+        Arm("MADDPG", "predator_prey", ("pmic.enabled=False",)),
+        primary=True,
+        fresh_seeds=tuple(range(5, 15)),
+    ),
+    Entry(
+        "P2",
+        "PMIC-MADDPG against MADDPG on Predator-Prey 12",
+        Arm("PMIC-MADDPG", "predator_prey_12", ("pmic.enabled=True",)),
+        Arm("MADDPG", "predator_prey_12", ("pmic.enabled=False",)),
+        primary=True,
+    ),
+    Entry(
+        "P3",
+        "PMIC-QMIX against QMIX on Predator-Prey 3 with discrete moves",
+        Arm("PMIC-QMIX", "qmix_predator_prey", ("pmic.enabled=True",)),
+        Arm("QMIX", "qmix_predator_prey", ("pmic.enabled=False",)),
+        primary=True,
+    ),
+    *(
+        Entry(
+            f"A{i}",
+            f"{name} against the full method on Predator-Prey 3",
+            Arm(name, "ablations", (override,)),
+            Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",), seeds=tuple(range(5))),
+            primary=False,
+        )
+        for i, (name, override) in enumerate(
+            (
+                ("maximise-only", "pmic.beta=0"),
+                ("minimise-only", "pmic.alpha=0"),
+                ("w/o Du-PCB", "pmic.dual_buffer=False"),
+            ),
+            start=1,
+        )
+    ),
+]
+
+
+@dataclass(frozen=True)
+class LateMeans:
+    """One configuration's runs on the late-evaluation measure: how many, the evaluations each run had in
+    the last fifth (the distinct counts), the mean over runs of each run's mean, and its 95 % interval."""
+
+    runs: int
+    counts: list[int]
+    mean: float
+    low: float
+    high: float
+
+
+def late_fifth_means(folder: Path, frames_per_run: int) -> dict[str, LateMeans]:
+    """Per configuration of ``folder/runs``: each run's mean over its evaluations from 80 % of
+    ``frames_per_run`` on, then the mean over seeds with a 95 % percentile-bootstrap interval (seed 0,
+    the configurations in their order); ``{}`` where a run has no evaluation there."""
+    start = 0.8 * frames_per_run
+    rng = np.random.default_rng(0)
+    means = {}
+    for configuration, members in collect(folder / "runs").items():
+        late = [run["returns"][run["frames"] >= start] for run in members]
+        if any(len(values) == 0 for values in late):
+            return {}
+        per_run = np.array([values.mean() for values in late])
+        low, high = bootstrap_mean_interval(per_run, rng)
+        counts = sorted({len(values) for values in late})
+        means[configuration] = LateMeans(len(members), counts, float(per_run.mean()), low, high)
+    return means
+
+
+def intervals_apart(a: LateMeans, b: LateMeans) -> bool:
+    """Whether two configurations' intervals on the late-evaluation measure do not overlap."""
+    return a.low > b.high or b.low > a.high
+
+
+def finished_comparisons(read: dict[str, tuple[tuple[dict, int], tuple[dict, int]]]) -> dict[str, tuple[dict, dict]]:
+    """Of ``{key: ((runs of a, planned), (runs of b, planned))}``, the comparisons whose every planned run has
+    finished, as ``{key: (runs of a, runs of b)}``: only those get a verdict."""
+    return {
+        key: (a, b)
+        for key, ((a, planned_a), (b, planned_b)) in read.items()
+        if planned_a and planned_b and len(a) == planned_a and len(b) == planned_b
+    }
+
+
+def holm_adjusted_welch(finished: dict[str, tuple[dict, dict]]) -> dict[str, float]:
+    """The primary comparisons' Welch p-values, Holm-corrected together; an unfinished one enters at p = 1."""
+    primary = [entry for entry in PREREGISTERED if entry.primary]
+    welch = {
+        entry.key: compare([v["final"] for v in finished[entry.key][0].values()],
+                           [v["final"] for v in finished[entry.key][1].values()]).p_welch
+        if entry.key in finished else 1.0
+        for entry in primary
+    }  # fmt: skip
+    return dict(zip(welch, holm(list(welch.values()))))
+
+
+def said(result: Comparison, p_used: float) -> str:
+    """The verdict in words: PMIC better or worse at 0.05 on ``p_used``, or no difference shown."""
+    significant = p_used < 0.05
+    return (
+        "PMIC better" if significant and result.difference.estimate > 0
+        else "PMIC worse" if significant else "no difference shown at 0.05"
+    )  # fmt: skip
