@@ -1135,7 +1135,7 @@ class ResultsPage:
             *filter(None, [self.shaping_summary(shaping)]),
             "- **Wildlife Rescue** is our own reading of a scenario the paper only sketches (rules in "
             "`torchrl_pmic/envs/wildlife_rescue.py`), with three measured departures from the paper's "
-            "settings (`conf/env/wildlife_rescue.yaml`, `conf/actor_critic/wildlife_rescue.yaml`).",
+            "settings (`conf/tuned/wildlife_rescue.yaml`, `conf/tuned/maddpg/wildlife_rescue.yaml`).",
             "- **Reward scales** differ where noted under each experiment.",
             "- **The time table** is measured on this machine, the paper's on its own; compare the ratios.",
             "",

@@ -11,8 +11,8 @@ __all__ = ["anneal_noise"]
 def anneal_noise(module, frames: int) -> None:
     """``module.step(frames)`` of an ``AdditiveGaussianModule`` or ``EGreedyModule``, in one tensor operation.
 
-    TorchRL's ``step`` loops in Python once per frame (about 12 us each: 60 ms per
-    5000-frame batch); the linear schedule it walks is computed here directly.
+    TorchRL's ``step`` loops in Python once per frame; the linear schedule it walks is
+    computed here directly, in one operation per batch.
     """
     name = "sigma" if hasattr(module, "sigma_init") else "eps"
     start, end, value = (getattr(module, f"{name}{suffix}") for suffix in ("_init", "_end", ""))

@@ -6,9 +6,8 @@ upwards as blocks are freed) with a fresh ``mmap`` and returns it to the kernel 
 training step at batch 1024 allocates and frees dozens of such blocks (MINE's
 ``[1024, 1024]`` critic matrix alone is 4 MiB), and each new one is page-faulted and zeroed
 by the kernel again. Raising both thresholds keeps the freed blocks in the heap for the next
-step: the arithmetic is untouched, only where the memory comes from changes. On this
-project's 2-core machine it took about 5 ms off the 18 ms that PMIC's estimator step and
-bonus took per update at batch 1024 (docs/costs.md).
+step: the arithmetic is untouched, only where the memory comes from changes. What it saves
+per update: docs/costs.md (``python benchmarks/overhead.py --env predator_prey --malloc-defaults``).
 """
 
 from __future__ import annotations

@@ -581,7 +581,7 @@ def _continue_logs(folder: Path, run_dir: Path) -> None:
     """Copies the CSV logs that go with the compact checkpoint ``folder`` into ``run_dir/logs``.
 
     Those are the compact resume state's own ``logs/``
-    (:func:`~torchrl_pmic.experiments.campaign.export_compact`), else those of the run
+    (``export_compact`` in the checkout's ``benchmarks/reproduction/campaign.py``), else those of the run
     directory the checkpoint folder sits in (``<run>/checkpoints/frames_*``); nothing where
     they already are ``run_dir``'s. Each file replaces the one of the same name in
     ``run_dir``, so that no row is logged twice; the rows after the checkpoint's frames are
