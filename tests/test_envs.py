@@ -9,7 +9,7 @@ import pytest
 import torch
 from torchrl.envs import check_env_specs
 
-from torchrl_pmic.envs import ENVS, env_factory, episode_metrics, make_env, make_vmas_env
+from torchrl_pmic.envs import ENVS, EPISODE_METRICS, env_factory, episode_metrics, make_env, make_vmas_env
 
 pytest.importorskip("vmas")
 
@@ -84,9 +84,17 @@ def test_a_factory_of_the_users_own_is_named_by_module_and_function():
     assert "test_envs:user_task" not in ENVS  # nothing in the package changed
 
 
-def test_a_registered_factory_named_by_its_module_keeps_its_metrics():
-    assert env_factory("torchrl_pmic.envs:wildlife_rescue") is ENVS["wildlife_rescue"]
-    assert episode_metrics("torchrl_pmic.envs:wildlife_rescue") is episode_metrics("wildlife_rescue") is not None
+def test_a_registered_factory_named_by_its_module_keeps_its_metrics(monkeypatch):
+    # a factory of the test module's own, registered with metrics (the package's own names can be
+    # shadowed by its submodules of the same name, e.g. torchrl_pmic.envs.wildlife_rescue, once imported)
+    monkeypatch.setitem(ENVS, "registered_user_task", user_task)
+    monkeypatch.setitem(EPISODE_METRICS, "registered_user_task", user_task_metrics)
+    assert env_factory("test_envs:user_task") is ENVS["registered_user_task"]
+    assert episode_metrics("test_envs:user_task") is episode_metrics("registered_user_task") is user_task_metrics
+
+
+def user_task_metrics(rollout):
+    return {"steps": float(rollout.numel())}
 
 
 @pytest.mark.parametrize(
