@@ -132,6 +132,8 @@ def start(tmp_path: Path, run_dir: Path, *overrides: str) -> subprocess.Popen:
         text=True,
         env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"},
         cwd=tmp_path,
+        # a shell's background job (`pytest ... &`) ignores SIGINT, and the child would inherit that
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
 
 
