@@ -38,7 +38,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
       (used once ``min_window_episodes`` episodes have finished in all, whatever
       ``window`` is). When D+ is full, the
       lowest-return episodes are evicted (:class:`~torchrl_pmic.writers.TopReturnWriter`),
-      so its minimum return never falls.
+      so its minimum return never falls. With ``positive_ties="replace_oldest"``
+      an episode whose return *equals* the threshold goes there too (see below).
     - :attr:`negative` (D-): every other finished episode, first in first out.
 
     :meth:`extend` takes collector batches ``[envs, T]`` (or ``[*envs, T]``) or
@@ -92,6 +93,21 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             (plus ``return_key``), e.g. the state and action keys the estimators
             read: less to copy when routing and sampling. ``None`` (default) keeps
             every entry.
+        positive_ties (str): what happens to an episode that ties the threshold.
+            ``"keep_oldest"`` (default; the paper's rule, and the authors' code):
+            it must beat ``max(R_low, R_bar)`` strictly, so a tie goes to D-, and
+            once D+ is full only episodes of a lower return are evicted: the
+            episodes D+ holds stay. ``"replace_oldest"`` (a departure from the
+            paper): an episode goes to D+ when its return is ``>= max(R_low,
+            R_bar)``, and when D+ is full it evicts the lowest-return episodes and,
+            once none lower is left, the oldest of its own return, so that a D+
+            whose episodes all tie is renewed by the latest ones instead of
+            freezing. It is ``>=`` against both parts of the threshold: ``>=``
+            against ``R_low`` lets a tie in, and ``>=`` against ``R_bar`` keeps it
+            in once the moving mean has risen to D+'s lowest return (a policy that
+            settles on one return: a strict rule there would freeze D+ again).
+            An episode below either part still goes to D-, so D+'s lowest return
+            still never falls once D+ is full.
 
     Examples:
         >>> import torch
@@ -131,6 +147,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         positive_batch_size: int | None = None,
         negative_batch_size: int | None = None,
         estimator_keys: list[NestedKey] | None = None,
+        positive_ties: Literal["keep_oldest", "replace_oldest"] = "keep_oldest",
         **kwargs,
     ) -> None:
         for name, value in (
@@ -144,6 +161,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             raise ValueError(f"min_window_episodes must be a positive int, got {min_window_episodes!r}.")
         if not callable(reward_reduction) and reward_reduction not in ("mean", "sum"):
             raise ValueError(f"reward_reduction must be 'mean', 'sum' or a callable, got {reward_reduction!r}.")
+        if positive_ties not in TopReturnWriter.TIES:
+            raise ValueError(f"positive_ties must be 'keep_oldest' or 'replace_oldest', got {positive_ties!r}.")
         super().__init__(**kwargs)
         storage_ndim = getattr(self.storage, "ndim", 1)
         if storage_ndim not in (1, 2):
@@ -163,7 +182,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         device = "cpu" if device is None else device
         self.positive = TensorDictReplayBuffer(
             storage=LazyTensorStorage(positive_capacity, device=device),
-            writer=TopReturnWriter(rank_key=return_key),
+            writer=TopReturnWriter(rank_key=return_key, ties=positive_ties),
             batch_size=positive_batch_size or self.batch_size,
         )
         self.negative = TensorDictReplayBuffer(
@@ -206,6 +225,11 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         share_with_chain(self.transform, reward_key=self._reward_key)
 
     @property
+    def positive_ties(self) -> str:
+        """``"keep_oldest"`` or ``"replace_oldest"``: whether an episode tying the threshold enters D+."""
+        return self.positive.writer.ties
+
+    @property
     def segment_length(self) -> int | None:
         return self._assembler.segment_length
 
@@ -220,7 +244,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     @property
     def threshold(self) -> float:
-        """The bar of D+, ``max(R_low, R_bar)``; an episode must beat it strictly to enter D+.
+        """The bar of D+, ``max(R_low, R_bar)``; an episode must beat it strictly to enter D+
+        (reach it, with ``positive_ties="replace_oldest"``).
 
         ``R_bar`` (the mean of the last ``window`` returns) counts once
         ``min_window_episodes`` episodes were routed in all, also when ``window``
@@ -359,7 +384,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         writer = self.positive.writer
         for unit in plan.units:
             ret = unit.episode_return
-            if ret > self.threshold and writer.has_room_for(unit.length, ret):
+            if self._clears_threshold(ret) and writer.has_room_for(unit.length, ret):
                 data = plan.gather([unit])
                 self.positive.extend(data.set(self.return_key, torch.full((unit.length,), ret)))
             else:
@@ -372,6 +397,11 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             data.set(self.return_key, returns.repeat_interleave(lengths))
             # FIFO: anything beyond the capacity would be overwritten within this write.
             self.negative.extend(data[-self.negative.storage.max_size :])
+
+    def _clears_threshold(self, episode_return: float) -> bool:
+        if self.positive_ties == "replace_oldest":
+            return episode_return >= self.threshold
+        return episode_return > self.threshold
 
     def _record_return(self, episode_return: float) -> None:
         if len(self._returns) == self._returns.maxlen:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import heapq
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -34,9 +34,11 @@ class TopReturnWriter(Writer):
     (the same value on every transition). While the storage has room the
     episode is appended. When it is full, the lowest-return episodes are evicted
     until the new one fits, but only episodes whose return is strictly lower
-    than the new one: if that frees too little room, nothing changes and the
-    episode is rejected: nothing is written and every index returned is ``-1``,
-    as :class:`~torchrl.data.TensorDictMaxValueWriter` does. The lowest return held
+    than the new one (with ``ties="replace_oldest"``, also those of the same
+    return, oldest first, once every lower one is out): if that frees too
+    little room, nothing changes and the episode is rejected: nothing is
+    written and every index returned is ``-1``, as
+    :class:`~torchrl.data.TensorDictMaxValueWriter` does. The lowest return held
     therefore never decreases once the storage is full.
 
     Occupied slots are kept compact (``0 .. len(storage) - 1``): evicting an
@@ -48,6 +50,13 @@ class TopReturnWriter(Writer):
     Args:
         rank_key (NestedKey): the entry holding the episode return.
             Defaults to ``"episode_return"``.
+        ties (str): what a full storage does with an episode whose return equals
+            the lowest it holds (or, more generally, one that only episodes of
+            its own return could make room for): ``"keep_oldest"`` (default, the
+            paper's and the authors' rule) rejects it, so the episodes held stay;
+            ``"replace_oldest"`` (a departure from the paper) evicts the oldest
+            episodes of that return until it fits, so that a storage whose
+            episodes all tie keeps the latest ones.
 
     Examples:
         >>> import torch
@@ -64,11 +73,25 @@ class TopReturnWriter(Writer):
         [2.0, 3.0]
         >>> rb.extend(episode(0.5))  # not better than the worst kept: rejected
         tensor([-1, -1])
+        >>> rb.extend(episode(2.0))  # a tie with the worst kept: rejected too
+        tensor([-1, -1])
+        >>> latest = TensorDictReplayBuffer(storage=LazyTensorStorage(4), writer=TopReturnWriter(ties="replace_oldest"))
+        >>> for tag in (1.0, 2.0, 3.0):  # three episodes of return 2.0: the third replaces the first
+        ...     _ = latest.extend(episode(2.0).set("obs", torch.full((2, 1), tag)))
+        >>> latest.storage[:4]["obs"].squeeze(-1).tolist()
+        [2.0, 2.0, 3.0, 3.0]
     """
 
-    def __init__(self, rank_key: NestedKey = "episode_return") -> None:
+    TIES = ("keep_oldest", "replace_oldest")
+
+    def __init__(
+        self, rank_key: NestedKey = "episode_return", *, ties: Literal["keep_oldest", "replace_oldest"] = "keep_oldest"
+    ) -> None:
         super().__init__()
+        if ties not in self.TIES:
+            raise ValueError(f"ties must be 'keep_oldest' or 'replace_oldest', got {ties!r}.")
         self.rank_key = rank_key
+        self.ties = ties
         self._empty()
 
     # ------------------------------------------------------------------ state
@@ -151,12 +174,19 @@ class TopReturnWriter(Writer):
     def _pop_for_room(self, length: int, episode_return: float):
         """Pops the lowest episodes until ``length`` slots are free.
 
-        Only episodes with a strictly lower return are popped. Returns the popped
-        heap entries, or ``None`` (with the heap as it was) if room can't be made.
+        Only episodes with a strictly lower return are popped, and with
+        ``ties="replace_oldest"`` those of the same return after them (the heap orders
+        equal returns by episode id: the oldest first). Returns the popped heap
+        entries, or ``None`` (with the heap as it was) if room can't be made.
         """
         free = self.capacity - self._size
         popped = []
-        while free < length and self._heap and self._heap[0][0] < episode_return:
+        replace_ties = self.ties == "replace_oldest"
+        while (
+            free < length
+            and self._heap
+            and (self._heap[0][0] < episode_return or (replace_ties and self._heap[0][0] == episode_return))
+        ):
             entry = heapq.heappop(self._heap)
             popped.append(entry)
             free += entry[2]
@@ -213,5 +243,6 @@ class TopReturnWriter(Writer):
 
     def __repr__(self) -> str:
         return (
-            f"{type(self).__name__}(rank_key={self.rank_key!r}, episodes={len(self._heap)}, transitions={self._size})"
+            f"{type(self).__name__}(rank_key={self.rank_key!r}, episodes={len(self._heap)}, transitions={self._size}"
+            + (f", ties={self.ties!r})" if self.ties != "keep_oldest" else ")")
         )
