@@ -7,11 +7,12 @@ Times, per variant, one MINE training step on a batch (the forward to the per-sa
 with every other sample a marginal sample, its mean, the backward) and the bonus' forward
 (the same bound under ``torch.inference_mode``, as the reward transform computes it):
 
-* ``plain``: ``MINE(fused=False)``, tensor operations on the ``[B, B]`` critic matrix;
+* ``plain``: ``MINE(implementation="tensor")``, tensor operations on the ``[B, B]`` critic matrix;
 * ``plain, compiled bound``: the same with ``torch.compile(jsd_per_sample)`` (inductor's
   fused CPU kernels), checked against the eager bound first;
-* ``fused, softplus``: ``MINE(row_sums="softplus")``, one autograd node over all pairs;
-* ``fused, sigmoid_products``: ``MINE()``, the package default (``torchrl_pmic.all_pairs``).
+* ``fused, softplus``: ``MINE(implementation="fused_softplus")``, one autograd node over all pairs;
+* ``fused, sigmoid_products``: ``MINE()`` (``implementation="fused"``), the package default
+  (``torchrl_pmic.all_pairs``).
 
 The four share their weights; the variants alternate in rounds (median over rounds), and
 the largest difference of each one's bound to the plain one's is printed.
@@ -40,9 +41,9 @@ def main() -> None:
     torch.manual_seed(0)
     torch.set_num_threads(args.threads)
     mines = {
-        "plain": MINE(args.state_dim, args.action_dim, fused=False),
-        "fused, softplus": MINE(args.state_dim, args.action_dim, row_sums="softplus"),
-        "fused, sigmoid_products": MINE(args.state_dim, args.action_dim, row_sums="sigmoid_products"),
+        "plain": MINE(args.state_dim, args.action_dim, implementation="tensor"),
+        "fused, softplus": MINE(args.state_dim, args.action_dim, implementation="fused_softplus"),
+        "fused, sigmoid_products": MINE(args.state_dim, args.action_dim, implementation="fused"),
     }
     for mine in mines.values():
         mine.load_state_dict(mines["plain"].state_dict())

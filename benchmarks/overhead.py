@@ -103,10 +103,10 @@ def main():
         # what examples/maddpg_pmic.py runs by default: the same marginals, D+/D- keep the state and action
         # and its estimator step (PMIC.estimator_step: one DualMILoss call, one fused Adam step)
         "pmic-example": variant(EXAMPLE_PMIC),
-        # the same with the fused forward's former softplus (pmic.mine.row_sums=softplus)
-        "pmic-softplus": variant({**EXAMPLE_PMIC, "row_sums": "softplus"}),
-        # the same with MINE's plain tensor path (pmic.mine.fused=false), as before the fused bound
-        "pmic-unfused": variant({**EXAMPLE_PMIC, "fused": False}),
+        # the same with the fused forward's torch softplus (pmic.mine.implementation=fused_softplus)
+        "pmic-softplus": variant({**EXAMPLE_PMIC, "implementation": "fused_softplus"}),
+        # the same with MINE's plain tensor path (pmic.mine.implementation=tensor), as before the fused bound
+        "pmic-unfused": variant({**EXAMPLE_PMIC, "implementation": "tensor"}),
         "pmic-fast": variant({"marginals": args.fast_marginals, "estimator_keys": True}),
     }
     if OmegaConf.from_dotlist(args.model).get("activation") == "tanh":  # the tanh networks with torch.nn.Tanh too
@@ -128,8 +128,13 @@ def main():
         "pmic-example: examples/maddpg_pmic.py's defaults (the same marginals, D+/D- keep the state and action) "
         "and its estimator step (one DualMILoss call, one fused Adam step)"
     )
-    print("pmic-softplus: pmic-example with pmic.mine.row_sums=softplus (the fused forward's softplus over [B, B])")
-    print("pmic-unfused: pmic-example with pmic.mine.fused=false (MINE's bound through plain tensor operations)")
+    print(
+        "pmic-softplus: pmic-example with pmic.mine.implementation=fused_softplus "
+        "(the fused forward's softplus over [B, B])"
+    )
+    print(
+        "pmic-unfused: pmic-example with pmic.mine.implementation=tensor (MINE's bound through plain tensor operations)"
+    )
     print(f"pmic-fast: MINE marginals={args.fast_marginals}, D+/D- keep only the state and action entries")
     print("model options of every variant: " + (" ".join(args.model) or "the config's defaults"))
     if "maddpg-nn-tanh" in variants:

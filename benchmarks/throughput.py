@@ -56,7 +56,7 @@ reported, with the ratios of each repeat alone.
     python benchmarks/throughput.py --frames-per-batch 2048 --minibatch 1024 --epochs 1 \\
         --iters-a 1 --iters-b 2                            # a quick smoke run
     python benchmarks/throughput.py --repeats 5 --reference-override model.fast_tanh=false \
-        --reference-override pmic.mine.row_sums=softplus   # also ours on the paths the speed-ups replace
+        --reference-override pmic.mine.implementation=fused_softplus   # also ours on the paths the speed-ups replace
 
 Prints the settings and the frames/s of each variant, plus three ratios:
 ``ours(pmic off) / torchrl`` (target >= 1.3), ``ours(pmic on) / torchrl`` (target >= 1.0)
@@ -377,7 +377,8 @@ def main(argv=None) -> int:
         default=[],
         metavar="KEY=VALUE",
         help="adds two variants, ours with PMIC off and on with these overrides too (repeatable), e.g. "
-        "model.fast_tanh=false pmic.mine.row_sums=softplus: a speed-up against the path it replaces, in one run",
+        "model.fast_tanh=false pmic.mine.implementation=fused_softplus: a speed-up against the path it replaces, "
+        "in one run",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results file")

@@ -95,8 +95,7 @@ def main(cfg) -> None:
             bound=cfg.pmic.mine.bound,
             activate_embeddings=cfg.pmic.mine.activate_embeddings,
             marginals=cfg.pmic.mine.marginals,
-            fused=cfg.pmic.mine.fused,
-            row_sums=cfg.pmic.mine.row_sums,
+            implementation=cfg.pmic.mine.implementation,
         )
         if cfg.pmic.dual_buffer:
             replay = DualProgressiveReplayBuffer(

@@ -95,8 +95,6 @@ def test_sigmoid_products_do_not_underflow(dtype, rtol):
 def test_row_sums_must_be_a_known_way():
     with pytest.raises(ValueError, match=r"`row_sums` must be one of \('sigmoid_products', 'softplus'\), got 'exp'"):
         softplus_row_sums(torch.zeros(4, 3), torch.zeros(4, 3), row_sums="exp")
-    with pytest.raises(ValueError, match="`row_sums` must be one of"):
-        MINE(4, 2, row_sums="log1p")
 
 
 def test_row_sums_include_the_diagonal_and_only_one_input_may_need_a_gradient():
@@ -152,16 +150,17 @@ def test_shape_errors_name_what_came():
         jsd_all_pairs(torch.zeros(1, 3), torch.zeros(1, 3))
 
 
-def _twin_mines(**kwargs):
+def _twin_mines(implementation="fused", **kwargs):
     torch.manual_seed(0)
-    fused = MINE(42, 6, fused=True, **kwargs)
-    plain = MINE(42, 6, fused=False, **kwargs)
+    fused = MINE(42, 6, implementation=implementation, **kwargs)
+    plain = MINE(42, 6, implementation="tensor", **kwargs)
     plain.load_state_dict(fused.state_dict())
     return fused, plain
 
 
-def test_mine_loss_and_parameter_gradients_match_with_and_without_fusing():
-    fused, plain = _twin_mines()
+@pytest.mark.parametrize("implementation", ["fused", "fused_softplus"])
+def test_mine_loss_and_parameter_gradients_match_with_and_without_fusing(implementation):
+    fused, plain = _twin_mines(implementation)
     batch = TensorDict({"state": torch.randn(1024, 42), "action": torch.randn(1024, 6)}, [1024])
     losses = {}
     for name, mine in (("fused", fused), ("plain", plain)):
@@ -176,13 +175,24 @@ def test_mine_loss_and_parameter_gradients_match_with_and_without_fusing():
         torch.testing.assert_close(p_fused.grad, p_plain.grad, rtol=1e-4, atol=1e-6, msg=name)
 
 
+@pytest.mark.parametrize("implementation", ["fused", "fused_softplus"])
 @pytest.mark.parametrize("kwargs", [{"bound": "dv"}, {"marginals": 8}])
-def test_fusing_applies_only_to_the_all_pairs_jsd_bound(kwargs):
-    fused, plain = _twin_mines(**kwargs)
+def test_fusing_applies_only_to_the_all_pairs_jsd_bound(implementation, kwargs):
+    fused, plain = _twin_mines(implementation, **kwargs)
     state, action = torch.randn(64, 42), torch.randn(64, 6)
     assert torch.equal(fused(state, action), plain(state, action))  # the same plain path, bit for bit
 
 
-def test_fused_must_be_a_bool():
-    with pytest.raises(TypeError, match="`fused` must be a bool, got str"):
-        MINE(4, 2, fused="yes")
+@pytest.mark.parametrize("implementation, row_sums", [(None, "sigmoid_products"), ("fused_softplus", "softplus")])
+def test_each_fused_implementation_computes_its_row_sums_bit_for_bit(implementation, row_sums):
+    torch.manual_seed(0)
+    mine = MINE(42, 6) if implementation is None else MINE(42, 6, implementation=implementation)
+    state, action = torch.randn(256, 42), torch.randn(256, 6)
+    expected = jsd_all_pairs(*mine._embed(state, action), row_sums=row_sums)
+    assert torch.equal(mine(state, action), expected)
+
+
+def test_implementation_must_be_a_known_one():
+    expected = r"`implementation` must be one of \('fused', 'fused_softplus', 'tensor'\), got 'plain'"
+    with pytest.raises(ValueError, match=expected):
+        MINE(4, 2, implementation="plain")

@@ -11,8 +11,10 @@ copied in:
 The override sets are every environment config there was (``env=<name>`` alone) and the
 commands recorded in docs/*.md, in ``benchmarks/results/*/experiment.json`` and in the
 paper's experiment table (``benchmarks/reproduce.py``), sweeps spelled out one value each.
-The one difference allowed is :data:`REMOVED`: null fields the schema kept for renamed
-options, which it no longer has.
+The differences allowed are :data:`REMOVED`, null fields the schema kept for renamed
+options, which it no longer has, and MINE's ``fused`` and ``row_sums``, now the one
+``pmic.mine.implementation`` (:func:`merged_mine_options`); a recorded command that sets one
+of those is composed in today's spelling (:data:`RESPELLED`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ EXAMPLES = ("maddpg_pmic", "qmix_pmic", "masac_pmic")
 
 #: options the schema had at d5bf9d2 and no longer has (always null there: a renamed option's former name)
 REMOVED = {"pmic.warmup", "pmic.interval"}
+
+#: recorded overrides of options since merged, and how they are spelled today
+RESPELLED = {"pmic.mine.row_sums=softplus": "pmic.mine.implementation=fused_softplus"}
 
 #: the environment configs of d5bf9d2 (conf/env/*.yaml)
 ENVS = (
@@ -124,7 +129,8 @@ def compose_all() -> dict[str, dict[str, object]]:
             composed[example] = {}
             for overrides in RECORDED:
                 try:
-                    cfg = compose(config_name(example), overrides=overrides)
+                    today = [RESPELLED.get(override, override) for override in overrides]
+                    cfg = compose(config_name(example), overrides=today)
                     value: object = OmegaConf.to_container(cfg, resolve=True)
                 except Exception as err:  # noqa: BLE001 - what the example refused is part of the record
                     value = f"refused: {type(err).__name__}"
@@ -147,6 +153,18 @@ def _flat(value, path: str = "") -> dict[str, object]:
     return {path.rstrip("."): value}
 
 
+def merged_mine_options(flat: dict[str, object]) -> dict[str, object]:
+    """A flat config of d5bf9d2 with ``pmic.mine.fused`` and ``pmic.mine.row_sums`` as the
+    ``pmic.mine.implementation`` they select (``MINE(implementation=...)``)."""
+    flat = dict(flat)
+    fused, row_sums = flat.pop("pmic.mine.fused", None), flat.pop("pmic.mine.row_sums", None)
+    if fused is not None:
+        flat["pmic.mine.implementation"] = {"softplus": "fused_softplus", "sigmoid_products": "fused"}[row_sums]
+        if not fused:
+            flat["pmic.mine.implementation"] = "tensor"
+    return flat
+
+
 def test_every_recorded_command_composes_the_values_it_composed_before():
     pytest.importorskip("hydra")
     snapshot = json.loads(SNAPSHOT.read_text())
@@ -159,7 +177,7 @@ def test_every_recorded_command_composes_the_values_it_composed_before():
             if isinstance(before, str) or isinstance(after, str):
                 assert after == before, f"{example} {command!r}"
                 continue
-            expected = {name: leaf for name, leaf in _flat(before).items() if name not in REMOVED}
+            expected = {name: leaf for name, leaf in merged_mine_options(_flat(before)).items() if name not in REMOVED}
             assert _flat(after) == expected, f"{example} {command!r}"
 
 

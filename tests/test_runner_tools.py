@@ -152,8 +152,8 @@ def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint(tmp_pat
         check_config(cfg)
 
 
-@pytest.mark.parametrize("row_sums", ["sigmoid_products", "softplus"])
-def test_mine_options_reach_the_estimator_and_a_wrong_way_is_refused(row_sums):
+@pytest.mark.parametrize("implementation", ["fused", "fused_softplus", "tensor"])
+def test_mine_options_reach_the_estimator_and_a_wrong_way_is_refused(implementation):
     pytest.importorskip("vmas")
     from omegaconf import OmegaConf
 
@@ -162,12 +162,14 @@ def test_mine_options_reach_the_estimator_and_a_wrong_way_is_refused(row_sums):
     from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
-    cfg.pmic.mine.row_sums, cfg.pmic.mine.fused = row_sums, False
+    cfg.pmic.mine.implementation = implementation
     check_config(cfg)
     _, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg)
-    assert (pmic.transform.mine.row_sums, pmic.transform.mine.fused) == (row_sums, False)
-    cfg.pmic.mine.row_sums = "log1p"
-    with pytest.raises(ValueError, match="pmic.mine.row_sums must be sigmoid_products or softplus, got 'log1p'"):
+    assert pmic.transform.mine.implementation == implementation
+    cfg.pmic.mine.implementation = "log1p"
+    with pytest.raises(
+        ValueError, match="pmic.mine.implementation must be fused, fused_softplus or tensor, got 'log1p'"
+    ):
         check_config(cfg)
 
 
@@ -226,6 +228,31 @@ def test_check_config_needs_an_example_config_and_old_runs_read_on_todays_schema
     cfg = load_run_config(tmp_path, QMIXExperimentConfig)
     assert (cfg.pmic.warmup_transitions, cfg.pmic.estimator_interval, cfg.pmic.mine.embed_dim) == (507, 3, 100)
     assert cfg.qmix.mixer == "vdn" and "exploration" not in cfg and "actor_lr" not in cfg.train
+    check_config(cfg)
+
+
+@pytest.mark.parametrize(
+    "former, implementation",
+    [
+        ({}, "fused_softplus"),  # a config without either: read with their defaults, true and softplus
+        ({"fused": True, "row_sums": "softplus"}, "fused_softplus"),
+        ({"fused": True, "row_sums": "sigmoid_products"}, "fused"),
+        ({"fused": False, "row_sums": "sigmoid_products"}, "tensor"),
+    ],
+)
+def test_runs_made_with_fused_and_row_sums_read_as_the_implementation_those_gave(tmp_path, former, implementation):
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config, load_run_config
+
+    saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
+    del saved["pmic"]["mine"]["implementation"]
+    saved["pmic"]["mine"].update(former)
+    (tmp_path / ".hydra").mkdir()
+    OmegaConf.save(OmegaConf.create(saved), tmp_path / ".hydra" / "config.yaml")
+    cfg = load_run_config(tmp_path)
+    assert cfg.pmic.mine.implementation == implementation
+    assert "fused" not in cfg.pmic.mine and "row_sums" not in cfg.pmic.mine
     check_config(cfg)
 
 

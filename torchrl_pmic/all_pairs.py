@@ -15,21 +15,19 @@ Its forward has two ways to the row sums (``row_sums``):
   logarithms of each row are taken of products of 64 factors at a time,
   ``sum_j log sigmoid(|T_ij|) = sum_blocks log prod_j sigmoid(|T_ij|)``. Each factor lies
   in ``[1/2, 1)``, so a block's product stays above ``2^-64``, far from float32's
-  underflow. On a CPU torch's sigmoid costs about a third of its softplus (its log1p and
-  exp), and one logarithm per 64 entries is nearly free: at ``B = 1024`` MINE's forward,
-  encoders included, takes about 75 % of the time of the softplus one
-  (``benchmarks/mine_bound.py``). The values differ from softplus' by floating-point
-  reassociation, plus float32's rounding of each ``sigmoid(|T|)`` near 1 (at most about
-  ``6e-8`` per entry, absolute): a row whose entries all lie far below 0 sums to about 0
-  rather than to its tiny true value.
+  underflow. On a CPU torch's sigmoid costs less than its softplus (its log1p and exp),
+  and one logarithm per 64 entries is nearly free, so MINE's forward is faster than the
+  softplus one (timings: ``docs/costs.md``, ``python benchmarks/mine_bound.py``). The
+  values differ from softplus' by floating-point reassociation, plus float32's rounding
+  of each ``sigmoid(|T|)`` near 1 (at most about ``6e-8`` per entry, absolute): a row
+  whose entries all lie far below 0 sums to about 0 rather than to its tiny true value.
 * ``"softplus"``: torch's softplus over the matrix, then the sum.
 
 Both keep the same ``sigmoid(T)``, so their gradients are identical. The results equal the
 plain path's up to floating-point reassociation, and the gradient above ``T = 20``, where
 torch's softplus turns exactly linear (slope 1, here ``sigmoid(T) = 1 - O(e^-20)``)
-(``tests/test_all_pairs.py``). At ``B = 1024`` on this project's 2-core CPU, a MINE step
-(forward and backward) and the bonus' forward take 8.6-9.4 ms against 10.4-10.8 with
-softplus and 10.8-14.2 on the plain path (``benchmarks/results/mine-bound.txt``).
+(``tests/test_all_pairs.py``). :class:`~torchrl_pmic.MINE` picks one of these paths by its
+``implementation``; their timings are in ``docs/costs.md``.
 """
 
 from __future__ import annotations

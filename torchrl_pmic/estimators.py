@@ -22,7 +22,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from torchrl_pmic.all_pairs import check_row_sums, jsd_all_pairs
+from torchrl_pmic.all_pairs import jsd_all_pairs
 
 __all__ = [
     "MINE",
@@ -238,18 +238,19 @@ class MINE(nn.Module):
             others of its group, ``O(B K)``: still deterministic, much cheaper for
             large batches, with a noisier marginal term. ``K`` must be below the
             batch size at call time.
-        fused (bool, optional): with ``bound="jsd"`` and ``marginals=None``, compute the
-            bound with :func:`~torchrl_pmic.all_pairs.jsd_all_pairs`: the same values and
-            gradients up to floating-point reassociation, in one autograd node instead of
-            a graph over the ``[B, B]`` critic matrix (about half the time of a training
-            step at ``B = 1024`` on a CPU). ``False``: plain tensor operations on
-            :meth:`critic_terms`. Defaults to ``True``.
-        row_sums (str, optional): with ``fused``, how the forward sums
-            ``softplus(T)`` over each row: ``"sigmoid_products"`` (``relu(T) - log
-            sigmoid(|T|)``, one logarithm per 64 entries: on a CPU at ``B = 1024`` the
-            forward in about 75 % of softplus' time) or ``"softplus"``; the same values
-            up to floating-point reassociation and the same gradients
-            (:mod:`torchrl_pmic.all_pairs`). Defaults to ``"sigmoid_products"``.
+        implementation (str, optional): how the all-pairs Jensen-Shannon bound is computed
+            (``bound="jsd"``, ``marginals=None``; elsewhere it changes nothing). Every choice
+            computes the same bound, values and gradients equal up to floating-point
+            reassociation (``tests/test_all_pairs.py``); they differ in speed only
+            (``docs/costs.md``, ``python benchmarks/mine_bound.py``):
+
+            - ``"fused"`` (default): :func:`~torchrl_pmic.all_pairs.jsd_all_pairs`, one
+              autograd node instead of a graph over the ``[B, B]`` critic matrix, its row
+              sums of ``softplus(T)`` taken as ``relu(T) - log sigmoid(|T|)`` with one
+              logarithm per 64 entries (``row_sums="sigmoid_products"``);
+            - ``"fused_softplus"``: the same node with torch's softplus for the row sums
+              (the examples' default: the arithmetic their committed runs were made with);
+            - ``"tensor"``: plain tensor operations on :meth:`critic_terms`.
 
     Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
     ``[*batch, action_dim]``; the batch must hold at least 2 samples. The forward
@@ -269,6 +270,9 @@ class MINE(nn.Module):
     """
 
     bounds = ("jsd", "dv")
+    #: the ways to compute the all-pairs Jensen-Shannon bound, and the row sums each fused one takes
+    implementations = ("fused", "fused_softplus", "tensor")
+    _ROW_SUMS = {"fused": "sigmoid_products", "fused_softplus": "softplus"}
 
     def __init__(
         self,
@@ -281,8 +285,7 @@ class MINE(nn.Module):
         activation: type[nn.Module] = nn.LeakyReLU,
         activate_embeddings: bool = True,
         marginals: int | None = None,
-        fused: bool = True,
-        row_sums: str = "sigmoid_products",
+        implementation: str = "fused",
     ):
         super().__init__()
         if bound not in self.bounds:
@@ -293,10 +296,9 @@ class MINE(nn.Module):
         _check_positive_int("hidden_dim", hidden_dim)
         _check_positive_int("embed_dim", embed_dim)
         self.bound = bound
-        if not isinstance(fused, bool):
-            raise TypeError(f"`fused` must be a bool, got {type(fused).__name__}.")
-        self.fused = fused
-        self.row_sums = check_row_sums(row_sums)
+        if implementation not in self.implementations:
+            raise ValueError(f"`implementation` must be one of {self.implementations}, got {implementation!r}.")
+        self.implementation = implementation
         self.activate_embeddings = bool(activate_embeddings)
         activate = self.activate_embeddings
         self.state_encoder = _mlp(state_dim, hidden_dim, embed_dim, activation, activate_output=activate)
@@ -360,8 +362,9 @@ class MINE(nn.Module):
         return marginal_log_mean_exp(marginal, exclude_diagonal=self.marginals is None)
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
-        if self.fused and self.bound == "jsd" and self.marginals is None:
-            return jsd_all_pairs(*self._embed(state, action), row_sums=self.row_sums).reshape(state.shape[:-1])
+        if self.implementation != "tensor" and self.bound == "jsd" and self.marginals is None:
+            row_sums = self._ROW_SUMS[self.implementation]
+            return jsd_all_pairs(*self._embed(state, action), row_sums=row_sums).reshape(state.shape[:-1])
         return self.per_sample(*self.critic_terms(state, action)).reshape(state.shape[:-1])
 
 

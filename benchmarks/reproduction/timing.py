@@ -95,9 +95,8 @@ class Variant:
             (MINE's marginal samples per joint sample, ``None`` for every other sample),
             ``estimator_keys`` (whether D+ and D- keep only the state and action entries),
             ``one_step`` (the example's one fused estimator step; else a MINE and a CLUB step
-            apart), ``fused`` (``pmic.mine.fused``, default true) and ``row_sums``
-            (``pmic.mine.row_sums``, default ``sigmoid_products``). :data:`EXAMPLE_PMIC`
-            is what the example runs.
+            apart) and ``implementation`` (``pmic.mine.implementation``, default ``fused``,
+            MINE's own default). :data:`EXAMPLE_PMIC` is what the example runs.
         num_envs (int): vectorised envs; a collector batch is one episode of each.
         seed (int): the seed of torch and the env.
         env_name (str): a VMAS task of :func:`~torchrl_pmic.envs.make_env`, with
@@ -140,8 +139,7 @@ class Variant:
         cfg.pmic.alpha, cfg.pmic.beta = 0.01, 0.1
         if pmic is not None:
             cfg.pmic.mine.marginals = pmic["marginals"]
-            cfg.pmic.mine.fused = pmic.get("fused", True)
-            cfg.pmic.mine.row_sums = pmic.get("row_sums", "sigmoid_products")
+            cfg.pmic.mine.implementation = pmic.get("implementation", "fused")
         self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)

@@ -228,14 +228,15 @@ class MINEConfig(Node):
     embed_dim: int = 64  # the embeddings' width (the paper sets it to the hidden width)
     activate_embeddings: bool = True  # the authors' Leaky ReLU on the embeddings; false: linear output
     marginals: Optional[int] = None  # None: every other sample of the batch
-    fused: bool = True  # all pairs in one autograd node (jsd, marginals=None); false: the plain tensor path
-    # the fused forward's row sums: softplus (torch's, the arithmetic of every committed campaign run) |
-    # sigmoid_products (relu(T) - log sigmoid(|T|), faster; same values up to float reassociation, but another
-    # run bit for bit: an option until the pre-registered campaigns that reuse committed runs have finished)
-    row_sums: str = "softplus"
+    # how the all-pairs JSD bound is computed (torchrl_pmic.MINE's implementation): fused_softplus (one autograd
+    # node, torch's softplus: the arithmetic of every committed campaign run) | fused (MINE's own default: the row
+    # sums through sigmoid products, faster; the same values up to float reassociation, but another run bit for
+    # bit: the examples' default until the pre-registered campaigns that reuse committed runs have finished) |
+    # tensor (plain tensor operations on the [B, B] critic matrix)
+    implementation: str = "fused_softplus"
 
     AT_LEAST_ONE = ("hidden", "embed_dim")
-    CHOICES = {"bound": ("jsd", "dv"), "row_sums": ("sigmoid_products", "softplus")}
+    CHOICES = {"bound": ("jsd", "dv"), "implementation": ("fused", "fused_softplus", "tensor")}
 
     @classmethod
     def check_more(cls, node, name) -> None:
@@ -886,7 +887,8 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
 
     Runs made before an option was renamed are read with its new name, runs made before
     ``pmic.mine.embed_dim`` existed get their MINE's embedding width, which was
-    ``pmic.mine.hidden``, and options the schema no longer has (those the examples shared
+    ``pmic.mine.hidden``, runs made with ``pmic.mine.fused`` and ``pmic.mine.row_sums`` get
+    the ``pmic.mine.implementation`` those gave, and options the schema no longer has (those the examples shared
     before each had its own config, such as QMIX's ``exploration``) are left out.
 
     Args:
@@ -910,12 +912,23 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
                     pmic[new] = pmic.pop(old)
             if "mine" in pmic and "embed_dim" not in pmic.mine:
                 pmic.mine.embed_dim = pmic.mine.get("hidden", MINEConfig.hidden)
+            if "mine" in pmic and "implementation" not in pmic.mine:
+                pmic.mine.implementation = _former_mine_implementation(pmic.mine)
     base = OmegaConf.structured(schema or MADDPGExperimentConfig)
     return OmegaConf.merge(base, _known_only(saved, base))
 
 
 #: ``pmic`` options that runs made before their renaming have under their former names
 _FORMER_PMIC_NAMES = {"warmup": "warmup_transitions", "interval": "estimator_interval"}
+
+
+def _former_mine_implementation(mine) -> str:
+    """``pmic.mine.implementation`` of a run made with the former ``fused`` and ``row_sums`` options, their
+    defaults then being ``true`` and ``softplus``."""
+    if not mine.pop("fused", True):
+        mine.pop("row_sums", None)
+        return "tensor"
+    return {"softplus": "fused_softplus", "sigmoid_products": "fused"}[mine.pop("row_sums", "softplus")]
 
 
 def _known_only(saved, base):

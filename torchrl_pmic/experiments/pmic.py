@@ -97,8 +97,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         bound=pmic.mine.bound,
         activate_embeddings=pmic.mine.activate_embeddings,
         marginals=pmic.mine.marginals,
-        fused=pmic.mine.fused,
-        row_sums=pmic.mine.row_sums,
+        implementation=pmic.mine.implementation,
     )
     if pmic.dual_buffer:
         replay = DualProgressiveReplayBuffer(
