@@ -43,7 +43,7 @@ SCRIPTED = {"tiger/tiger": (0, 0), "deer/deer": (1, 1), "cat/cat": (2, 2), "deer
 def load_config(overrides: list[str]):
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["env=wildlife_rescue", *overrides])
+        cfg = compose("maddpg_pmic", overrides=["env=wildlife_rescue", *overrides])
     check_config(cfg)
     return cfg
 

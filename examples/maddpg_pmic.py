@@ -27,7 +27,7 @@ checkpoints and resume. The loop below is the whole of training but for what
 :meth:`~torchrl_pmic.experiments.run.Run.batches` does between the batches it yields: it
 builds the collector anew after every checkpoint (so that a resumed run collects what an
 uninterrupted one does) and, on a resume from a compact checkpoint (one without D), first
-refills D by collecting with the restored policy. Configs: ``conf/config.yaml`` (schema:
+refills D by collecting with the restored policy. Configs: ``conf/maddpg_pmic.yaml`` (schema:
 ``torchrl_pmic/experiments/config.py``). A run writes its logs, checkpoints,
 ``learning_curve.png`` and ``summary.json`` into Hydra's run directory.
 """
@@ -60,7 +60,7 @@ register_configs()
 ACTION, REWARD = ("agents", "action"), ("next", "agents", "reward")
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path="../conf", config_name="maddpg_pmic")
 def main(cfg) -> None:
     # ---- the options (with resume=: those the run was started with, read from its checkpoint)
     with errors_as_one_line():

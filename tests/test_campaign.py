@@ -188,7 +188,7 @@ def _composed(*overrides):
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
+        return compose("maddpg_pmic", overrides=list(overrides))
 
 
 def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_final_evaluation(tmp_path):

@@ -15,7 +15,7 @@ import yaml
 CONF = Path(__file__).resolve().parents[1] / "conf"
 TASKS = sorted(path.stem for path in (CONF / "env").glob("*.yaml"))
 #: the examples' own subgroups of conf/tuned/, by the primary config that loads each
-ALGORITHMS = {"maddpg": "config.yaml", "qmix": "qmix_pmic.yaml", "masac": "masac_pmic.yaml"}
+ALGORITHMS = {"maddpg": "maddpg_pmic.yaml", "qmix": "qmix_pmic.yaml", "masac": "masac_pmic.yaml"}
 
 
 def load(path: Path) -> dict:

@@ -103,8 +103,8 @@ def test_qmix_refusals_name_what_is_missing(tmp_path, overrides, message):
 @pytest.mark.parametrize(
     "config_name, override, refused",
     [
-        ("config", "exploration.sigma_init=0.3", False),
-        ("config", "train.actor_lr=0.01", False),
+        ("maddpg_pmic", "exploration.sigma_init=0.3", False),
+        ("maddpg_pmic", "train.actor_lr=0.01", False),
         ("qmix_pmic", "exploration.sigma_init=0.3", True),
         ("qmix_pmic", "+exploration.sigma_end=0.1", True),
         ("qmix_pmic", "model.share_actor_params=true", True),
@@ -143,9 +143,9 @@ def test_actor_critic_settings_follow_the_env():
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        assert compose("config", overrides=["env=wildlife_rescue"]).train.actor_lr == 0.001
+        assert compose("maddpg_pmic", overrides=["env=wildlife_rescue"]).train.actor_lr == 0.001
         assert compose("masac_pmic", overrides=["env=wildlife_rescue"]).train.actor_lr == 0.001
-        assert compose("config", overrides=["env=predator_prey"]).train.actor_lr == 0.0001
+        assert compose("maddpg_pmic", overrides=["env=predator_prey"]).train.actor_lr == 0.0001
         assert "actor_lr" not in compose("qmix_pmic", overrides=["env=wildlife_rescue"]).train
 
 

@@ -439,7 +439,7 @@ class ExperimentConfig(Node):
 
 @dataclass
 class MADDPGExperimentConfig(ExperimentConfig):
-    """examples/maddpg_pmic.py (``conf/config.yaml``)."""
+    """examples/maddpg_pmic.py (``conf/maddpg_pmic.yaml``)."""
 
     model: ActorCriticModelConfig = field(default_factory=ActorCriticModelConfig)
     train: MADDPGTrainConfig = field(default_factory=MADDPGTrainConfig)
