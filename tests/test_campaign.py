@@ -44,7 +44,7 @@ def compact_copy(run_dir: Path, destination: Path) -> Path:
     return destination
 
 
-def build(cfg, run_dir):
+def build(cfg, run_dir, **run_options):
     from torchrl_pmic.experiments.environments import make_envs
     from torchrl_pmic.experiments.maddpg import build_maddpg
     from torchrl_pmic.experiments.pmic import build_replay_and_pmic
@@ -64,6 +64,7 @@ def build(cfg, run_dir):
         eval_policy=maddpg.policy,
         title="t",
         pmic=pmic,
+        **run_options,
     )
     return run, env, maddpg, replay, stateful
 
@@ -219,6 +220,37 @@ def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_fina
     del state["final_eval"]
     torch.save(state, state_file)
     assert build(cfg, tmp_path / "run")[0].final_eval == first.final_eval
+
+
+def test_a_run_records_and_checks_on_resume_the_commit_of_the_repository_it_is_given(tmp_path):
+    from torchrl_pmic.experiments.environments import make_collector
+    from torchrl_pmic.experiments.provenance import code_commit
+
+    def git(*argv):
+        identity = ["-c", "user.name=t", "-c", "user.email=t@example.org"]
+        subprocess.run(["git", *identity, *argv], cwd=repo, check=True, capture_output=True)
+
+    repo = tmp_path / "their_code"
+    (repo / "torchrl_pmic").mkdir(parents=True)
+    (repo / "torchrl_pmic" / "core.py").write_text("x = 1\n")
+    git("init", "-q")
+    git("add", "-A")
+    git("commit", "-qm", "their code")
+    cfg = _composed(
+        "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=80",
+        "eval.interval_frames=0", "checkpoint.interval_frames=0", "progress=false",
+    )  # fmt: skip
+    first, env, maddpg, replay, _ = build(cfg, tmp_path / "run", repository=repo)
+    assert first.commit == code_commit(repo) != code_commit()
+    for data in first.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+        replay.extend(data.reshape(-1))
+        first.end_batch(data, {})  # the last batch: checkpointed
+    (repo / "torchrl_pmic" / "core.py").write_text("x = 2\n")
+    git("commit", "-qam", "their code, changed")
+    code_commit.cache_clear()  # a run reads its commit once; here the repository changed under the same process
+    cfg.resume = "auto"
+    with pytest.raises(ValueError, match=f"made with the code at commit {first.commit}, and this is commit"):
+        build(cfg, tmp_path / "run", repository=repo)
 
 
 def _task_pids(marker: str) -> list[int]:

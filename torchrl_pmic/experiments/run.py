@@ -108,6 +108,10 @@ class Run:
         to_replay (callable, optional): what the loop writes to the replay from a collected
             batch (default: ``data.reshape(-1)``; QMIX adds its team reward first). Used to
             refill D after a compact resume.
+        repository (str or Path, optional): a directory in the git repository whose commit the
+            run records and checks on resume (:func:`~torchrl_pmic.experiments.provenance.code_commit`).
+            Defaults to ``None``: the repository of the running script, else that of the current
+            directory (:func:`~torchrl_pmic.experiments.provenance.find_repository`).
 
     Raises:
         ValueError: ``resume=`` names a checkpoint that cannot be read, one made with other
@@ -158,11 +162,12 @@ class Run:
         title: str,
         pmic=None,
         to_replay: Callable | None = None,
+        repository: str | Path | None = None,
     ):
         self.cfg, self.run_dir, self.name, self.title, self.pmic = cfg, Path(run_dir), name, title, pmic
         self.stateful, self.replay = stateful, replay
         self.to_replay = to_replay or (lambda data: data.reshape(-1))
-        self.commit = code_commit()
+        self.commit = code_commit(repository)
         self.forced_resumes: list[dict] = []
         self.compact_resumes: list[dict] = []
         self.resumes: list[dict] = []
@@ -199,7 +204,11 @@ class Run:
             self._last_checkpoint, self._saved_frames = checkpoint.latest_checkpoint(resume), state["frames"]
             self.forced_resumes = list(state.get("forced_resumes", []))
             forced = check_resume_commit(
-                state.get("commit"), self.commit, force=cfg.resume_force, where=f"the checkpoint {resume}"
+                state.get("commit"),
+                self.commit,
+                force=cfg.resume_force,
+                where=f"the checkpoint {resume}",
+                root=repository,
             )
             if forced is not None:
                 self.forced_resumes.append({"frames": state["frames"], **forced})
