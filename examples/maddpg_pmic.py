@@ -110,6 +110,7 @@ def main(cfg) -> None:
                 positive_batch_size=cfg.pmic.batch_size,
                 negative_batch_size=cfg.pmic.batch_size,
                 estimator_keys=[state_key, ACTION],  # D+ and D- keep only what the estimators read
+                positive_ties=cfg.pmic.positive_ties,
             )
         else:  # the ablation "w/o Du-PCB": one ordinary buffer feeds both estimators
             replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
@@ -122,8 +123,9 @@ def main(cfg) -> None:
             action_key=ACTION,
             reward_key=REWARD,
             warmup=cfg.pmic.warmup_transitions,
-            scale_free=cfg.pmic.scale_free,
+            weights=cfg.pmic.weights,
             scale_momentum=cfg.pmic.scale_momentum,
+            estimate_floor=cfg.pmic.estimate_floor,
         ).to(cfg.device)
         replay.append_transform(transform)  # shapes the reward of every batch D samples
         mi_loss = DualMILoss(mine, club).to(cfg.device)  # on the device before Adam takes its parameters

@@ -12,9 +12,11 @@ The override sets are every environment config there was (``env=<name>`` alone) 
 commands recorded in docs/*.md, in ``benchmarks/results/*/experiment.json`` and in the
 paper's experiment table (``benchmarks/reproduce.py``), sweeps spelled out one value each.
 The differences allowed are :data:`REMOVED`, null fields the schema kept for renamed
-options, which it no longer has, and MINE's ``fused`` and ``row_sums``, now the one
-``pmic.mine.implementation`` (:func:`merged_mine_options`); a recorded command that sets one
-of those is composed in today's spelling (:data:`RESPELLED`).
+options, which it no longer has, MINE's ``fused`` and ``row_sums``, now the one
+``pmic.mine.implementation`` (:func:`merged_mine_options`), and ``pmic.scale_free``, now
+``pmic.weights``, beside the PMIC options added since at their defaults
+(:func:`added_pmic_options`); a recorded command that sets one of those is composed in
+today's spelling (:data:`RESPELLED`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,10 @@ EXAMPLES = ("maddpg_pmic", "qmix_pmic", "masac_pmic")
 
 #: options the schema had at d5bf9d2 and no longer has (always null there: a renamed option's former name)
 REMOVED = {"pmic.warmup", "pmic.interval"}
+
+#: options added since d5bf9d2, and the value every recorded command composes for them (their defaults:
+#: each is off, or a report only, so that the commands run the same experiments)
+ADDED = {"pmic.warmup_report_frames": 100_000, "pmic.positive_ties": "keep_oldest", "pmic.estimate_floor": 0.1}
 
 #: recorded overrides of options since merged, and how they are spelled today
 RESPELLED = {"pmic.mine.row_sums=softplus": "pmic.mine.implementation=fused_softplus"}
@@ -165,6 +171,16 @@ def merged_mine_options(flat: dict[str, object]) -> dict[str, object]:
     return flat
 
 
+def added_pmic_options(flat: dict[str, object]) -> dict[str, object]:
+    """A flat config of d5bf9d2 with ``pmic.scale_free`` as the ``pmic.weights`` it meant
+    (``true``: ``reward_units``) and the options added since (:data:`ADDED`) at their defaults."""
+    flat = dict(flat)
+    if "pmic.scale_free" in flat:
+        flat["pmic.weights"] = "reward_units" if flat.pop("pmic.scale_free") else "nats"
+        flat.update(ADDED)
+    return flat
+
+
 def test_every_recorded_command_composes_the_values_it_composed_before():
     pytest.importorskip("hydra")
     snapshot = json.loads(SNAPSHOT.read_text())
@@ -177,7 +193,11 @@ def test_every_recorded_command_composes_the_values_it_composed_before():
             if isinstance(before, str) or isinstance(after, str):
                 assert after == before, f"{example} {command!r}"
                 continue
-            expected = {name: leaf for name, leaf in merged_mine_options(_flat(before)).items() if name not in REMOVED}
+            expected = {
+                name: leaf
+                for name, leaf in added_pmic_options(merged_mine_options(_flat(before))).items()
+                if name not in REMOVED
+            }
             assert _flat(after) == expected, f"{example} {command!r}"
 
 

@@ -241,11 +241,13 @@ def test_resume_continues_exactly(tmp_path):
     rows = (first / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().splitlines()
     assert [row.split(",")[0] for row in rows] == ["0", "800", "1600"]  # one curve, no seam
     # resuming with options that change what the run computes: one error line naming the run's value
-    refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.scale_free=true", name="x", check=False)
+    refused, _ = run(
+        tmp_path, "total_frames=2400", f"resume={first}", "pmic.weights=reward_units", name="x", check=False
+    )
     assert refused.returncode != 0 and "Traceback" not in refused.stderr
     assert (
-        f"error: resume={str(first)!r}: pmic.scale_free=True would change what the run computes (the run has "
-        f"pmic.scale_free=False)" in refused.stderr
+        f"error: resume={str(first)!r}: pmic.weights=reward_units would change what the run computes (the run has "
+        f"pmic.weights=nats)" in refused.stderr
     )
     refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.enabled=false", name="y", check=False)
     assert refused.returncode != 0 and "Traceback" not in refused.stderr
@@ -255,6 +257,8 @@ def test_resume_continues_exactly(tmp_path):
     state = torch.load(state_file, weights_only=True)
     del state["config"]
     torch.save(state, state_file)
-    refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.scale_free=true", name="z", check=False)
+    refused, _ = run(
+        tmp_path, "total_frames=2400", f"resume={first}", "pmic.weights=reward_units", name="z", check=False
+    )
     assert f"error: resume={str(first)!r}: Cannot read the replay buffers of checkpoint" in refused.stderr
     assert "club_scale" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1

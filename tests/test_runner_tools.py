@@ -124,7 +124,7 @@ def test_a_tampered_pickle_in_a_checkpoint_is_refused_before_it_runs(tmp_path):
     assert not marker.exists()
 
 
-def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint(tmp_path):
+def test_pmic_weights_option_reaches_the_transform_and_the_checkpoint(tmp_path):
     pytest.importorskip("vmas")
     from omegaconf import OmegaConf
 
@@ -133,20 +133,37 @@ def test_pmic_scale_free_option_reaches_the_transform_and_the_checkpoint(tmp_pat
     from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
-    cfg.pmic.scale_free, cfg.pmic.warmup_transitions, cfg.train.batch_size = True, 0, 64
+    cfg.pmic.weights, cfg.pmic.warmup_transitions, cfg.train.batch_size = "reward_scale", 0, 64
+    cfg.pmic.estimate_floor, cfg.pmic.positive_ties = 0.25, "replace_oldest"
     cfg.train.replay_size, cfg.pmic.positive_capacity = 10_000, 50  # D+ full: the rest goes to D-
     check_config(cfg)
     env = make_env("vmas_simple_spread", num_envs=16)
     replay, pmic = build_replay_and_pmic(env, cfg)
-    assert pmic.transform.scale_free
+    assert (pmic.transform.weights, pmic.transform.estimate_floor, replay.positive_ties) == (
+        "reward_scale",
+        0.25,
+        "replace_oldest",
+    )
     replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))
-    replay.sample()
+    batch = replay.sample()
     assert int(pmic.transform.mine_scale.updates) == 1 and float(pmic.transform.club_scale.m2) > 0
+    assert float(pmic.bonus_record(batch)["pmic_reward_scale"]) == float(pmic.transform.reward_scale.value) > 0
     # the running scales are saved with the replay the transform sits on
     path = checkpoint.save_checkpoint(tmp_path, 100, {"frames": 100}, replay)
     fresh_replay, fresh = build_replay_and_pmic(env, cfg)
     checkpoint.load_checkpoint(path, fresh_replay)
     assert float(fresh.transform.club_scale.value) == float(pmic.transform.club_scale.value)
+    assert float(fresh.transform.reward_scale.value) == float(pmic.transform.reward_scale.value)
+    for option, value, message in (
+        ("weights", "bits", "pmic.weights must be nats, reward_units or reward_scale, got 'bits'"),
+        ("positive_ties", "newest", "pmic.positive_ties must be keep_oldest or replace_oldest, got 'newest'"),
+        ("estimate_floor", 0.0, r"pmic.estimate_floor must be > 0 \(nats\), got 0.0"),
+        ("warmup_report_frames", -1, "pmic.warmup_report_frames must be >= 0, got -1"),
+    ):
+        bad = cfg.copy()
+        bad.pmic[option] = value
+        with pytest.raises(ValueError, match=message):
+            check_config(bad)
     cfg.pmic.scale_momentum = 1.0
     with pytest.raises(ValueError, match=r"pmic.scale_momentum must be in \[0, 1\), got 1.0"):
         check_config(cfg)
@@ -192,7 +209,7 @@ def test_pmic_estimators_and_their_optimiser_are_on_the_configured_device(monkey
 
     monkeypatch.setattr(torch.nn.Module, "to", spy)
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
-    cfg.device, cfg.pmic.scale_free = "cpu", True  # the transform's running scales too
+    cfg.device, cfg.pmic.weights = "cpu", "reward_scale"  # the transform's running scales too
     kwargs = {"action_sizes": [5, 5, 5]} if discrete else {}
     _, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg, **kwargs)
     assert {("PMICRewardTransform", ("cpu",)), ("DualMILoss", ("cpu",))} <= set(moved)

@@ -299,8 +299,8 @@ def test_real_estimators_on_a_buffer_batch():
     torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.detach())
 
 
-def test_scale_free_divides_each_term_by_its_running_rms_exactly():
-    transform = make_transform(alpha=0.5, beta=2.0, scale_free=True, scale_momentum=0.9)
+def test_reward_units_divide_each_term_by_its_running_rms_exactly():
+    transform = make_transform(alpha=0.5, beta=2.0, weights="reward_units", scale_momentum=0.9)
     first, second = transitions(), transitions()
     m2 = {"mine": 0.0, "club": 0.0}
     for step, td in enumerate((first, second), start=1):
@@ -314,24 +314,123 @@ def test_scale_free_divides_each_term_by_its_running_rms_exactly():
         out = transform(td.clone())
         torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.float(), rtol=1e-5, atol=1e-6)
     # the first batch's terms have an RMS of exactly alpha and beta: the weights are in reward units
-    fresh = make_transform(alpha=0.5, beta=2.0, scale_free=True)
+    fresh = make_transform(alpha=0.5, beta=2.0, weights="reward_units")
     fresh.beta = 0.0
     assert float(fresh(first.clone())["next", "pmic_reward"].pow(2).mean().sqrt()) == pytest.approx(0.5, rel=1e-5)
 
 
-def test_scale_free_state_is_in_the_state_dict_and_off_by_default():
-    on = make_transform(scale_free=True)
+def test_reward_units_state_is_in_the_state_dict_and_off_by_default():
+    on = make_transform(weights="reward_units")
     on(transitions())
     assert {"mine_scale.m2", "mine_scale.updates", "club_scale.m2", "club_scale.updates"} <= set(on.state_dict())
-    restored = make_transform(scale_free=True)
+    assert not any(key.startswith("reward_scale") for key in on.state_dict())
+    restored = make_transform(weights="reward_units")
     restored.load_state_dict(on.state_dict())
     td = transitions()
     torch.testing.assert_close(restored(td.clone())["next", "pmic_reward"], on(td.clone())["next", "pmic_reward"])
     off = make_transform()
-    assert not any("scale" in key and "m2" in key for key in off.state_dict())
-    assert "scale_free" not in repr(off) and "scale_free=True" in repr(on)
+    assert not any(key.startswith(("mine_scale", "club_scale", "reward_scale")) for key in off.state_dict())
+    assert "weights" not in repr(off) and "weights='reward_units'" in repr(on)
     with pytest.raises(ValueError, match=r"momentum must be in \[0, 1\), got 1.0"):
-        make_transform(scale_free=True, scale_momentum=1.0)
+        make_transform(weights="reward_units", scale_momentum=1.0)
+
+
+def test_reward_scale_weights_are_fractions_of_the_rewards_running_rms_exactly():
+    transform = make_transform(alpha=0.5, beta=2.0, weights="reward_scale", scale_momentum=0.9)
+    m2 = {"mine": 0.0, "club": 0.0, "reward": 0.0}
+    for step in (1, 2):
+        td = transitions()
+        td["next", "agents", "reward"] = td["next", "agents", "reward"] * 10.0 * step
+        values = {
+            "mine": td["agents", "observation"].sum((-2, -1)).double(),
+            "club": td["agents", "action"].sum((-2, -1)).double(),
+            "reward": td["next", "agents", "reward"].double(),  # every agent's reward: the bonus is added to each
+        }
+        rms = {}
+        for name, value in values.items():  # the bias-corrected averages, by hand
+            m2[name] = 0.9 * m2[name] + 0.1 * float(value.pow(2).mean())
+            rms[name] = (m2[name] / (1 - 0.9**step)) ** 0.5
+        assert min(rms["mine"], rms["club"]) > 0.1  # above the floor: the plain ratio
+        expected = rms["reward"] * (0.5 * values["mine"] / rms["mine"] - 2.0 * values["club"] / rms["club"])
+        out = transform(td.clone())
+        torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.float(), rtol=1e-5, atol=1e-5)
+        assert float(transform.reward_scale.value) == pytest.approx(rms["reward"], rel=1e-5)
+
+
+def test_reward_scale_bonus_follows_the_rewards_units():
+    td = transitions()
+    small, large = make_transform(weights="reward_scale"), make_transform(weights="reward_scale")
+    bonus_small = small(td.clone())["next", "pmic_reward"]
+    scaled = td.clone()
+    scaled["next", "agents", "reward"] = scaled["next", "agents", "reward"] * 1000.0
+    bonus_large = large(scaled)["next", "pmic_reward"]
+    torch.testing.assert_close(bonus_large, 1000.0 * bonus_small, rtol=1e-5, atol=1e-6)
+    # alpha alone: the first batch's bonus has an RMS of alpha times the reward's RMS
+    alone = make_transform(alpha=0.25, beta=0.0, weights="reward_scale")
+    reward_rms = float(td["next", "agents", "reward"].pow(2).mean().sqrt())
+    bonus_rms = float(alone(td.clone())["next", "pmic_reward"].pow(2).mean().sqrt())
+    assert bonus_rms == pytest.approx(0.25 * reward_rms, rel=1e-5)
+    # no reward yet (a sparse task): no bonus
+    silent = td.clone()
+    silent["next", "agents", "reward"] = torch.zeros_like(silent["next", "agents", "reward"])
+    assert not make_transform(weights="reward_scale")(silent)["next", "pmic_reward"].any()
+
+
+def test_reward_scale_floor_keeps_near_zero_estimates_small():
+    td = transitions()
+    reward_rms = float(td["next", "agents", "reward"].pow(2).mean().sqrt())
+    for floor in (0.1, 0.5):
+        # estimates of a few thousandths of a nat (an untrained estimator): divided by the floor, not their RMS
+        transform = PMICRewardTransform(
+            StateSum(1e-3),
+            ActionSum(1.0),
+            alpha=0.5,
+            beta=0.0,
+            state_key=("agents", "observation"),
+            action_key=("agents", "action"),
+            weights="reward_scale",
+            estimate_floor=floor,
+        )
+        mine = 1e-3 * td["agents", "observation"].sum((-2, -1)).double()
+        assert float(mine.pow(2).mean().sqrt()) < floor
+        expected = 0.5 * reward_rms * mine / floor
+        out = transform(td.clone())["next", "pmic_reward"].squeeze(-1)
+        torch.testing.assert_close(out, expected.float(), rtol=1e-5, atol=1e-7)
+    # the same estimates with weights="reward_units" are divided by their own RMS: a term of full size
+    units = PMICRewardTransform(
+        StateSum(1e-3),
+        ActionSum(1.0),
+        alpha=0.5,
+        beta=0.0,
+        state_key=("agents", "observation"),
+        action_key=("agents", "action"),
+        weights="reward_units",
+    )
+    assert float(units(td.clone())["next", "pmic_reward"].pow(2).mean().sqrt()) == pytest.approx(0.5, rel=1e-4)
+
+
+def test_reward_scale_state_is_in_the_state_dict_and_bad_options_are_named():
+    on = make_transform(weights="reward_scale")
+    on(transitions())
+    assert {"reward_scale.m2", "reward_scale.updates", "mine_scale.m2", "club_scale.m2"} <= set(on.state_dict())
+    restored = make_transform(weights="reward_scale")
+    restored.load_state_dict(on.state_dict())
+    td = transitions()
+    torch.testing.assert_close(restored(td.clone())["next", "pmic_reward"], on(td.clone())["next", "pmic_reward"])
+    assert "weights='reward_scale'" in repr(on)
+    with pytest.raises(ValueError, match="weights must be 'nats', 'reward_units' or 'reward_scale', got 'bits'"):
+        make_transform(weights="bits")
+    with pytest.raises(ValueError, match="estimate_floor must be a positive number of nats, got 0.0"):
+        make_transform(weights="reward_scale", estimate_floor=0.0)
+
+
+def test_reward_scale_warms_up_with_the_bonus():
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(100), batch_size=8, positive_capacity=50)
+    transform = make_transform(weights="reward_scale", warmup=10_000)  # more than D+ will hold
+    rb.append_transform(transform)
+    rb.extend(transitions())
+    assert not rb.sample()["next", "pmic_reward"].any()
+    assert int(transform.reward_scale.updates) == 0  # no bonus computed: nothing folded in
 
 
 # ---------------------------------------------------------------- TorchRL's transform protocol (TransformBase)

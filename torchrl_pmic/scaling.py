@@ -1,4 +1,4 @@
-"""A running root-mean-square, for PMIC's optional scale-free bonus (a departure from the paper)."""
+"""A running root-mean-square, for the weights of ``PMICRewardTransform(weights=...)`` (a departure from the paper)."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Iterator, Sequence, Sized
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from tensordict import TensorDictBase, unravel_key
@@ -253,13 +253,36 @@ class PMICRewardTransform(Transform):
             transform runs: the bonus stays zero until ``len(warmup_source) >=
             warmup``, e.g. ``rb.positive``. ``None`` (default) uses the source
             of the transform chain it sits in (see :attr:`warmup_source`).
-        scale_free (bool): divide each term by the running root-mean-square of its
+        weights (str): what ``alpha`` and ``beta`` are measured in. ``"nats"`` (default;
+            the paper's and the authors' bonus): they multiply the estimates as they
+            are, ``alpha * MINE - beta * CLUB``. The two others are departures from the
+            paper, each dividing a term by the running root-mean-square of its
             per-sample values (:class:`~torchrl_pmic.scaling.RunningRMS`, updated on
-            every batch the bonus is computed for), so that ``alpha`` and ``beta`` set
-            each term's typical size per step in reward units, whatever the
-            estimators' scale: ``alpha * MINE / rms(MINE) - beta * CLUB / rms(CLUB)``.
-            A departure from the paper and the authors' code, off by default.
-        scale_momentum (float): the running RMS's decay per batch. Defaults to 0.99.
+            every batch the bonus is computed for), whatever the estimators' scale:
+
+            - ``"reward_units"``: ``alpha * MINE / rms(MINE) - beta * CLUB / rms(CLUB)``:
+              the weights are each term's typical size per step, in the reward's units
+              (the RMS clamped at ``1e-8`` only).
+            - ``"reward_scale"``: ``s_r * (alpha * MINE / max(rms(MINE), f) - beta * CLUB
+              / max(rms(CLUB), f))`` with ``f = estimate_floor`` and ``s_r`` the running
+              RMS of the task reward at ``reward_key`` (per element, before the bonus)
+              on the batches shaped: the weights are dimensionless fractions of the
+              task reward's scale, so that one pair means the same on tasks whose
+              rewards differ by orders of magnitude. A reward whose RMS is 0 (a sparse
+              task before its first payment) gives no bonus.
+        scale_momentum (float): the running RMSs' decay per batch. Defaults to 0.99.
+        estimate_floor (float): with ``weights="reward_scale"``, the smallest RMS, in nats,
+            a term is divided by. Dividing by the RMS makes any estimate a term of full
+            size, also one that measures next to nothing: MINE starts near 0 (its JSD
+            value is 0 where the critic cannot tell pairs apart) and CLUB near 0 too, so
+            early in training ``MINE / rms(MINE)`` would blow up noise of a few
+            hundredths of a nat to the full ``alpha * s_r``. The floor caps that gain at
+            ``1 / estimate_floor``: a term reaches its full weight once its estimates
+            are ``estimate_floor`` nats or more in RMS, and below that it is smaller in
+            proportion. The reward scale ``s_r`` gets no floor: it multiplies, so a
+            small reward gives a small bonus, never a large one. Defaults to 0.1
+            (the estimates' first logged means on Wildlife Rescue: MINE 0.19, CLUB
+            0.014 nats; 0.5 to 1.9 nats once trained).
 
     Examples:
         >>> import torch
@@ -290,6 +313,9 @@ class PMICRewardTransform(Transform):
     _warmup_source: Sized | None
     _inherit_reward_key: bool
 
+    #: the values of ``weights``
+    WEIGHTS = ("nats", "reward_units", "reward_scale")
+
     def __init__(
         self,
         mine: nn.Module | None,
@@ -308,8 +334,9 @@ class PMICRewardTransform(Transform):
         action_sizes: Sequence[int] | None = None,
         warmup: int = 500,
         warmup_source: Sized | None = None,
-        scale_free: bool = False,
+        weights: Literal["nats", "reward_units", "reward_scale"] = "nats",
         scale_momentum: float = 0.99,
+        estimate_floor: float = 0.1,
     ) -> None:
         inherit_reward_key = reward_key is None and in_keys is None
         named_in = {"state_key": state_key, "action_key": action_key, "reward_key": reward_key}
@@ -349,10 +376,18 @@ class PMICRewardTransform(Transform):
         self.warmup_source = warmup_source
         self.alpha = alpha
         self.beta = beta
-        self.scale_free = bool(scale_free)
+        if weights not in self.WEIGHTS:
+            raise ValueError(f"weights must be 'nats', 'reward_units' or 'reward_scale', got {weights!r}.")
+        self.weights = weights
+        estimate_floor = float(estimate_floor)
+        if not 0.0 < estimate_floor < float("inf"):
+            raise ValueError(f"estimate_floor must be a positive number of nats, got {estimate_floor}.")
+        self.estimate_floor = estimate_floor
         # the running scales exist only when used, so that the default's state_dict is as it was
-        self.mine_scale = RunningRMS(scale_momentum) if self.scale_free else None
-        self.club_scale = RunningRMS(scale_momentum) if self.scale_free else None
+        scaled = weights != "nats"
+        self.mine_scale = RunningRMS(scale_momentum) if scaled else None
+        self.club_scale = RunningRMS(scale_momentum) if scaled else None
+        self.reward_scale = RunningRMS(scale_momentum) if weights == "reward_scale" else None
 
     # ---------------------------------------------------------- keys
     @property
@@ -455,22 +490,38 @@ class PMICRewardTransform(Transform):
         return source is None or len(source) >= self.warmup
 
     # ---------------------------------------------------------- computing
-    def bonus(self, tensordict: TensorDictBase) -> torch.Tensor:
+    def bonus(self, tensordict: TensorDictBase, *, reward: torch.Tensor | None = None) -> torch.Tensor:
         """``alpha * MINE(s, u) - beta * CLUB(s, u)`` for every sample: shape ``[*batch]``
-        (each term over its running RMS with ``scale_free``, which this call updates)."""
-        mine_term, club_term = self.bonus_terms(tensordict)
+        (in the units ``weights`` says; see :meth:`bonus_terms`)."""
+        mine_term, club_term = self.bonus_terms(tensordict, reward=reward)
         return mine_term + club_term
 
     @torch.no_grad()
-    def bonus_terms(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+    def bonus_terms(
+        self, tensordict: TensorDictBase, *, reward: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(alpha * MINE(s, u), -beta * CLUB(s, u))`` for every sample, each ``[*batch]``: the
-        bonus' two terms (each over its running RMS with ``scale_free``, which this call updates);
-        a term whose weight is 0 is zeros, its estimator not called."""
+        bonus' two terms, in the units ``weights`` says (this call updates the running scales it
+        uses); a term whose weight is 0 is zeros, its estimator not called.
+
+        With ``weights="reward_scale"`` the reward scale follows ``reward`` (the task reward of
+        these samples, before any bonus), read at ``reward_key`` when it is not given.
+        """
         state = joint_entry(tensordict, self.state_key, what="the state PMICRewardTransform reads (state_key)")
         action = joint_entry(
             tensordict, self.action_key, floating=False, what="the action PMICRewardTransform reads (action_key)"
         )
         mine_term = club_term = torch.zeros(tensordict.batch_size, device=state.device)
+        reward_scale = None
+        if self.reward_scale is not None and (self.alpha or self.beta):
+            if reward is None:
+                reward = read_entry(
+                    tensordict,
+                    self.reward_key,
+                    "the task reward whose scale PMICRewardTransform(weights='reward_scale') follows",
+                    hint="Set reward_key=... to the right entry.",
+                )
+            reward_scale = self.reward_scale.update(reward).to(state)
         if self.alpha:
             mine = _needed(self.mine, "alpha", self.alpha, "mine")
             mine_values = mine(state, self._action_for(mine, action, state.dtype))
@@ -479,6 +530,8 @@ class PMICRewardTransform(Transform):
             club = _needed(self.club, "beta", self.beta, "club")
             club_values = club(state, self._action_for(club, action, state.dtype))
             club_term = -self.beta * self._scaled(club_values, self.club_scale)
+        if reward_scale is not None:
+            mine_term, club_term = mine_term * reward_scale, club_term * reward_scale
         return mine_term, club_term
 
     def _action_for(self, estimator: nn.Module, action: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
@@ -498,11 +551,12 @@ class PMICRewardTransform(Transform):
             reader=f"{type(estimator).__name__} (through PMICRewardTransform; pass action_sizes=[...] for indices)",
         )
 
-    @staticmethod
-    def _scaled(values: torch.Tensor, scale: RunningRMS | None) -> torch.Tensor:
+    def _scaled(self, values: torch.Tensor, scale: RunningRMS | None) -> torch.Tensor:
+        """A term's estimates over their running RMS (as they are with ``weights="nats"``)."""
         if scale is None:
             return values
-        return values / scale.update(values).to(values).clamp_min(1e-8)
+        floor = self.estimate_floor if self.weights == "reward_scale" else 1e-8
+        return values / scale.update(values).to(values).clamp_min(floor)
 
     def _written_keys(self, strip_next: bool) -> tuple[NestedKey, ...]:
         """``(bonus_key, mine_bonus_key, club_bonus_key)``, without their leading ``"next"`` if ``strip_next``."""
@@ -519,7 +573,7 @@ class PMICRewardTransform(Transform):
         if not reward.is_floating_point():
             raise TypeError(f"The reward at {reward_key!r} must be floating point, got {reward.dtype}.")
         if self.active and (self.alpha or self.beta):
-            mine_term, club_term = (term.to(reward.dtype) for term in self.bonus_terms(source))
+            mine_term, club_term = (term.to(reward.dtype) for term in self.bonus_terms(source, reward=reward))
         else:
             mine_term = club_term = torch.zeros(source.batch_size, device=reward.device, dtype=reward.dtype)
         bonus = mine_term + club_term
@@ -583,7 +637,7 @@ class PMICRewardTransform(Transform):
             f"{type(self).__name__}(alpha={self.alpha}, beta={self.beta}, "
             f"state_key={self.state_key!r}, action_key={self.action_key!r}, "
             f"reward_key={self.reward_key!r}, bonus_key={self.bonus_key!r}, warmup={self.warmup}"
-            + (", scale_free=True)" if self.scale_free else ")")
+            + (f", weights={self.weights!r})" if self.weights != "nats" else ")")
         )
 
 

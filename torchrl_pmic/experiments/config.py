@@ -269,16 +269,30 @@ class PMICConfig(Node):
     window: int = 1000  # M, episodes in the moving-mean threshold
     segment_length: Optional[int] = None  # route fixed-length segments (the paper's 50 on MA-MuJoCo)
     warmup_transitions: int = 500  # D+ transitions (not frames) before the bonus switches on
+    # after this many frames with D+ still short of warmup_transitions, the progress line and summary.json say
+    # that PMIC is inactive (a report only: nothing computed changes)
+    warmup_report_frames: int = 100_000
+    # keep_oldest (the paper): an episode must beat D+'s threshold strictly | replace_oldest (a departure): one
+    # that ties it enters, replacing the oldest episode of its return once nothing lower is left
+    positive_ties: str = "keep_oldest"
     estimator_interval: int = 1  # k: the estimators train every k updates of the algorithm
     lr: float = 1e-4
     batch_size: int = 1024  # estimator batch, drawn with replacement
-    scale_free: bool = False  # each MI term over its running RMS (a departure: alpha, beta in reward units)
-    scale_momentum: float = 0.99  # the running RMS's decay per sampled batch
+    # what alpha and beta are measured in: nats (the paper) | reward_units (each MI term over its running RMS:
+    # the weights are the terms' size in reward units) | reward_scale (over its RMS, times the task reward's
+    # running RMS: the weights are fractions of the reward's scale); the last two are departures
+    weights: str = "nats"
+    scale_momentum: float = 0.99  # the running RMSs' decay per sampled batch
+    estimate_floor: float = 0.1  # reward_scale: the smallest RMS (nats) an MI term is divided by
     mine: MINEConfig = field(default_factory=MINEConfig)
     club: CLUBConfig = field(default_factory=CLUBConfig)
 
     AT_LEAST_ONE = ("positive_capacity", "negative_capacity", "window", "estimator_interval", "batch_size")
-    NON_NEGATIVE = ("alpha", "beta", "warmup_transitions", "lr")
+    NON_NEGATIVE = ("alpha", "beta", "warmup_transitions", "warmup_report_frames", "lr")
+    CHOICES = {
+        "weights": ("nats", "reward_units", "reward_scale"),
+        "positive_ties": ("keep_oldest", "replace_oldest"),
+    }
 
     @classmethod
     def check_more(cls, node, name) -> None:
@@ -286,6 +300,7 @@ class PMICConfig(Node):
             0 <= node.scale_momentum < 1,
             f"{name('scale_momentum')} must be in [0, 1), got {node.scale_momentum}",
         )
+        _need(node.estimate_floor > 0, f"{name('estimate_floor')} must be > 0 (nats), got {node.estimate_floor}")
         _need(
             node.segment_length is None or node.segment_length >= 1,
             f"{name('segment_length')} must be >= 1 or null, got {node.segment_length}",
@@ -888,7 +903,8 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
     Runs made before an option was renamed are read with its new name, runs made before
     ``pmic.mine.embed_dim`` existed get their MINE's embedding width, which was
     ``pmic.mine.hidden``, runs made with ``pmic.mine.fused`` and ``pmic.mine.row_sums`` get
-    the ``pmic.mine.implementation`` those gave, and options the schema no longer has (those the examples shared
+    the ``pmic.mine.implementation`` those gave, runs made with ``pmic.scale_free`` the
+    ``pmic.weights`` it meant, and options the schema no longer has (those the examples shared
     before each had its own config, such as QMIX's ``exploration``) are left out.
 
     Args:
@@ -914,6 +930,8 @@ def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
                 pmic.mine.embed_dim = pmic.mine.get("hidden", MINEConfig.hidden)
             if "mine" in pmic and "implementation" not in pmic.mine:
                 pmic.mine.implementation = _former_mine_implementation(pmic.mine)
+            if "weights" not in pmic:  # the former pmic.scale_free=true is weights=reward_units
+                pmic.weights = "reward_units" if pmic.pop("scale_free", False) else "nats"
     base = OmegaConf.structured(schema or MADDPGExperimentConfig)
     return OmegaConf.merge(base, _known_only(saved, base))
 

@@ -112,6 +112,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
             positive_batch_size=pmic.batch_size,
             negative_batch_size=pmic.batch_size,
             estimator_keys=[state_key, action_key],
+            positive_ties=pmic.positive_ties,
         )
     else:  # "w/o Du-PCB": one ordinary buffer feeds both estimators
         replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
@@ -124,8 +125,9 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         action_key=action_key,
         reward_key=reward_key,
         warmup=pmic.warmup_transitions,
-        scale_free=pmic.scale_free,
+        weights=pmic.weights,
         scale_momentum=pmic.scale_momentum,
+        estimate_floor=pmic.estimate_floor,
     )
     mi_loss = DualMILoss(mine, club)
     # on the run's device, before the optimiser takes their parameters: the estimators (shared by the
@@ -167,6 +169,8 @@ class PMIC:
         tensor(...)
         >>> len(replay.positive), len(replay.negative) > 0  # D+ holds the best two episodes
         (50, True)
+        >>> pmic.warmup_shortfall()  # D+'s 50 transitions of the 500 the bonus waits for
+        (50, 500)
         >>> sorted(pmic.estimator_step())
         ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine']
         >>> sorted(pmic.bonus_record(replay.sample(32)))
@@ -218,13 +222,27 @@ class PMIC:
     def bonus_record(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """The mean bonus of a sampled batch and of its two terms, for the update's record:
         ``pmic_bonus``, ``pmic_bonus_mine`` (``alpha * MINE``) and ``pmic_bonus_club``
-        (``-beta * CLUB``), detached; the two terms sum to the bonus."""
+        (``-beta * CLUB``), detached; the two terms sum to the bonus. With the transform's
+        ``weights="reward_scale"``, also ``pmic_reward_scale``: the task reward's running RMS
+        the weights are fractions of (once the bonus has been computed)."""
         keys = {
             "pmic_bonus": self.transform.bonus_key,
             "pmic_bonus_mine": self.transform.mine_bonus_key,
             "pmic_bonus_club": self.transform.club_bonus_key,
         }
-        return {name: batch.get(key).mean().detach() for name, key in keys.items()}
+        record = {name: batch.get(key).mean().detach() for name, key in keys.items()}
+        reward_scale = self.transform.reward_scale
+        if reward_scale is not None and int(reward_scale.updates):
+            record["pmic_reward_scale"] = reward_scale.value.detach()
+        return record
+
+    def warmup_shortfall(self) -> tuple[int, int] | None:
+        """``(transitions held, transitions needed)`` while the bonus waits for its warm-up
+        (D+ short of ``warmup`` transitions); ``None`` once the bonus is on, or with no warm-up."""
+        source = self.transform.warmup_source
+        if source is None or self.transform.active:
+            return None
+        return len(source), self.transform.warmup
 
     def routing_stats(self) -> dict[str, float]:
         """D+/D-'s routing statistics (:meth:`~torchrl_pmic.DualProgressiveReplayBuffer.routing_stats`),
@@ -235,5 +253,5 @@ class PMIC:
 
     def checkpoint_entries(self) -> dict:
         """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
-        # the transform (its running scales with pmic.scale_free) is saved with the replay it sits on
+        # the transform (its running scales with pmic.weights other than nats) is saved with the replay it sits on
         return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}

@@ -18,7 +18,9 @@ Each example builds its algorithm and writes its own loop (collect, extend, upda
   summary so far are written and one line says where and which command continues the run; a
   second signal stops at once (the last checkpoint stays intact, as after a SIGKILL);
 - the tqdm bar (one rate, its mean over the run; library logging printed above it), the
-  learning-curve PNG, ``summary.json`` and the ``summary:`` line.
+  learning-curve PNG, ``summary.json`` and the ``summary:`` line;
+- a PMIC bonus still waiting for its warm-up after ``pmic.warmup_report_frames``: said on the
+  bar, in a note and in the summary (``pmic_inactive``), so that a stalled D+ is never silent.
 
 A resume continues in the folder given to ``resume=`` (:func:`~torchrl_pmic.experiments.checkpoint.run_folder`),
 with the options the run was started with, which every checkpoint keeps
@@ -134,6 +136,11 @@ class Run:
             (``{"frames": ..., "changed": {option: [before, after]}}``), in ``summary.json``.
         stopped_by (str or None): ``"SIGINT"`` or ``"SIGTERM"`` once a signal stopped the run
             before its end.
+        pmic_inactive (dict or None): once ``pmic.warmup_report_frames`` frames have passed with
+            D+ still short of its warm-up, ``{"positive_transitions": 60, "warmup_transitions": 500,
+            "frames": 1000000}``: the bar shows ``pmic=inactive 60/500`` and a note says "PMIC
+            inactive: D+ holds 60 of its 500 warm-up transitions after 1000000 frames"; the summary
+            keeps it (``pmic_inactive``) if it still holds at the end. ``None`` otherwise.
 
     Examples:
         The examples' loop, in short (``examples/maddpg_pmic.py`` has it whole)::
@@ -221,7 +228,7 @@ class Run:
                 if state.get(key) is None:
                     raise ValueError(
                         f"resume={cfg.resume!r}: its checkpoint holds no {key!r}, which this run has: it was "
-                        f"made with other options (pmic.enabled, pmic.scale_free, ...); resume with the "
+                        f"made with other options (pmic.enabled, pmic.weights, ...); resume with the "
                         f"options it was made with"
                     )
                 try:
@@ -279,6 +286,8 @@ class Run:
         )
         self._batch_start = 0.0
         self._new_collector = False
+        self.pmic_inactive: dict[str, int] | None = None
+        self._reported_inactive = False
 
     def _resume_path(self) -> Path | None:
         """The checkpoint to resume from: ``resume=`` itself, or with ``resume=auto`` the run
@@ -472,7 +481,11 @@ class Run:
         ``train/pmic_bonus`` (the mean bonus per sampled transition) in ``metrics``, it
         also logs ``train/pmic_bonus_per_episode``: that mean times ``env.max_steps``, in
         the units of ``train/return`` (both per agent, summed over an episode); the same
-        for the bonus' terms ``train/pmic_bonus_mine`` and ``train/pmic_bonus_club``.
+        for the bonus' terms ``train/pmic_bonus_mine`` and ``train/pmic_bonus_club``. With
+        ``pmic.weights=reward_scale``, ``train/pmic_reward_scale`` (in ``metrics``) is the task
+        reward's running RMS per step that the weights are fractions of. Once
+        ``pmic.warmup_report_frames`` have passed with the bonus still waiting for D+, the bar
+        says so (see :attr:`pmic_inactive`).
         """
         self.train_seconds += time.perf_counter() - self._batch_start
         metrics = dict(metrics)
@@ -495,6 +508,7 @@ class Run:
             postfix["return"] = f"{float(metrics['train/return']):.1f}"
         if self.eval_history:
             postfix["eval"] = f"{self.eval_history[-1][1]:.1f}"
+        self._report_warmup(postfix)
         self.bar.set_postfix(postfix)
 
         cfg, last = self.cfg, self.done
@@ -505,6 +519,23 @@ class Run:
         if cfg.checkpoint.enabled and due:
             self.save_checkpoint()
             self._new_collector = not last
+
+    def _report_warmup(self, postfix: dict) -> None:
+        """PMIC's bonus still waiting for D+ after ``pmic.warmup_report_frames``: said on the bar
+        (``pmic=inactive 60/500``), in a note printed once (and once more if it switches on later),
+        and kept in :attr:`pmic_inactive` for the summary. A report only: nothing the run computes changes."""
+        shortfall = self.pmic.warmup_shortfall() if self.pmic is not None else None
+        if shortfall is None or self.frames < self.cfg.pmic.warmup_report_frames:
+            if self.pmic_inactive is not None:
+                tqdm.write(f"note: PMIC active from {self.frames} frames: D+ reached its warm-up", file=sys.stdout)
+            self.pmic_inactive = None
+            return
+        held, needed = shortfall
+        self.pmic_inactive = {"positive_transitions": held, "warmup_transitions": needed, "frames": self.frames}
+        postfix["pmic"] = f"inactive {held}/{needed}"
+        if not self._reported_inactive:
+            self._reported_inactive = True
+            tqdm.write(f"note: {_inactive_line(self.pmic_inactive)}", file=sys.stdout)
 
     def finish(self, **extra) -> dict:
         """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary.
@@ -562,6 +593,7 @@ class Run:
             "random_return": _round(self.random_return),
             "train_return_per_episode_last_fifth": train_return,
             **({"pmic_bonus_per_episode_last_fifth": bonus} if bonus is not None else {}),
+            **({"pmic_inactive": self.pmic_inactive} if self.pmic_inactive is not None else {}),
             **extra,
             "env": self.cfg.env.name,
             "commit": self.commit,
@@ -576,6 +608,8 @@ class Run:
         if self.logger is not None and hasattr(self.logger.experiment, "finish"):
             self.logger.experiment.finish()  # wandb
         print("summary: " + " ".join(f"{key}={_one_word(value)}" for key, value in summary.items()))
+        if self.pmic_inactive is not None:
+            print(f"note: {_inactive_line(self.pmic_inactive)}")
         if bonus is not None and train_return is not None and abs(bonus) > abs(train_return):
             print(
                 f"note: over the last fifth of training PMIC's bonus per episode ({bonus}) outweighs the "
@@ -611,6 +645,16 @@ def _continue_logs(folder: Path, run_dir: Path) -> None:
         destination = target / csv_file.relative_to(source)
         destination.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(csv_file, destination)
+
+
+def _inactive_line(inactive: dict[str, int]) -> str:
+    """What a run whose bonus still waits for its warm-up says, in words."""
+    held, needed = inactive["positive_transitions"], inactive["warmup_transitions"]
+    return (
+        f"PMIC inactive: D+ holds {held} of its {needed} warm-up transitions after {inactive['frames']} frames: "
+        f"the bonus is 0 until D+ holds pmic.warmup_transitions={needed} (D+ takes only the episodes above "
+        f"its threshold, logged as pmic/threshold)"
+    )
 
 
 def _one_word(value) -> str:
