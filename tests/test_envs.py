@@ -84,9 +84,25 @@ def test_a_factory_of_the_users_own_is_named_by_module_and_function():
     assert "test_envs:user_task" not in ENVS  # nothing in the package changed
 
 
+def test_the_package_s_task_factories_keep_their_names_once_their_submodules_are_imported():
+    import importlib
+    import types
+
+    import torchrl_pmic.envs as envs
+
+    for task in ("cooperative_navigation", "predator_prey", "wildlife_rescue"):
+        importlib.import_module(f"torchrl_pmic.envs.{task}")
+        assert env_factory(f"torchrl_pmic.envs:make_{task}") is ENVS[task]
+        assert isinstance(getattr(envs, task), types.ModuleType)
+    assert episode_metrics("torchrl_pmic.envs:make_wildlife_rescue") is EPISODE_METRICS["wildlife_rescue"]
+    with pytest.raises(
+        ValueError, match="wildlife_rescue is not a function that builds an env but a value of type module"
+    ):
+        env_factory("torchrl_pmic.envs:wildlife_rescue")
+
+
 def test_a_registered_factory_named_by_its_module_keeps_its_metrics(monkeypatch):
-    # a factory of the test module's own, registered with metrics (the package's own names can be
-    # shadowed by its submodules of the same name, e.g. torchrl_pmic.envs.wildlife_rescue, once imported)
+    # a factory of the test module's own, registered with metrics
     monkeypatch.setitem(ENVS, "registered_user_task", user_task)
     monkeypatch.setitem(EPISODE_METRICS, "registered_user_task", user_task_metrics)
     assert env_factory("test_envs:user_task") is ENVS["registered_user_task"]

@@ -221,8 +221,10 @@ def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
     )
 
 
+# The paper's tasks have submodules of their own (torchrl_pmic.envs.predator_prey, ...): their factories are
+# named make_<task>, since a function named <task> would be replaced by its submodule once that is imported.
 @register_env("cooperative_navigation")
-def cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
+def make_cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
     """Cooperative Navigation with the paper's team reward (see
     :mod:`torchrl_pmic.envs.cooperative_navigation`), on VMAS."""
     from torchrl_pmic.envs.cooperative_navigation import CooperativeNavigation
@@ -239,7 +241,7 @@ def cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_ste
 
 
 @register_env("predator_prey")
-def predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
+def make_predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
     """Predator-Prey from the paper (see :mod:`torchrl_pmic.envs.predator_prey`): ``n_agents``
     learning predators, one scripted prey, partial observation, +10 per contact; on VMAS."""
     from torchrl_pmic.envs.predator_prey import PredatorPrey
@@ -250,7 +252,7 @@ def predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int =
 
 
 @register_env("wildlife_rescue", metrics=_wildlife_behaviours)
-def wildlife_rescue(*, num_envs, seed, device, n_agents: int = 2, max_steps: int = 60, **scenario):
+def make_wildlife_rescue(*, num_envs, seed, device, n_agents: int = 2, max_steps: int = 60, **scenario):
     """Wildlife Rescue, the paper's motivating example (see :mod:`torchrl_pmic.envs.wildlife_rescue`):
     two rescuers, a tiger, a deer and a cat, the paper's end-of-episode reward matrix, ``T_c = 8``,
     ``T = max_steps = 60``; on VMAS. The final step is a termination (the game is over)."""
