@@ -273,6 +273,24 @@ def test_runs_made_with_fused_and_row_sums_read_as_the_implementation_those_gave
     check_config(cfg)
 
 
+@pytest.mark.parametrize("scale_free, weights", [(None, "nats"), (False, "nats"), (True, "reward_units")])
+def test_runs_made_with_scale_free_read_as_the_weights_it_meant(tmp_path, scale_free, weights):
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config, load_run_config
+
+    saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
+    del saved["pmic"]["weights"], saved["pmic"]["estimate_floor"], saved["pmic"]["positive_ties"]
+    if scale_free is not None:
+        saved["pmic"]["scale_free"] = scale_free
+    (tmp_path / ".hydra").mkdir()
+    OmegaConf.save(OmegaConf.create(saved), tmp_path / ".hydra" / "config.yaml")
+    cfg = load_run_config(tmp_path)
+    assert cfg.pmic.weights == weights and "scale_free" not in cfg.pmic
+    assert (cfg.pmic.estimate_floor, cfg.pmic.positive_ties) == (0.1, "keep_oldest")  # options added since
+    check_config(cfg)
+
+
 def test_a_run_config_that_is_not_a_mapping_is_refused_with_its_path(tmp_path):
     from torchrl_pmic.experiments.config import load_run_config
 
