@@ -298,3 +298,20 @@ def test_a_run_config_that_is_not_a_mapping_is_refused_with_its_path(tmp_path):
     (tmp_path / ".hydra" / "config.yaml").write_text("- seed\n- 3\n")
     with pytest.raises(ValueError, match=r"config\.yaml: expected a mapping of options, got a ListConfig"):
         load_run_config(tmp_path)
+
+
+def test_a_resume_may_change_when_the_inactive_warm_up_is_reported_but_not_the_warm_up():
+    from omegaconf import OmegaConf
+
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, resume_options
+
+    saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
+    cfg = OmegaConf.structured(MADDPGExperimentConfig)
+    cfg.pmic.warmup_report_frames = 50_000
+    given = {"pmic.warmup_report_frames"}
+    resumed, changed = resume_options(saved, cfg, where="resume='run'", frames=3200, given=given)
+    assert resumed.pmic.warmup_report_frames == 50_000
+    assert changed == {"pmic.warmup_report_frames": [100_000, 50_000]}
+    cfg.pmic.warmup_transitions = 100
+    with pytest.raises(ValueError, match="pmic.warmup_transitions=100 would change what the run computes"):
+        resume_options(saved, cfg, where="resume='run'", frames=3200, given={"pmic.warmup_transitions"})

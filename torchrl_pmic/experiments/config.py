@@ -696,6 +696,7 @@ RESUME_MAY_CHANGE = (
     "threads",
     "keep_freed_memory",
     "eval.interval_frames",
+    "pmic.warmup_report_frames",
     "checkpoint.",
     "logger.",
 )
