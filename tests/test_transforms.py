@@ -335,9 +335,10 @@ def test_reward_units_state_is_in_the_state_dict_and_off_by_default():
         make_transform(weights="reward_units", scale_momentum=1.0)
 
 
-def test_reward_scale_weights_are_fractions_of_the_rewards_running_rms_exactly():
+def test_reward_scale_weights_are_fractions_of_the_rewards_running_mean_magnitude_exactly():
     transform = make_transform(alpha=0.5, beta=2.0, weights="reward_scale", scale_momentum=0.9)
-    m2 = {"mine": 0.0, "club": 0.0, "reward": 0.0}
+    m2 = {"mine": 0.0, "club": 0.0}
+    m1 = 0.0
     for step in (1, 2):
         td = transitions()
         td["next", "agents", "reward"] = td["next", "agents", "reward"] * 10.0 * step
@@ -347,14 +348,16 @@ def test_reward_scale_weights_are_fractions_of_the_rewards_running_rms_exactly()
             "reward": td["next", "agents", "reward"].double(),  # every agent's reward: the bonus is added to each
         }
         rms = {}
-        for name, value in values.items():  # the bias-corrected averages, by hand
-            m2[name] = 0.9 * m2[name] + 0.1 * float(value.pow(2).mean())
+        for name in ("mine", "club"):  # the bias-corrected averages, by hand
+            m2[name] = 0.9 * m2[name] + 0.1 * float(values[name].pow(2).mean())
             rms[name] = (m2[name] / (1 - 0.9**step)) ** 0.5
+        m1 = 0.9 * m1 + 0.1 * float(values["reward"].abs().mean())
+        reward_scale = m1 / (1 - 0.9**step)
         assert min(rms["mine"], rms["club"]) > 0.1  # above the floor: the plain ratio
-        expected = rms["reward"] * (0.5 * values["mine"] / rms["mine"] - 2.0 * values["club"] / rms["club"])
+        expected = reward_scale * (0.5 * values["mine"] / rms["mine"] - 2.0 * values["club"] / rms["club"])
         out = transform(td.clone())
         torch.testing.assert_close(out["next", "pmic_reward"].squeeze(-1), expected.float(), rtol=1e-5, atol=1e-5)
-        assert float(transform.reward_scale.value) == pytest.approx(rms["reward"], rel=1e-5)
+        assert float(transform.reward_scale.value) == pytest.approx(reward_scale, rel=1e-5)
 
 
 def test_reward_scale_bonus_follows_the_rewards_units():
@@ -365,11 +368,19 @@ def test_reward_scale_bonus_follows_the_rewards_units():
     scaled["next", "agents", "reward"] = scaled["next", "agents", "reward"] * 1000.0
     bonus_large = large(scaled)["next", "pmic_reward"]
     torch.testing.assert_close(bonus_large, 1000.0 * bonus_small, rtol=1e-5, atol=1e-6)
-    # alpha alone: the first batch's bonus has an RMS of alpha times the reward's RMS
+    # alpha alone: the first batch's bonus has an RMS of alpha times the reward's mean magnitude
     alone = make_transform(alpha=0.25, beta=0.0, weights="reward_scale")
-    reward_rms = float(td["next", "agents", "reward"].pow(2).mean().sqrt())
+    reward_size = float(td["next", "agents", "reward"].abs().mean())
     bonus_rms = float(alone(td.clone())["next", "pmic_reward"].pow(2).mean().sqrt())
-    assert bonus_rms == pytest.approx(0.25 * reward_rms, rel=1e-5)
+    assert bonus_rms == pytest.approx(0.25 * reward_size, rel=1e-5)
+    # a sparse reward (one payment in 50 steps) scales the bonus by its typical size per step, not its RMS
+    sparse = td.clone()
+    paid = torch.zeros_like(sparse["next", "agents", "reward"]).flatten()
+    paid[::50] = 10.0
+    sparse["next", "agents", "reward"] = paid.reshape(sparse["next", "agents", "reward"].shape)
+    sparse_alone = make_transform(alpha=0.25, beta=0.0, weights="reward_scale")
+    sparse_rms = float(sparse_alone(sparse)["next", "pmic_reward"].pow(2).mean().sqrt())
+    assert sparse_rms == pytest.approx(0.25 * float(paid.abs().mean()), rel=1e-5)
     # no reward yet (a sparse task): no bonus
     silent = td.clone()
     silent["next", "agents", "reward"] = torch.zeros_like(silent["next", "agents", "reward"])
@@ -378,7 +389,7 @@ def test_reward_scale_bonus_follows_the_rewards_units():
 
 def test_reward_scale_floor_keeps_near_zero_estimates_small():
     td = transitions()
-    reward_rms = float(td["next", "agents", "reward"].pow(2).mean().sqrt())
+    reward_size = float(td["next", "agents", "reward"].abs().mean())
     for floor in (0.1, 0.5):
         # estimates of a few thousandths of a nat (an untrained estimator): divided by the floor, not their RMS
         transform = PMICRewardTransform(
@@ -393,7 +404,7 @@ def test_reward_scale_floor_keeps_near_zero_estimates_small():
         )
         mine = 1e-3 * td["agents", "observation"].sum((-2, -1)).double()
         assert float(mine.pow(2).mean().sqrt()) < floor
-        expected = 0.5 * reward_rms * mine / floor
+        expected = 0.5 * reward_size * mine / floor
         out = transform(td.clone())["next", "pmic_reward"].squeeze(-1)
         torch.testing.assert_close(out, expected.float(), rtol=1e-5, atol=1e-7)
     # the same estimates with weights="reward_units" are divided by their own RMS: a term of full size
@@ -412,7 +423,7 @@ def test_reward_scale_floor_keeps_near_zero_estimates_small():
 def test_reward_scale_state_is_in_the_state_dict_and_bad_options_are_named():
     on = make_transform(weights="reward_scale")
     on(transitions())
-    assert {"reward_scale.m2", "reward_scale.updates", "mine_scale.m2", "club_scale.m2"} <= set(on.state_dict())
+    assert {"reward_scale.m1", "reward_scale.updates", "mine_scale.m2", "club_scale.m2"} <= set(on.state_dict())
     restored = make_transform(weights="reward_scale")
     restored.load_state_dict(on.state_dict())
     td = transitions()

@@ -15,7 +15,7 @@ from torchrl.envs.transforms import Compose, Transform
 
 from torchrl_pmic.entries import float_joint_action, joint_entry, read_entry
 from torchrl_pmic.estimators import CategoricalCLUB
-from torchrl_pmic.scaling import RunningRMS
+from torchrl_pmic.scaling import RunningMeanAbs, RunningRMS
 
 __all__ = ["PMICRewardTransform", "set_warmup_source", "share_with_chain"]
 
@@ -265,12 +265,16 @@ class PMICRewardTransform(Transform):
               (the RMS clamped at ``1e-8`` only).
             - ``"reward_scale"``: ``s_r * (alpha * MINE / max(rms(MINE), f) - beta * CLUB
               / max(rms(CLUB), f))`` with ``f = estimate_floor`` and ``s_r`` the running
-              RMS of the task reward at ``reward_key`` (per element, before the bonus)
+              mean magnitude of the task reward at ``reward_key`` (``mean(|r|)`` per
+              element, before the bonus, :class:`~torchrl_pmic.scaling.RunningMeanAbs`)
               on the batches shaped: the weights are dimensionless fractions of the
-              task reward's scale, so that one pair means the same on tasks whose
-              rewards differ by orders of magnitude. A reward whose RMS is 0 (a sparse
-              task before its first payment) gives no bonus.
-        scale_momentum (float): the running RMSs' decay per batch. Defaults to 0.99.
+              task reward's typical size per step, so that one pair means the same on
+              tasks whose rewards differ by orders of magnitude, and a bonus of weight
+              ``alpha`` adds about ``alpha`` of the task's return per episode, also on a
+              sparse task (whose reward's RMS would be ``sqrt(T / k)`` times its mean
+              magnitude when paid ``k`` times in ``T`` steps). A reward that is still 0
+              everywhere (a sparse task before its first payment) gives no bonus.
+        scale_momentum (float): the running averages' decay per batch. Defaults to 0.99.
         estimate_floor (float): with ``weights="reward_scale"``, the smallest RMS, in nats,
             a term is divided by. Dividing by the RMS makes any estimate a term of full
             size, also one that measures next to nothing: MINE starts near 0 (its JSD
@@ -387,7 +391,7 @@ class PMICRewardTransform(Transform):
         scaled = weights != "nats"
         self.mine_scale = RunningRMS(scale_momentum) if scaled else None
         self.club_scale = RunningRMS(scale_momentum) if scaled else None
-        self.reward_scale = RunningRMS(scale_momentum) if weights == "reward_scale" else None
+        self.reward_scale = RunningMeanAbs(scale_momentum) if weights == "reward_scale" else None
 
     # ---------------------------------------------------------- keys
     @property

@@ -280,9 +280,9 @@ class PMICConfig(Node):
     batch_size: int = 1024  # estimator batch, drawn with replacement
     # what alpha and beta are measured in: nats (the paper) | reward_units (each MI term over its running RMS:
     # the weights are the terms' size in reward units) | reward_scale (over its RMS, times the task reward's
-    # running RMS: the weights are fractions of the reward's scale); the last two are departures
+    # running mean magnitude: the weights are fractions of the reward's typical size); the last two: departures
     weights: str = "nats"
-    scale_momentum: float = 0.99  # the running RMSs' decay per sampled batch
+    scale_momentum: float = 0.99  # the running averages' decay per sampled batch
     estimate_floor: float = 0.1  # reward_scale: the smallest RMS (nats) an MI term is divided by
     mine: MINEConfig = field(default_factory=MINEConfig)
     club: CLUBConfig = field(default_factory=CLUBConfig)

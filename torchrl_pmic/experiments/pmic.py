@@ -223,7 +223,7 @@ class PMIC:
         """The mean bonus of a sampled batch and of its two terms, for the update's record:
         ``pmic_bonus``, ``pmic_bonus_mine`` (``alpha * MINE``) and ``pmic_bonus_club``
         (``-beta * CLUB``), detached; the two terms sum to the bonus. With the transform's
-        ``weights="reward_scale"``, also ``pmic_reward_scale``: the task reward's running RMS
+        ``weights="reward_scale"``, also ``pmic_reward_scale``: the task reward's running mean magnitude
         the weights are fractions of (once the bonus has been computed)."""
         keys = {
             "pmic_bonus": self.transform.bonus_key,

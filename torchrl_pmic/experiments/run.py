@@ -483,7 +483,7 @@ class Run:
         the units of ``train/return`` (both per agent, summed over an episode); the same
         for the bonus' terms ``train/pmic_bonus_mine`` and ``train/pmic_bonus_club``. With
         ``pmic.weights=reward_scale``, ``train/pmic_reward_scale`` (in ``metrics``) is the task
-        reward's running RMS per step that the weights are fractions of. Once
+        reward's running mean magnitude per step that the weights are fractions of. Once
         ``pmic.warmup_report_frames`` have passed with the bonus still waiting for D+, the bar
         says so (see :attr:`pmic_inactive`).
         """
