@@ -367,7 +367,9 @@ def test_reward_scale_bonus_follows_the_rewards_units():
     scaled = td.clone()
     scaled["next", "agents", "reward"] = scaled["next", "agents", "reward"] * 1000.0
     bonus_large = large(scaled)["next", "pmic_reward"]
-    torch.testing.assert_close(bonus_large, 1000.0 * bonus_small, rtol=1e-5, atol=1e-6)
+    # float32: the two scales are means of differently rounded rewards, equal to about 1e-6 relative, and the
+    # bonus of a sample near 0 is a difference of two terms, so its rounding is relative to the terms
+    torch.testing.assert_close(bonus_large, 1000.0 * bonus_small, rtol=1e-4, atol=1e-4)
     # alpha alone: the first batch's bonus has an RMS of alpha times the reward's mean magnitude
     alone = make_transform(alpha=0.25, beta=0.0, weights="reward_scale")
     reward_size = float(td["next", "agents", "reward"].abs().mean())
