@@ -200,7 +200,10 @@ def test_ablation_switches(tmp_path, ablation, present, absent):
         ),
         ("resume=no_such_run", "error: resume='no_such_run': no such folder"),
         ("resume=.", "error: resume='.' holds no checkpoint"),
-        ("pmic.warmup=0", "error: pmic.warmup: no such option; did you mean pmic.warmup_transitions?"),
+        (
+            "pmic.warmup=0",
+            "error: pmic.warmup: no such option; did you mean pmic.warmup_transitions or pmic.warmup_report_frames?",
+        ),
         ("pmic.interval=2", "error: pmic.interval: no such option; did you mean pmic.estimator_interval?"),
         (
             "env.name=no_such_module_x:make_env",
