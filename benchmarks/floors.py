@@ -1,4 +1,4 @@
-"""The floors under issue 14's speed targets on this machine, measured in one process.
+"""The floors under PMIC's speed targets on this machine, measured in one process.
 
 The targets are ratios of whole training runs. What bounds each of them from below, without
 changing what a run computes, is measured here:

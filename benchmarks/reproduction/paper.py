@@ -60,7 +60,7 @@ EXPERIMENTS = {
         480_000,
         "Predator-Prey, 3 predators, MADDPG: OU noise (the authors', default) vs Gaussian 0.5 -> 0.05",
     ),
-    # on the task where PMIC separated most from MADDPG (the issue's rule): Predator-Prey 3, at
+    # on the task where PMIC separated most from MADDPG (the late-evaluation measure): Predator-Prey 3, at
     # the budget of its campaign, whose full-method and MADDPG runs these rows reuse
     "ablations": (
         ["env=predator_prey"],
