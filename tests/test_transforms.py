@@ -390,35 +390,28 @@ def test_reward_scale_bonus_follows_the_rewards_units():
 
 
 def test_reward_scale_floor_keeps_near_zero_estimates_small():
-    td = transitions()
-    reward_size = float(td["next", "agents", "reward"].abs().mean())
-    for floor in (0.1, 0.5):
-        # estimates of a few thousandths of a nat (an untrained estimator): divided by the floor, not their RMS
-        transform = PMICRewardTransform(
+    def tiny_mine(**weights):  # MINE's estimates a few thousandths of a nat (an untrained estimator)
+        return PMICRewardTransform(
             StateSum(1e-3),
             ActionSum(1.0),
             alpha=0.5,
             beta=0.0,
             state_key=("agents", "observation"),
             action_key=("agents", "action"),
-            weights="reward_scale",
-            estimate_floor=floor,
+            **weights,
         )
+
+    td = transitions()
+    reward_size = float(td["next", "agents", "reward"].abs().mean())
+    for floor in (0.1, 0.5):  # divided by the floor, not their RMS
+        transform = tiny_mine(weights="reward_scale", estimate_floor=floor)
         mine = 1e-3 * td["agents", "observation"].sum((-2, -1)).double()
         assert float(mine.pow(2).mean().sqrt()) < floor
         expected = 0.5 * reward_size * mine / floor
         out = transform(td.clone())["next", "pmic_reward"].squeeze(-1)
         torch.testing.assert_close(out, expected.float(), rtol=1e-5, atol=1e-7)
     # the same estimates with weights="reward_units" are divided by their own RMS: a term of full size
-    units = PMICRewardTransform(
-        StateSum(1e-3),
-        ActionSum(1.0),
-        alpha=0.5,
-        beta=0.0,
-        state_key=("agents", "observation"),
-        action_key=("agents", "action"),
-        weights="reward_units",
-    )
+    units = tiny_mine(weights="reward_units")
     assert float(units(td.clone())["next", "pmic_reward"].pow(2).mean().sqrt()) == pytest.approx(0.5, rel=1e-4)
 
 
