@@ -399,9 +399,30 @@ def _reproduce_killed(tmp_path, *argv, when) -> dict:
                 assert process.poll() is None and time.time() < deadline, log.read_text()[-3000:]
                 time.sleep(0.1)
         finally:
-            os.killpg(process.pid, signal.SIGKILL)
+            _kill_all_of(tmp_path)  # reproduce.py and its sweep, which runs in a process group of its own
             process.wait()
     return json.loads(path.read_text())
+
+
+def _kill_all_of(tmp_path) -> None:
+    """SIGKILLs every process whose command line names ``tmp_path`` (a campaign's and its sweep's), as a lease's end."""
+    for _ in range(50):  # until none is left: a launcher may start a run while the others are killed
+        found = []
+        for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+            try:
+                if str(tmp_path).encode() in cmdline.read_bytes():
+                    found.append(int(cmdline.parent.name))
+            except OSError:
+                continue  # it ended while being read
+        for pid in found:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if not found:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"processes of {tmp_path} still run after 50 rounds of SIGKILL")
 
 
 def test_an_invocation_killed_from_outside_stays_recorded_and_the_next_one_goes_on(tmp_path):

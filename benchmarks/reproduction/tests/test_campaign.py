@@ -149,3 +149,58 @@ def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path
     assert refused.returncode != 0
     assert "error: --parallel 1: a sweep holds whole seeds, and a seed of maddpg_and_pmic has 2 runs" in refused.stderr
     assert not (tmp_path / "outputs" / "predator_prey" / "maddpg_and_pmic").exists()  # nothing launched
+
+
+_RUN_THAT_CHECKPOINTS_ON_SIGINT = """
+import pathlib, signal, sys, time
+stop = []
+signal.signal(signal.SIGINT, lambda *args: stop.append(1))
+pathlib.Path(sys.argv[1]).write_text("")
+while not stop:
+    time.sleep(0.01)
+time.sleep(0.5)  # a checkpoint being written after the launcher has gone
+pathlib.Path(sys.argv[2]).write_text("checkpoint")
+"""
+
+
+def test_a_stopped_sweep_passes_sigint_to_its_runs_and_waits_for_their_checkpoints(tmp_path, monkeypatch):
+    import reproduce
+
+    ready, saved = tmp_path / "ready", tmp_path / "saved"
+    # the launcher dies of the SIGINT at once; its run, its child, ends its batch and writes its checkpoint
+    launcher = (
+        f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {_RUN_THAT_CHECKPOINTS_ON_SIGINT!r}, "
+        f"{str(ready)!r}, {str(saved)!r}]); time.sleep(60)"
+    )
+    real_sleep = reproduce.time.sleep
+
+    class CtrlCOnceTheRunIsUp:  # reproduce's clock, with a Ctrl-C while the sweep is running
+        time = staticmethod(reproduce.time.time)
+        interrupted = False
+
+        def sleep(self, seconds):
+            if not self.interrupted and ready.exists():
+                self.interrupted = True
+                raise KeyboardInterrupt
+            real_sleep(min(seconds, 0.05))
+
+    monkeypatch.setattr(reproduce, "time", CtrlCOnceTheRunIsUp())
+    with pytest.raises(KeyboardInterrupt):
+        reproduce.launch([sys.executable, "-c", launcher], deadline=None)
+    assert saved.read_text() == "checkpoint"  # launch came back only once the run had written it
+
+
+def test_sigterm_stops_a_campaign_as_ctrl_c_does():
+    import signal
+
+    import reproduce
+
+    former = signal.getsignal(signal.SIGTERM)
+    try:
+        reproduce.stop_on_sigterm()
+        with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(100):
+                reproduce.time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGTERM, former)
