@@ -214,6 +214,15 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
             for other in others
         ]
         lines += [f"On this measure {'; '.join(clauses)}.", ""]
+    entries = [entry.key for entry in PREREGISTERED if entry.a.folder == folder.name]
+    if entries:
+        lines += [
+            f"This is not the pre-registered S2 ({', '.join(entries)}, above), though both are means of the "
+            f"last fifth's evaluations: S2 takes the evaluations after {start:.0f} frames, this measure those "
+            f"from {start:.0f} frames on, the one at {start:.0f} included, as the first campaign reported it. "
+            "So the two give different numbers; S2 is the one fixed before its data.",
+            "",
+        ]
     return lines
 
 

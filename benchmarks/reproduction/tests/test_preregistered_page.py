@@ -77,3 +77,14 @@ def test_an_unfinished_comparison_has_no_verdict_and_its_interim_figures_are_pos
     assert "Not finished: 3 of 4 PMIC-MADDPG runs and 3 of 4 MADDPG runs done. No verdict yet." in section
     assert "Verdict" not in section
     assert "| post hoc (interim: runs seen before or while the comparison runs) | PMIC-MADDPG 3 / MADDPG 3 |" in section
+
+
+def test_the_experiments_post_hoc_late_measure_is_told_apart_from_the_preregistered_s2(tmp_path):
+    from reproduction.results_page import late_evaluation_lines
+
+    _campaign(tmp_path / "results", {"True": PMIC, "False": MADDPG}, planned_seeds=4)
+    folder = tmp_path / "results" / "predator_prey"
+    text = "\n".join(late_evaluation_lines(folder, json.loads((folder / "experiment.json").read_text())))
+    assert text.startswith("A second measure, chosen after this campaign's final evaluations were seen")
+    assert "This is not the pre-registered S2 (P1, above)" in text
+    assert "S2 takes the evaluations after 480 frames, this measure those from 480 frames on" in text
