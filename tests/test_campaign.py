@@ -310,6 +310,13 @@ def test_a_preempted_submitit_job_is_requeued_and_continues_exactly(tmp_path):
 
 
 def _reproduce(tmp_path, *argv):
+    """``reproduce.py cooperative_navigation`` with ``argv`` on tiny runs; asserts it succeeded, returns stdout."""
+    result = _reproduce_process(tmp_path, *argv)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
+    return result.stdout
+
+
+def _reproduce_process(tmp_path, *argv) -> subprocess.CompletedProcess:
     extra = [item for item in TINY if not item.startswith(("eval.interval_frames", "checkpoint.", "progress"))]
     command = [
         sys.executable,
@@ -323,11 +330,9 @@ def _reproduce(tmp_path, *argv):
     ]
     if "--status" not in argv:
         command += ["--extra", *extra]
-    result = subprocess.run(
+    return subprocess.run(
         command, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"}
     )
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
-    return result.stdout
 
 
 @pytest.mark.slow
@@ -511,14 +516,6 @@ def test_the_results_page_says_how_far_a_campaign_under_way_has_got(tmp_path):
     assert "Not yet run" not in section
 
 
-def _reproduce_refusal(tmp_path, *argv):
-    return subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), *argv, "--results", str(tmp_path / "results"),
-         "--outputs", str(tmp_path / "outputs")],
-        capture_output=True, text=True,
-    )  # fmt: skip
-
-
 def test_the_results_page_says_when_reused_runs_were_replaced_by_a_campaign(tmp_path):
     results = tmp_path / "results"
     (results / "exploration").mkdir(parents=True)
@@ -554,9 +551,9 @@ def test_seeds_added_to_a_finished_campaign_train_beside_its_runs_and_leave_them
     results = tmp_path / "results" / "cooperative_navigation"
     before = {index: _tree_bytes(results / "runs" / index) for index in ("000", "001")}
 
-    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--seeds", "0,1")
+    refused = _reproduce_process(tmp_path, "--seeds", "0,1")
     assert refused.returncode != 0 and "--add-seeds adds seeds to it" in refused.stderr
-    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--add-seeds", "1,0")
+    refused = _reproduce_process(tmp_path, "--add-seeds", "1,0")
     assert refused.returncode != 0
     assert "error: --add-seeds 1,0: the campaign of cooperative_navigation has seeds 0 already (repeated: 0)" in (
         refused.stderr
