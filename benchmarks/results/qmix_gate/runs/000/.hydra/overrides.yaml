@@ -1,0 +1,8 @@
+- seed=0
+- env=predator_prey
+- pmic.enabled=False
+- total_frames=500000
+- eval.interval_frames=50000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
