@@ -429,6 +429,10 @@ class CLUB(nn.Module):
     def gaussian_params(self, state: Tensor) -> tuple[Tensor, Tensor]:
         """Mean and bounded log-variance of ``q(u | s)``, each ``[*batch, action_dim]``."""
         _check_input("state", state, self.state_dim)
+        return self._gaussian_params(state)
+
+    def _gaussian_params(self, state: Tensor) -> tuple[Tensor, Tensor]:
+        """:meth:`gaussian_params` of a state already checked."""
         bound = self.log_var_bound
         return self.mean_net(state), bound * torch.tanh(self.log_var_net(state) / bound)
 
@@ -449,7 +453,7 @@ class CLUB(nn.Module):
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
         leading = self._checked(state, action, min_samples=2)
-        mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
+        mean, log_var = self._gaussian_params(state.reshape(-1, self.state_dim))
         return self._bound(action.reshape(-1, self.action_dim), mean, log_var).reshape(leading)
 
     def likelihood_and_bound(
@@ -464,11 +468,15 @@ class CLUB(nn.Module):
         """
         leading = self._checked(state, action, min_samples=2)
         action = action.reshape(-1, self.action_dim)
-        mean, log_var = self.gaussian_params(state.reshape(-1, self.state_dim))
-        likelihood = self._log_likelihood(action, mean, log_var)
-        bound = self._bound(action, mean.detach(), log_var.detach())
+        mean, log_var = self._gaussian_params(state.reshape(-1, self.state_dim))
+        joint, inv_var = (action - mean).pow(2), torch.exp(-log_var)
+        likelihood = -0.5 * (joint * inv_var + log_var + math.log(2 * math.pi)).sum(-1)
+        # the bound reuses the likelihood's (u_i - mu_i)^2 and exp(-log_var), outside the graph: the
+        # same values as computing them again from the detached mean and log-variance, with fewer ops
+        with torch.no_grad():
+            bound = self._bound_of(action, mean, joint, inv_var)
         out: tuple[Tensor, ...] = (likelihood.reshape(leading), bound.reshape(leading))
-        if return_log_var:
+        if return_log_var:  # detached: a view made under no_grad would still require grad
             out += (log_var.detach().reshape(*leading, self.action_dim),)
         return out
 
@@ -511,12 +519,15 @@ class CLUB(nn.Module):
 
     @staticmethod
     def _bound(action: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:
+        return CLUB._bound_of(action, mean, (action - mean).pow(2), torch.exp(-log_var))
+
+    @staticmethod
+    def _bound_of(action: Tensor, mean: Tensor, joint: Tensor, inv_var: Tensor) -> Tensor:
+        """The per-sample bound from ``joint = (u_i - mu_i)^2`` and ``inv_var = exp(-log_var)``."""
         batch = action.shape[0]
         # The normalisation and log-variance terms cancel in the difference, and
         # sum_{j != i} (u_j - mu_i)^2 = sum_j (u_j - mu_i)^2 - (u_i - mu_i)^2.
-        joint = (action - mean).pow(2)
         others = CLUB._squared_to_batch(action, mean) - joint
-        inv_var = torch.exp(-log_var)
         return (0.5 * inv_var * (others / (batch - 1) - joint)).sum(-1)
 
 

@@ -38,6 +38,12 @@ def _check_reduction(reduction: str) -> str:
     return reduction
 
 
+def _detached(tensor: Tensor) -> Tensor:
+    """``tensor`` cut from any graph: detached where it requires grad, else as it is (the same values
+    and no graph either way; a sample from a replay buffer needs no ``detach`` op)."""
+    return tensor.detach() if tensor.requires_grad else tensor
+
+
 def _reduce(per_sample: Tensor, reduction: str) -> Tensor:
     """``per_sample`` summed, averaged or as it is (``"none"``)."""
     if reduction == "mean":
@@ -82,12 +88,17 @@ class _EstimatorLoss(LossModule):
             )
         # The data may come from actors that carry gradients: only the estimator learns here.
         name = type(self).__name__
-        state = joint_entry(
-            tensordict, self.tensor_keys.state, what=f"the state {name} reads (set_keys(state=...))"
-        ).detach()
-        action = joint_entry(
-            tensordict, self.tensor_keys.action, floating=False, what=f"the action {name} reads (set_keys(action=...))"
-        ).detach()
+        state = _detached(
+            joint_entry(tensordict, self.tensor_keys.state, what=f"the state {name} reads (set_keys(state=...))")
+        )
+        action = _detached(
+            joint_entry(
+                tensordict,
+                self.tensor_keys.action,
+                floating=False,
+                what=f"the action {name} reads (set_keys(action=...))",
+            )
+        )
         if not action.is_floating_point() and not isinstance(estimator, CategoricalCLUB):
             # TorchRL's discrete actions: a one-hot cast to floats, or indices one-hot encoded
             action = float_joint_action(
@@ -350,9 +361,10 @@ class DualMILoss(_EstimatorLoss):
         for side, batch in (("positive", positive), ("negative", negative)):
             if batch is not None and not isinstance(batch, TensorDictBase):
                 raise TypeError(f"DualMILoss's {side} batch must be a tensordict, got {type(batch).__name__}.")
-        out = TensorDict(batch_size=[])
+        # one TensorDict built from the two losses' entries (an empty one updated twice costs more Python)
+        entries: dict[str, Tensor] = {}
         if positive is not None:
-            out.update(self.mine_loss(positive))
+            entries.update(self.mine_loss(positive).items())
         if negative is not None:
-            out.update(self.club_loss(negative))
-        return out
+            entries.update(self.club_loss(negative).items())
+        return TensorDict(entries, batch_size=[])

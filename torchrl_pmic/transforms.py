@@ -515,7 +515,7 @@ class PMICRewardTransform(Transform):
         action = joint_entry(
             tensordict, self.action_key, floating=False, what="the action PMICRewardTransform reads (action_key)"
         )
-        mine_term = club_term = torch.zeros(tensordict.batch_size, device=state.device)
+        mine_term = club_term = None
         reward_scale = None
         if self.reward_scale is not None and (self.alpha or self.beta):
             if reward is None:
@@ -534,6 +534,10 @@ class PMICRewardTransform(Transform):
             club = _needed(self.club, "beta", self.beta, "club")
             club_values = club(state, self._action_for(club, action, state.dtype))
             club_term = -self.beta * self._scaled(club_values, self.club_scale)
+        if mine_term is None or club_term is None:  # a weight of 0: zeros, allocated only then
+            zeros = torch.zeros(tensordict.batch_size, device=state.device)
+            mine_term = zeros if mine_term is None else mine_term
+            club_term = zeros if club_term is None else club_term
         if reward_scale is not None:
             mine_term, club_term = mine_term * reward_scale, club_term * reward_scale
         return mine_term, club_term

@@ -214,10 +214,17 @@ class PMIC:
         if not batches:
             return {}
         out = self.mi_loss(TensorDict(batches, []))
-        sum(value for key, value in out.items() if key.startswith("loss_")).backward()
+        record = dict(out.items())
+        losses = [value for key, value in record.items() if key.startswith("loss_")]
+        # the losses added as they are (sum() would start from 0: one op and one autograd node more)
+        total = losses[0]
+        for loss in losses[1:]:
+            total = total + loss
+        total.backward()
         self.optimizer.step()
         self.optimizer.zero_grad()
-        return {key: value.detach() for key, value in out.items()}
+        # the estimates come detached already: only the losses need it
+        return {key: value.detach() if value.requires_grad else value for key, value in record.items()}
 
     def bonus_record(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """The mean bonus of a sampled batch and of its two terms, for the update's record:
