@@ -134,6 +134,8 @@ OTHER_RESULTS = {
     "beta-0.1 runs it was first set beside were those then in `predator_prey/runs/`, since replaced by the "
     "campaign (git history keeps them: `git show 8d499e7 --stat`); the nearest comparison, "
     "`predator_prey_480k/` above, was made later on other code, so the two are not set side by side here.",
+    "qmix_pmic_screen": "The PMIC-QMIX screens that fixed P3's weights (alpha 0.1, beta 1), seeds 5-6 at 500k frames "
+    "([preregistration.md](preregistration.md), P3's amendments).",
     "speed_paths": "Three seeds learning with and without the faster MINE forward and FastTanh ([costs.md](costs.md)).",
     "wildlife_rescue_calibration": "The MADDPG screens that calibrated Wildlife Rescue's free parameters "
     "([wildlife-rescue.md](wildlife-rescue.md#calibration)).",

@@ -1,0 +1,10 @@
+- env=predator_prey
+- pmic.enabled=True
+- pmic.alpha=0.1
+- pmic.beta=1
+- seed=5
+- total_frames=500000
+- eval.interval_frames=50000
+- checkpoint.interval_frames=100000
+- progress=False
+- threads=1
