@@ -179,6 +179,22 @@ def verdict(rows: dict[str, dict], a: str, b: str) -> str:
     return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
 
 
+def gate_lines(folder: Path) -> list[str]:
+    """P3's gate (docs/preregistration.md): each QMIX-alone run's final evaluation return against the random
+    policy's, and whether every run beat it; nothing before the gate's runs finished."""
+    summaries = [json.loads(path.read_text()) for path in sorted(folder.glob("runs/*/summary.json"))]
+    if not summaries:
+        return []
+    pairs = ", ".join(f"{s['final_eval_return']:.2f} against {s['random_return']:.2f}" for s in summaries)
+    passed = all(s["final_eval_return"] > s["random_return"] for s in summaries)
+    return [
+        f"The gate ({len(summaries)} QMIX-alone runs, `benchmarks/results/{folder.name}/`): final evaluation "
+        f"return against the random policy's, per run: {pairs}. "
+        + ("Every run beat it: the gate passed." if passed else "Not every run beat it: the gate failed."),
+        "",
+    ]
+
+
 def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     """A second measure beside the final evaluation, for campaigns (``milestone_frames`` in
     ``experiment.json``): each run's mean over its evaluations in the last fifth of its frames,
@@ -492,6 +508,8 @@ class ResultsPage:
         for entry in PREREGISTERED:
             (a, planned_a), (b, planned_b) = read[entry.key]
             lines += [f"### {entry.key}. {entry.title} ({'primary' if entry.primary else 'secondary'})", ""]
+            if entry.key == "P3":
+                lines += gate_lines(self.results / "qmix_gate")
             if entry.key not in finished:
                 lines += [
                     f"Not finished: {len(a)} of {planned_a} {entry.a.name} runs and {len(b)} of {planned_b} "

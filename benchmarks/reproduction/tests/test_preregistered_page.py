@@ -88,3 +88,18 @@ def test_the_experiments_post_hoc_late_measure_is_told_apart_from_the_preregiste
     assert text.startswith("A second measure, chosen after this campaign's final evaluations were seen")
     assert "This is not the pre-registered S2 (P1, above)" in text
     assert "S2 takes the evaluations after 480 frames, this measure those from 480 frames on" in text
+
+
+def test_p3_says_whether_its_gate_passed_run_by_run(tmp_path):
+    from reproduction.results_page import gate_lines
+
+    folder = tmp_path / "qmix_gate"
+    assert gate_lines(folder) == []  # no runs yet: nothing said
+    for index, (final, random) in enumerate([(70.3125, 0.3125), (0.25, 0.3125)]):
+        (folder / "runs" / f"{index:03d}").mkdir(parents=True)
+        summary = {"final_eval_return": final, "random_return": random}
+        (folder / "runs" / f"{index:03d}" / "summary.json").write_text(json.dumps(summary))
+    (line, _) = gate_lines(folder)
+    assert "per run: 70.31 against 0.31, 0.25 against 0.31. Not every run beat it: the gate failed." in line
+    (folder / "runs" / "001" / "summary.json").write_text(json.dumps({"final_eval_return": 5, "random_return": 0}))
+    assert gate_lines(folder)[0].endswith("5.00 against 0.00. Every run beat it: the gate passed.")
