@@ -362,8 +362,9 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
     behind (a fresh clone's), one sweep per run, one after the other. Each is started only
     when its estimate fits in what is left of ``--minutes``: a group's sweep from the
     seconds per frame of its last sweep (``seconds_per_frame``), a run alone from the last
-    run of the group launched alone (``seconds_per_frame_alone``), else from the group's
-    sweep, which bounds it (a run alone is no slower than beside the group's others).
+    run of the group launched alone (``seconds_per_frame_alone``), else from one of the
+    group's sweeps, which bounds it (a run alone is no slower than beside the ``--parallel``
+    others of a sweep): the group's seconds per frame times the part of the group one sweep holds.
     ``on_segment`` is called after each sweep that ended (to record how far the invocation got).
     """
     started = time.time()
@@ -390,7 +391,11 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
                 else:
                     share, what = 1.0, f"{run.key} alone ({frames} frames)"
                 measured = speed if run is None else speed_alone
-                per_frame = measured.get(group, speed.get(group))
+                per_frame = measured.get(group)
+                if per_frame is None and run is not None and group in speed:
+                    # no run of the group timed alone yet: one of its sweeps bounds it (a run alone is no slower
+                    # than --parallel runs side by side), the part of the group's time one sweep takes
+                    per_frame = speed[group] * min(args.parallel or len(of_group), len(of_group)) / len(of_group)
                 if deadline is not None and per_frame is not None:
                     needed = per_frame * frames * share
                     if time.time() + needed > deadline:

@@ -144,6 +144,25 @@ def test_runs_launched_one_at_a_time_are_budgeted_at_the_speed_of_a_run_alone(tm
     assert not (outputs / behind.name).exists()  # nothing launched
 
 
+def test_a_run_alone_never_timed_alone_is_budgeted_at_one_sweeps_part_of_the_group(tmp_path):
+    runs = campaign.plan_runs(EXPERIMENTS["predator_prey"][1], "0,1")
+    behind = runs[-1]  # seed 1's second run at 0 frames, every other run at 800: it is launched alone
+    outputs = tmp_path / "outputs" / "predator_prey" / behind.group
+    for run in runs[:-1]:
+        _fake_run(outputs / run.name, 800)
+    experiment = tmp_path / "results" / "predator_prey"
+    experiment.mkdir(parents=True)
+    meta = {"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0,1", "extra": [], "groups": [behind.group]}
+    # the group's four runs took 1 s per frame in sweeps of two (--parallel 2): one sweep, 0.5 s per frame, bounds
+    # a run alone (not the whole group's time, 800 s for 800 frames)
+    meta |= {"seconds_per_frame": {behind.group: 1.0}}
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    refused = _reproduce_refusal(tmp_path, "predator_prey", "--minutes", "0.1", "--parallel", "2")
+    assert refused.returncode != 0
+    assert f"error: --minutes 0.1: a segment of {behind.key} alone (800 frames) takes about 7 min" in refused.stderr
+    assert not (outputs / behind.name).exists()  # nothing launched
+
+
 def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
     refused = _reproduce_refusal(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
     assert refused.returncode != 0
