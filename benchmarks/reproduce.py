@@ -42,7 +42,6 @@ import json
 import os
 import platform
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -56,10 +55,12 @@ from reproduction.campaign import (
     checkpoint_frames,
     export_compact,
     folder_bytes,
+    launch,
     next_milestone,
     plan_seed_sets,
     resume_frames,
     seed_run_dir,
+    stop_on_sigterm,
 )
 from reproduction.paper import EXPERIMENTS, REUSE, example_of
 from torchrl_pmic.experiments.provenance import code_commit
@@ -241,79 +242,6 @@ def sweep_command(
     ]
 
 
-def launch(command: list[str], deadline: float | None) -> bool:
-    """Runs a sweep in a process group of its own; returns whether it ended before ``deadline``.
-
-    At the deadline the sweep is killed (SIGKILL): its runs keep their last milestone's
-    checkpoint. Stopped by Ctrl-C, or by SIGTERM (:func:`stop_on_sigterm`), it passes SIGINT to
-    every process of the sweep, so that each run ends its batch and writes a checkpoint
-    (``torchrl_pmic.experiments.run``), waits for all of them, and raises the interrupt again; a
-    second Ctrl-C while it waits kills them.
-    """
-    print("$", " ".join(command[1:]), flush=True)
-    process = subprocess.Popen(command, cwd=ROOT, start_new_session=True)
-    try:
-        while process.poll() is None:
-            if deadline is not None and time.time() > deadline:
-                os.killpg(process.pid, signal.SIGKILL)  # checkpoints are atomic: each run keeps its last one
-                wait_for_group(process)
-                return False
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        print("stopping the sweep: each run ends its batch and writes a checkpoint (Ctrl-C again kills them)")
-        try:
-            os.killpg(process.pid, signal.SIGINT)
-            wait_for_group(process)
-        except KeyboardInterrupt:
-            os.killpg(process.pid, signal.SIGKILL)
-            wait_for_group(process)
-        raise
-    wait_for_group(process)  # a run whose launcher ended first may still be writing its checkpoint
-    if process.returncode != 0:
-        raise SystemExit(f"error: the sweep failed (exit status {process.returncode}): {' '.join(command[1:])}")
-    return True
-
-
-def wait_for_group(process: subprocess.Popen, poll_seconds: float = 0.2) -> None:
-    """Waits until ``process`` and every other process of its process group have ended.
-
-    The sweep's runs are its launcher's children: one can outlive the launcher while it writes
-    its checkpoint, and the campaign must not read its run directory until it has.
-    """
-    process.wait()
-    while group_alive(process.pid):
-        time.sleep(poll_seconds)
-
-
-def group_alive(pgid: int) -> bool:
-    """Whether a process of process group ``pgid`` still runs (a zombie, ended but not yet reaped, does not)."""
-    proc = Path("/proc")
-    if not proc.is_dir():  # no procfs: any member, zombies too
-        try:
-            os.killpg(pgid, 0)
-        except ProcessLookupError:
-            return False
-        return True
-    for stat in proc.glob("[0-9]*/stat"):
-        try:
-            # "pid (comm) state ppid pgrp ...": comm may hold spaces and parentheses, so split after its last ")"
-            state, _ppid, pgrp = stat.read_text().rsplit(")", 1)[1].split()[:3]
-        except (OSError, IndexError, ValueError):
-            continue  # it ended while being read
-        if int(pgrp) == pgid and state != "Z":
-            return True
-    return False
-
-
-def stop_on_sigterm() -> None:
-    """Makes SIGTERM stop the campaign as Ctrl-C does (the sweep's runs write their checkpoints first)."""
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt("SIGTERM")
-
-    signal.signal(signal.SIGTERM, interrupt)
-
-
 def _seed(run: PlannedRun) -> str:
     return next(item.split("=", 1)[1] for item in run.overrides if item.startswith("seed="))
 
@@ -411,7 +339,7 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
                         )
                 launch_start = time.time()
                 command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames, seeds)
-                if not launch(command, deadline if args.launcher == "local" else None):
+                if not launch(command, deadline if args.launcher == "local" else None, cwd=ROOT):
                     # it needs more than it had: a lower bound of its speed, so that the next invocation knows
                     elapsed = (time.time() - launch_start) / max(frames, 1) / share
                     measured[group] = max(measured.get(group, 0.0), elapsed)

@@ -83,6 +83,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from reproduction.timing import NotMeasured, measure_variant
 from torchrl_pmic.experiments.memory import MMAP_THRESHOLD, TRIM_THRESHOLD
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -241,41 +242,6 @@ def run_ours(args, s: dict, n_iters: int, pmic: bool, workdir: Path, extra=()) -
     )
     summary = parse_summary(label, out)
     return int(summary["frames"]), wall, float(summary["fps"])
-
-
-def differenced_fps(label: str, a: tuple, b: tuple) -> float:
-    (frames_a, wall_a), (frames_b, wall_b) = a[:2], b[:2]
-    if frames_b <= frames_a or wall_b <= wall_a:
-        print(
-            f"  warning: {label}: run b ({frames_b} frames, {wall_b:.2f} s) is not longer than run a "
-            f"({frames_a} frames, {wall_a:.2f} s); increase --iters-b",
-            flush=True,
-        )
-        return math.nan
-    return (frames_b - frames_a) / (wall_b - wall_a)
-
-
-def measure_variant(label: str, run, iters_a: int, iters_b: int, retries: int) -> tuple[float, float]:
-    """One variant's differenced frames/s and its long run's own fps: ``run(iters)`` trains one subprocess.
-
-    Under load the long run can take no longer than the short one, and the difference is no
-    measurement. The pair is then run again with the long run twice as long, up to
-    ``retries`` times; a variant still not measured raises :class:`BenchmarkError` (no ratio
-    of ``nan`` is ever printed).
-    """
-    for attempt in range(retries + 1):
-        short, long = run(iters_a), run(iters_b)
-        value = differenced_fps(label, short, long)
-        if not math.isnan(value):
-            return value, long[2]
-        if attempt < retries:
-            iters_b *= 2
-            print(f"  {label}: again, the long run with {iters_b} collector iterations", flush=True)
-    raise BenchmarkError(
-        f"{label}: frames/s not measured in {retries + 1} tries (the long run, last {iters_b} collector "
-        f"iterations, never took longer than the short one's {iters_a}); is the machine loaded? "
-        f"Give a larger --iters-b or --retries"
-    )
 
 
 def settings(args) -> dict:
@@ -480,7 +446,7 @@ def main(argv=None) -> int:
                     fps[v].append(measured)
                     own_fps[v].append(own_measured)
                     print(f"  {v}: {fps[v][-1]:.0f} frames/s", flush=True)
-    except BenchmarkError as exc:
+    except (BenchmarkError, NotMeasured) as exc:
         print(f"throughput benchmark FAILED: {exc}", file=sys.stderr)
         return 1
 

@@ -18,6 +18,9 @@ import itertools
 import json
 import os
 import shutil
+import signal
+import subprocess
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,12 +36,16 @@ __all__ = [
     "checkpoint_frames",
     "export_compact",
     "folder_bytes",
+    "group_alive",
+    "launch",
     "milestones",
     "next_milestone",
     "plan_runs",
     "plan_seed_sets",
     "resume_frames",
     "seed_run_dir",
+    "stop_on_sigterm",
+    "wait_for_group",
 ]
 
 #: a campaign invocation's ``stopped`` in experiment.json until it ends: what stays there of one killed from
@@ -266,3 +273,76 @@ def seed_run_dir(source: Path, run_dir: Path) -> Path:
         shutil.copytree(source / "logs", run_dir / "logs")
     (checkpoints / "latest").write_text(target.name)
     return target
+
+
+def launch(command: list[str], deadline: float | None, cwd: Path | None = None) -> bool:
+    """Runs a sweep in a process group of its own; returns whether it ended before ``deadline``.
+
+    At the deadline the sweep is killed (SIGKILL): its runs keep their last milestone's
+    checkpoint. Stopped by Ctrl-C, or by SIGTERM (:func:`stop_on_sigterm`), it passes SIGINT to
+    every process of the sweep, so that each run ends its batch and writes a checkpoint
+    (``torchrl_pmic.experiments.run``), waits for all of them, and raises the interrupt again; a
+    second Ctrl-C while it waits kills them.
+    """
+    print("$", " ".join(command[1:]), flush=True)
+    process = subprocess.Popen(command, cwd=cwd, start_new_session=True)
+    try:
+        while process.poll() is None:
+            if deadline is not None and time.time() > deadline:
+                os.killpg(process.pid, signal.SIGKILL)  # checkpoints are atomic: each run keeps its last one
+                wait_for_group(process)
+                return False
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        print("stopping the sweep: each run ends its batch and writes a checkpoint (Ctrl-C again kills them)")
+        try:
+            os.killpg(process.pid, signal.SIGINT)
+            wait_for_group(process)
+        except KeyboardInterrupt:
+            os.killpg(process.pid, signal.SIGKILL)
+            wait_for_group(process)
+        raise
+    wait_for_group(process)  # a run whose launcher ended first may still be writing its checkpoint
+    if process.returncode != 0:
+        raise SystemExit(f"error: the sweep failed (exit status {process.returncode}): {' '.join(command[1:])}")
+    return True
+
+
+def wait_for_group(process: subprocess.Popen, poll_seconds: float = 0.2) -> None:
+    """Waits until ``process`` and every other process of its process group have ended.
+
+    The sweep's runs are its launcher's children: one can outlive the launcher while it writes
+    its checkpoint, and the campaign must not read its run directory until it has.
+    """
+    process.wait()
+    while group_alive(process.pid):
+        time.sleep(poll_seconds)
+
+
+def group_alive(pgid: int) -> bool:
+    """Whether a process of process group ``pgid`` still runs (a zombie, ended but not yet reaped, does not)."""
+    proc = Path("/proc")
+    if not proc.is_dir():  # no procfs: any member, zombies too
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+    for stat in proc.glob("[0-9]*/stat"):
+        try:
+            # "pid (comm) state ppid pgrp ...": comm may hold spaces and parentheses, so split after its last ")"
+            state, _ppid, pgrp = stat.read_text().rsplit(")", 1)[1].split()[:3]
+        except (OSError, IndexError, ValueError):
+            continue  # it ended while being read
+        if int(pgrp) == pgid and state != "Z":
+            return True
+    return False
+
+
+def stop_on_sigterm() -> None:
+    """Makes SIGTERM stop the campaign as Ctrl-C does (the sweep's runs write their checkpoints first)."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt("SIGTERM")
+
+    signal.signal(signal.SIGTERM, interrupt)

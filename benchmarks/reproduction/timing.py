@@ -4,6 +4,7 @@ summary reports), or part by part in one process, setups alternating (``benchmar
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import time
@@ -22,7 +23,17 @@ from torchrl_pmic.experiments.config import MADDPGExperimentConfig
 from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
-__all__ = ["EXAMPLE_PMIC", "Timer", "Variant", "example_seconds", "time_alternating", "warm_up"]
+__all__ = [
+    "EXAMPLE_PMIC",
+    "NotMeasured",
+    "Timer",
+    "Variant",
+    "differenced_fps",
+    "example_seconds",
+    "measure_variant",
+    "time_alternating",
+    "warm_up",
+]
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -246,3 +257,42 @@ def time_alternating(
             timed[name] += variant.run(batches, timers[name])
             elapsed[name] += time.perf_counter() - start
     return timers, timed, elapsed
+
+
+class NotMeasured(RuntimeError):
+    """A figure a benchmark could not measure (it prints none rather than ``nan``)."""
+
+
+def differenced_fps(label: str, a: tuple, b: tuple) -> float:
+    (frames_a, wall_a), (frames_b, wall_b) = a[:2], b[:2]
+    if frames_b <= frames_a or wall_b <= wall_a:
+        print(
+            f"  warning: {label}: run b ({frames_b} frames, {wall_b:.2f} s) is not longer than run a "
+            f"({frames_a} frames, {wall_a:.2f} s); increase --iters-b",
+            flush=True,
+        )
+        return math.nan
+    return (frames_b - frames_a) / (wall_b - wall_a)
+
+
+def measure_variant(label: str, run, iters_a: int, iters_b: int, retries: int) -> tuple[float, float]:
+    """One variant's differenced frames/s and its long run's own fps: ``run(iters)`` trains one subprocess.
+
+    Under load the long run can take no longer than the short one, and the difference is no
+    measurement. The pair is then run again with the long run twice as long, up to
+    ``retries`` times; a variant still not measured raises :class:`NotMeasured` (no ratio
+    of ``nan`` is ever printed).
+    """
+    for attempt in range(retries + 1):
+        short, long = run(iters_a), run(iters_b)
+        value = differenced_fps(label, short, long)
+        if not math.isnan(value):
+            return value, long[2]
+        if attempt < retries:
+            iters_b *= 2
+            print(f"  {label}: again, the long run with {iters_b} collector iterations", flush=True)
+    raise NotMeasured(
+        f"{label}: frames/s not measured in {retries + 1} tries (the long run, last {iters_b} collector "
+        f"iterations, never took longer than the short one's {iters_a}); is the machine loaded? "
+        f"Give a larger --iters-b or --retries"
+    )

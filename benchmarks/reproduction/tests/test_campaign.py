@@ -183,18 +183,16 @@ pathlib.Path(sys.argv[2]).write_text("checkpoint")
 
 
 def test_a_stopped_sweep_passes_sigint_to_its_runs_and_waits_for_their_checkpoints(tmp_path, monkeypatch):
-    import reproduce
-
     ready, saved = tmp_path / "ready", tmp_path / "saved"
     # the launcher dies of the SIGINT at once; its run, its child, ends its batch and writes its checkpoint
     launcher = (
         f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {_RUN_THAT_CHECKPOINTS_ON_SIGINT!r}, "
         f"{str(ready)!r}, {str(saved)!r}]); time.sleep(60)"
     )
-    real_sleep = reproduce.time.sleep
+    real_sleep = campaign.time.sleep
 
     class CtrlCOnceTheRunIsUp:  # reproduce's clock, with a Ctrl-C while the sweep is running
-        time = staticmethod(reproduce.time.time)
+        time = staticmethod(campaign.time.time)
         interrupted = False
 
         def sleep(self, seconds):
@@ -203,23 +201,21 @@ def test_a_stopped_sweep_passes_sigint_to_its_runs_and_waits_for_their_checkpoin
                 raise KeyboardInterrupt
             real_sleep(min(seconds, 0.05))
 
-    monkeypatch.setattr(reproduce, "time", CtrlCOnceTheRunIsUp())
+    monkeypatch.setattr(campaign, "time", CtrlCOnceTheRunIsUp())
     with pytest.raises(KeyboardInterrupt):
-        reproduce.launch([sys.executable, "-c", launcher], deadline=None)
+        campaign.launch([sys.executable, "-c", launcher], deadline=None)
     assert saved.read_text() == "checkpoint"  # launch came back only once the run had written it
 
 
 def test_sigterm_stops_a_campaign_as_ctrl_c_does():
     import signal
 
-    import reproduce
-
     former = signal.getsignal(signal.SIGTERM)
     try:
-        reproduce.stop_on_sigterm()
+        campaign.stop_on_sigterm()
         with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
             os.kill(os.getpid(), signal.SIGTERM)
             for _ in range(100):
-                reproduce.time.sleep(0.01)
+                campaign.time.sleep(0.01)
     finally:
         signal.signal(signal.SIGTERM, former)

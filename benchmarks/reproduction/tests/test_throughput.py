@@ -1,8 +1,10 @@
-"""benchmarks/throughput.py measures every figure it prints: a long run no longer than the short one is run again."""
+"""Every figure throughput.py prints is measured: a long run no longer than the short one is run again."""
 
 import math
 
 import pytest
+
+from reproduction import timing
 
 
 def _runs(walls):
@@ -18,27 +20,21 @@ def _runs(walls):
 
 
 def test_a_long_run_that_took_no_longer_is_run_again_twice_as_long():
-    import throughput
-
     # the first pair: the long run (10 iterations) took less than the short one (2) under load
     run, calls = _runs([5.0, 4.0, 5.0, 9.0])
-    fps, own = throughput.measure_variant("off", run, 2, 10, retries=2)
+    fps, own = timing.measure_variant("off", run, 2, 10, retries=2)
     assert calls == [2, 10, 2, 20]
     assert fps == pytest.approx((2000 - 200) / (9.0 - 5.0)) and own == 7.0
 
 
 def test_a_variant_never_measured_fails_the_benchmark_rather_than_print_nan():
-    import throughput
-
     run, calls = _runs([5.0, 4.0] * 3)
-    with pytest.raises(throughput.BenchmarkError, match=r"off: frames/s not measured in 3 tries .* last 40 collector"):
-        throughput.measure_variant("off", run, 2, 10, retries=2)
+    with pytest.raises(timing.NotMeasured, match=r"off: frames/s not measured in 3 tries .* last 40 collector"):
+        timing.measure_variant("off", run, 2, 10, retries=2)
     assert calls == [2, 10, 2, 20, 2, 40]
 
 
 def test_a_measured_pair_is_run_once():
-    import throughput
-
     run, calls = _runs([5.0, 9.0])
-    fps, _ = throughput.measure_variant("torchrl", run, 2, 10, retries=2)
+    fps, _ = timing.measure_variant("torchrl", run, 2, 10, retries=2)
     assert calls == [2, 10] and not math.isnan(fps)
