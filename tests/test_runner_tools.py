@@ -1,6 +1,8 @@
 """The runner's tools (torchrl_pmic.experiments): checkpoints, RNG capture, the curve, the noise schedule."""
 
 import random
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -31,6 +33,40 @@ def test_checkpoint_round_trip_holds_only_the_filled_part(tmp_path):
     assert (fresh.storage[:37] == rb.storage[:37]).all()
     fresh.extend(TensorDict({"obs": torch.zeros(2, 3), "next": {"r": torch.zeros(2, 1)}}, [2]))
     assert len(fresh) == 39
+
+
+LOAD_PEAK = """
+import resource, sys
+import torch
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl_pmic.experiments.checkpoint import compact_storage_checkpoints
+fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(int(sys.argv[2])))
+compact_storage_checkpoints(fresh)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+fresh.loads(sys.argv[1])
+assert len(fresh) == 1000 and fresh.storage._storage.shape[0] == int(sys.argv[2])
+print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+"""
+
+
+def test_a_resumed_run_holds_the_replay_capacity_once_while_it_loads(tmp_path):
+    capacity, width = 2_000_000, 32  # 256 MB of float32
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(capacity))
+    checkpoint.compact_storage_checkpoints(rb)
+    rb.extend(TensorDict({"obs": torch.randn(1000, width)}, [1000]))
+    rb.dumps(tmp_path / "replay")
+    del rb
+    script = tmp_path / "load.py"
+    script.write_text(LOAD_PEAK)
+    out = subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "replay"), str(capacity)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    peak_growth = int(out.stdout.split()[-1])
+    # padding a full-capacity copy beside the storage grew it by twice the capacity (512 MB)
+    assert peak_growth < capacity * width * 4 / 2, f"the load grew the peak by {peak_growth / 2**20:.0f} MiB"
 
 
 def test_checkpoints_are_kept_and_latest_points_at_the_newest(tmp_path):

@@ -109,7 +109,25 @@ def compact_storage_checkpoints(buffer) -> None:
 
     TorchRL's storage checkpointer writes the whole capacity (a 1e6-transition
     replay is about 0.45 GB however little of it is filled); these hooks cut it to
-    ``len(storage)`` on save and pad it back on load.
+    ``len(storage)`` on save and write it back into the storage on load.
+
+    A load into a storage not yet initialised (a fresh run resuming) initialises it
+    first and fills it in place, so it holds D's capacity once: padding a copy to
+    full capacity and letting TorchRL allocate the storage beside it held it twice
+    (12 GB at once for Predator-Prey 12's 1e6-transition D, enough to be OOM-killed).
+
+    Examples:
+        >>> import tempfile
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> rb, fresh = (TensorDictReplayBuffer(storage=LazyTensorStorage(1000)) for _ in range(2))
+        >>> compact_storage_checkpoints(rb); compact_storage_checkpoints(fresh)
+        >>> _ = rb.extend(TensorDict({"x": torch.arange(5.0)}, [5]))
+        >>> path = tempfile.mkdtemp()
+        >>> rb.dumps(path); fresh.loads(path)
+        >>> len(fresh), fresh.storage[:5]["x"].tolist(), fresh.storage._storage.shape
+        (5, [0.0, 1.0, 2.0, 3.0, 4.0], torch.Size([1000]))
     """
     storage = buffer.storage
 
@@ -117,12 +135,13 @@ def compact_storage_checkpoints(buffer) -> None:
         return data[: len(storage)]
 
     def load_hook(data, out=None):
-        capacity = storage.max_size
-        if data.shape[0] == capacity:
+        if data.shape[0] == storage.max_size:
             return data
-        full = out if out is not None else data[0].expand(capacity).clone()
-        full[: data.shape[0]] = data
-        return full
+        if out is None:
+            storage._init(data[0])
+            out = storage._storage  # TorchRL's copy into the storage is then a copy onto itself
+        out[: data.shape[0]] = data
+        return out
 
     buffer.register_save_hook(save_hook)
     buffer.register_load_hook(load_hook)
