@@ -1,0 +1,9 @@
+- seed=1
+- pmic.enabled=True
+- env=predator_prey_12
+- total_frames=2000000
+- eval.interval_frames=200000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
+- checkpoint.keep=1

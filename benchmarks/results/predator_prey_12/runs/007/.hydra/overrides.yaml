@@ -1,0 +1,9 @@
+- seed=2
+- pmic.enabled=False
+- env=predator_prey_12
+- total_frames=2000000
+- eval.interval_frames=200000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
+- checkpoint.keep=1
