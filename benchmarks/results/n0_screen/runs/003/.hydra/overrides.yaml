@@ -1,0 +1,12 @@
+- env=predator_prey_6
+- pmic.enabled=True
+- pmic.weights=reward_scale
+- pmic.positive_ties=replace_oldest
+- pmic.alpha=0.1
+- pmic.beta=0.1
+- seed=101
+- total_frames=500000
+- eval.interval_frames=50000
+- checkpoint.interval_frames=100000
+- progress=False
+- threads=1
