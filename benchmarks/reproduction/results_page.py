@@ -74,6 +74,22 @@ AUTHORS_CLUB_PREDATOR_PREY = {
     450_000: 3.54,
 }
 
+#: The same for the authors' code on its 12-predator predator-prey (seed 1, alpha = beta = 0.1, stopped at
+#: 144,700 environment steps): the means over its updates within 3,200 steps of each step, and at 143,000 over
+#: its last 32 updates (141,600-144,700), from benchmarks/results/authors-predator-prey-12-scale.txt.
+AUTHORS_CLUB_PREDATOR_PREY_12 = {
+    50_000: 1.88,
+    75_000: 2.15,
+    100_000: 1.86,
+    143_000: 2.38,
+}
+
+#: experiment -> (the authors' figures above, their predators, the file they come from)
+AUTHORS_CLUB = {
+    "predator_prey": (AUTHORS_CLUB_PREDATOR_PREY, 3, None),
+    "predator_prey_12": (AUTHORS_CLUB_PREDATOR_PREY_12, 12, "authors-predator-prey-12-scale.txt"),
+}
+
 #: the experiments of benchmarks/reproduce.py, in the order of the page
 EXPERIMENTS = [
     "wildlife_rescue",
@@ -134,6 +150,8 @@ OTHER_RESULTS = {
     "beta-0.1 runs it was first set beside were those then in `predator_prey/runs/`, since replaced by the "
     "campaign (git history keeps them: `git show 8d499e7 --stat`); the nearest comparison, "
     "`predator_prey_480k/` above, was made later on other code, so the two are not set side by side here.",
+    "n0_screen": "The screens that froze \"PMIC, no tuning\"'s weights (alpha = beta = 0.1 in the task reward's "
+    "scale), seeds 100-101 at 500k frames on Predator-Prey 6 ([preregistration.md](preregistration.md), N0).",
     "qmix_pmic_screen": "The PMIC-QMIX screens that fixed P3's weights (alpha 0.1, beta 1), seeds 5-6 at 500k frames "
     "([preregistration.md](preregistration.md), P3's amendments).",
     "speed_paths": "Three seeds learning with and without the faster MINE forward and FastTanh ([costs.md](costs.md)).",
@@ -172,9 +190,9 @@ def verdict(rows: dict[str, dict], a: str, b: str) -> str:
     overlap_ = overlap(ra, rb)
     order = "higher" if ma > mb else "lower" if ma < mb else "equal"
     tail = (
-        "the 95 % intervals overlap, so this budget does not separate them"
+        "the 95 % bootstrap intervals overlap, so this budget does not separate them"
         if overlap_
-        else "the 95 % intervals do not overlap"
+        else "the 95 % bootstrap intervals do not overlap"
     )
     return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
 
@@ -396,8 +414,9 @@ def defaults_line(folder: Path, meta: dict) -> str:
     )
 
 
-def authors_scale_table(folder: Path) -> list[str]:
-    """Our PMIC bonus per episode against the authors' code's at the same frames (predator-prey 3)."""
+def authors_scale_table(folder: Path, experiment: str = "predator_prey") -> list[str]:
+    """Our PMIC bonus per episode against the authors' code's at the same frames (:data:`AUTHORS_CLUB`)."""
+    figures, predators, source = AUTHORS_CLUB[experiment]
     configs = {run: run_config(run) for run in sorted((folder / "runs").glob("*"))}
     runs = [
         run
@@ -411,8 +430,9 @@ def authors_scale_table(folder: Path) -> list[str]:
     first = configs[runs[0]]
     beta, steps, batch = first.pmic.beta, first.env.max_steps, first.collector.frames_per_batch
     lines = [
-        "PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with 3 predators "
-        "(seed 1): mean CLUB per sample on the sampled batches; their bonus per episode about "
+        f"PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with {predators} predators "
+        + (f"(seed 1, `benchmarks/results/{source}`)" if source else "(seed 1)")
+        + ": mean CLUB per sample on the sampled batches; their bonus per episode about "
         f"-beta x {steps} x CLUB (beta = {beta}). Ours: the bonus per episode (`train/pmic_bonus_per_episode`, "
         f"the batch nearest to those frames, within {batch}), and CLUB on D- (`train/mi_club`), mean "
         f"[min, max] over the {len(runs)} PMIC runs. Target: ours at most twice theirs.",
@@ -421,7 +441,7 @@ def authors_scale_table(folder: Path) -> list[str]:
         "our bonus / episode | ratio | within 2x |",
         "|---|---|---|---|---|---|---|",
     ]
-    for frames, club in AUTHORS_CLUB_PREDATOR_PREY.items():
+    for frames, club in figures.items():
         theirs = -beta * steps * club
         scalars = [run / "logs/maddpg_pmic/scalars/train" for run in runs]
         ours = [v for v in (nearest(s / "pmic_bonus_per_episode.csv", frames, batch) for s in scalars) if v is not None]
@@ -720,10 +740,18 @@ class ResultsPage:
             gaussian = next((key for key in rows if "exploration.noise=gaussian" in key), None)
             comparisons = [verdict(rows, "pmic.enabled=False", gaussian)] if gaussian else []
         lines += [f"Ours: {text}" for text in comparisons if text] + [""]
+        tested = [entry.key for entry in PREREGISTERED if entry.a.folder == folder.name]
+        if tested and any(comparisons):
+            lines += [
+                "The table's intervals are percentile-bootstrap intervals, a description: at a few seeds they run "
+                "narrower than t-intervals. The verdict on this comparison is the pre-registered test's "
+                f"({', '.join(tested)}, above).",
+                "",
+            ]
         lines += late_evaluation_lines(folder, meta)
         lines += shaping_table(list(shaping))
-        if of == "predator_prey":
-            lines += authors_scale_table(folder)
+        if of in AUTHORS_CLUB:
+            lines += authors_scale_table(folder, of)
         if notes:
             lines += [notes, ""]
         return lines
@@ -792,6 +820,19 @@ class ResultsPage:
             "",
         ]
 
+    def notes_of(self, name: str) -> str:
+        """What the page says under an experiment beyond its tables: here, where a diagnostic of its bonus is kept."""
+        if name == "predator_prey_12" and (self.results / "pp12-club-growth.txt").exists():
+            return (
+                "Why the bonus outgrows the return here is not settled. CLUB's log-variance sits at its floor, so "
+                "its term measures how far CLUB's predicted action co-varies with the batch's actions. A post hoc "
+                "diagnostic (`benchmarks/results/pp12-club-growth.txt`, two seeds per variant to 204,800 frames) "
+                "finds neither of two differences from the authors' code stopping that growth: 8 vectorised envs "
+                "instead of 128, and tau 0.01 instead of 0.001; the spread between seeds exceeds the differences. "
+                "The authors' figures above come from one run of theirs, which stopped before 150,000 steps."
+            )
+        return ""
+
     def shaping_summary(self, shaping: dict[str, list[tuple]]) -> str:
         """The "Shaping scale" bullet (from :func:`shaping_rows` per experiment): where PMIC's bonus
         outweighs the task's return, told apart by the defaults the runs had."""
@@ -828,6 +869,11 @@ class ResultsPage:
                 "the same frames (their code on Predator-Prey 3); `pmic.alpha` and `pmic.beta` weigh the two "
                 "terms."
             )
+            if any(row[0] == "predator_prey_12" for row in new):
+                text += (
+                    " On 12 predators their bonus stayed below their return as far as their one run went, and ours "
+                    "kept growing: its section says what is known of why."
+                )
         return text
 
     def idle_lines(self, name: str) -> list[str]:
@@ -943,7 +989,8 @@ class ResultsPage:
             f"{' or '.join(str(f) for f in frames)} frames (the tables above), {wall:.0f} min of wall time for "
             f"{len(done)} experiment{'s' if len(done) != 1 else ''} together on 2 CPU cores. Final returns whose "
             f"95% interval lies entirely above the random policy's mean: {', '.join(above) if above else 'none'}. "
-            f"Pairs of configurations whose 95% intervals do not overlap: "
+            f"Pairs of configurations whose 95% bootstrap intervals do not overlap (a description; the "
+            f"pre-registered comparisons above give the verdicts): "
             f"{', '.join(separated) if separated else 'none'}."
         )
         if not separated:
@@ -1114,7 +1161,7 @@ class ResultsPage:
         )
         for n in (6, 12, 24):
             name = f"predator_prey_{n}"
-            lines += self.experiment_section(name, f"Predator-Prey, {n} predators", "", shaping[name])
+            lines += self.experiment_section(name, f"Predator-Prey, {n} predators", self.notes_of(name), shaping[name])
         for layout in ("6x1", "2x3"):
             name = f"halfcheetah_{layout}"
             lines += self.experiment_section(

@@ -174,7 +174,10 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     assert "Not yet run: `python benchmarks/reproduce.py wildlife_rescue`" in text
     assert "![learning curves](../results/cooperative_navigation/curves.png)" in text
     assert "these sweeps give each run 300 frames (the tables above), 1 min of wall time for 1 experiment " in text
-    assert "Pairs of configurations whose 95% intervals do not overlap: none. No comparison is separated" in text
+    assert (
+        "Pairs of configurations whose 95% bootstrap intervals do not overlap (a description; the pre-registered "
+        "comparisons above give the verdicts): none. No comparison is separated" in text
+    )
 
     # a second experiment whose configurations are separated, both above the random policy's 0
     pp_sweep = results / "predator_prey" / "runs"  # where reproduce.py keeps the run data
@@ -215,7 +218,7 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         "mean return 0.25 over the 10 runs (per configuration: MADDPG 0.00, PMIC-MADDPG 0.50; each run draws "
         "its own random actions). Final return clearly above it" in text
     )
-    assert "do not overlap: MADDPG vs PMIC-MADDPG on predator_prey." in text
+    assert "verdicts): MADDPG vs PMIC-MADDPG on predator_prey." in text
     assert "No comparison is separated" not in text
     assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 | -0.90 | n/a | 0.80 |" in text  # last fifth of each CSV
     assert "| 50000 | 0.26 | -0.65 | 0.50 [0.50, 0.50] | -1.20 [-1.40, -1.00] | 1.85 | yes |" in text
