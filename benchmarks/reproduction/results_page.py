@@ -213,6 +213,11 @@ def gate_lines(folder: Path) -> list[str]:
     ]
 
 
+def preregistered_keys(folder_name: str) -> list[str]:
+    """The pre-registered comparisons (P1, P2, ...) whose runs are those of this results folder."""
+    return [entry.key for entry in PREREGISTERED if entry.a.folder == folder_name]
+
+
 def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     """A second measure beside the final evaluation, for campaigns (``milestone_frames`` in
     ``experiment.json``): each run's mean over its evaluations in the last fifth of its frames,
@@ -250,7 +255,7 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
             for other in others
         ]
         lines += [f"On this measure {'; '.join(clauses)}.", ""]
-    entries = [entry.key for entry in PREREGISTERED if entry.a.folder == folder.name]
+    entries = preregistered_keys(folder.name)
     if entries:
         lines += [
             f"This is not the pre-registered S2 ({', '.join(entries)}, above), though both are means of the "
@@ -740,7 +745,7 @@ class ResultsPage:
             gaussian = next((key for key in rows if "exploration.noise=gaussian" in key), None)
             comparisons = [verdict(rows, "pmic.enabled=False", gaussian)] if gaussian else []
         lines += [f"Ours: {text}" for text in comparisons if text] + [""]
-        tested = [entry.key for entry in PREREGISTERED if entry.a.folder == folder.name]
+        tested = preregistered_keys(folder.name)
         if tested and any(comparisons):
             lines += [
                 "The table's intervals are percentile-bootstrap intervals, a description: at a few seeds they run "
