@@ -274,6 +274,10 @@ class PMICRewardTransform(Transform):
               sparse task (whose reward's RMS would be ``sqrt(T / k)`` times its mean
               magnitude when paid ``k`` times in ``T`` steps). A reward that is still 0
               everywhere (a sparse task before its first payment) gives no bonus.
+              Each weight sizes its own term, not the bonus: the terms have opposite
+              signs, so with ``alpha == beta`` they cancel where the two normalised
+              estimates move alike (on "PMIC, no tuning"'s screens, alpha = beta = 0.1
+              gave a bonus of 3 % of the return, not 10 %).
         scale_momentum (float): the running averages' decay per batch. Defaults to 0.99.
         estimate_floor (float): with ``weights="reward_scale"``, the smallest RMS, in nats,
             a term is divided by. Dividing by the RMS makes any estimate a term of full
