@@ -12,7 +12,7 @@ otherwise (docs/reproducing.md); ``--frames`` sets another.
 
 from __future__ import annotations
 
-__all__ = ["EXAMPLE", "EXPERIMENTS", "METHODS", "REUSE", "example_of", "method_name"]
+__all__ = ["EXAMPLE", "EXPERIMENTS", "METHODS", "NO_TUNING", "REUSE", "example_of", "method_name"]
 
 #: experiment -> (fixed overrides, {group: overrides swept or set}, default frames, title)
 EXPERIMENTS = {
@@ -93,6 +93,40 @@ EXPERIMENTS.update(
         ),
     }
 )
+#: docs/preregistration.md, N1: "PMIC, no tuning", the setting N0 froze (the weights in the task reward's
+#: scale, ties entering D+), on each of three tasks; the reproduction's weights and MADDPG are the committed
+#: campaigns' seeds 0-4 (reused where ``benchmarks/same_results.py`` shows their code's logs identical)
+NO_TUNING = [
+    "pmic.enabled=true",
+    "pmic.weights=reward_scale",
+    "pmic.alpha=0.1",
+    "pmic.beta=0.1",
+    "pmic.positive_ties=replace_oldest",
+]
+EXPERIMENTS.update(
+    {
+        "no_tuning_cooperative_navigation": (
+            ["env=cooperative_navigation"],
+            {"no_tuning": NO_TUNING},
+            4_000_000,
+            "Cooperative Navigation: PMIC, no tuning (N1)",
+        ),
+        "no_tuning_predator_prey": (
+            ["env=predator_prey"],
+            {"no_tuning": NO_TUNING},
+            4_000_000,
+            "Predator-Prey, 3 predators: PMIC, no tuning (N1)",
+        ),
+        "no_tuning_wildlife_rescue": (
+            ["env=wildlife_rescue"],
+            # beside N1, secondary: the tie rule alone, with the reproduction's weights
+            {"no_tuning": NO_TUNING, "ties_only": ["pmic.enabled=true", "pmic.positive_ties=replace_oldest"]},
+            1_000_000,
+            "Wildlife Rescue: PMIC, no tuning (N1), and the tie rule alone",
+        ),
+    }
+)
+REUSE.update({f"no_tuning_{task}": [task] for task in ("cooperative_navigation", "predator_prey", "wildlife_rescue")})
 #: the example an experiment runs, where it is not examples/maddpg_pmic.py
 EXAMPLE = {"qmix_gate": "qmix_pmic", "qmix_predator_prey": "qmix_pmic"}
 
@@ -115,6 +149,10 @@ METHODS = {
     "pmic.beta=0": "maximise-only (beta=0)",
     "pmic.alpha=0": "minimise-only (alpha=0)",
     "pmic.dual_buffer=False": "w/o Du-PCB",
+    "pmic.alpha=0.1 pmic.beta=0.1 pmic.enabled=True pmic.positive_ties=replace_oldest pmic.weights=reward_scale": (
+        "PMIC, no tuning"
+    ),
+    "pmic.enabled=True pmic.positive_ties=replace_oldest": "PMIC-MADDPG, ties enter D+",
     "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=False": (
         "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"
     ),

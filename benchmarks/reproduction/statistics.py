@@ -25,6 +25,7 @@ __all__ = [
     "compare",
     "exact_permutation_test",
     "holm",
+    "noninferiority_test",
     "t_interval",
     "welch_test",
 ]
@@ -191,6 +192,31 @@ def bootstrap_interval(values: Sequence[float], others: Sequence[float] | None =
         estimate -= float(y.mean())
     low, high = np.quantile(means, [0.5 - confidence / 2, 0.5 + confidence / 2])
     return Interval(estimate, float(low), float(high))
+
+
+def noninferiority_test(a: Sequence[float], b: Sequence[float], margin: float) -> tuple[float, float, float]:
+    """The one-sided Welch t-test of "``a`` is not worse than ``b`` by more than ``margin``":
+    H0 ``mean(a) - mean(b) <= -margin`` against H1 ``mean(a) - mean(b) > -margin``. Returns
+    ``(t, df, p)``, ``t`` being ``(mean(a) - mean(b) + margin) / se`` with Welch's standard error
+    and degrees of freedom (those of :func:`welch_test`).
+
+    Args:
+        a, b (sequence of float): the per-seed values of the arm tested and of the reference.
+        margin (float): the largest shortfall of ``a`` still counted as "not worse" (> 0, in the
+            values' units).
+
+    Examples:
+        >>> t, df, p = noninferiority_test([1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0], margin=3.0)
+        >>> round(t, 3), round(df, 2), round(p, 4)
+        (0.346, 4.41, 0.3725)
+    """
+    from scipy import stats
+
+    if not (math.isfinite(margin) and margin > 0):
+        raise ValueError(f"noninferiority_test: margin must be a finite number > 0, got {margin!r}")
+    x, y = _values(a, "a"), _values(b, "b")
+    t, df, _, _ = welch_test(x + margin, y)
+    return t, df, float(stats.t.sf(t, df))
 
 
 def holm(p_values: Sequence[float]) -> list[float]:

@@ -13,6 +13,7 @@ from reproduction.statistics import (  # noqa: E402
     compare,
     exact_permutation_test,
     holm,
+    noninferiority_test,
     t_interval,
     welch_test,
 )
@@ -32,6 +33,21 @@ def test_welch_matches_scipy_statistic_df_p_and_interval():
     assert (difference.estimate, difference.low, difference.high) == pytest.approx(
         (np.mean(A) - np.mean(B), low, high), rel=1e-10
     )
+
+
+@pytest.mark.parametrize("margin", [0.5, 5.0, 30.0])
+def test_the_noninferiority_test_is_scipys_one_sided_welch_test_shifted_by_the_margin(margin):
+    t, df, p = noninferiority_test(B, A, margin)
+    reference = stats.ttest_ind(np.add(B, margin), A, equal_var=False, alternative="greater")
+    assert (t, df, p) == pytest.approx((reference.statistic, reference.df, reference.pvalue), rel=1e-10)
+    # B trails A by about 11: not shown within 0.5 or 5, shown within 30
+    assert (p < 0.05) == (margin == 30.0)
+
+
+def test_the_noninferiority_test_refuses_a_margin_that_is_not_positive():
+    for margin in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="margin must be a finite number > 0"):
+            noninferiority_test(A, B, margin)
 
 
 def test_the_t_interval_of_a_mean_matches_scipy():
