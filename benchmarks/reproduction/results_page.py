@@ -32,12 +32,15 @@ from reproduction.results_data import (
     warmup_of,
 )
 from reproduction.results_statistics import (
+    NO_TUNING_TASKS,
     PREREGISTERED,
+    TIES_ALONE,
     Entry,
     finished_comparisons,
     holm_adjusted_welch,
     intervals_apart,
     late_fifth_means,
+    no_tuning_tests,
     overlap,
     said,
 )
@@ -582,6 +585,84 @@ class ResultsPage:
                 lines.append("")
         return lines
 
+    def no_tuning_section(self) -> list[str]:
+        """N1 (docs/preregistration.md): "PMIC, no tuning" not worse than the reproduction's weights (NI) and
+        better than MADDPG (SUP) on three tasks, Holm over the six once every run has finished; the decision
+        rule's outcome; beside it, the tie rule alone on Wildlife Rescue (secondary, unadjusted)."""
+        lines = [
+            '## N1. "PMIC, no tuning" against the reproduction\'s weights and against MADDPG',
+            "",
+            "Fixed before its runs in [preregistration.md](preregistration.md), N1. Per-seed value: the final "
+            "evaluation return, seeds 0-4 per arm; the reproduction's weights and MADDPG are the task campaigns' "
+            "committed runs. NI: one-sided Welch test of \"no tuning is not worse than the reproduction's weights "
+            'by more than the margin"; SUP: the two-sided Welch test against MADDPG, the exact permutation test '
+            'beside it; Holm\'s correction over the six. The decision rule: "no tuning" becomes the recommended '
+            "setting for a new task only if NI holds on all three tasks and SUP, with a positive difference, on at "
+            "least one.",
+            "",
+        ]
+        finals, waiting = {}, []
+        for task in NO_TUNING_TASKS:
+            arms = (task.no_tuning, task.reproduction, task.maddpg)
+            sides = [arm_runs(self.results, arm) for arm in arms]
+            if all(planned and len(runs) == planned for runs, planned in sides):
+                finals[task.task] = tuple([runs[seed]["final"] for seed in sorted(runs)] for runs, _ in sides)
+            else:
+                done = ", ".join(f"{len(runs)} of {planned} {arm.name}" for (runs, planned), arm in zip(sides, arms))
+                waiting.append(f"{task.task}: {done}")
+        if waiting:
+            lines += ["Not finished (runs done of those planned): " + "; ".join(waiting) + ". No verdict yet.", ""]
+        tests = no_tuning_tests(finals)
+        if tests:
+            adjusted = tests[0].p_holm is not None
+            lines += [
+                "| test | task | seeds | mean [95% t-interval]: no tuning / the other | difference [95% Welch "
+                "t-interval] | difference [95% bootstrap] | p (NI one-sided, SUP two-sided) | exact permutation p | "
+                "Holm-adjusted p | holds |",
+                "|---|---|---|---|---|---|---|---|---|---|",
+            ]
+            for test in tests:
+                other = "the reproduction's weights" if test.kind == "NI" else "MADDPG"
+                claim = (
+                    f"NI (margin {test.task.margin:g}) against {other}" if test.kind == "NI" else f"SUP against {other}"
+                )
+                result = test.result
+                lines.append(
+                    f"| {claim} | {test.task.task} | {result.n_a} / {result.n_b} | {result.mean_a} / {result.mean_b} | "
+                    f"{result.difference} | {result.difference_bootstrap} | {p_value(test.p)} | "
+                    + (f"{p_value(result.p_permutation)} | " if test.kind == "SUP" else "(SUP only) | ")
+                    + (f"{p_value(test.p_holm)} | {'yes' if test.holds else 'no'} |" if test.p_holm is not None
+                       else "not yet (interim: unadjusted) | not yet |")
+                )  # fmt: skip
+            lines.append("")
+            if adjusted:
+                ni = all(test.holds for test in tests if test.kind == "NI")
+                sup = [test.task.task for test in tests if test.kind == "SUP" and test.holds]
+                outcome = (
+                    '"PMIC, no tuning" becomes the plugin\'s recommended setting for a new task'
+                    if ni and sup
+                    else '"PMIC, no tuning" stays an option'
+                )
+                lines += [
+                    f"**Verdict: {outcome}** (NI {'holds' if ni else 'is not shown'} on all three tasks; SUP holds on "
+                    + (", ".join(sup) if sup else "none")
+                    + ").",
+                    "",
+                ]
+        (ties, ties_planned), (reproduction, planned) = (arm_runs(self.results, arm) for arm in TIES_ALONE)
+        if ties_planned and len(ties) == ties_planned and planned and len(reproduction) == planned:
+            entry = Entry("T", "the tie rule alone", TIES_ALONE[0], TIES_ALONE[1], primary=False)
+            lines += [
+                "Beside N1, secondary (unadjusted): the tie rule alone on Wildlife Rescue "
+                "(`pmic.positive_ties=replace_oldest`, the reproduction's weights otherwise) against the "
+                "reproduction's weights.",
+                "",
+                *TEST_HEADER,
+                *comparison_rows(entry, ties, reproduction, "secondary"),
+                "",
+            ]
+        return lines
+
     def positive_buffer_lines(self, name: str) -> list[str]:
         """What D+ held over each PMIC run of ``name``: its lowest, mean and highest return at the end of each
         fifth of training (the routing logs' last value in that fifth), and the frame from which its lowest
@@ -1112,6 +1193,7 @@ class ResultsPage:
         ]
         shaping = {name: shaping_rows(self.results, name) for name in EXPERIMENTS}
         lines += self.preregistered_section()
+        lines += self.no_tuning_section()
         lines += self.experiment_section(
             "wildlife_rescue",
             "Wildlife Rescue (the paper's Fig. 1c and 1e)",

@@ -14,16 +14,21 @@ import numpy as np
 
 from reproduction.aggregate import bootstrap_mean_interval, collect
 from reproduction.results_data import Arm
-from reproduction.statistics import Comparison, compare, holm
+from reproduction.statistics import Comparison, compare, holm, noninferiority_test
 
 __all__ = [
+    "NO_TUNING_TASKS",
     "PREREGISTERED",
+    "TIES_ALONE",
     "Entry",
     "LateMeans",
+    "NoTuningTask",
+    "NoTuningTest",
     "finished_comparisons",
     "holm_adjusted_welch",
     "intervals_apart",
     "late_fifth_means",
+    "no_tuning_tests",
     "overlap",
     "said",
 ]
@@ -157,3 +162,96 @@ def said(result: Comparison, p_used: float) -> str:
         "PMIC better" if significant and result.difference.estimate > 0
         else "PMIC worse" if significant else "no difference shown at 0.05"
     )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class NoTuningTask:
+    """One task of N1 (docs/preregistration.md): "PMIC, no tuning", the reproduction's weights and MADDPG
+    there, and the non-inferiority margin (a fifth of MADDPG's gap to the random policy)."""
+
+    task: str
+    no_tuning: Arm
+    reproduction: Arm
+    maddpg: Arm
+    margin: float
+
+
+def _no_tuning_task(task: str, title: str, margin: float) -> NoTuningTask:
+    seeds = tuple(range(5))
+    return NoTuningTask(
+        title,
+        Arm("PMIC, no tuning", f"no_tuning_{task}", ("pmic.weights=reward_scale",)),
+        Arm("PMIC-MADDPG", task, ("pmic.enabled=True",), seeds=seeds),
+        Arm("MADDPG", task, ("pmic.enabled=False",), seeds=seeds),
+        margin,
+    )
+
+
+#: N1's three tasks, with the margins its entry fixed
+NO_TUNING_TASKS = [
+    _no_tuning_task("cooperative_navigation", "Cooperative Navigation", 3.68),
+    _no_tuning_task("predator_prey", "Predator-Prey 3", 5.48),
+    _no_tuning_task("wildlife_rescue", "Wildlife Rescue", 1.02),
+]
+
+#: beside N1, secondary: the tie rule alone on Wildlife Rescue (its runs set no ``pmic.weights``: the
+#: empty value selects them and not the no-tuning runs of the same folder) against the reproduction's weights
+TIES_ALONE = (
+    Arm(
+        "PMIC-MADDPG, ties enter D+",
+        "no_tuning_wildlife_rescue",
+        ("pmic.positive_ties=replace_oldest", "pmic.weights="),
+    ),
+    NO_TUNING_TASKS[2].reproduction,
+)
+
+
+@dataclass(frozen=True)
+class NoTuningTest:
+    """One of N1's six tests: ``"NI"`` (no tuning not worse than the reproduction's weights by more than the
+    margin, one-sided Welch) or ``"SUP"`` (no tuning against MADDPG, two-sided Welch), with the comparison's
+    figures, the test's own p and its Holm-adjusted p over the six (``None`` until all six have their runs)."""
+
+    kind: str
+    task: NoTuningTask
+    result: Comparison
+    p: float
+    p_holm: float | None
+
+    @property
+    def holds(self) -> bool:
+        """The test's claim at 0.05 on the Holm-adjusted p (SUP: with a positive difference); False before."""
+        if self.p_holm is None or self.p_holm >= 0.05:
+            return False
+        return self.kind == "NI" or self.result.difference.estimate > 0
+
+
+def no_tuning_tests(finals: dict[str, tuple[list[float], list[float], list[float]]]) -> list[NoTuningTest]:
+    """N1's tests from ``{task title: (no tuning's, the reproduction's, MADDPG's per-seed values)}`` of the
+    tasks whose arms have finished; Holm's correction over the six once all three tasks are there.
+
+    Examples:
+        >>> finals = {task.task: ([5.0, 6.0, 7.0], [5.5, 6.5, 7.5], [1.0, 2.0, 2.5]) for task in NO_TUNING_TASKS}
+        >>> [(test.kind, test.holds) for test in no_tuning_tests(finals)][:2]
+        [('NI', True), ('SUP', True)]
+    """
+    tests = []
+    for task in NO_TUNING_TASKS:
+        if task.task not in finals:
+            continue
+        no_tuning, reproduction, maddpg = finals[task.task]
+        tests.append(
+            NoTuningTest(
+                "NI",
+                task,
+                compare(no_tuning, reproduction),
+                noninferiority_test(no_tuning, reproduction, task.margin)[2],
+                None,
+            )
+        )
+        against = compare(no_tuning, maddpg)
+        tests.append(NoTuningTest("SUP", task, against, against.p_welch, None))  # fmt: skip
+    if len(tests) == 2 * len(NO_TUNING_TASKS):
+        adjusted = holm([test.p for test in tests])
+        tests = [NoTuningTest(t.kind, t.task, t.result, t.p, p) for t, p in zip(tests, adjusted)]
+    return tests

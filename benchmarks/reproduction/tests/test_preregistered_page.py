@@ -103,3 +103,59 @@ def test_p3_says_whether_its_gate_passed_run_by_run(tmp_path):
     assert "per run: 70.31 against 0.31, 0.25 against 0.31. Not every run beat it: the gate failed." in line
     (folder / "runs" / "001" / "summary.json").write_text(json.dumps({"final_eval_return": 5, "random_return": 0}))
     assert gate_lines(folder)[0].endswith("5.00 against 0.00. Every run beat it: the gate passed.")
+
+
+def _folder(results: Path, name: str, arms: dict[str, list[float]]) -> None:
+    """An experiment of finished 600-frame runs: ``{"key=value,key=value": per-seed finals}``."""
+    experiment, frames_done = results / name, {}
+    for index, (overrides, values) in enumerate(arms.items()):
+        for seed, final in enumerate(values):
+            frames_done[f"group/{overrides},seed={seed}"] = 600
+            run = experiment / "runs" / f"{index:02d}{seed}"
+            (run / ".hydra").mkdir(parents=True)
+            items = [*overrides.split(","), f"seed={seed}"]
+            (run / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in items))
+            (run / "summary.json").write_text(json.dumps({"frames": 600, "final_eval_return": final}))
+            curve = run / "logs" / "maddpg_pmic" / "scalars" / "eval" / "return.csv"
+            curve.parent.mkdir(parents=True)
+            curve.write_text(f"0,0.0\n300,1.0\n600,{final}\n")
+    meta = {"frames_per_run": 600, "milestone_frames": 300, "seeds": "0", "frames_done": frames_done}
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+
+
+def test_n1_gets_its_verdict_from_holm_over_its_six_tests_and_the_decision_rule(tmp_path):
+    from reproduction.results_page import p_value
+    from reproduction.statistics import noninferiority_test
+
+    results = tmp_path / "results"
+    reproduction, maddpg = [5.0, 6.0, 7.0, 6.5, 5.5], [1.0, 2.0, 2.5, 1.5, 3.0]
+    no_tuning = {  # level with the reproduction's weights on two tasks, far below it on Wildlife Rescue
+        "cooperative_navigation": [5.2, 6.1, 6.8, 6.4, 5.9],
+        "predator_prey": [5.4, 6.3, 7.2, 6.0, 5.6],
+        "wildlife_rescue": [1.0, 1.5, 2.0, 0.5, 1.2],
+    }
+    for task, values in no_tuning.items():
+        _folder(results, task, {"pmic.enabled=True": reproduction, "pmic.enabled=False": maddpg})
+        no_tuning_arm = {"pmic.enabled=True,pmic.weights=reward_scale,pmic.positive_ties=replace_oldest": values}
+        ties = {"pmic.enabled=True,pmic.positive_ties=replace_oldest": [4.0, 5.0, 6.0, 5.5, 4.5]}
+        _folder(results, f"no_tuning_{task}", {**no_tuning_arm, **(ties if task == "wildlife_rescue" else {})})
+    page = tmp_path / "RESULTS.md"
+    subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(results), "--out", str(page)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    text = page.read_text()
+    section = text[text.index("## N1.") : text.index("## ", text.index("## N1.") + 1)]
+    margins = {"cooperative_navigation": 3.68, "predator_prey": 5.48, "wildlife_rescue": 1.02}
+    p = []
+    for task, values in no_tuning.items():
+        p += [noninferiority_test(values, reproduction, margins[task])[2], compare(values, maddpg).p_welch]
+    adjusted = holm(p)
+    assert adjusted[4] > 0.05 and all(value < 0.05 for value in adjusted[:4])  # NI fails on Wildlife Rescue only
+    for value in adjusted:
+        assert f"| {p_value(value)} | " in section
+    assert "| NI (margin 1.02) against the reproduction's weights | Wildlife Rescue | 5 / 5 |" in section
+    assert '**Verdict: "PMIC, no tuning" stays an option** (NI is not shown on all three tasks;' in section
+    assert "SUP holds on Cooperative Navigation, Predator-Prey 3)." in section
+    ties = compare([4.0, 5.0, 6.0, 5.5, 4.5], reproduction)
+    assert f"| secondary | PMIC-MADDPG, ties enter D+ 5 / PMIC-MADDPG 5 | {ties.mean_a} / {ties.mean_b} |" in section
