@@ -159,14 +159,21 @@ METHODS = {
 }
 
 
-def method_name(configuration: str) -> str:
+def method_name(configuration: str, experiment: str | None = None) -> str:
     """The method a configuration's overrides make (:data:`METHODS`), else the overrides themselves.
 
     Args:
         configuration (str): a configuration as the aggregate names it (its distinguishing overrides).
+        experiment (str, optional): the experiment of the runs: on one of the QMIX example's
+            (:func:`example_of`), MADDPG in the method's name is QMIX.
 
     Examples:
         >>> method_name("pmic.enabled=True"), method_name("pmic.beta=0.01")
         ('PMIC-MADDPG', 'pmic.beta=0.01')
+        >>> method_name("pmic.enabled=True", "qmix_predator_prey"), method_name("pmic.enabled=False", "qmix_gate")
+        ('PMIC-QMIX', 'QMIX')
     """
-    return METHODS.get(configuration, configuration)
+    name = METHODS.get(configuration, configuration)
+    if experiment is not None and example_of(experiment) == "qmix_pmic":
+        return name.replace("MADDPG", "QMIX")
+    return name

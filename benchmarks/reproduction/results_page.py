@@ -101,6 +101,7 @@ EXPERIMENTS = [
     "predator_prey_6",
     "predator_prey_12",
     "predator_prey_24",
+    "qmix_predator_prey",
     "halfcheetah_6x1",
     "halfcheetah_2x3",
     "exploration",
@@ -172,9 +173,10 @@ OTHER_RESULTS = {
 TABLED = ("predator_prey_beta_0.01",)
 
 
-def label(configuration: str) -> str:
-    """A configuration by the method's name where it has one (:func:`reproduction.paper.method_name`)."""
-    return method_name(configuration)
+def label(configuration: str, experiment: str | None = None) -> str:
+    """A configuration by the method's name where it has one (:func:`reproduction.paper.method_name`), on
+    ``experiment``'s example (PMIC-QMIX and QMIX on the QMIX example's runs)."""
+    return method_name(configuration, experiment)
 
 
 def interval(row: dict, name: str, digits: int = 2) -> str:
@@ -184,7 +186,7 @@ def interval(row: dict, name: str, digits: int = 2) -> str:
     )
 
 
-def verdict(rows: dict[str, dict], a: str, b: str) -> str:
+def verdict(rows: dict[str, dict], a: str, b: str, experiment: str | None = None) -> str:
     """Plain words on two configurations' final means and whether their 95 % intervals overlap."""
     if a not in rows or b not in rows:
         return ""
@@ -197,7 +199,9 @@ def verdict(rows: dict[str, dict], a: str, b: str) -> str:
         if overlap_
         else "the 95 % bootstrap intervals do not overlap"
     )
-    return f"{label(a)}'s final mean ({ma:.2f}) is {order} than {label(b)}'s ({mb:.2f}); {tail}."
+    return (
+        f"{label(a, experiment)}'s final mean ({ma:.2f}) is {order} than {label(b, experiment)}'s ({mb:.2f}); {tail}."
+    )
 
 
 def gate_lines(folder: Path) -> list[str]:
@@ -234,7 +238,7 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     if not means:
         return []
     rows = [
-        f"| {label(configuration)} | {late.runs} | {'-'.join(map(str, late.counts))} | "
+        f"| {label(configuration, folder.name)} | {late.runs} | {'-'.join(map(str, late.counts))} | "
         f"{late.mean:.2f} [{late.low:.2f}, {late.high:.2f}] |"
         for configuration, late in means.items()
     ]
@@ -253,7 +257,7 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
     others = [configuration for configuration in means if configuration != "pmic.enabled=True"]
     if pmic and others:
         clauses = [
-            f"PMIC-MADDPG's and {label(other)}'s intervals "
+            f"{label('pmic.enabled=True', folder.name)}'s and {label(other, folder.name)}'s intervals "
             f"{'do not overlap' if intervals_apart(pmic, means[other]) else 'overlap'}"
             for other in others
         ]
@@ -316,7 +320,7 @@ def campaign_line(folder: Path) -> str | None:
     )
 
 
-def shaping_table(rows: list[tuple]) -> list[str]:
+def shaping_table(rows: list[tuple], experiment: str | None = None) -> list[str]:
     if not rows:
         return []
 
@@ -334,7 +338,7 @@ def shaping_table(rows: list[tuple]) -> list[str]:
         "MINE (D+) | CLUB (D-) |",
         "|---|---|---|---|---|---|---|",
         *(
-            f"| {label(c)} | {n} | {bonus:.2f} | {ret:.2f} | {cell(lv)} | {cell(mine)} | {cell(club)} |"
+            f"| {label(c, experiment)} | {n} | {bonus:.2f} | {ret:.2f} | {cell(lv)} | {cell(mine)} | {cell(club)} |"
             for c, n, bonus, ret, lv, mine, club in rows
         ),
         "",
@@ -789,7 +793,7 @@ class ResultsPage:
         lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for row in table:
             cells = [
-                label(row["configuration"]),
+                label(row["configuration"], name),
                 row["seeds"],
                 interval(row, "final_mean"),
                 interval(row, "final_iqm"),
@@ -798,7 +802,7 @@ class ResultsPage:
             lines.append("| " + " | ".join(cells) + " |")
         base = random_mean(folder)
         if base is not None:
-            above = [label(row["configuration"]) for row in table if float(row["final_mean_ci_low"]) > base]
+            above = [label(row["configuration"], name) for row in table if float(row["final_mean_ci_low"]) > base]
             lines += [
                 "",
                 f"A random policy, on each run's evaluation envs: mean return {base:.2f} over the "
@@ -814,7 +818,7 @@ class ResultsPage:
             if of in SCALE_NOTES:
                 lines += ["", SCALE_NOTES[of]]
             lines += [""]
-        comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False")]
+        comparisons = [verdict(rows, "pmic.enabled=True", "pmic.enabled=False", name)]
         if of == "ablations":
             comparisons = [
                 verdict(rows, "pmic.enabled=True", other)
@@ -835,7 +839,7 @@ class ResultsPage:
                 "",
             ]
         lines += late_evaluation_lines(folder, meta)
-        lines += shaping_table(list(shaping))
+        lines += shaping_table(list(shaping), name)
         if of in AUTHORS_CLUB:
             lines += authors_scale_table(folder, of)
         if notes:
@@ -1249,6 +1253,14 @@ class ResultsPage:
         for n in (6, 12, 24):
             name = f"predator_prey_{n}"
             lines += self.experiment_section(name, f"Predator-Prey, {n} predators", self.notes_of(name), shaping[name])
+        lines += self.experiment_section(
+            "qmix_predator_prey",
+            "Predator-Prey, 3 predators, discrete moves: PMIC-QMIX against QMIX",
+            "TorchRL's QMIX (`examples/qmix_pmic.py`) at the example's defaults for `env=predator_prey`, which the "
+            "gate kept (P3, above); PMIC's weights alpha 0.1 and beta 1, fixed by P3's screens "
+            "(`benchmarks/results/qmix_pmic_screen/`) before the comparison's runs.",
+            shaping["qmix_predator_prey"],
+        )
         for layout in ("6x1", "2x3"):
             name = f"halfcheetah_{layout}"
             lines += self.experiment_section(
