@@ -258,6 +258,26 @@ def test_estimator_steps_are_bit_for_bit(weights):
         assert not any(value.requires_grad for value in got.values())
 
 
+def test_d_plus_and_d_minus_are_drawn_as_their_sample_draws_them_and_as_it_says_once_changed():
+    from torchrl.envs import RenameTransform
+
+    from torchrl_pmic.experiments.pmic import _draw
+
+    pmic = filled_pmic(5, 0.01, 0.1)
+    for side in (pmic.replay.positive, pmic.replay.negative):
+        torch.manual_seed(3)
+        drawn = _draw(side)
+        torch.manual_seed(3)
+        sampled = side.sample()
+        # the sample's "index" entry is its indices; D-'s writer (TorchRL's) also stores the write index
+        # under that name, which the draw returns as stored: the estimators read neither
+        assert set(sampled.keys(True, True)) - {"index"} == set(drawn.keys(True, True)) - {"index"}
+        assert (sampled.exclude("index") == drawn.exclude("index")).all()
+    # a transform a user appended to D+ is applied: the draw is then D+'s own sample
+    pmic.replay.positive.append_transform(RenameTransform(["episode_return"], ["renamed"]))
+    assert "renamed" in _draw(pmic.replay.positive).keys()
+
+
 # ---------------------------------------------------------------- the bonus
 
 

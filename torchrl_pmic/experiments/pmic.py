@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
 
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
@@ -141,6 +141,22 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
     )
 
 
+def _draw(buffer: TensorDictReplayBuffer) -> TensorDictBase:
+    """What ``buffer.sample()`` returns, but for its ``"index"`` entry, for D+ and D-: the storage's rows at
+    the sampler's indices (the same draw from the same generator), without the replay buffer's per-call work
+    (its locks, prefetch and transform checks and the sample's metadata), which D+ and D- do not use: they
+    have no transforms, no prefetch, and a :class:`~torchrl.data.replay_buffers.RandomSampler` (one given
+    a transform or another sampler is sampled as it says)."""
+    if len(buffer.transform) or type(buffer.sampler) is not RandomSampler:  # one a user changed: as it says
+        return buffer.sample()
+    storage = buffer.storage
+    index, _ = buffer.sampler.sample(storage, buffer.batch_size)
+    device = getattr(storage, "device", None)
+    if isinstance(device, torch.device) and index.device != device:
+        index = index.to(device)
+    return storage.get(index)
+
+
 class PMIC:
     """PMIC's parts in one training run, and the estimators' step.
 
@@ -203,14 +219,15 @@ class PMIC:
         buffer holds fewer than two transitions. Returns the detached losses and estimates.
         """
         if isinstance(self.replay, DualProgressiveReplayBuffer):
-            positive, negative = self.replay.positive, self.replay.negative
-        else:
+            positive, negative, draw = self.replay.positive, self.replay.negative, _draw
+        else:  # D itself, through its sampler, writer and transforms as any sample of it
             positive = negative = self.replay
+            draw = type(self.replay).sample
         batches = {}
         if self.transform.alpha > 0 and len(positive) >= 2:
-            batches["positive"] = positive.sample()
+            batches["positive"] = draw(positive)
         if self.transform.beta > 0 and len(negative) >= 2:
-            batches["negative"] = negative.sample()
+            batches["negative"] = draw(negative)
         if not batches:
             return {}
         out = self.mi_loss(TensorDict(batches, []))
