@@ -1,0 +1,10 @@
+- seed=2
+- pmic.enabled=False
+- env=predator_prey
+- total_frames=2000000
+- eval.interval_frames=200000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
+- pmic.alpha=0.1
+- pmic.beta=1
