@@ -615,6 +615,7 @@ def summarise(
         f" --milestone {args.milestone}"
         + "".join(f" --add-seeds {seeds}" for seeds in args.added_seeds)
         + (f" --groups {args.groups}" if args.groups else "")
+        + (f" --extra {' '.join(args.extra)}" if args.extra else "")
     )
     meta.update(
         {

@@ -570,7 +570,8 @@ def test_seeds_added_to_a_finished_campaign_train_beside_its_runs_and_leave_them
     meta = json.loads((results / "experiment.json").read_text())
     assert (meta["seeds"], [item["seeds"] for item in meta["added_seeds"]]) == ("0", ["1"])
     assert (meta["runs_planned"], meta["runs_finished"]) == (4, 4)
-    assert meta["commands"][-1].endswith("--seeds 0 --frames 400 --milestone 400 --add-seeds 1")
+    # the command as given, its --extra overrides (the tiny run's) included
+    assert " --seeds 0 --frames 400 --milestone 400 --add-seeds 1 --extra " in meta["commands"][-1]
     status = _reproduce(tmp_path, "--status")  # later invocations know the added seeds without being told
     assert "4 of 4 runs finished" in status and "seed=1" in status
     again = _reproduce(tmp_path, "--add-seeds", "1")  # the same command once more: nothing new to train

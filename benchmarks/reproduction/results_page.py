@@ -354,6 +354,9 @@ def seeds_of(meta: dict) -> str:
 def commands_line(name: str, meta: dict) -> str:
     """The command that made an experiment's runs or, where its invocations trained different
     groups (``--groups``), the command of each, rebuilt from ``experiment.json``."""
+    extra = f" --extra {' '.join(meta['extra'])}" if meta.get("extra") else ""
+    # commands recorded before experiment.json's commands carried --extra get it from "extra"
+    meta = {**meta, "commands": [c if "--extra" in c or not extra else c + extra for c in meta.get("commands", [])]}
     group_sets: list[list[str]] = []
     for invocation in meta.get("invocations", []):
         if invocation.get("groups") and invocation["groups"] not in group_sets:
@@ -365,7 +368,7 @@ def commands_line(name: str, meta: dict) -> str:
     milestone = f" --milestone {meta['milestone_frames']}" if meta.get("milestone_frames") else ""
     commands = [
         f"`python benchmarks/reproduce.py {name} --seeds {meta['seeds']} --frames {meta['frames_per_run']}"
-        f"{milestone} --groups {','.join(groups)}`"
+        f"{milestone} --groups {','.join(groups)}{extra}`"
         for groups in group_sets
     ]
     return f"- Commands, one per group of runs: {', then '.join(commands)}"
@@ -479,7 +482,7 @@ def random_by_configuration(folder: Path) -> str:
     for config, members in collect(folder / "runs").items():
         mean = mean_random_return([run["summary"] for run in members])
         if mean is not None:
-            means[label(config)] = mean
+            means[label(config, folder.name)] = mean
     if len({f"{value:.2f}" for value in means.values()}) <= 1:
         return ""
     each = ", ".join(f"{name} {value:.2f}" for name, value in means.items())
