@@ -261,12 +261,12 @@ def test_estimator_steps_are_bit_for_bit(weights):
 def test_d_plus_and_d_minus_are_drawn_as_their_sample_draws_them_and_as_it_says_once_changed():
     from torchrl.envs import RenameTransform
 
-    from torchrl_pmic.experiments.pmic import _draw
+    from torchrl_pmic.experiments.pmic import draw
 
     pmic = filled_pmic(5, 0.01, 0.1)
     for side in (pmic.replay.positive, pmic.replay.negative):
         torch.manual_seed(3)
-        drawn = _draw(side)
+        drawn = draw(side)
         torch.manual_seed(3)
         sampled = side.sample()
         # the sample's "index" entry is its indices; D-'s writer (TorchRL's) also stores the write index
@@ -275,7 +275,7 @@ def test_d_plus_and_d_minus_are_drawn_as_their_sample_draws_them_and_as_it_says_
         assert (sampled.exclude("index") == drawn.exclude("index")).all()
     # a transform a user appended to D+ is applied: the draw is then D+'s own sample
     pmic.replay.positive.append_transform(RenameTransform(["episode_return"], ["renamed"]))
-    assert "renamed" in _draw(pmic.replay.positive).keys()
+    assert "renamed" in draw(pmic.replay.positive).keys()
 
 
 # ---------------------------------------------------------------- the bonus

@@ -24,7 +24,7 @@ from torchrl_pmic.experiments.networks import adam
 from torchrl_pmic.objectives import DualMILoss
 from torchrl_pmic.transforms import PMICRewardTransform
 
-__all__ = ["PMIC", "build_replay_and_pmic", "state_key_of"]
+__all__ = ["PMIC", "build_replay_and_pmic", "draw", "state_key_of"]
 
 
 def state_key_of(env) -> NestedKey:
@@ -141,12 +141,30 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
     )
 
 
-def _draw(buffer: TensorDictReplayBuffer) -> TensorDictBase:
-    """What ``buffer.sample()`` returns, but for its ``"index"`` entry, for D+ and D-: the storage's rows at
-    the sampler's indices (the same draw from the same generator), without the replay buffer's per-call work
-    (its locks, prefetch and transform checks and the sample's metadata), which D+ and D- do not use: they
-    have no transforms, no prefetch, and a :class:`~torchrl.data.replay_buffers.RandomSampler` (one given
-    a transform or another sampler is sampled as it says)."""
+def draw(buffer: TensorDictReplayBuffer) -> TensorDictBase:
+    """What ``buffer.sample()`` returns, but for its ``"index"`` entry: for D+ and D-, whose batches the
+    estimators draw at every step.
+
+    The storage's rows at the sampler's indices (the same draw from the same generator), without the
+    replay buffer's per-call work (its locks, prefetch and transform checks and the sample's metadata),
+    which D+ and D- do not use: they have no transforms, no prefetch and a
+    :class:`~torchrl.data.replay_buffers.RandomSampler`. A buffer given a transform or another sampler is
+    sampled by its own ``sample()``.
+
+    Args:
+        buffer (TensorDictReplayBuffer): the buffer, with a batch size.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(10), batch_size=4)
+        >>> _ = buffer.extend(TensorDict({"x": torch.arange(10.0)}, [10]))
+        >>> _ = torch.manual_seed(0); drawn = draw(buffer)
+        >>> _ = torch.manual_seed(0); sampled = buffer.sample()
+        >>> torch.equal(drawn["x"], sampled["x"])
+        True
+    """
     if len(buffer.transform) or type(buffer.sampler) is not RandomSampler:  # one a user changed: as it says
         return buffer.sample()
     storage = buffer.storage
@@ -219,15 +237,15 @@ class PMIC:
         buffer holds fewer than two transitions. Returns the detached losses and estimates.
         """
         if isinstance(self.replay, DualProgressiveReplayBuffer):
-            positive, negative, draw = self.replay.positive, self.replay.negative, _draw
+            positive, negative, draw_from = self.replay.positive, self.replay.negative, draw
         else:  # D itself, through its sampler, writer and transforms as any sample of it
             positive = negative = self.replay
-            draw = type(self.replay).sample
+            draw_from = type(self.replay).sample
         batches = {}
         if self.transform.alpha > 0 and len(positive) >= 2:
-            batches["positive"] = draw(positive)
+            batches["positive"] = draw_from(positive)
         if self.transform.beta > 0 and len(negative) >= 2:
-            batches["negative"] = draw(negative)
+            batches["negative"] = draw_from(negative)
         if not batches:
             return {}
         out = self.mi_loss(TensorDict(batches, []))
