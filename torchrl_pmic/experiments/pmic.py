@@ -237,15 +237,14 @@ class PMIC:
         buffer holds fewer than two transitions. Returns the detached losses and estimates.
         """
         if isinstance(self.replay, DualProgressiveReplayBuffer):
-            positive, negative, draw_from = self.replay.positive, self.replay.negative, draw
-        else:  # D itself, through its sampler, writer and transforms as any sample of it
+            positive, negative = self.replay.positive, self.replay.negative
+        else:  # D itself: it holds the reward transform, so draw() samples it as any sample of it
             positive = negative = self.replay
-            draw_from = type(self.replay).sample
         batches = {}
         if self.transform.alpha > 0 and len(positive) >= 2:
-            batches["positive"] = draw_from(positive)
+            batches["positive"] = draw(positive)
         if self.transform.beta > 0 and len(negative) >= 2:
-            batches["negative"] = draw_from(negative)
+            batches["negative"] = draw(negative)
         if not batches:
             return {}
         out = self.mi_loss(TensorDict(batches, []))
