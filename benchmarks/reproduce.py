@@ -56,7 +56,9 @@ from reproduction.campaign import (
     export_compact,
     folder_bytes,
     launch,
+    launches,
     next_milestone,
+    of_seeds,
     plan_seed_sets,
     resume_frames,
     seed_run_dir,
@@ -242,47 +244,6 @@ def sweep_command(
     ]
 
 
-def _seed(run: PlannedRun) -> str:
-    return next(item.split("=", 1)[1] for item in run.overrides if item.startswith("seed="))
-
-
-def _of_seeds(runs: list[PlannedRun], seeds: str) -> list[PlannedRun]:
-    chosen = set(seeds.split(","))
-    return [run for run in runs if _seed(run) in chosen]
-
-
-def launches(
-    of_group: list[PlannedRun], behind: list[PlannedRun], parallel: int | None
-) -> list[tuple[str | None, PlannedRun | None]]:
-    """How a group's runs that are behind are launched: ``(seeds, None)`` for one sweep of those
-    seeds (every run of the group with one of them), ``(None, run)`` for a run alone.
-
-    The seeds all of whose runs are behind go in sweeps of at most ``parallel`` runs side by
-    side (``None``: all in one), whole seeds each, in the campaign's order; a seed only some of
-    whose runs are behind (a fresh clone's, say) has those runs launched one at a time.
-
-    Examples:
-        >>> runs = plan_seed_sets({"g": ["pmic.enabled=true,false"]}, ["0,1,2"])
-        >>> launches(runs, runs, 4)
-        [('0,1', None), ('2', None)]
-        >>> [(seeds, run and run.key) for seeds, run in launches(runs, runs[1:], None)]
-        [('1,2', None), (None, 'g/pmic.enabled=False,seed=0')]
-    """
-    seeds = list(dict.fromkeys(_seed(run) for run in of_group))
-    whole = [seed for seed in seeds if all(run in behind for run in of_group if _seed(run) == seed)]
-    per_seed = len(of_group) // len(seeds)
-    if parallel is not None and parallel < per_seed:
-        raise SystemExit(
-            f"error: --parallel {parallel}: a sweep holds whole seeds, and a seed of {of_group[0].group} has "
-            f"{per_seed} runs; give --parallel {per_seed} or more"
-        )
-    size = max(1, len(whole) if parallel is None else parallel // per_seed)
-    sweeps: list[tuple[str | None, PlannedRun | None]] = [
-        (",".join(whole[i : i + size]), None) for i in range(0, len(whole), size)
-    ]
-    return sweeps + [(None, run) for run in behind if _seed(run) not in whole]
-
-
 def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment=lambda: None) -> str:
     """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped.
 
@@ -311,7 +272,7 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
             of_group = [run for run in campaign.runs if run.group == group]
             behind = [run for run in of_group if done[run] < target]
             for seeds, run in launches(of_group, behind, args.parallel):
-                items = [run] if run is not None else _of_seeds(behind, seeds)
+                items = [run] if run is not None else of_seeds(behind, seeds)
                 frames = target - min(done[item] for item in items)
                 if run is None:
                     share = len(items) / len(of_group)  # a sweep of some of the group's seeds: that part of its time

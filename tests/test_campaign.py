@@ -470,6 +470,7 @@ def test_an_invocation_killed_after_a_sweep_keeps_that_sweep_and_its_speed(tmp_p
     assert (meta["runs_planned"], meta["runs_finished"]) == (4, 4)
 
 
+@pytest.mark.slow  # by default: launches() and the --parallel refusal in benchmarks/reproduction/tests
 def test_parallel_caps_the_runs_side_by_side_with_whole_seeds_per_sweep(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     pytest.importorskip("rliable")
@@ -543,6 +544,7 @@ def _tree_bytes(folder: Path) -> dict[str, bytes]:
     return {path.relative_to(folder).as_posix(): path.read_bytes() for path in folder.rglob("*") if path.is_file()}
 
 
+@pytest.mark.slow  # by default: its plan and refusals on a campaign that trains nothing (benchmarks/reproduction/tests)
 def test_seeds_added_to_a_finished_campaign_train_beside_its_runs_and_leave_them_alone(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     pytest.importorskip("rliable")

@@ -152,6 +152,59 @@ def plan_seed_sets(groups: dict[str, list[str]], seed_sets: list[str]) -> list[P
     return runs
 
 
+def seed_of(run: PlannedRun) -> str:
+    """The seed of ``run``, as its ``seed=`` override gives it.
+
+    Examples:
+        >>> seed_of(plan_runs({"g": ["pmic.beta=0"]}, "3")[0])
+        '3'
+    """
+    return next(item.split("=", 1)[1] for item in run.overrides if item.startswith("seed="))
+
+
+def of_seeds(runs: list[PlannedRun], seeds: str) -> list[PlannedRun]:
+    """The runs of ``runs`` whose seed is one of the comma-separated ``seeds``, in their order.
+
+    Examples:
+        >>> [run.name for run in of_seeds(plan_runs({"g": ["pmic.beta=0"]}, "0,1,2"), "2,0")]
+        ['pmic.beta=0,seed=0', 'pmic.beta=0,seed=2']
+    """
+    chosen = set(seeds.split(","))
+    return [run for run in runs if seed_of(run) in chosen]
+
+
+def launches(
+    of_group: list[PlannedRun], behind: list[PlannedRun], parallel: int | None
+) -> list[tuple[str | None, PlannedRun | None]]:
+    """How a group's runs that are behind are launched: ``(seeds, None)`` for one sweep of those
+    seeds (every run of the group with one of them), ``(None, run)`` for a run alone.
+
+    The seeds all of whose runs are behind go in sweeps of at most ``parallel`` runs side by
+    side (``None``: all in one), whole seeds each, in the campaign's order; a seed only some of
+    whose runs are behind (a fresh clone's, say) has those runs launched one at a time.
+
+    Examples:
+        >>> runs = plan_seed_sets({"g": ["pmic.enabled=true,false"]}, ["0,1,2"])
+        >>> launches(runs, runs, 4)
+        [('0,1', None), ('2', None)]
+        >>> [(seeds, run and run.key) for seeds, run in launches(runs, runs[1:], None)]
+        [('1,2', None), (None, 'g/pmic.enabled=False,seed=0')]
+    """
+    seeds = list(dict.fromkeys(seed_of(run) for run in of_group))
+    whole = [seed for seed in seeds if all(run in behind for run in of_group if seed_of(run) == seed)]
+    per_seed = len(of_group) // len(seeds)
+    if parallel is not None and parallel < per_seed:
+        raise SystemExit(
+            f"error: --parallel {parallel}: a sweep holds whole seeds, and a seed of {of_group[0].group} has "
+            f"{per_seed} runs; give --parallel {per_seed} or more"
+        )
+    size = max(1, len(whole) if parallel is None else parallel // per_seed)
+    sweeps: list[tuple[str | None, PlannedRun | None]] = [
+        (",".join(whole[i : i + size]), None) for i in range(0, len(whole), size)
+    ]
+    return sweeps + [(None, run) for run in behind if seed_of(run) not in whole]
+
+
 def milestones(total: int, every: int) -> list[int]:
     """The frames a campaign's runs stop at: every ``every`` frames, and ``total``.
 

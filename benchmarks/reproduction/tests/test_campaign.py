@@ -170,6 +170,57 @@ def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path
     assert not (tmp_path / "outputs" / "predator_prey" / "maddpg_and_pmic").exists()  # nothing launched
 
 
+def test_a_sweep_holds_whole_seeds_at_most_parallel_runs_and_a_seed_partly_behind_goes_run_by_run():
+    runs = campaign.plan_runs({"g": ["pmic.enabled=true,false"]}, "0,1,2,3,4")  # 2 runs per seed
+    assert campaign.launches(runs, runs, 5) == [("0,1", None), ("2,3", None), ("4", None)]
+    assert campaign.launches(runs, runs, 2) == [(seed, None) for seed in "01234"]
+    assert campaign.launches(runs, runs, None) == [("0,1,2,3,4", None)]
+    # seed 3's PMIC run is ahead (a fresh clone's): its other run alone, after the sweeps of whole seeds
+    ahead = next(run for run in runs if run.name == "pmic.enabled=True,seed=3")
+    behind = [run for run in runs if run is not ahead]
+    alone = next(run for run in runs if run.name == "pmic.enabled=False,seed=3")
+    assert campaign.launches(runs, behind, 4) == [("0,1", None), ("2,4", None), (None, alone)]
+    assert [run.name for run in campaign.of_seeds(runs, "4")] == [
+        "pmic.enabled=True,seed=4",
+        "pmic.enabled=False,seed=4",
+    ]
+
+
+def test_seeds_added_to_a_campaign_are_planned_after_its_runs_and_seeds_it_has_are_refused(tmp_path):
+    groups = EXPERIMENTS["cooperative_navigation"][1]
+    for run in campaign.plan_runs(groups, "0"):  # the campaign: seed 0, finished at 400 frames
+        run_dir = _fake_run(tmp_path / "outputs" / "cooperative_navigation" / run.group / run.name, 400)
+        (run_dir / "summary.json").write_text(json.dumps({"frames": 400}))
+    experiment = tmp_path / "results" / "cooperative_navigation"
+    experiment.mkdir(parents=True)
+    meta = {"frames_per_run": 400, "milestone_frames": 400, "seeds": "0", "extra": [], "groups": list(groups)}
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+
+    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--seeds", "0,1")
+    assert refused.returncode != 0 and "has '0', got '0,1'" in refused.stderr
+    assert "--add-seeds adds seeds to it" in refused.stderr
+    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--add-seeds", "1,0")
+    assert refused.returncode != 0
+    assert "error: --add-seeds 1,0: the campaign of cooperative_navigation has seeds 0 already (repeated: 0)" in (
+        refused.stderr
+    )
+
+    def status(*argv: str) -> list[str]:
+        result = _reproduce_refusal(tmp_path, "cooperative_navigation", *argv, "--status")
+        assert result.returncode == 0, result.stderr[-3000:]
+        return [line.split() for line in result.stdout.splitlines()[1:-1]]
+
+    rows = [["0", "maddpg_and_pmic", "pmic.enabled=True,seed=0", "400", "/", "400", "finished", "(outputs/)"],
+            ["1", "maddpg_and_pmic", "pmic.enabled=False,seed=0", "400", "/", "400", "finished", "(outputs/)"],
+            ["2", "maddpg_and_pmic", "pmic.enabled=True,seed=1", "0", "/", "400", "not", "started"],
+            ["3", "maddpg_and_pmic", "pmic.enabled=False,seed=1", "0", "/", "400", "not", "started"]]  # fmt: skip
+    assert status("--add-seeds", "1") == rows  # the campaign's runs keep their indices; the new ones come after
+    meta["added_seeds"] = [{"seeds": "1", "added": "2026-12-24T00:00:00+00:00", "commit": "c" * 40}]
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    assert status() == rows  # a later invocation knows the added seeds without being told
+    assert status("--add-seeds", "1") == rows  # and the same --add-seeds again adds nothing
+
+
 _RUN_THAT_CHECKPOINTS_ON_SIGINT = """
 import pathlib, signal, sys, time
 stop = []
@@ -184,10 +235,12 @@ pathlib.Path(sys.argv[2]).write_text("checkpoint")
 
 def test_a_stopped_sweep_passes_sigint_to_its_runs_and_waits_for_their_checkpoints(tmp_path, monkeypatch):
     ready, saved = tmp_path / "ready", tmp_path / "saved"
-    # the launcher dies of the SIGINT at once; its run, its child, ends its batch and writes its checkpoint
+    # the launcher dies of the SIGINT at once (its handler set: a shell's background job inherits SIGINT ignored);
+    # its run, its child, ends its batch and writes its checkpoint
     launcher = (
-        f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {_RUN_THAT_CHECKPOINTS_ON_SIGINT!r}, "
-        f"{str(ready)!r}, {str(saved)!r}]); time.sleep(60)"
+        f"import signal, subprocess, sys, time; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        f"subprocess.Popen([sys.executable, '-c', {_RUN_THAT_CHECKPOINTS_ON_SIGINT!r}, {str(ready)!r}, "
+        f"{str(saved)!r}]); time.sleep(60)"
     )
     real_sleep = campaign.time.sleep
 
