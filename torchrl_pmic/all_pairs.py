@@ -43,7 +43,7 @@ __all__ = ["ROW_SUMS", "check_row_sums", "jsd_all_pairs", "softplus_row_sums"]
 
 _LOG2 = math.log(2.0)
 
-#: the forward's ways to ``sum_j softplus(T_ij)``: see the module's docstring
+#: the forward's ways to ``sum_j softplus(T_ij)`` (see the module's docstring)
 ROW_SUMS = ("sigmoid_products", "softplus")
 
 _BLOCK = 64  # factors in [1/2, 1) per product: at least 2^-64, far above float32's smallest normal

@@ -24,7 +24,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     The buffer *is* the main replay buffer D: it takes every storage, sampler,
     writer and transform argument of :class:`~torchrl.data.TensorDictReplayBuffer`
-    and :meth:`sample` returns D's transitions. D's storage holds either flat
+    and :meth:`~torchrl.data.TensorDictReplayBuffer.sample` returns D's transitions. D's storage holds either flat
     transitions (``ndim=1``, any batch is flattened before it is written) or, with
     ``ndim=2`` (e.g. ``LazyTensorStorage(N, ndim=2)`` for a
     :class:`~torchrl.data.SliceSampler`), ``[envs, T]`` collector batches as they come;
@@ -180,11 +180,13 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         # D+ and D- live where D does: episodes routed from a CUDA D stay on the GPU
         device = getattr(self.storage, "device", None)
         device = "cpu" if device is None else device
+        #: D+, a TorchRL replay buffer of the best episodes, each item carrying its return at ``return_key``
         self.positive = TensorDictReplayBuffer(
             storage=LazyTensorStorage(positive_capacity, device=device),
             writer=TopReturnWriter(rank_key=return_key, ties=positive_ties),
             batch_size=positive_batch_size or self.batch_size,
         )
+        #: D-, a TorchRL replay buffer of the other finished episodes, first in first out
         self.negative = TensorDictReplayBuffer(
             storage=LazyTensorStorage(negative_capacity, device=device),
             batch_size=negative_batch_size or self.batch_size,
@@ -275,7 +277,8 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     def extend(self, tensordicts: TensorDictBase, *, update_priority: bool | None = None):
         """Writes every transition to D and routes the episodes that finished.
 
-        Returns D's write indices, as :meth:`TensorDictReplayBuffer.extend` does.
+        Returns D's write indices, as
+        :meth:`TensorDictReplayBuffer.extend <torchrl.data.TensorDictReplayBuffer.extend>` does.
         """
         if not isinstance(tensordicts, TensorDictBase):
             raise TypeError(f"{type(self).__name__}.extend takes a TensorDict, got {type(tensordicts).__name__}.")

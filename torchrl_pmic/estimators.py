@@ -221,8 +221,8 @@ class MINE(nn.Module):
         hidden_dim (int, optional): hidden width of each encoder. Defaults to ``64``.
         embed_dim (int, optional): size of the embeddings whose inner product is
             the critic. Defaults to ``64``.
-        bound (str, optional): ``"jsd"`` (PMIC Eq. (7), see :func:`jsd_per_sample`)
-            or ``"dv"`` (Donsker-Varadhan, see :func:`dv_per_sample`).
+        bound (str, optional): ``"jsd"`` (PMIC Eq. (7), see :func:`~torchrl_pmic.estimators.jsd_per_sample`)
+            or ``"dv"`` (Donsker-Varadhan, see :func:`~torchrl_pmic.estimators.dv_per_sample`).
             Defaults to ``"jsd"``.
         activation (type, optional): activation class used inside the encoders.
             Defaults to :class:`torch.nn.LeakyReLU`.
@@ -482,7 +482,7 @@ class CLUB(nn.Module):
 
     @torch.no_grad()
     def bound_parts(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
-        """The two parts of :meth:`forward`'s per-sample value, ``forward(s, u) = charge - payment``.
+        """The two parts of ``forward``'s per-sample value, ``forward(s, u) = charge - payment``.
 
         With ``q(u | s) = N(mu(s), var(s))`` and a batch of ``B`` samples:
         ``charge_i = 1/2 sum_d [sum_j (u_jd - mu_d(s_i))^2] / ((B - 1) var_d(s_i))`` depends on

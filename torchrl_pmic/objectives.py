@@ -278,7 +278,7 @@ class DualMILoss(_EstimatorLoss):
     """PMIC's Du-MIE loss: MINE on a positive batch and CLUB on a negative batch.
 
     Builds a :class:`MINELoss` (``mine_loss``) and a :class:`CLUBLoss`
-    (``club_loss``) from the two estimators. :meth:`set_keys` applies to both.
+    (``club_loss``) from the two estimators. :meth:`~torchrl.objectives.LossModule.set_keys` applies to both.
     The forward takes one tensordict, as every TorchRL loss does, holding the
     positive batch at ``"positive"`` and the negative batch at ``"negative"``:
     ``TensorDict({"positive": td_pos, "negative": td_neg}, [])``. It returns
@@ -286,7 +286,7 @@ class DualMILoss(_EstimatorLoss):
     ``"loss_club"``/``"mi_club"`` (negative batch); an absent entry skips its
     estimator and its keys (e.g. when ``alpha = 0`` or ``beta = 0``).
     Summing the ``"loss_*"`` entries gives the paper's Eq. (11).
-    :attr:`out_keys` are the two losses' (no ``"club_log_var"`` with a
+    :attr:`~torchrl.objectives.LossModule.out_keys` are the two losses' (no ``"club_log_var"`` with a
     :class:`~torchrl_pmic.estimators.CategoricalCLUB`).
 
     Args:

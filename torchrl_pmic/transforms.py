@@ -632,8 +632,9 @@ class PMICRewardTransform(Transform):
     def transform_output_spec(self, output_spec: Composite) -> Composite:
         """Adds the bonus entries, ``[*env batch, 1]`` with the reward's dtype, to the observation spec.
 
-        Written in full rather than through :meth:`Transform.transform_output_spec`, whose check
-        reads the ``out_keys`` in the env's form; here they are in the replay-buffer form.
+        Written in full rather than through
+        :meth:`Transform.transform_output_spec <torchrl.envs.transforms.Transform.transform_output_spec>`,
+        whose check reads the ``out_keys`` in the env's form; here they are in the replay-buffer form.
         """
         output_spec = output_spec.clone()
         dtype = self._bonus_dtype(output_spec["full_reward_spec"])

@@ -29,7 +29,7 @@ def _set_storage_length(storage, length: int) -> None:
 class TopReturnWriter(Writer):
     """Keeps the top episodes by return, with the capacity counted in transitions.
 
-    Each call to :meth:`extend` writes **one episode** (or one segment), a flat
+    Each call to ``extend`` writes **one episode** (or one segment), a flat
     tensordict of ``L`` transitions that carries its return at ``rank_key``
     (the same value on every transition). While the storage has room the
     episode is appended. When it is full, the lowest-return episodes are evicted

@@ -29,7 +29,13 @@ __all__ = [
     "register_env",
 ]
 
+#: The registered environment factories, by name (:func:`register_env` adds one).
+#:
+#: :meta hide-value:
 ENVS: dict[str, Callable[..., EnvBase]] = {}
+#: The registered environments' episode metrics, by name (see :func:`episode_metrics`).
+#:
+#: :meta hide-value:
 EPISODE_METRICS: dict[str, Callable] = {}
 
 
@@ -178,10 +184,12 @@ def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, cont
     """A VMAS env that keeps this package's contract: truncation at ``max_steps``, group dones.
 
     Args:
-        scenario (str or vmas BaseScenario): a VMAS scenario name or instance.
+        scenario (str or ~vmas.simulator.scenario.BaseScenario): a VMAS scenario name or instance.
 
     Keyword Args:
-        num_envs, seed, device: as in :func:`make_env`.
+        num_envs (int): as in :func:`make_env`.
+        seed (int): as in :func:`make_env`.
+        device (str): as in :func:`make_env`.
         n_agents (int): the number of agents (a scenario kwarg of VMAS's MPE tasks).
         max_steps (int): the episode length, applied by :class:`~torchrl.envs.StepCounter`.
         continuous_actions (bool): forces in ``[-1, 1]^2`` (default), or VMAS's five discrete
