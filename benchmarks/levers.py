@@ -1,21 +1,17 @@
-"""What each speed lever of PMIC's saves, timed in one process against the computation it replaces.
+"""What each speed lever on PMIC's default path saves, timed against the computation it replaced in one process.
 
 Between runs, or between two commits timed one after the other, this machine drifts by more
-than a lever saves (docs/costs.md). Here the lever and the computation it replaces run on the
+than a lever saves (docs/costs.md). Here the lever and the computation it replaced run on the
 same estimators and the same D, D+ and D-, in alternating rounds (the order flipping each
 round), so that the drift hits both alike; each round gives the mean milliseconds of
-``--steps`` calls, and the saving is the mean of the paired differences, with a t-interval
-and a bootstrap interval over the rounds, beside their median.
+``--steps`` calls, and the saving is the median of the paired differences, with a t-interval
+and a bootstrap interval over the rounds.
 
-The levers:
+The levers (each computes the same values bit for bit: ``tests/test_levers.py``):
 
-- ``draw`` (on the default path; the same values bit for bit: ``tests/test_levers.py``):
-  :meth:`PMIC.estimator_step <torchrl_pmic.experiments.pmic.PMIC.estimator_step>` takes D+'s
-  and D-'s batches from their sampler and storage (:func:`torchrl_pmic.experiments.pmic.draw`)
-  instead of ``ReplayBuffer.sample()``.
-- ``club_fused`` (an option, ``pmic.club.implementation=fused``; gradients within float32
-  rounding: ``tests/test_gaussian_likelihood.py``): CLUB's likelihood in one autograd node
-  against the default ``tensor`` path, in the estimator step.
+- ``draw``: :meth:`PMIC.estimator_step <torchrl_pmic.experiments.pmic.PMIC.estimator_step>`
+  takes D+'s and D-'s batches from their sampler and storage
+  (:func:`torchrl_pmic.experiments.pmic.draw`) instead of ``ReplayBuffer.sample()``.
 
 The setup is ``benchmarks/floors.py``'s (b): Predator-Prey 3, 128 envs, batch 1024, PMIC as
 ``examples/maddpg_pmic.py`` runs it (``reproduction.timing.EXAMPLE_PMIC``), D filled by the
@@ -43,26 +39,14 @@ from reproduction.timing import EXAMPLE_PMIC, Variant, warm_up
 from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.provenance import code_commit
 
-Context = Callable[[], AbstractContextManager]
-
-
-def _draw(variant: Variant) -> tuple[Callable[[], object], Context, Context]:
-    def former() -> AbstractContextManager:
-        return mock.patch.object(pmic_module, "draw", lambda buffer: buffer.sample())
-
-    return variant.pmic_parts.estimator_step, former, nullcontext
-
-
-def _club_fused(variant: Variant) -> tuple[Callable[[], object], Context, Context]:
-    club = variant.pmic_parts.mi_loss.club_loss.club
-    return variant.pmic_parts.estimator_step, nullcontext, lambda: mock.patch.object(club, "implementation", "fused")
-
-
-#: per lever: what it times, and a function of a :class:`~reproduction.timing.Variant` (built with the defaults)
-#: giving the call timed, a context in which it computes without the lever and one in which it has the lever
-LEVERS: dict[str, tuple[str, Callable[[Variant], tuple[Callable[[], object], Context, Context]]]] = {
-    "draw": ("the estimator step (PMIC.estimator_step)", _draw),
-    "club_fused": ("the estimator step (PMIC.estimator_step)", _club_fused),
+#: per lever: what it times, the call it times on a :class:`~reproduction.timing.Variant`, and a context in
+#: which that call computes as it did before the lever
+LEVERS: dict[str, tuple[str, Callable[[Variant], Callable[[], object]], Callable[[], AbstractContextManager]]] = {
+    "draw": (
+        "the estimator step (PMIC.estimator_step)",
+        lambda variant: variant.pmic_parts.estimator_step,
+        lambda: mock.patch.object(pmic_module, "draw", lambda buffer: buffer.sample()),
+    ),
 }
 
 
@@ -78,11 +62,11 @@ def _ms(interval) -> str:
     return f"{interval.estimate:.3f} [{interval.low:.3f}, {interval.high:.3f}]"
 
 
-def time_lever(call: Callable[[], object], before: Context, now: Context, rounds: int, steps: int):
+def time_lever(call: Callable[[], object], before: Callable[[], AbstractContextManager], rounds: int, steps: int):
     """``(now, before)``: per round, the mean ms of ``steps`` calls with the lever and without it (alternating)."""
     now_ms, before_ms = [], []
     for round_ in range(rounds):
-        sides = [("now", now), ("before", before)]
+        sides = [("now", nullcontext), ("before", before)]
         for side, context in sides if round_ % 2 == 0 else sides[::-1]:
             with context():
                 (now_ms if side == "now" else before_ms).append(mean_ms(call, steps))
@@ -104,18 +88,15 @@ def main() -> None:
     variant = Variant(EXAMPLE_PMIC, num_envs=128, seed=args.seed, env_name="predator_prey")
     warm_up([variant])
     for name in args.levers:  # the first calls pay for allocations the others reuse
-        call, before, now = LEVERS[name][1](variant)
-        for context in (before, now):
-            with context():
-                mean_ms(call, 5)
+        mean_ms(LEVERS[name][1](variant), 5)
     print(f"D {len(variant.rb)}, D+ {len(variant.rb.positive)}, D- {len(variant.rb.negative)} transitions")
     print(f"{args.rounds} rounds of {args.steps} calls per side, the order flipping each round; ms per call")
     for name in args.levers:
-        what, lever = LEVERS[name]
-        now_ms, before_ms = time_lever(*lever(variant), args.rounds, args.steps)
+        what, call, before = LEVERS[name]
+        now_ms, before_ms = time_lever(call(variant), before, args.rounds, args.steps)
         saved = [b - n for b, n in zip(before_ms, now_ms)]
         print(
-            f"{name}: {what}: with it {statistics.median(now_ms):.3f}, without {statistics.median(before_ms):.3f} "
+            f"{name}: {what}: now {statistics.median(now_ms):.3f}, before {statistics.median(before_ms):.3f} "
             f"(medians of the rounds); saved per call, mean {_ms(t_interval(saved))} (t), "
             f"{_ms(bootstrap_interval(saved))} (bootstrap); median {statistics.median(saved):.3f}"
         )

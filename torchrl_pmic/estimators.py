@@ -23,7 +23,6 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from torchrl_pmic.all_pairs import jsd_all_pairs
-from torchrl_pmic.gaussian_likelihood import gaussian_log_likelihood
 
 __all__ = [
     "MINE",
@@ -393,11 +392,6 @@ class CLUB(nn.Module):
             follow annealed exploration noise down and the bound grow without limit.
         activation (type, optional): activation class used inside the heads.
             Defaults to :class:`torch.nn.LeakyReLU`.
-        implementation (str, optional): how the likelihood :class:`~torchrl_pmic.CLUBLoss`
-            trains on is differentiated (:meth:`likelihood_and_bound`): ``"tensor"`` (default)
-            through autograd's elementwise operations, ``"fused"`` in one autograd node with
-            its gradient in closed form (:func:`~torchrl_pmic.gaussian_likelihood.gaussian_log_likelihood`:
-            the same values, gradients within float32 rounding). Everything else is the same.
 
     Examples:
         >>> import torch
@@ -421,7 +415,6 @@ class CLUB(nn.Module):
         hidden_dim: int = 32,
         log_var_bound: float = 1.0,
         activation: type[nn.Module] = nn.LeakyReLU,
-        implementation: str = "tensor",
     ):
         super().__init__()
         self.state_dim = _check_positive_int("state_dim", state_dim)
@@ -429,15 +422,9 @@ class CLUB(nn.Module):
         _check_positive_int("hidden_dim", hidden_dim)
         if not log_var_bound > 0:
             raise ValueError(f"`log_var_bound` must be positive, got {log_var_bound}.")
-        if implementation not in self.IMPLEMENTATIONS:
-            raise ValueError(f"`implementation` must be one of {self.IMPLEMENTATIONS}, got {implementation!r}.")
         self.log_var_bound = float(log_var_bound)
-        self.implementation = implementation
         self.mean_net = _mlp(state_dim, hidden_dim, action_dim, activation)
         self.log_var_net = _mlp(state_dim, hidden_dim, action_dim, activation)
-
-    #: the ways :meth:`likelihood_and_bound` differentiates the likelihood (``implementation``)
-    IMPLEMENTATIONS = ("tensor", "fused")
 
     def gaussian_params(self, state: Tensor) -> tuple[Tensor, Tensor]:
         """Mean and bounded log-variance of ``q(u | s)``, each ``[*batch, action_dim]``."""
@@ -480,16 +467,10 @@ class CLUB(nn.Module):
         grows as it falls).
         """
         leading = self._checked(state, action, min_samples=2)
-        action, state = action.reshape(-1, self.action_dim), state.reshape(-1, self.state_dim)
-        if self.implementation == "fused":
-            mean = self.mean_net(state)
-            likelihood, joint, inv_var, log_var = gaussian_log_likelihood(
-                action, mean, self.log_var_net(state), self.log_var_bound
-            )
-        else:
-            mean, log_var = self._gaussian_params(state)
-            joint, inv_var = (action - mean).pow(2), torch.exp(-log_var)
-            likelihood = -0.5 * (joint * inv_var + log_var + math.log(2 * math.pi)).sum(-1)
+        action = action.reshape(-1, self.action_dim)
+        mean, log_var = self._gaussian_params(state.reshape(-1, self.state_dim))
+        joint, inv_var = (action - mean).pow(2), torch.exp(-log_var)
+        likelihood = -0.5 * (joint * inv_var + log_var + math.log(2 * math.pi)).sum(-1)
         # the bound reuses the likelihood's (u_i - mu_i)^2 and exp(-log_var), outside the graph: the
         # same values as computing them again from the detached mean and log-variance, with fewer ops
         with torch.no_grad():

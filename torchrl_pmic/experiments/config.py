@@ -250,13 +250,8 @@ class MINEConfig(Node):
 class CLUBConfig(Node):
     hidden: int = 32
     log_var_bound: float = 1.0  # log-variance in (-b, b); 1.0 is the authors' plain tanh
-    # how the likelihood CLUB trains on is differentiated (torchrl_pmic.CLUB's implementation): tensor (autograd
-    # through the elementwise operations: every committed run) | fused (one autograd node, the gradient in closed
-    # form: the same values, gradients within float32 rounding). Continuous actions only
-    implementation: str = "tensor"
 
     AT_LEAST_ONE = ("hidden",)
-    CHOICES = {"implementation": ("tensor", "fused")}
 
     @classmethod
     def check_more(cls, node, name) -> None:

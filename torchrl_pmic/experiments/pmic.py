@@ -85,19 +85,8 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
     club: CLUB | CategoricalCLUB
     if action_sizes is None:
         action_dim = env.full_action_spec[action_key].shape[env.batch_dims :].numel()
-        club = CLUB(
-            state_dim,
-            action_dim,
-            hidden_dim=pmic.club.hidden,
-            log_var_bound=pmic.club.log_var_bound,
-            implementation=pmic.club.implementation,
-        )
+        club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden, log_var_bound=pmic.club.log_var_bound)
     else:
-        if pmic.club.implementation != "tensor":
-            raise ValueError(
-                f"pmic.club.implementation={pmic.club.implementation}: the fused Gaussian likelihood is CLUB's, "
-                f"for continuous actions; this env's actions are discrete (CategoricalCLUB), so leave it 'tensor'"
-            )
         action_dim = sum(action_sizes)
         club = CategoricalCLUB(state_dim, list(action_sizes), hidden_dim=pmic.club.hidden)
     mine = MINE(
