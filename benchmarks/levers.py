@@ -4,8 +4,8 @@ Between runs, or between two commits timed one after the other, this machine dri
 than a lever saves (docs/costs.md). Here the lever and the computation it replaced run on the
 same estimators and the same D, D+ and D-, in alternating rounds (the order flipping each
 round), so that the drift hits both alike; each round gives the mean milliseconds of
-``--steps`` calls, and the saving is the median of the paired differences, with a t-interval
-and a bootstrap interval over the rounds.
+``--steps`` calls, and the saving is the mean of the paired differences, with a t-interval
+and a bootstrap interval over the rounds, beside their median.
 
 The levers (each computes the same values bit for bit: ``tests/test_levers.py``):
 
