@@ -17,7 +17,7 @@ The setup is ``benchmarks/floors.py``'s (b): Predator-Prey 3, 128 envs, batch 10
 ``examples/maddpg_pmic.py`` runs it (``reproduction.timing.EXAMPLE_PMIC``), D filled by the
 exploring policy until D+ is past its warm-up.
 
-    python benchmarks/levers.py                       # about 2 minutes on a 2-core CPU
+    python benchmarks/levers.py                       # about a minute on a 2-core CPU
     python benchmarks/levers.py --rounds 4 --steps 5  # a quick look
 """
 
