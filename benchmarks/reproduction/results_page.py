@@ -146,6 +146,11 @@ WILDLIFE_RETURNS = (
 
 #: committed results folders that are not an experiment's section above: what each is, and where it is read
 OTHER_RESULTS = {
+    "levers-2026-12-24": "Issue 33's first sitting: floors.py and throughput.py alternately before and after "
+    "bit-identical changes to the estimator step ([costs.md](costs.md)).",
+    "levers-2026-12-24b": "Issue 33's second sitting: levers.py (the D+/D- draw and a fused CLUB likelihood, each "
+    "timed in one process against what it replaces), then floors.py and throughput.py before and after the draw "
+    "([costs.md](costs.md)).",
     "num_envs": "Collection speed against the number of vectorised environments ([costs.md](costs.md)).",
     "num_envs_256": "Predator-Prey 3 with 128 against 256 environments: PMIC's bonus three times larger with 256, "
     "not adopted ([costs.md](costs.md)).",
