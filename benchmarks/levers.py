@@ -7,11 +7,16 @@ round), so that the drift hits both alike; each round gives the mean millisecond
 ``--steps`` calls, and the saving is the mean of the paired differences, with a t-interval
 and a bootstrap interval over the rounds, beside their median.
 
-The levers (each computes the same values bit for bit: ``tests/test_levers.py``):
+The levers:
 
 - ``draw``: :meth:`PMIC.estimator_step <torchrl_pmic.experiments.pmic.PMIC.estimator_step>`
   takes D+'s and D-'s batches from their sampler and storage
-  (:func:`torchrl_pmic.experiments.pmic.draw`) instead of ``ReplayBuffer.sample()``.
+  (:func:`torchrl_pmic.experiments.pmic.draw`) instead of ``ReplayBuffer.sample()``; bit for bit
+  (``tests/test_levers.py``), on the default path.
+- ``compile_step`` and ``compile_bonus``: ``pmic.compile=true`` (``PMIC(compile=True)``), the
+  estimator step and D's sample with the bonus through ``torch.compile``, against the same
+  modules eager; values within float32 rounding (``tests/test_compile.py``), an option. The
+  first calls, which compile, are not timed.
 
 The setup is ``benchmarks/floors.py``'s (b): Predator-Prey 3, 128 envs, batch 1024, PMIC as
 ``examples/maddpg_pmic.py`` runs it (``reproduction.timing.EXAMPLE_PMIC``), D filled by the
@@ -27,8 +32,9 @@ import argparse
 import statistics
 import sys
 import time
-from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
+from functools import partial
 from unittest import mock
 
 import torch
@@ -39,13 +45,55 @@ from reproduction.timing import EXAMPLE_PMIC, Variant, warm_up
 from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.provenance import code_commit
 
-#: per lever: what it times, the call it times on a :class:`~reproduction.timing.Variant`, and a context in
-#: which that call computes as it did before the lever
-LEVERS: dict[str, tuple[str, Callable[[Variant], Callable[[], object]], Callable[[], AbstractContextManager]]] = {
+Context = Callable[[Variant], AbstractContextManager]
+
+
+@contextmanager
+def compiled(variant: Variant) -> Iterator[None]:
+    """The variant's estimators and their loss compiled as ``PMIC(compile=True)`` compiles them, inside the block.
+
+    Compiled once, on the first entry (``nn.Module.compile``); outside the block the modules call their
+    eager forward again (``nn.Module`` calls ``_compiled_call_impl`` only when it is set).
+    """
+    parts = variant.pmic_parts
+    modules = [module for module in (parts.mi_loss, parts.transform.mine, parts.transform.club) if module is not None]
+    cache = variant.__dict__.setdefault("_compiled_calls", {})
+    for module in modules:
+        if id(module) not in cache:
+            module.compile()
+            cache[id(module)] = module._compiled_call_impl
+        module._compiled_call_impl = cache[id(module)]
+    try:
+        yield
+    finally:
+        for module in modules:
+            module._compiled_call_impl = None
+
+
+def _eager(variant: Variant) -> AbstractContextManager:
+    return nullcontext()
+
+
+#: per lever: what it times, the call it times on a :class:`~reproduction.timing.Variant`, a context in which
+#: that call computes with the lever, and one in which it computes as it did before the lever
+LEVERS: dict[str, tuple[str, Callable[[Variant], Callable[[], object]], Context, Context]] = {
     "draw": (
         "the estimator step (PMIC.estimator_step)",
         lambda variant: variant.pmic_parts.estimator_step,
-        lambda: mock.patch.object(pmic_module, "draw", lambda buffer: buffer.sample()),
+        _eager,
+        lambda variant: mock.patch.object(pmic_module, "draw", lambda buffer: buffer.sample()),
+    ),
+    "compile_step": (
+        "the estimator step (PMIC.estimator_step), pmic.compile=true against eager",
+        lambda variant: variant.pmic_parts.estimator_step,
+        compiled,
+        _eager,
+    ),
+    "compile_bonus": (
+        "D's sample with the bonus (the transform's MINE and CLUB), pmic.compile=true against eager",
+        lambda variant: variant.rb.sample,
+        compiled,
+        _eager,
     ),
 }
 
@@ -62,11 +110,17 @@ def _ms(interval) -> str:
     return f"{interval.estimate:.3f} [{interval.low:.3f}, {interval.high:.3f}]"
 
 
-def time_lever(call: Callable[[], object], before: Callable[[], AbstractContextManager], rounds: int, steps: int):
+def time_lever(
+    call: Callable[[], object],
+    now: Callable[[], AbstractContextManager],
+    before: Callable[[], AbstractContextManager],
+    rounds: int,
+    steps: int,
+):
     """``(now, before)``: per round, the mean ms of ``steps`` calls with the lever and without it (alternating)."""
     now_ms, before_ms = [], []
     for round_ in range(rounds):
-        sides = [("now", nullcontext), ("before", before)]
+        sides = [("now", now), ("before", before)]
         for side, context in sides if round_ % 2 == 0 else sides[::-1]:
             with context():
                 (now_ms if side == "now" else before_ms).append(mean_ms(call, steps))
@@ -87,13 +141,21 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     variant = Variant(EXAMPLE_PMIC, num_envs=128, seed=args.seed, env_name="predator_prey")
     warm_up([variant])
-    for name in args.levers:  # the first calls pay for allocations the others reuse
-        mean_ms(LEVERS[name][1](variant), 5)
+    for name in args.levers:  # the first calls pay for allocations (and compiling) the others reuse
+        _, call, now, before = LEVERS[name]
+        for context in (now, before):
+            with context(variant):
+                start = time.perf_counter()
+                mean_ms(call(variant), 5)
+            if name.startswith("compile") and context is now:
+                print(f"{name}: the first 5 calls (compiling) took {time.perf_counter() - start:.1f} s")
     print(f"D {len(variant.rb)}, D+ {len(variant.rb.positive)}, D- {len(variant.rb.negative)} transitions")
     print(f"{args.rounds} rounds of {args.steps} calls per side, the order flipping each round; ms per call")
     for name in args.levers:
-        what, call, before = LEVERS[name]
-        now_ms, before_ms = time_lever(call(variant), before, args.rounds, args.steps)
+        what, call, now, before = LEVERS[name]
+        now_ms, before_ms = time_lever(
+            call(variant), partial(now, variant), partial(before, variant), args.rounds, args.steps
+        )
         saved = [b - n for b, n in zip(before_ms, now_ms)]
         print(
             f"{name}: {what}: now {statistics.median(now_ms):.3f}, before {statistics.median(before_ms):.3f} "

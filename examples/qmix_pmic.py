@@ -136,6 +136,7 @@ def main(cfg) -> None:
             mi_loss,
             adam(mi_loss.parameters(), cfg.pmic.lr),
             estimator_interval=cfg.pmic.estimator_interval,
+            compile=cfg.pmic.compile,  # torch.compile the estimators' step and the bonus
         )
     compact_storage_checkpoints(replay)  # checkpoints hold D's filled part only
 

@@ -37,7 +37,12 @@ REMOVED = {"pmic.warmup", "pmic.interval"}
 
 #: options added since d5bf9d2, and the value every recorded command composes for them (their defaults:
 #: each is off, or a report only, so that the commands run the same experiments)
-ADDED = {"pmic.warmup_report_frames": 100_000, "pmic.positive_ties": "keep_oldest", "pmic.estimate_floor": 0.1}
+ADDED = {
+    "pmic.warmup_report_frames": 100_000,
+    "pmic.positive_ties": "keep_oldest",
+    "pmic.estimate_floor": 0.1,
+    "pmic.compile": False,
+}
 
 #: recorded overrides of options since merged, and how they are spelled today
 RESPELLED = {"pmic.mine.row_sums=softplus": "pmic.mine.implementation=fused_softplus"}

@@ -284,6 +284,9 @@ class PMICConfig(Node):
     weights: str = "nats"
     scale_momentum: float = 0.99  # the running averages' decay per sampled batch
     estimate_floor: float = 0.1  # reward_scale: the smallest RMS (nats) an MI term is divided by
+    # torch.compile the estimators' step and the bonus (PMIC.compile): the same computation, its values within
+    # float32 rounding, not bit for bit, hence off; the first calls pay for compiling (tens of seconds on a CPU)
+    compile: bool = False
     mine: MINEConfig = field(default_factory=MINEConfig)
     club: CLUBConfig = field(default_factory=CLUBConfig)
 

@@ -137,7 +137,12 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
     replay.append_transform(transform)
     mi_loss.set_keys(state=state_key, action=action_key)
     return replay, PMIC(
-        replay, transform, mi_loss, adam(mi_loss.parameters(), pmic.lr), estimator_interval=pmic.estimator_interval
+        replay,
+        transform,
+        mi_loss,
+        adam(mi_loss.parameters(), pmic.lr),
+        estimator_interval=pmic.estimator_interval,
+        compile=pmic.compile,
     )
 
 
@@ -190,6 +195,11 @@ class PMIC:
 
     Keyword Args:
         estimator_interval (int): the estimators train every this many updates. Defaults to 1.
+        compile (bool): ``torch.compile`` the estimators' step and the bonus: ``mi_loss`` (its forward, and
+            through AOTAutograd its backward) and the transform's MINE and CLUB (the bonus' forward), each in
+            place (:meth:`torch.nn.Module.compile`: their parameters, state dicts and checkpoints are
+            unchanged). The same computation; its values agree with the eager ones to float32 rounding, not bit
+            for bit. The first calls compile. Defaults to ``False``.
 
     Examples:
         >>> from omegaconf import OmegaConf
@@ -222,9 +232,16 @@ class PMIC:
         optimizer: torch.optim.Optimizer,
         *,
         estimator_interval: int = 1,
+        compile: bool = False,
     ) -> None:
         self.replay, self.transform, self.mi_loss, self.optimizer = replay, transform, mi_loss, optimizer
         self.estimator_interval = estimator_interval
+        self.compiled = bool(compile)
+        if self.compiled:
+            # in place, so that what holds these modules (the transform, the loss, the checkpoints) is unchanged
+            for module in (mi_loss, transform.mine, transform.club):
+                if module is not None:
+                    module.compile()
 
     def due(self, update: int) -> bool:
         """Whether the estimators train before update number ``update`` (counted from 1)."""
