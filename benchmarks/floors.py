@@ -28,6 +28,7 @@ changing what a run computes, is measured here:
 
     python benchmarks/floors.py                  # about a minute on a 2-core CPU
     python benchmarks/floors.py --frames 8000    # a quick look
+    python benchmarks/floors.py --compile        # (b) also with pmic.compile=true
 """
 
 from __future__ import annotations
@@ -142,6 +143,9 @@ def main():
     parser.add_argument("--repeats", type=int, default=200, help="calls per median in (a)")
     parser.add_argument("--updates", type=int, default=30, help="MADDPG updates timed and profiled in (c)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--compile", action="store_true", help="(b): also PMIC-MADDPG with pmic.compile=true ('pmic-compile')"
+    )
     args = parser.parse_args()
     keep_freed_memory()  # as the examples do
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
@@ -168,11 +172,19 @@ def main():
     pp3 = partial(Variant, num_envs=128, seed=args.seed, env_name="predator_prey")
     spread = partial(Variant, seed=args.seed, **THROUGHPUT_WORKLOAD)
     variants = {"maddpg": pp3(None), "pmic": pp3(EXAMPLE_PMIC)}
+    if args.compile:
+        variants["pmic-compile"] = pp3({**EXAMPLE_PMIC, "compile": True})
     b = cycles(variants, args.chunks, args.frames)
     plain, pmic = b["maddpg"]["cycle"], b["pmic"]["cycle"]
     print("(b) Predator-Prey 3, 128 envs, one update at batch 1024 per 100 frames, ms per update")
     for name, sections in b.items():
         print(f"    {name:<7} " + ", ".join(f"{section} {ms:.2f}" for section, ms in sections.items()))
+    for name in ("pmic", "pmic-compile")[: 1 + args.compile]:
+        part = b[name]["cycle"] - plain
+        print(
+            f"    {name}: PMIC's part {part:.2f} ms, {part / floor:.2f}x (a)'s floor (target: at most 2.0x); "
+            f"PMIC-MADDPG / MADDPG {b[name]['cycle'] / plain:.3f}x (target: at most 1.50x)"
+        )
     print(
         f"    PMIC's part {pmic - plain:.2f} ms; PMIC-MADDPG / MADDPG: measured {pmic / plain:.3f}x; "
         f"were PMIC's part the package's all-pairs terms alone {(plain + package) / plain:.3f}x, "

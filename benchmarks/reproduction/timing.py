@@ -106,8 +106,9 @@ class Variant:
             (MINE's marginal samples per joint sample, ``None`` for every other sample),
             ``estimator_keys`` (whether D+ and D- keep only the state and action entries),
             ``one_step`` (the example's one fused estimator step; else a MINE and a CLUB step
-            apart) and ``implementation`` (``pmic.mine.implementation``, default ``fused``,
-            MINE's own default). :data:`EXAMPLE_PMIC` is what the example runs.
+            apart), ``implementation`` (``pmic.mine.implementation``, default ``fused``,
+            MINE's own default) and ``compile`` (``pmic.compile``, default ``False``).
+            :data:`EXAMPLE_PMIC` is what the example runs.
         num_envs (int): vectorised envs; a collector batch is one episode of each.
         seed (int): the seed of torch and the env.
         env_name (str): a VMAS task of :func:`~torchrl_pmic.envs.make_env`, with
@@ -151,6 +152,7 @@ class Variant:
         if pmic is not None:
             cfg.pmic.mine.marginals = pmic["marginals"]
             cfg.pmic.mine.implementation = pmic.get("implementation", "fused")
+            cfg.pmic.compile = bool(pmic.get("compile", False))
         self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
         self.maddpg = build_maddpg(self.env, cfg)
@@ -217,7 +219,8 @@ class Variant:
 
 def warm_up(variants: Iterable[Variant]) -> None:
     """Collects without training until D holds 4 x 1024 transitions and PMIC's D+ is past its warm-up,
-    then until every variant's D is as long as the longest.
+    then until every variant's D is as long as the longest; a PMIC compiled (``pmic.compile``) then
+    runs its estimator step and a sample twice, which compile.
 
     D's length sets what a sample costs (a gather from a larger storage misses the caches
     more often), and PMIC's warm-up can take many more batches than plain MADDPG's: without
@@ -231,6 +234,11 @@ def warm_up(variants: Iterable[Variant]) -> None:
     for variant in variants:
         while len(variant.rb) < longest:
             variant.run(1, timer, train=False)
+    for variant in variants:  # with pmic.compile, the first calls compile: not in what is timed
+        if variant.pmic and variant.pmic_parts.compiled:
+            for _ in range(2):
+                variant.pmic_parts.estimator_step()
+                variant.rb.sample()
 
 
 def time_alternating(
