@@ -151,6 +151,9 @@ OTHER_RESULTS = {
     "levers-2026-12-24b": "Issue 33's second sitting: levers.py (the D+/D- draw and a fused CLUB likelihood, each "
     "timed in one process against what it replaces), then floors.py and throughput.py before and after the draw "
     "([costs.md](costs.md)).",
+    "levers-2026-12-24c": "Issue 33's third sitting: pmic.compile (the estimators' step and the bonus through "
+    "torch.compile) against eager, by levers.py, floors.py --compile and throughput.py in one process or "
+    "rotation each ([costs.md](costs.md)).",
     "num_envs": "Collection speed against the number of vectorised environments ([costs.md](costs.md)).",
     "num_envs_256": "Predator-Prey 3 with 128 against 256 environments: PMIC's bonus three times larger with 256, "
     "not adopted ([costs.md](costs.md)).",

@@ -16,7 +16,8 @@ from reproduction.paper import EXPERIMENTS
 ROOT = Path(__file__).resolve().parents[3]
 
 
-def _reproduce_refusal(tmp_path, *argv):
+def _reproduce(tmp_path, *argv):
+    """``benchmarks/reproduce.py *argv`` on results and outputs under ``tmp_path``: its completed process."""
     return subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), *argv, "--results", str(tmp_path / "results"),
          "--outputs", str(tmp_path / "outputs")],
@@ -77,7 +78,7 @@ def test_a_sweep_from_before_campaigns_is_kept_unless_restart_is_asked_for(tmp_p
     (experiment / "runs" / "000").mkdir(parents=True)
     (experiment / "experiment.json").write_text(json.dumps({"frames_per_run": 480_000, "commit": "f774478"}))
     (experiment / "final.csv").write_text("configuration,final_mean\n")
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--frames", "4000000")
+    refused = _reproduce(tmp_path, "predator_prey", "--frames", "4000000")
     assert refused.returncode != 0
     assert "holds a sweep made before campaigns (480000 frames per run, commit f774478); pass --restart" in (
         refused.stderr
@@ -86,7 +87,7 @@ def test_a_sweep_from_before_campaigns_is_kept_unless_restart_is_asked_for(tmp_p
 
 
 def test_a_campaign_without_checkpoints_is_refused_before_training(tmp_path):
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--extra", "train.tau=0.01", "checkpoint.enabled=False")
+    refused = _reproduce(tmp_path, "predator_prey", "--extra", "train.tau=0.01", "checkpoint.enabled=False")
     assert refused.returncode != 0
     assert "error: --extra checkpoint.enabled=False: a campaign's runs stop at each milestone" in refused.stderr
     assert "Leave checkpoint.enabled out of --extra" in refused.stderr
@@ -97,7 +98,7 @@ def test_an_experiment_reusing_runs_of_another_budget_is_refused_before_training
     reused = tmp_path / "results" / "predator_prey"
     reused.mkdir(parents=True)
     (reused / "experiment.json").write_text(json.dumps({"frames_per_run": 4_000_000, "milestone_frames": 500_000}))
-    refused = _reproduce_refusal(tmp_path, "exploration", "--frames", "480000")
+    refused = _reproduce(tmp_path, "exploration", "--frames", "480000")
     assert refused.returncode != 0
     assert "exploration reuses predator_prey's runs, which have 4000000 frames per run, not 480000" in refused.stderr
     assert not (tmp_path / "outputs").exists()  # nothing trained
@@ -114,7 +115,7 @@ def test_finished_run_data_counts_only_for_the_planned_run_it_belongs_to(tmp_pat
     overrides = experiment / "runs" / "001" / ".hydra" / "overrides.yaml"
 
     def status_of_run_1():
-        out = _reproduce_refusal(tmp_path, "predator_prey", "--status")
+        out = _reproduce(tmp_path, "predator_prey", "--status")
         assert out.returncode == 0, out.stderr[-2000:]
         return next(line for line in out.stdout.splitlines() if line.strip().startswith("1 "))
 
@@ -138,7 +139,7 @@ def test_runs_launched_one_at_a_time_are_budgeted_at_the_speed_of_a_run_alone(tm
     # the group's sweep (its runs side by side) measured fast, a run of it alone slow: 800 frames take 800 s
     meta |= {"seconds_per_frame": {ahead.group: 1e-6}, "seconds_per_frame_alone": {ahead.group: 1.0}}
     (experiment / "experiment.json").write_text(json.dumps(meta))
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--minutes", "0.1")
+    refused = _reproduce(tmp_path, "predator_prey", "--minutes", "0.1")
     assert refused.returncode != 0
     assert f"error: --minutes 0.1: a segment of {behind.key} alone (800 frames) takes about 13 min" in refused.stderr
     assert not (outputs / behind.name).exists()  # nothing launched
@@ -157,14 +158,14 @@ def test_a_run_alone_never_timed_alone_is_budgeted_at_one_sweeps_part_of_the_gro
     # a run alone (not the whole group's time, 800 s for 800 frames)
     meta |= {"seconds_per_frame": {behind.group: 1.0}}
     (experiment / "experiment.json").write_text(json.dumps(meta))
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--minutes", "0.1", "--parallel", "2")
+    refused = _reproduce(tmp_path, "predator_prey", "--minutes", "0.1", "--parallel", "2")
     assert refused.returncode != 0
     assert f"error: --minutes 0.1: a segment of {behind.key} alone (800 frames) takes about 7 min" in refused.stderr
     assert not (outputs / behind.name).exists()  # nothing launched
 
 
 def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
-    refused = _reproduce_refusal(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
+    refused = _reproduce(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
     assert refused.returncode != 0
     assert "error: --parallel 1: a sweep holds whole seeds, and a seed of maddpg_and_pmic has 2 runs" in refused.stderr
     assert not (tmp_path / "outputs" / "predator_prey" / "maddpg_and_pmic").exists()  # nothing launched
@@ -196,17 +197,17 @@ def test_seeds_added_to_a_campaign_are_planned_after_its_runs_and_seeds_it_has_a
     meta = {"frames_per_run": 400, "milestone_frames": 400, "seeds": "0", "extra": [], "groups": list(groups)}
     (experiment / "experiment.json").write_text(json.dumps(meta))
 
-    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--seeds", "0,1")
+    refused = _reproduce(tmp_path, "cooperative_navigation", "--seeds", "0,1")
     assert refused.returncode != 0 and "has '0', got '0,1'" in refused.stderr
     assert "--add-seeds adds seeds to it" in refused.stderr
-    refused = _reproduce_refusal(tmp_path, "cooperative_navigation", "--add-seeds", "1,0")
+    refused = _reproduce(tmp_path, "cooperative_navigation", "--add-seeds", "1,0")
     assert refused.returncode != 0
     assert "error: --add-seeds 1,0: the campaign of cooperative_navigation has seeds 0 already (repeated: 0)" in (
         refused.stderr
     )
 
     def status(*argv: str) -> list[str]:
-        result = _reproduce_refusal(tmp_path, "cooperative_navigation", *argv, "--status")
+        result = _reproduce(tmp_path, "cooperative_navigation", *argv, "--status")
         assert result.returncode == 0, result.stderr[-3000:]
         return [line.split() for line in result.stdout.splitlines()[1:-1]]
 
