@@ -11,64 +11,20 @@ from __future__ import annotations
 import copy
 
 import torch
-from tensordict import TensorDict
-from torchrl.data import LazyTensorStorage
+from test_levers import filled_pmic, parameters_and_adam
 
-from torchrl_pmic import CLUB, MINE, DualProgressiveReplayBuffer, PMICRewardTransform
 from torchrl_pmic.experiments.pmic import PMIC
-from torchrl_pmic.objectives import DualMILoss
-
-STATE, ACTION = ("agents", "observation"), ("agents", "action")
 
 
-def filled_pmic(compile: bool) -> PMIC:
-    """A PMIC on a D whose D+ and D- hold episodes (8 envs, 5-step episodes of different returns),
-    the same networks and data whatever ``compile``."""
-    torch.manual_seed(0)
-    mine, club = MINE(12, 6, hidden_dim=16, embed_dim=16), CLUB(12, 6, hidden_dim=8)
-    replay = DualProgressiveReplayBuffer(
-        storage=LazyTensorStorage(1000),
-        batch_size=64,
-        positive_capacity=60,
-        negative_capacity=60,
-        positive_batch_size=64,
-        negative_batch_size=64,
-        estimator_keys=[STATE, ACTION],
-    )
-    generator = torch.Generator().manual_seed(1)
-    envs, steps = 8, 20
-    data = TensorDict(
-        {
-            "agents": {
-                "observation": torch.randn(envs, steps, 3, 4, generator=generator),
-                "action": torch.rand(envs, steps, 3, 2, generator=generator) * 2 - 1,
-            },
-            "next": {
-                "agents": {"reward": torch.randn(envs, steps, 3, 1, generator=generator)},
-                "done": (torch.arange(steps) % 5 == 4).expand(envs, steps).unsqueeze(-1).clone(),
-            },
-        },
-        [envs, steps],
-    )
-    replay.extend(data)
-    transform = PMICRewardTransform(mine, club, alpha=0.01, beta=0.1, state_key=STATE, action_key=ACTION)
-    transform.warmup = 2
-    replay.append_transform(transform)
-    loss_fn = DualMILoss(mine, club)
-    loss_fn.set_keys(state=STATE, action=ACTION)
-    return PMIC(replay, transform, loss_fn, torch.optim.Adam(loss_fn.parameters(), lr=1e-2), compile=compile)
-
-
-def parameters_and_adam(pmic: PMIC) -> dict[str, torch.Tensor]:
-    out = {name: parameter.detach().clone() for name, parameter in pmic.mi_loss.named_parameters()}
-    for index, state in pmic.optimizer.state_dict()["state"].items():
-        out.update({f"adam/{index}/{key}": value.clone() for key, value in state.items()})
-    return out
+def pmic_of(compile: bool) -> PMIC:
+    """test_levers' PMIC on a D whose D+ and D- hold episodes, compiled or not: the same networks and data."""
+    pmic = filled_pmic(seed=5)
+    return PMIC(pmic.replay, pmic.transform, pmic.mi_loss, pmic.optimizer, compile=compile)
 
 
 def test_the_compiled_step_and_bonus_compute_what_the_eager_ones_do_in_one_graph():
     torch._dynamo.reset()
-    compiled, eager = filled_pmic(compile=True), filled_pmic(compile=False)
+    compiled, eager = pmic_of(compile=True), pmic_of(compile=False)
     assert compiled.compiled and not eager.compiled
     graphs = torch._dynamo.utils.counters["stats"]
     for step in range(3):
@@ -99,6 +55,6 @@ def test_the_compiled_step_and_bonus_compute_what_the_eager_ones_do_in_one_graph
 
     # compiled in place: the checkpoints hold the same keys, and load into an eager PMIC
     assert compiled.mi_loss.state_dict().keys() == eager.mi_loss.state_dict().keys()
-    restored = filled_pmic(compile=False)
+    restored = pmic_of(compile=False)
     restored.mi_loss.load_state_dict(copy.deepcopy(compiled.mi_loss.state_dict()))
     torch.testing.assert_close(dict(restored.mi_loss.named_parameters()), dict(compiled.mi_loss.named_parameters()))
