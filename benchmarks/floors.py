@@ -12,10 +12,11 @@ changing what a run computes, is measured here:
 (b) Predator-Prey 3 at the authors' cadence (one update at batch 1024 per 100 frames), plain
     MADDPG and PMIC-MADDPG as ``examples/maddpg_pmic.py`` runs them (``overhead.py``'s
     ``maddpg`` and ``pmic-example`` variants, from :mod:`reproduction.timing`,
-    alternating): plain MADDPG's cycle per update, PMIC's part of the cycle, and what they
-    imply. Target 2 (PMIC-MADDPG at most 1.25x MADDPG): the ratio were PMIC's part only (a)'s
-    floor, or only the package's all-pairs terms. Target 3 (10x the authors' 600 frames/s):
-    16.7 ms per 100 frames, against plain MADDPG's own cycle.
+    alternating): plain MADDPG's cycle per update, PMIC's part of the cycle (the difference
+    of the two cycles) and the ratios of issue 33's targets 1 (PMIC's part at most 2.0x
+    (a)'s floor) and 3 (PMIC-MADDPG at most 1.50x MADDPG), with what target 3's ratio would
+    be were PMIC's part only (a)'s floor, or only the package's all-pairs terms. The
+    retired 10x-the-authors' ratio (600 frames/s) is reported, not aimed at.
 (c) The share of MADDPG's update (TorchRL's ``DDPGLoss`` as ``build_maddpg`` builds it) spent
     in matrix products, by the torch profiler, on (b)'s workload and on ``throughput.py``'s
     (VMAS simple_spread, 204 envs, 256-cell Tanh networks, one shared actor, one update at
@@ -24,7 +25,8 @@ changing what a run computes, is measured here:
     VMAS, so were everything else free, ours with PMIC off would be at most
     ``cycle / (update + VMAS)`` times faster than it is now against TorchRL's script, and
     with PMIC on at most ``cycle_on / (update + VMAS + (a)'s floor)``: ``throughput.py``'s
-    ratios times these are the ceilings of target 1.
+    ratios times these are the ceilings of target 2 (against TorchRL's script: PMIC off at
+    least 1.25x, PMIC on at least 0.95x).
 
     python benchmarks/floors.py                  # about a minute on a 2-core CPU
     python benchmarks/floors.py --frames 8000    # a quick look
@@ -45,7 +47,7 @@ from reproduction.timing import BATCH, EXAMPLE_PMIC, MAX_STEPS, Variant, time_al
 from torchrl_pmic.all_pairs import jsd_all_pairs
 from torchrl_pmic.experiments.memory import keep_freed_memory
 
-#: the authors' PMIC on Predator-Prey 3 here: 1.67 s per 1000 frames (REFERENCE-NOTES.md); target 3 is 10x that
+#: the authors' PMIC on Predator-Prey 3 here: 1.67 s per 1000 frames (REFERENCE-NOTES.md); 10x that was a retired target
 AUTHORS_FRAMES_PER_SECOND = 600
 #: aten operators that are matrix products (their self time is the products' kernels)
 MATRIX_PRODUCTS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm", "aten::addbmm", "aten::addmv", "aten::mv")
@@ -182,17 +184,16 @@ def main():
     for name in ("pmic", "pmic-compile")[: 1 + args.compile]:
         part = b[name]["cycle"] - plain
         print(
-            f"    {name}: PMIC's part {part:.2f} ms, {part / floor:.2f}x (a)'s floor (target: at most 2.0x); "
-            f"PMIC-MADDPG / MADDPG {b[name]['cycle'] / plain:.3f}x (target: at most 1.50x)"
+            f"    {name}: PMIC's part {part:.2f} ms, {part / floor:.2f}x (a)'s floor (target 1: at most 2.0x); "
+            f"PMIC-MADDPG / MADDPG {b[name]['cycle'] / plain:.3f}x (target 3: at most 1.50x)"
         )
     print(
-        f"    PMIC's part {pmic - plain:.2f} ms; PMIC-MADDPG / MADDPG: measured {pmic / plain:.3f}x; "
-        f"were PMIC's part the package's all-pairs terms alone {(plain + package) / plain:.3f}x, "
-        f"(a)'s floor alone {(plain + floor) / plain:.3f}x (target 2: 1.25x)"
+        f"    were PMIC's part the package's all-pairs terms alone, PMIC-MADDPG / MADDPG would be "
+        f"{(plain + package) / plain:.3f}x; (a)'s floor alone {(plain + floor) / plain:.3f}x"
     )
     budget = 100 * 1000 / (10 * AUTHORS_FRAMES_PER_SECOND)
     print(
-        f"    target 3 (10x the authors' {AUTHORS_FRAMES_PER_SECOND} frames/s) allows {budget:.1f} ms per 100 "
+        f"    10x the authors' {AUTHORS_FRAMES_PER_SECOND} frames/s (retired, reported) allows {budget:.1f} ms per 100 "
         f"frames: plain MADDPG takes {plain:.2f}, plain MADDPG + (a)'s floor {plain + floor:.2f}, "
         f"PMIC-MADDPG {pmic:.2f}"
     )
@@ -221,7 +222,7 @@ def main():
     print(
         f"    were everything but the update and VMAS's own steps free, ours would be {off / (step + env_ms):.3f}x "
         f"faster with PMIC off than in this run, and {on / (step + env_ms + floor):.3f}x with PMIC on and PMIC at "
-        "(a)'s floor: throughput.py's ratios times these are target 1's ceilings (1.3x off, 1.0x on)"
+        "(a)'s floor: throughput.py's ratios times these are target 2's ceilings"
     )
 
 
