@@ -246,6 +246,10 @@ def time_alternating(
 ) -> tuple[dict[str, Timer], dict[str, int], dict[str, float]]:
     """Runs the variants chunk by chunk in turn, so that the machine's drift hits all alike.
 
+    Each round runs every variant once, the order reversed every other round, so that no
+    variant always runs first or always follows the same one (what ran before it warms or
+    spoils the caches it starts with).
+
     Args:
         variants (dict): the setups by name, warmed up (:func:`warm_up`).
         chunks (int): the rounds; each runs every variant once.
@@ -258,8 +262,10 @@ def time_alternating(
     timers = {name: Timer() for name in variants}
     timed = dict.fromkeys(variants, 0)
     elapsed = dict.fromkeys(variants, 0.0)
-    for _ in range(chunks):
-        for name, variant in variants.items():
+    order = list(variants)
+    for round_ in range(chunks):
+        for name in order if round_ % 2 == 0 else reversed(order):
+            variant = variants[name]
             batches = max(1, frames // (variant.frames_per_batch * chunks))
             start = time.perf_counter()
             timed[name] += variant.run(batches, timers[name])

@@ -1,4 +1,5 @@
-"""Every figure throughput.py prints is measured: a long run no longer than the short one is run again."""
+"""Every figure throughput.py prints is measured: a long run no longer than the short one is run again;
+variants timed side by side take turns in an order that flips every round."""
 
 import math
 
@@ -38,3 +39,25 @@ def test_a_measured_pair_is_run_once():
     run, calls = _runs([5.0, 9.0])
     fps, _ = timing.measure_variant("torchrl", run, 2, 10, retries=2)
     assert calls == [2, 10] and not math.isnan(fps)
+
+
+class _Variant:
+    """A fake :class:`timing.Variant`: ``run`` records its name and collects one batch per call."""
+
+    frames_per_batch = 100
+
+    def __init__(self, name, log):
+        self.name, self.log = name, log
+
+    def run(self, batches, timer):
+        self.log.append(self.name)
+        return batches * self.frames_per_batch
+
+
+def test_alternating_variants_flip_their_order_every_round():
+    log = []
+    variants = {name: _Variant(name, log) for name in ("maddpg", "pmic", "pmic-compile")}
+    timers, frames, elapsed = timing.time_alternating(variants, chunks=4, frames=800)
+    assert log == ["maddpg", "pmic", "pmic-compile", "pmic-compile", "pmic", "maddpg"] * 2
+    assert frames == dict.fromkeys(variants, 800)  # two batches per round, four rounds
+    assert set(timers) == set(elapsed) == set(variants) and all(seconds > 0 for seconds in elapsed.values())
