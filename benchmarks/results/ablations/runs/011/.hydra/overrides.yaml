@@ -1,0 +1,8 @@
+- seed=1
+- pmic.beta=0
+- env=predator_prey
+- total_frames=4000000
+- eval.interval_frames=400000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
