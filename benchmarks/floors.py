@@ -31,6 +31,7 @@ changing what a run computes, is measured here:
     python benchmarks/floors.py                  # about a minute on a 2-core CPU
     python benchmarks/floors.py --frames 8000    # a quick look
     python benchmarks/floors.py --compile        # (b) also with pmic.compile=true
+    python benchmarks/floors.py --rounds 5       # (a) and (b) five times: targets 1 and 3 as medians of 5
 """
 
 from __future__ import annotations
@@ -138,21 +139,9 @@ def env_step_ms(variant: Variant, frames: int) -> float:
     return rollout_ms * frames / frames_per_rollout
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--frames", type=int, default=32_000, help="timed frames per variant in (b)")
-    parser.add_argument("--chunks", type=int, default=8, help="alternations between the variants in (b) and (c)")
-    parser.add_argument("--repeats", type=int, default=200, help="calls per median in (a)")
-    parser.add_argument("--updates", type=int, default=30, help="MADDPG updates timed and profiled in (c)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--compile", action="store_true", help="(b): also PMIC-MADDPG with pmic.compile=true ('pmic-compile')"
-    )
-    args = parser.parse_args()
-    keep_freed_memory()  # as the examples do
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-
-    a = all_pairs_floor(BATCH, 64, args.repeats)
+def report_a_b(a: dict[str, float], b: dict[str, dict[str, float]]) -> dict[str, tuple[float, float]]:
+    """Prints (a) and (b); returns, per PMIC variant of ``b``, its part over (a)'s floor and its
+    cycle over plain MADDPG's (targets 1 and 3)."""
     print(f"(a) MINE's all-pairs arithmetic at batch {BATCH}, 64-unit embeddings, median ms")
     print(
         f"    T = E_s E_u^T {a['product']:.2f} ({gflops(a['product'], BATCH, 64, BATCH):.0f} GFLOP/s), "
@@ -170,19 +159,16 @@ def main():
         f"    the package (jsd_all_pairs, fused, sigmoid_products): the step {a['package_step']:.2f} + the bonus "
         f"{a['package_bonus']:.2f} = {package:.2f} ms"
     )
-
-    pp3 = partial(Variant, num_envs=128, seed=args.seed, env_name="predator_prey")
-    spread = partial(Variant, seed=args.seed, **THROUGHPUT_WORKLOAD)
-    variants = {"maddpg": pp3(None), "pmic": pp3(EXAMPLE_PMIC)}
-    if args.compile:
-        variants["pmic-compile"] = pp3({**EXAMPLE_PMIC, "compile": True})
-    b = cycles(variants, args.chunks, args.frames)
     plain, pmic = b["maddpg"]["cycle"], b["pmic"]["cycle"]
     print("(b) Predator-Prey 3, 128 envs, one update at batch 1024 per 100 frames, ms per update")
     for name, sections in b.items():
         print(f"    {name:<7} " + ", ".join(f"{section} {ms:.2f}" for section, ms in sections.items()))
-    for name in ("pmic", "pmic-compile")[: 1 + args.compile]:
+    figures = {}
+    for name in b:
+        if name == "maddpg":
+            continue
         part = b[name]["cycle"] - plain
+        figures[name] = (part / floor, b[name]["cycle"] / plain)
         print(
             f"    {name}: PMIC's part {part:.2f} ms, {part / floor:.2f}x (a)'s floor (target 1: at most 2.0x); "
             f"PMIC-MADDPG / MADDPG {b[name]['cycle'] / plain:.3f}x (target 3: at most 1.50x)"
@@ -197,6 +183,52 @@ def main():
         f"frames: plain MADDPG takes {plain:.2f}, plain MADDPG + (a)'s floor {plain + floor:.2f}, "
         f"PMIC-MADDPG {pmic:.2f}"
     )
+    return figures
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=32_000, help="timed frames per variant in (b)")
+    parser.add_argument("--chunks", type=int, default=8, help="alternations between the variants in (b) and (c)")
+    parser.add_argument("--repeats", type=int, default=200, help="calls per median in (a)")
+    parser.add_argument("--updates", type=int, default=30, help="MADDPG updates timed and profiled in (c)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="(a) and (b) this many times over; targets 1 and 3 as medians"
+    )
+    parser.add_argument(
+        "--compile", action="store_true", help="(b): also PMIC-MADDPG with pmic.compile=true ('pmic-compile')"
+    )
+    args = parser.parse_args()
+    keep_freed_memory()  # as the examples do
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+
+    pp3 = partial(Variant, num_envs=128, seed=args.seed, env_name="predator_prey")
+    spread = partial(Variant, seed=args.seed, **THROUGHPUT_WORKLOAD)
+    variants = {"maddpg": pp3(None), "pmic": pp3(EXAMPLE_PMIC)}
+    if args.compile:
+        variants["pmic-compile"] = pp3({**EXAMPLE_PMIC, "compile": True})
+    figures = {name: {"part / floor": [], "PMIC-MADDPG / MADDPG": []} for name in variants if name != "maddpg"}
+    for round_ in range(args.rounds):
+        if args.rounds > 1:
+            print(f"round {round_ + 1} of {args.rounds}", flush=True)
+        a = all_pairs_floor(BATCH, 64, args.repeats)
+        b = cycles(variants, args.chunks, args.frames)
+        for name, (part_over_floor, ratio) in report_a_b(a, b).items():
+            figures[name]["part / floor"].append(part_over_floor)
+            figures[name]["PMIC-MADDPG / MADDPG"].append(ratio)
+    if args.rounds > 1:
+        print(f"targets 1 and 3, medians over {args.rounds} rounds (each round's figure in brackets)")
+        for name, of in figures.items():
+            print(
+                f"    {name}: "
+                + "; ".join(
+                    f"{figure} {statistics.median(values):.3f} ({', '.join(f'{v:.3f}' for v in values)})"
+                    for figure, values in of.items()
+                )
+                + " (target 1: at most 2.0x; target 3: at most 1.50x)"
+            )
+    floor = a["floor_step"] + a["floor_bonus"]  # the last round's, for (c)
 
     print(
         "(c) MADDPG's update (TorchRL's DDPGLoss, both Adam steps, the target update) on a fixed batch: "
