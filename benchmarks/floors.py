@@ -139,6 +139,11 @@ def env_step_ms(variant: Variant, frames: int) -> float:
     return rollout_ms * frames / frames_per_rollout
 
 
+def floor_ms(a: dict[str, float]) -> float:
+    """(a)'s floor per update: the step's all-pairs arithmetic and the bonus'."""
+    return a["floor_step"] + a["floor_bonus"]
+
+
 def report_a_b(a: dict[str, float], b: dict[str, dict[str, float]]) -> dict[str, tuple[float, float]]:
     """Prints (a) and (b); returns, per PMIC variant of ``b``, its part over (a)'s floor and its
     cycle over plain MADDPG's (targets 1 and 3)."""
@@ -149,7 +154,7 @@ def report_a_b(a: dict[str, float], b: dict[str, dict[str, float]]) -> dict[str,
         f"one sigmoid over [B, B] {a['sigmoid']:.2f}; a 2048^3 product runs at "
         f"{gflops(a['big'], 2048, 2048, 2048):.0f} GFLOP/s"
     )
-    floor = a["floor_step"] + a["floor_bonus"]
+    floor = floor_ms(a)
     package = a["package_step"] + a["package_bonus"]
     print(
         f"    floor: the step {a['floor_step']:.2f} (3 products, 1 pass) + the bonus {a['floor_bonus']:.2f} "
@@ -208,27 +213,22 @@ def main():
     variants = {"maddpg": pp3(None), "pmic": pp3(EXAMPLE_PMIC)}
     if args.compile:
         variants["pmic-compile"] = pp3({**EXAMPLE_PMIC, "compile": True})
-    figures = {name: {"part / floor": [], "PMIC-MADDPG / MADDPG": []} for name in variants if name != "maddpg"}
+    rounds = []  # per round, per PMIC variant: (part / floor, PMIC-MADDPG / MADDPG)
     for round_ in range(args.rounds):
         if args.rounds > 1:
             print(f"round {round_ + 1} of {args.rounds}", flush=True)
         a = all_pairs_floor(BATCH, 64, args.repeats)
-        b = cycles(variants, args.chunks, args.frames)
-        for name, (part_over_floor, ratio) in report_a_b(a, b).items():
-            figures[name]["part / floor"].append(part_over_floor)
-            figures[name]["PMIC-MADDPG / MADDPG"].append(ratio)
+        rounds.append(report_a_b(a, cycles(variants, args.chunks, args.frames)))
     if args.rounds > 1:
         print(f"targets 1 and 3, medians over {args.rounds} rounds (each round's figure in brackets)")
-        for name, of in figures.items():
-            print(
-                f"    {name}: "
-                + "; ".join(
-                    f"{figure} {statistics.median(values):.3f} ({', '.join(f'{v:.3f}' for v in values)})"
-                    for figure, values in of.items()
-                )
-                + " (target 1: at most 2.0x; target 3: at most 1.50x)"
-            )
-    floor = a["floor_step"] + a["floor_bonus"]  # the last round's, for (c)
+        for name in rounds[0]:
+            cells = []
+            for i, figure in enumerate(("part / floor", "PMIC-MADDPG / MADDPG")):
+                values = [figures[name][i] for figures in rounds]
+                each = ", ".join(f"{v:.3f}" for v in values)
+                cells.append(f"{figure} {statistics.median(values):.3f} ({each})")
+            print(f"    {name}: " + "; ".join(cells) + " (target 1: at most 2.0x; target 3: at most 1.50x)")
+    floor = floor_ms(a)  # the last round's, for (c)
 
     print(
         "(c) MADDPG's update (TorchRL's DDPGLoss, both Adam steps, the target update) on a fixed batch: "
