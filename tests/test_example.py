@@ -243,18 +243,21 @@ def test_resume_continues_exactly(tmp_path):
     assert a["eval_history"] == b["eval_history"]
     rows = (first / "logs/maddpg_pmic/scalars/eval/return.csv").read_text().splitlines()
     assert [row.split(",")[0] for row in rows] == ["0", "800", "1600"]  # one curve, no seam
-    # resuming with options that change what the run computes: one error line naming the run's value
+    # resuming with options that change what the run computes: one error line naming the run's values
     refused, _ = run(
-        tmp_path, "total_frames=2400", f"resume={first}", "pmic.weights=reward_units", name="x", check=False
+        tmp_path,
+        "total_frames=2400",
+        f"resume={first}",
+        "pmic.weights=reward_units",
+        "pmic.enabled=false",
+        name="x",
+        check=False,
     )
     assert refused.returncode != 0 and "Traceback" not in refused.stderr
     assert (
-        f"error: resume={str(first)!r}: pmic.weights=reward_units would change what the run computes (the run has "
-        f"pmic.weights=nats)" in refused.stderr
+        f"error: resume={str(first)!r}: pmic.enabled=False, pmic.weights=reward_units would change what the run "
+        f"computes (the run has pmic.enabled=True, pmic.weights=nats)" in refused.stderr
     )
-    refused, _ = run(tmp_path, "total_frames=2400", f"resume={first}", "pmic.enabled=false", name="y", check=False)
-    assert refused.returncode != 0 and "Traceback" not in refused.stderr
-    assert "pmic.enabled=False would change what the run computes (the run has pmic.enabled=True)" in refused.stderr
     # a checkpoint made before runs kept their options: its buffers of another shape, in one line
     state_file = first / "checkpoints/frames_000000001600/state.pt"
     state = torch.load(state_file, weights_only=True)

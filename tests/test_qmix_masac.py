@@ -2,6 +2,7 @@
 
 import math
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -290,11 +291,15 @@ def test_masac_parts_train_actor_critic_and_estimators():
 
 @pytest.mark.parametrize("example", ["qmix_pmic", "masac_pmic"])
 def test_resume_continues_exactly(tmp_path, example):
+    # the straight run's copy, cut back to its checkpoint at 800 frames (as a run killed after it), resumed to 1600
     _, straight = run(tmp_path, example, "total_frames=1600", "checkpoint.interval_frames=800", name="straight")
-    _, first = run(tmp_path, example, "total_frames=800", name="first")
-    run(tmp_path, example, "total_frames=1600", f"resume={first}", name="ignored")
+    cut = tmp_path / "cut"
+    shutil.copytree(straight, cut)
+    shutil.rmtree(cut / "checkpoints/frames_000000001600")
+    (cut / "checkpoints/latest").write_text("frames_000000000800")
+    run(tmp_path, example, "total_frames=1600", f"resume={cut}", name="ignored")
     a = torch.load(straight / "checkpoints/frames_000000001600/state.pt", weights_only=True)
-    b = torch.load(first / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+    b = torch.load(cut / "checkpoints/frames_000000001600/state.pt", weights_only=True)
     parts = [key for key, value in a.items() if isinstance(value, dict) and key != "logger"]
     assert {"loss", "policy", "mi_loss", "mi_optim"} <= set(parts)
     for part in parts:

@@ -16,15 +16,14 @@ def same_results(*args):
     )
 
 
-def test_the_same_commit_trains_the_same_run_and_another_seed_does_not():
-    same = same_results("HEAD", "HEAD")
-    assert same.returncode == 0, same.stderr
-    assert "CSV logs compared, identical" in same.stdout and "differs:" not in same.stdout
-
-    other = same_results("HEAD", "HEAD", "--second-extra", "seed=4", "--", "eval.episodes=4")  # the docstring's form
+def test_two_commits_train_in_worktrees_and_a_log_that_differs_is_named():
+    # that the same code and seed write the same logs is test_reliability's test_same_seed_same_logs; the verdicts on
+    # logs that agree are the --runs test's below: here, one call, the worktrees' runs and the docstring's form
+    other = same_results("HEAD", "HEAD", "--second-extra", "seed=4", "--", "eval.episodes=4")
     assert other.returncode == 1, other.stderr
     assert "differs: logs/maddpg_pmic/scalars/train/loss_value.csv" in other.stdout
     assert " vs HEAD (" in other.stdout and other.stdout.rstrip().count("seed=4") == 1
+    assert "CSV logs compared" in other.stdout and "identical" not in other.stdout
 
 
 def test_logs_one_run_only_wrote_are_listed_apart_not_counted_as_differences(tmp_path):
@@ -46,6 +45,10 @@ def test_logs_one_run_only_wrote_are_listed_apart_not_counted_as_differences(tmp
         f"{first} vs {second}: 2 CSV logs compared, 1 differ; 1 written by one run only",  # perf/ left out
     ]
     (second / prefix / "train/loss.csv").write_text("3\n")
-    assert same_results("--runs", str(first), str(second)).returncode == 0  # the new log alone is no difference
+    agreed = same_results("--runs", str(first), str(second))
+    assert agreed.returncode == 0, agreed.stderr  # the new log alone is no difference
+    assert agreed.stdout.splitlines()[-1] == (
+        f"{first} vs {second}: 2 CSV logs compared, identical; 1 written by one run only"
+    )
     refused = same_results("--runs", str(first), str(tmp_path / "nowhere"))
     assert refused.returncode == 2 and "--runs: expected run directories holding logs/, got" in refused.stderr
