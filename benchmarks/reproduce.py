@@ -523,12 +523,13 @@ def main(argv: list[str] | None = None) -> None:
             invocation["wall_seconds"] = round(time.time() - started, 1)
             invocation["frames_after"] = min(campaign.frames_done(run) for run in campaign.runs)
 
-        def record() -> None:
-            stamp()
+        def record(stamped: bool = True) -> None:
+            if stamped:
+                stamp()
             summarise(meta, args, title, all_groups, groups, everyone, commit)
             write_experiment_json(out, meta)
 
-        record()
+        record(stamped=False)  # no sweep has ended yet: 0 s and the frames before, whatever the set-up took
         try:
             reason = run_campaign(args, campaign, fixed, groups, meta, on_segment=record)
         except (SystemExit, KeyboardInterrupt) as stop:  # still keep what the other runs reached, then stop

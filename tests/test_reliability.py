@@ -18,7 +18,7 @@ import torch
 pytest.importorskip("hydra")
 pytest.importorskip("vmas")
 
-from example_runs import ROOT, TINY  # noqa: E402
+from example_runs import ROOT, TINY, run_python  # noqa: E402
 from test_example import run  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "maddpg_pmic.py"
@@ -185,13 +185,10 @@ def test_ctrl_c_finishes_the_batch_writes_checkpoint_curve_summary_and_the_comma
     # the printed command continues it: its own options (the tiny settings), in its own folder
     command = shlex.split(last.split("continue with: ", 1)[1])
     assert command[1:] == [str(EXAMPLE), f"resume={stopped}"]
-    resumed = subprocess.run(
-        [sys.executable, *command[1:], f"checkpoint.interval_frames={frames}"],  # an interval may change
-        capture_output=True,
-        text=True,
+    resumed = run_python(
+        [*command[1:], f"checkpoint.interval_frames={frames}"],  # an interval may change
         env={**os.environ, "OMP_NUM_THREADS": "1"},
         cwd=tmp_path,
-        timeout=300,
     )
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     info = json.loads((stopped / "summary.json").read_text())
@@ -246,13 +243,8 @@ def copied(made: Path, to: Path) -> Path:
 
 def resume(tmp_path: Path, *overrides: str):
     """``python examples/maddpg_pmic.py <overrides>``, as a user types it: no tiny settings, no run directory."""
-    return subprocess.run(
-        [sys.executable, str(EXAMPLE), *overrides],
-        capture_output=True,
-        text=True,
-        env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"},
-        cwd=tmp_path,
-        timeout=300,
+    return run_python(
+        [str(EXAMPLE), *overrides], env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"}, cwd=tmp_path
     )
 
 
