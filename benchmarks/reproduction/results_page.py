@@ -154,6 +154,8 @@ OTHER_RESULTS = {
     "levers-2026-12-24c": "Issue 33's third sitting: pmic.compile (the estimators' step and the bonus through "
     "torch.compile) against eager, by levers.py, floors.py --compile and throughput.py in one process or "
     "rotation each ([costs.md](costs.md)).",
+    "levers-2026-12-24d": "Issue 33's fourth sitting, the protocol's five repeats: floors.py --compile --rounds 5 and "
+    "throughput.py --repeats 5 with PMIC on compiled and eager ([costs.md](costs.md)).",
     "num_envs": "Collection speed against the number of vectorised environments ([costs.md](costs.md)).",
     "num_envs_256": "Predator-Prey 3 with 128 against 256 environments: PMIC's bonus three times larger with 256, "
     "not adopted ([costs.md](costs.md)).",
