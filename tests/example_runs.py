@@ -2,14 +2,17 @@
 overrides, and its summary line.
 
 Each run is a process of its own. On Linux it is forked from this test worker's fork server
-(``tests/fork_server.py``), which has imported torch, TorchRL, Hydra and VMAS once: a fresh
+(``tests/fork_server.py``), which has imported torch, TorchRL, tensordict and Hydra once: a fresh
 interpreter spends 3-5 s of CPU on those imports per run, more than most tiny runs train.
 Elsewhere, or with ``PMIC_TESTS_FRESH_INTERPRETERS=1``, every run starts a fresh interpreter, and
 so does a run whose environment differs from the server's in what only an interpreter's start
 reads (``PYTHON*``, ``OMP_*``, ``MKL_*``, ``MALLOC_*``, ``GLIBC_TUNABLES``, ``LD_*``). The tests
-that signal or kill a run start it with :class:`subprocess.Popen`, a fresh interpreter.
+that signal or kill a run start it with :class:`subprocess.Popen`, and the test of two runs'
+determinism asks for fresh interpreters (forked children share numpy's global random state and
+Python's hash seed).
 """
 
+import atexit
 import json
 import os
 import select
@@ -38,13 +41,15 @@ TINY = [
 ]
 
 
-def run_example(tmp_path, example: str, *overrides, name="run", check=True, tiny=True):
-    """Runs ``examples/<example>.py`` into ``tmp_path / name``; returns ``(result, run_dir)``."""
+def run_example(tmp_path, example: str, *overrides, name="run", check=True, tiny=True, fresh=False):
+    """Runs ``examples/<example>.py`` into ``tmp_path / name`` (``fresh``: in a fresh interpreter);
+    returns ``(result, run_dir)``."""
     run_dir = tmp_path / name
     result = run_python(
         [str(ROOT / "examples" / f"{example}.py"), *(TINY if tiny else []), *overrides, f"hydra.run.dir={run_dir}"],
         env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"},
         cwd=tmp_path,
+        fresh=fresh,
     )
     if check:
         assert result.returncode == 0, result.stderr[-3000:]
@@ -58,49 +63,64 @@ def summary(result) -> dict:
 
 
 # ---------------------------------------------------------------- the fork server
-#: environment variables that only an interpreter's start reads: a run that sets them otherwise than the server gets a
-#: fresh interpreter
-READ_AT_START = ("PYTHON", "OMP_", "MKL_", "MALLOC_", "GLIBC_TUNABLES", "LD_")
+#: prefixes of environment variables that an interpreter's start or the server's imports read (those known; a partial
+#: list): a run that sets one otherwise than the server's environment gets a fresh interpreter
+READ_AT_START = (
+    "PYTHON", "OMP_", "MKL_", "KMP_", "OPENBLAS_", "MALLOC_", "GLIBC_TUNABLES", "LD_", "LANG", "LC_",
+    "TORCH", "PYTORCH_", "MPL", "RL_", "VERBOSE", "LAZY_LEGACY_OP",
+)  # fmt: skip
 _server: subprocess.Popen | None = None
 _server_env: dict[str, str] = {}
 _server_log = None  # the server's stderr, for the message if it fails
 
 
-def run_python(args: list[str], *, env: dict[str, str], cwd, timeout: float = 300) -> subprocess.CompletedProcess:
+def run_python(
+    args: list[str], *, env: dict[str, str], cwd, timeout: float = 300, fresh: bool = False
+) -> subprocess.CompletedProcess:
     """``subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env, cwd=cwd,
     timeout=timeout)``; a script (``args[0]`` a ``.py`` file) is forked from the fork server
-    instead of started in a fresh interpreter, where it may be (the module's docstring)."""
+    instead of started in a fresh interpreter, where it may be (the module's docstring) and
+    unless ``fresh``."""
     command = [sys.executable, *map(str, args)]
-    start_env = {name: value for name, value in env.items() if name.startswith(READ_AT_START)}
-    server = None if os.environ.get("PMIC_TESTS_FRESH_INTERPRETERS") == "1" else _fork_server(env)
-    if server is None or not command[1].endswith(".py") or start_env != _server_start_env():
+    if fresh or not _may_fork(command, env, cwd):
         return subprocess.run(command, capture_output=True, text=True, env=env, cwd=cwd, timeout=timeout)
+    server, pid = _fork_server(env), None
     with tempfile.TemporaryDirectory(prefix="fork-run-") as tmp:
         out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
         request = {"argv": command[1:], "cwd": str(cwd), "env": env, "stdout": str(out), "stderr": str(err)}
-        server.stdin.write((json.dumps(request) + "\n").encode())
-        server.stdin.flush()
-        pid = _answer(server, 60)["pid"]
         try:
+            server.stdin.write((json.dumps(request) + "\n").encode())
+            server.stdin.flush()
+            pid = _answer(server, 60)["pid"]
             returncode = _answer(server, timeout)["returncode"]
-        except subprocess.TimeoutExpired:
-            os.kill(pid, signal.SIGKILL)
-            _answer(server, 60)
-            raise subprocess.TimeoutExpired(command, timeout, out.read_text(), err.read_text()) from None
+        except BaseException as error:  # a timeout, Ctrl-C, a server that failed: the run and the server go
+            _stop_server(pid)
+            if isinstance(error, subprocess.TimeoutExpired):
+                raise subprocess.TimeoutExpired(command, timeout, out.read_text(), err.read_text()) from None
+            raise
         return subprocess.CompletedProcess(command, returncode, out.read_text(), err.read_text())
 
 
-def _server_start_env() -> dict[str, str]:
-    return {name: value for name, value in _server_env.items() if name.startswith(READ_AT_START)}
+def _may_fork(command: list[str], env: dict[str, str], cwd) -> bool:
+    if not sys.platform.startswith("linux"):  # macOS's system libraries do not all survive a fork; Windows has none
+        return False
+    if os.environ.get("PMIC_TESTS_FRESH_INTERPRETERS") == "1" or not command[1].endswith(".py"):
+        return False
+    if not Path(cwd).is_dir() or not Path(command[1]).is_file():  # subprocess.run's own error, or Python's
+        return False
+    return _server is None or _server.poll() is not None or _start_env(env) == _start_env(_server_env)
 
 
-def _fork_server(env: dict[str, str]) -> subprocess.Popen | None:
-    """This worker's fork server, started with ``env`` on first use; ``None`` but on Linux (macOS's system
-    libraries do not all survive a fork, and Windows has none)."""
+def _start_env(env: dict[str, str]) -> dict[str, str]:
+    return {name: value for name, value in env.items() if name.startswith(READ_AT_START)}
+
+
+def _fork_server(env: dict[str, str]) -> subprocess.Popen:
+    """This worker's fork server, started with ``env`` on first use."""
     global _server, _server_env, _server_log
-    if not sys.platform.startswith("linux"):
-        return None
     if _server is None or _server.poll() is not None:
+        if _server_log is not None:
+            _server_log.close()
         _server_env, _server_log = dict(env), tempfile.TemporaryFile()
         _server = subprocess.Popen(
             [sys.executable, str(ROOT / "tests" / "fork_server.py")],
@@ -111,10 +131,24 @@ def _fork_server(env: dict[str, str]) -> subprocess.Popen | None:
             cwd=ROOT,
             bufsize=0,
         )
-        line = _line(_server, 300)
-        if line != b"ready":
+        if _line(_server, 300) != b"ready":
             raise RuntimeError(f"tests/fork_server.py did not start: {_server_stderr()}")
     return _server
+
+
+@atexit.register
+def _stop_server(pid: int | None = None) -> None:
+    """Kills the run ``pid`` (if given) and the server: a worker's exit, or a run that did not end as asked."""
+    global _server
+    for process in (pid, None if _server is None else _server.pid):
+        if process is not None:
+            try:
+                os.kill(process, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    if _server is not None:
+        _server.wait()
+        _server = None
 
 
 def _answer(server: subprocess.Popen, timeout: float) -> dict:

@@ -1,15 +1,22 @@
 """A Python process that imports the examples' libraries once and forks a child per script run.
 
 ``tests/example_runs.py`` starts one per test worker. A fresh interpreter pays about 3-5 s of
-CPU for ``import torch``, TorchRL, tensordict, Hydra and VMAS before an example trains a single
-frame, more than most of the tests' tiny runs take to train; a child forked from this process
-has them already. The child then runs the script as ``python <script> <args>`` would: its
+CPU for ``import torch``, TorchRL, tensordict and Hydra before an example trains a single frame,
+more than most of the tests' tiny runs take to train; a child forked from this process
+has them already. The child then runs the script much as ``python <script> <args>`` would: its
 ``sys.argv``, ``sys.path[0]``, working directory, environment, stdin from ``/dev/null``, stdout
 and stderr to the files asked for, ``runpy`` with ``__name__ == "__main__"``, an uncaught
-exception's traceback on stderr and exit status 1 (a ``KeyboardInterrupt``: ended by SIGINT),
-``atexit``'s handlers at the end.
+exception through ``sys.excepthook`` from the script's own frames and exit status 1 (a
+``KeyboardInterrupt``: ended by SIGINT), ``atexit``'s handlers at the end, the warnings the
+imports here showed written to its stderr first. It differs in what it inherits: the modules
+in :data:`PRELOAD` already imported (so only modules every example imports are preloaded:
+``rng.py`` looks in ``sys.modules`` for VMAS, which is left out), numpy's global random
+state and Python's hash seed shared by all children (a test of two runs' determinism uses
+fresh interpreters), and the signal dispositions this process started with (those a fresh
+interpreter started from the same test worker gets).
 
-Nothing here may run a torch operation before forking: OpenMP's threads do not survive a fork.
+Nothing here may start OpenMP's parallel work before forking: its threads do not survive a
+fork. Importing does not (the example tests run forked examples).
 
 Protocol, one JSON object per line: the client sends ``{"argv", "cwd", "env", "stdout",
 "stderr"}``; this process answers ``{"pid"}`` once the child is forked and ``{"returncode"}``
@@ -37,9 +44,7 @@ PRELOAD = (
     "torchrl.record.loggers",
     "hydra",
     "omegaconf",
-    "matplotlib",
     "tqdm",
-    "vmas",
     "torchrl_pmic.experiments.maddpg",
     "torchrl_pmic.experiments.qmix",
     "torchrl_pmic.experiments.masac",
@@ -47,25 +52,24 @@ PRELOAD = (
 )
 
 
-def run_script(request: dict) -> int:
-    """In the forked child: ``python <argv>`` as a fresh interpreter would run it; its exit status."""
+def run_script(request: dict, shown: list[str]) -> tuple[int, bool]:
+    """In the forked child: ``python <argv>`` as a fresh interpreter would run it; its exit status,
+    and whether an uncaught ``KeyboardInterrupt`` ended it (``shown``: the imports' warnings)."""
     import atexit
     import runpy
-    import traceback
 
     for number, name in ((0, os.devnull), (1, request["stdout"]), (2, request["stderr"])):
         fd = os.open(name, os.O_RDONLY if number == 0 else os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
         os.dup2(fd, number)
         os.close(fd)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    sys.stderr.write("".join(shown))
     os.chdir(request["cwd"])
     os.environ.clear()
     os.environ.update(request["env"])
     script = os.path.abspath(request["argv"][0])
     sys.argv = [script, *request["argv"][1:]]
-    sys.path[0] = os.path.dirname(script)
-    code = 0
+    sys.path[0] = os.path.dirname(os.path.realpath(script))
+    code, interrupted = 0, False
     try:
         runpy.run_path(script, run_name="__main__")
     except SystemExit as exit_:
@@ -74,42 +78,46 @@ def run_script(request: dict) -> int:
         else:
             print(exit_.code, file=sys.stderr)
             code = 1
-    except BaseException as error:  # the traceback Python prints, from the script's own frames on
+    except BaseException as error:  # Python's report, from the script's own frames on
         frames = error.__traceback__
         while frames is not None and frames.tb_frame.f_code.co_filename != script:
             frames = frames.tb_next
-        traceback.print_exception(type(error), error, frames or error.__traceback__)
-        code = -signal.SIGINT if isinstance(error, KeyboardInterrupt) else 1
+        if frames is None and not isinstance(error, SyntaxError):
+            frames = error.__traceback__
+        sys.excepthook(type(error), error.with_traceback(frames), frames)
+        code, interrupted = 1, isinstance(error, KeyboardInterrupt)
     try:
         atexit._run_exitfuncs()
     finally:
         sys.stdout.flush()
         sys.stderr.flush()
-    return code
+    return code, interrupted
 
 
 def main() -> None:
     import importlib
+    import warnings
 
-    for name in PRELOAD:
-        try:
-            importlib.import_module(name)
-        except ImportError:  # an optional dependency this install lacks: the child imports what it needs
-            pass
+    with warnings.catch_warnings(record=True) as caught:  # the filters as they are: what Python would show
+        for name in PRELOAD:
+            try:
+                importlib.import_module(name)
+            except ImportError:  # an optional dependency this install lacks: the child imports what it needs
+                pass
+    shown = [warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line) for w in caught]
     answers = sys.stdout
     answers.write("ready\n")
     answers.flush()
     for line in sys.stdin:
         request = json.loads(line)
-        answers.flush()
         sys.stderr.flush()
         pid = os.fork()
         if pid == 0:
-            code = 1
+            code, interrupted = 1, False
             try:
-                code = run_script(request)
+                code, interrupted = run_script(request, shown)
             finally:
-                if code == -signal.SIGINT:  # as Python ends on an uncaught KeyboardInterrupt: by the signal
+                if interrupted:  # as Python ends on an uncaught KeyboardInterrupt: by the signal
                     signal.signal(signal.SIGINT, signal.SIG_DFL)
                     os.kill(os.getpid(), signal.SIGINT)
                 os._exit(code)

@@ -18,7 +18,7 @@ import torch
 pytest.importorskip("hydra")
 pytest.importorskip("vmas")
 
-from example_runs import ROOT, TINY, run_python  # noqa: E402
+from example_runs import ROOT, TINY, run_example, run_python  # noqa: E402
 from test_example import run  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "maddpg_pmic.py"
@@ -113,8 +113,9 @@ def test_a_kill_while_saving_leaves_a_loadable_latest_checkpoint(tmp_path):
 
 
 def test_same_seed_same_logs(tmp_path):
-    first_run, first = run(tmp_path, "total_frames=1200", name="first")
-    _, second = run(tmp_path, "total_frames=1200", name="second")
+    # fresh interpreters: forked runs would share numpy's global random state and Python's hash seed
+    _, first = run_example(tmp_path, "maddpg_pmic", "total_frames=1200", name="first", fresh=True)
+    _, second = run_example(tmp_path, "maddpg_pmic", "total_frames=1200", name="second", fresh=True)
     scalars = lambda d: {p.relative_to(d): p.read_text() for p in (d / "logs").rglob("*.csv")}  # noqa: E731
     a, b = scalars(first), scalars(second)
     assert a.keys() == b.keys() and len(a) > 10
