@@ -70,7 +70,7 @@ READ_AT_START = (
     "TORCH", "PYTORCH_", "MPL", "RL_", "VERBOSE", "LAZY_LEGACY_OP",
 )  # fmt: skip
 _server: subprocess.Popen | None = None
-_server_env: dict[str, str] = {}
+_server_start_env: dict[str, str] = {}  # the server's values of READ_AT_START's variables
 _server_log = None  # the server's stderr, for the message if it fails
 
 
@@ -108,7 +108,7 @@ def _may_fork(command: list[str], env: dict[str, str], cwd) -> bool:
         return False
     if not Path(cwd).is_dir() or not Path(command[1]).is_file():  # subprocess.run's own error, or Python's
         return False
-    return _server is None or _server.poll() is not None or _start_env(env) == _start_env(_server_env)
+    return _server is None or _server.poll() is not None or _start_env(env) == _server_start_env
 
 
 def _start_env(env: dict[str, str]) -> dict[str, str]:
@@ -117,17 +117,17 @@ def _start_env(env: dict[str, str]) -> dict[str, str]:
 
 def _fork_server(env: dict[str, str]) -> subprocess.Popen:
     """This worker's fork server, started with ``env`` on first use."""
-    global _server, _server_env, _server_log
+    global _server, _server_start_env, _server_log
     if _server is None or _server.poll() is not None:
         if _server_log is not None:
             _server_log.close()
-        _server_env, _server_log = dict(env), tempfile.TemporaryFile()
+        _server_start_env, _server_log = _start_env(env), tempfile.TemporaryFile()
         _server = subprocess.Popen(
             [sys.executable, str(ROOT / "tests" / "fork_server.py")],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=_server_log,
-            env=_server_env,
+            env=env,
             cwd=ROOT,
             bufsize=0,
         )
