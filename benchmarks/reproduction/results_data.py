@@ -178,17 +178,21 @@ def arm_runs(results: Path, arm: Arm) -> tuple[dict[int, dict], int]:
 
 def shaping_rows(results: Path, name: str) -> list[tuple]:
     """``(configuration, seeds, bonus per episode, training return, CLUB log-variance, MINE on D+,
-    CLUB on D-)`` per PMIC configuration, over the last fifth of training, mean over seeds: the
-    bonus's mean per step (on the sampled batches) times the episode length, the training return
-    per episode, and the estimators' logs (``None`` where a run did not log them). Runs of a reused
-    experiment count only when made at the same commit."""
+    CLUB on D-, MINE's term per episode, CLUB's term per episode)`` per PMIC configuration, over the
+    last fifth of training, mean over seeds: the bonus's mean per step (on the sampled batches) times
+    the episode length, the training return per episode, the estimators' logs (``None`` where a run
+    did not log them), and the bonus's two terms ``alpha * MINE`` and ``-beta * CLUB`` per episode on
+    the same batches (``None`` unless every run counted logged them, so that they sum to the bonus).
+    Runs of a reused experiment count only when made at the same commit."""
     reused = [other for other in REUSE.get(name, []) if same_commit(results, name, other)]
     folders = [results / name / "runs"] + [results / other / "runs" for other in reused]
     if not all(folder.exists() for folder in folders):
         return []
     rows = []
     for configuration, runs in collect(*folders).items():
-        values: dict[str, list[float]] = {key: [] for key in ("bonus", "return", "club_log_var", "mi_mine", "mi_club")}
+        terms = {"mine_term": "pmic_bonus_mine_per_episode.csv", "club_term": "pmic_bonus_club_per_episode.csv"}
+        keys = ("bonus", "return", "club_log_var", "mi_mine", "mi_club", *terms)
+        values: dict[str, list[float]] = {key: [] for key in keys}
         for run in runs:
             scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
             config = run_config(run["dir"])
@@ -203,8 +207,14 @@ def shaping_rows(results: Path, name: str) -> list[tuple]:
                 value = window_mean(scalars / f"{key}.csv")
                 if value is not None:
                     values[key].append(value)
+            for key, file in terms.items():
+                value = window_mean(scalars / file)
+                if value is not None:
+                    values[key].append(value)
         if values["bonus"]:
             means = {key: sum(v) / len(v) if v else None for key, v in values.items()}
+            if any(len(values[key]) != len(values["bonus"]) for key in terms):
+                means.update(dict.fromkeys(terms))
             rows.append(
                 (
                     configuration,
@@ -214,6 +224,8 @@ def shaping_rows(results: Path, name: str) -> list[tuple]:
                     means["club_log_var"],
                     means["mi_mine"],
                     means["mi_club"],
+                    means["mine_term"],
+                    means["club_term"],
                 )
             )
     return rows

@@ -340,17 +340,35 @@ def shaping_table(rows: list[tuple], experiment: str | None = None) -> list[str]
     return [
         "The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
         "the sampled batches, per step, times the episode length) and the training return per episode "
-        "(from each run's `train/pmic_bonus.csv` and `train/return.csv`), with the estimators beside them: "
-        "CLUB's mean log-variance and the two estimates per sample on their own buffers (`train/club_log_var`, "
-        "`train/mi_mine` on D+, `train/mi_club` on D-; n/a: runs made before these were logged):",
+        "(from each run's `train/pmic_bonus.csv` and `train/return.csv`); the bonus's two terms on the same "
+        "batches, alpha x MINE and -beta x CLUB per episode (`train/pmic_bonus_mine_per_episode`, "
+        "`train/pmic_bonus_club_per_episode`); and the estimators beside them: CLUB's mean log-variance and "
+        "the two estimates per sample on their own buffers (`train/club_log_var`, `train/mi_mine` on D+, "
+        "`train/mi_club` on D-; n/a: runs made before these were logged):",
         "",
-        "| configuration | seeds | PMIC bonus per episode | training return | CLUB log-variance | "
-        "MINE (D+) | CLUB (D-) |",
-        "|---|---|---|---|---|---|---|",
+        "| configuration | seeds | PMIC bonus per episode | MINE's term | CLUB's term | training return | "
+        "CLUB log-variance | MINE (D+) | CLUB (D-) |",
+        "|---|---|---|---|---|---|---|---|---|",
         *(
-            f"| {label(c, experiment)} | {n} | {bonus:.2f} | {ret:.2f} | {cell(lv)} | {cell(mine)} | {cell(club)} |"
-            for c, n, bonus, ret, lv, mine, club in rows
+            f"| {label(c, experiment)} | {n} | {bonus:.2f} | {cell(mine_term)} | {cell(club_term)} | {ret:.2f} | "
+            f"{cell(lv)} | {cell(mine)} | {cell(club)} |"
+            for c, n, bonus, ret, lv, mine, club, mine_term, club_term in rows
         ),
+        "",
+        *mine_term_lines(rows, experiment),
+    ]
+
+
+def mine_term_lines(rows: list[tuple], experiment: str | None) -> list[str]:
+    """A note on the configurations whose MINE term lowers the reward although MINE's estimate on D+ is positive."""
+    negative = [row for row in rows if row[7] is not None and row[7] < 0 and row[5] is not None and row[5] > 0]
+    if not negative:
+        return []
+    names = ", ".join(label(row[0], experiment) for row in negative)
+    return [
+        f"MINE's term lowers the reward here ({names}): on the sampled batches MINE's per-sample estimate is "
+        "below zero (its JSD bound is unbounded below), while on D+, where it trains, it is positive; the "
+        "batches' state-action pairs score as unlike D+'s.",
         "",
     ]
 

@@ -197,6 +197,9 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         # against the authors' at the same frames: -0.1 * 25 * 0.26 = -0.65 at 50k, -2.325 at 100k
         (train / "pmic_bonus_per_episode.csv").write_text(f"48000,{-1.0 - 0.1 * seed}\n99200,-2.0\n")
         (train / "mi_club.csv").write_text("48000,0.5\n99200,0.8\n")
+        # the bonus's two terms per episode: last fifth (frames >= 79,360) -1 and -24
+        (train / "pmic_bonus_mine_per_episode.csv").write_text("48000,0.5\n99200,-1.0\n")
+        (train / "pmic_bonus_club_per_episode.csv").write_text("48000,-2.0\n99200,-24.0\n")
     _aggregate().main([str(pp_sweep), "--out", str(results / "predator_prey")])
     (results / "predator_prey" / "experiment.json").write_text(
         json.dumps(
@@ -220,7 +223,9 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     )
     assert "verdicts): MADDPG vs PMIC-MADDPG on predator_prey." in text
     assert "No comparison is separated" not in text
-    assert "| PMIC-MADDPG | 5 | -25.00 | 4.00 | -0.90 | n/a | 0.80 |" in text  # last fifth of each CSV
+    # last fifth of each CSV: bonus, MINE's term, CLUB's term, return, CLUB's log-variance, MINE on D+, CLUB on D-
+    assert "| PMIC-MADDPG | 5 | -25.00 | -1.00 | -24.00 | 4.00 | -0.90 | n/a | 0.80 |" in text
+    assert "MINE's term lowers the reward" not in text  # no MINE on D+ logged, so nothing to set it against
     assert "| 50000 | 0.26 | -0.65 | 0.50 [0.50, 0.50] | -1.20 [-1.40, -1.00] | 1.85 | yes |" in text
     assert "| 100000 | 0.93 | -2.33 | 0.80 [0.80, 0.80] | -2.00 [-2.00, -2.00] | 0.86 | yes |" in text
     assert "| 75000 |" not in text  # no batch of ours within 3200 frames of it
@@ -231,6 +236,44 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
         "outweighs the training return over the last fifth of training: with the old defaults, PMIC-MADDPG "
         "on predator_prey (-25.0 against 4.0): there CLUB's log-variance range of (-5, 5)" in text
     )
+
+
+def test_the_bonus_terms_are_given_only_where_every_run_counted_logged_them(tmp_path):
+    from reproduction.results_data import shaping_rows
+
+    runs = tmp_path / "predator_prey" / "runs"
+    for seed in range(3):
+        run = runs / str(seed)
+        _fake_run(run, [f"seed={seed}", "pmic.enabled=True"], [0.0, 1.0])
+        (run / ".hydra" / "config.yaml").write_text("pmic:\n  enabled: true\nenv:\n  max_steps: 10\n")
+        train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
+        train.mkdir(parents=True)
+        (train / "pmic_bonus.csv").write_text(f"0,0.0\n100,{-0.1 * (seed + 1)}\n")  # per step: -1, -2, -3 per episode
+        (train / "return.csv").write_text("0,0.0\n100,6.0\n")
+        (train / "pmic_bonus_mine_per_episode.csv").write_text(f"0,0.0\n100,{0.5 * seed}\n")
+        (train / "mi_mine.csv").write_text("0,0.0\n100,1.2\n")
+        if seed < 2:  # the third run made before the terms were logged
+            (train / "pmic_bonus_club_per_episode.csv").write_text(f"0,0.0\n100,{-1.0 - 2.5 * seed}\n")
+    ((configuration, seeds, bonus, ret, *_, mine_term, club_term),) = shaping_rows(tmp_path, "predator_prey")
+    assert (configuration, seeds, ret) == ("pmic.enabled=True", 3, 6.0)
+    assert bonus == pytest.approx(-2.0)
+    assert (mine_term, club_term) == (None, None)  # a mean over two of three runs would not sum to the bonus
+
+    (runs / "2" / "logs" / "maddpg_pmic" / "scalars" / "train" / "pmic_bonus_club_per_episode.csv").write_text(
+        "0,0.0\n100,-3.0\n"
+    )
+    ((*_, mine_term, club_term),) = shaping_rows(tmp_path, "predator_prey")
+    assert mine_term == pytest.approx(0.5) and club_term == pytest.approx(-2.5)  # means of (0, .5, 1), (-1, -3.5, -3)
+    from reproduction.results_page import shaping_table
+
+    assert not any("MINE's term lowers" in line for line in shaping_table(shaping_rows(tmp_path, "predator_prey")))
+    for seed in range(3):  # now MINE's term is negative on the batches while MINE on D+ is 1.2
+        (
+            runs / str(seed) / "logs" / "maddpg_pmic" / "scalars" / "train" / "pmic_bonus_mine_per_episode.csv"
+        ).write_text("0,0.0\n100,-0.5\n")
+    lines = shaping_table(shaping_rows(tmp_path, "predator_prey"), "predator_prey")
+    assert "| PMIC-MADDPG | 3 | -2.00 | -0.50 | -2.50 | 6.00 | n/a | 1.20 | n/a |" in lines
+    assert any(line.startswith("MINE's term lowers the reward here (PMIC-MADDPG):") for line in lines)
 
 
 # the campaign's folder, or the earlier sweep's kept beside it (write_results.EARLIER)
