@@ -33,7 +33,9 @@ __all__ = [
     "read_csv",
     "run_config",
     "run_overrides",
+    "run_shaping",
     "same_commit",
+    "shaping_means",
     "shaping_rows",
     "warmup_of",
     "window_mean",
@@ -143,8 +145,8 @@ class Arm:
 
 
 def arm_runs(results: Path, arm: Arm) -> tuple[dict[int, dict], int]:
-    """``({seed: {"final", "late"}}, runs planned)`` of an arm's finished runs: the final evaluation return
-    and the mean of the evaluations in the last fifth of the frames (S2)."""
+    """``({seed: {"dir", "final", "late"}}, runs planned)`` of an arm's finished runs: the run's folder, the
+    final evaluation return and the mean of the evaluations in the last fifth of the frames (S2)."""
     folder = results / arm.folder
     meta_file = folder / "experiment.json"
     if not meta_file.exists():
@@ -170,10 +172,52 @@ def arm_runs(results: Path, arm: Arm) -> tuple[dict[int, dict], int]:
         curves = list(summary_file.parent.glob("logs/*/scalars/eval/return.csv"))
         late = [value for step, value in curve(curves[0]) if step > 0.8 * meta["frames_per_run"]] if curves else []
         runs[int(overrides["seed"])] = {
+            "dir": summary_file.parent,
             "final": float(summary["final_eval_return"]),
             "late": float(np.mean(late)) if late else None,
         }
     return runs, planned
+
+
+#: the bonus's two terms per episode, as the runs log them
+BONUS_TERMS = {"mine_term": "pmic_bonus_mine_per_episode.csv", "club_term": "pmic_bonus_club_per_episode.csv"}
+
+
+def run_shaping(run_dir: Path) -> dict[str, float | None] | None:
+    """One PMIC run's reward parts over the last fifth of training: ``bonus`` (the bonus's mean per step on
+    the sampled batches times the episode length), ``return`` (the training return per episode), the
+    estimators' ``club_log_var``, ``mi_mine`` (on D+) and ``mi_club`` (on D-), and the bonus's terms
+    ``mine_term`` and ``club_term`` per episode (``None`` where the run did not log one); ``None`` for a run
+    without PMIC or without a logged bonus and return."""
+    scalars = next(run_dir.glob("logs/*/scalars/train"), None)
+    config = run_config(run_dir)
+    if scalars is None or config is None or not config.pmic.enabled:
+        return None
+    per_step, ret = window_mean(scalars / "pmic_bonus.csv"), window_mean(scalars / "return.csv")
+    if per_step is None or ret is None:
+        return None
+    files = {key: f"{key}.csv" for key in ("club_log_var", "mi_mine", "mi_club")} | BONUS_TERMS
+    return {
+        "bonus": per_step * config.env.max_steps,
+        "return": ret,
+        **{key: window_mean(scalars / file) for key, file in files.items()},
+    }
+
+
+def shaping_means(run_dirs: list[Path]) -> dict[str, float | None] | None:
+    """:func:`run_shaping`'s figures, mean over the runs that have them, with ``seeds`` (how many runs
+    count); the bonus's two terms only where every run counted logged both (so that they sum to the bonus);
+    ``None`` where no run counts."""
+    runs = [shaping for shaping in map(run_shaping, run_dirs) if shaping is not None]
+    if not runs:
+        return None
+    means: dict[str, float | None] = {"seeds": len(runs)}
+    for key in runs[0]:
+        values = [run[key] for run in runs if run[key] is not None]
+        means[key] = sum(values) / len(values) if values else None
+    if any(run[key] is None for run in runs for key in BONUS_TERMS):
+        means.update(dict.fromkeys(BONUS_TERMS))
+    return means
 
 
 def shaping_rows(results: Path, name: str) -> list[tuple]:
@@ -190,35 +234,12 @@ def shaping_rows(results: Path, name: str) -> list[tuple]:
         return []
     rows = []
     for configuration, runs in collect(*folders).items():
-        terms = {"mine_term": "pmic_bonus_mine_per_episode.csv", "club_term": "pmic_bonus_club_per_episode.csv"}
-        keys = ("bonus", "return", "club_log_var", "mi_mine", "mi_club", *terms)
-        values: dict[str, list[float]] = {key: [] for key in keys}
-        for run in runs:
-            scalars = next(run["dir"].glob("logs/*/scalars/train"), None)
-            config = run_config(run["dir"])
-            if scalars is None or config is None or not config.pmic.enabled:
-                continue
-            per_step, ret = window_mean(scalars / "pmic_bonus.csv"), window_mean(scalars / "return.csv")
-            if per_step is None or ret is None:
-                continue
-            values["bonus"].append(per_step * config.env.max_steps)
-            values["return"].append(ret)
-            for key in ("club_log_var", "mi_mine", "mi_club"):
-                value = window_mean(scalars / f"{key}.csv")
-                if value is not None:
-                    values[key].append(value)
-            for key, file in terms.items():
-                value = window_mean(scalars / file)
-                if value is not None:
-                    values[key].append(value)
-        if values["bonus"]:
-            means = {key: sum(v) / len(v) if v else None for key, v in values.items()}
-            if any(len(values[key]) != len(values["bonus"]) for key in terms):
-                means.update(dict.fromkeys(terms))
+        means = shaping_means([run["dir"] for run in runs])
+        if means is not None:
             rows.append(
                 (
                     configuration,
-                    len(values["bonus"]),
+                    means["seeds"],
                     means["bonus"],
                     means["return"],
                     means["club_log_var"],

@@ -28,6 +28,7 @@ from reproduction.results_data import (
     read_csv,
     run_config,
     run_overrides,
+    shaping_means,
     shaping_rows,
     warmup_of,
 )
@@ -187,6 +188,11 @@ def label(configuration: str, experiment: str | None = None) -> str:
     """A configuration by the method's name where it has one (:func:`reproduction.paper.method_name`), on
     ``experiment``'s example (PMIC-QMIX and QMIX on the QMIX example's runs)."""
     return method_name(configuration, experiment)
+
+
+def arm_label(arm, task) -> str:
+    """An N1 arm by its method's name, the reproduction's weights said as such."""
+    return f"{arm.name} (the reproduction's weights)" if arm == task.reproduction else arm.name
 
 
 def interval(row: dict, name: str, digits: int = 2) -> str:
@@ -684,6 +690,7 @@ class ResultsPage:
                     + ").",
                     "",
                 ]
+        lines += self.no_tuning_shaping_lines()
         (ties, ties_planned), (reproduction, planned) = (arm_runs(self.results, arm) for arm in TIES_ALONE)
         if ties_planned and len(ties) == ties_planned and planned and len(reproduction) == planned:
             entry = Entry("T", "the tie rule alone", TIES_ALONE[0], TIES_ALONE[1], primary=False)
@@ -697,6 +704,38 @@ class ResultsPage:
                 "",
             ]
         return lines
+
+    def no_tuning_shaping_lines(self) -> list[str]:
+        """N1's secondary measure: per task and PMIC arm, the bonus per episode against the training return over
+        the last fifth of training (:func:`shaping_means` over the arm's finished runs)."""
+        rows = []
+        for task in NO_TUNING_TASKS:
+            for arm in (task.no_tuning, task.reproduction):
+                runs, _ = arm_runs(self.results, arm)
+                means = shaping_means([run["dir"] for _, run in sorted(runs.items())])
+                if means is None:
+                    continue
+                cells = {key: "n/a" if value is None else f"{value:.2f}" for key, value in means.items()}
+                bonus, ret = means["bonus"], means["return"]
+                share = f"{100 * abs(bonus) / abs(ret):.0f} %" if bonus is not None and ret else "n/a"
+                rows.append(
+                    f"| {task.task} | {arm_label(arm, task)} | {means['seeds']} | {cells['bonus']} | "
+                    f"{cells['mine_term']} | {cells['club_term']} | {cells['return']} | {share} |"
+                )
+        if not rows:
+            return []
+        return [
+            "Secondary, descriptive (the entry's secondary measure): the reward's two parts over the last fifth of "
+            "training, mean over each arm's finished runs: PMIC's bonus per episode (its mean on the sampled "
+            "batches, per step, times the episode length), its terms alpha x MINE and -beta x CLUB, the training "
+            "return per episode, and the bonus's size against the return's.",
+            "",
+            "| task | arm | seeds | PMIC bonus per episode | MINE's term | CLUB's term | training return | "
+            "bonus / return |",
+            "|---|---|---|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
 
     def positive_buffer_lines(self, name: str) -> list[str]:
         """What D+ held over each PMIC run of ``name``: its lowest, mean and highest return at the end of each

@@ -159,3 +159,37 @@ def test_n1_gets_its_verdict_from_holm_over_its_six_tests_and_the_decision_rule(
     assert "SUP holds on Cooperative Navigation, Predator-Prey 3)." in section
     ties = compare([4.0, 5.0, 6.0, 5.5, 4.5], reproduction)
     assert f"| secondary | PMIC-MADDPG, ties enter D+ 5 / PMIC-MADDPG 5 | {ties.mean_a} / {ties.mean_b} |" in section
+
+
+def test_n1_tables_the_bonus_against_the_return_per_arm_of_the_entry_seeds_only(tmp_path):
+    from reproduction.results_page import ResultsPage
+
+    results = tmp_path / "results"
+    # the reproduction's campaign has a sixth seed (seed 5): N1's arm is seeds 0-4
+    _folder(results, "predator_prey", {"pmic.enabled=True": [5.0] * 6, "pmic.enabled=False": [1.0] * 5})
+    _folder(results, "no_tuning_predator_prey", {"pmic.enabled=True,pmic.weights=reward_scale": [4.0] * 5})
+
+    def train_logs(run: Path, bonus_per_step: float, mine_term: float | None, ret: float) -> None:
+        (run / ".hydra" / "config.yaml").write_text("pmic:\n  enabled: true\nenv:\n  max_steps: 25\n")
+        train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
+        train.mkdir(parents=True)
+        (train / "pmic_bonus.csv").write_text(f"0,0.0\n500,{bonus_per_step}\n")  # the last fifth: frames >= 400
+        (train / "return.csv").write_text(f"0,0.0\n500,{ret}\n")
+        if mine_term is not None:
+            (train / "pmic_bonus_mine_per_episode.csv").write_text(f"0,0.0\n500,{mine_term}\n")
+            club_term = 25 * bonus_per_step - mine_term
+            (train / "pmic_bonus_club_per_episode.csv").write_text(f"0,0.0\n500,{club_term}\n")
+
+    for seed in range(5):
+        train_logs(results / "no_tuning_predator_prey" / "runs" / f"00{seed}", -0.1 * (seed + 1), -1.0, 20.0)
+        train_logs(results / "predator_prey" / "runs" / f"00{seed}", -0.4, None, 40.0)
+    train_logs(results / "predator_prey" / "runs" / "005", -40.0, None, 40.0)  # not N1's: must not count
+    lines = ResultsPage(results, tmp_path / "RESULTS.md").no_tuning_shaping_lines()
+    # no tuning: bonus per episode 25 x mean(-0.1 .. -0.5) = -7.5, MINE -1, CLUB -6.5, against a return of 20
+    assert "| Predator-Prey 3 | PMIC, no tuning | 5 | -7.50 | -1.00 | -6.50 | 20.00 | 38 % |" in lines
+    # the reproduction's weights, seeds 0-4: 25 x -0.4 = -10 against 40; its runs logged no terms
+    assert (
+        "| Predator-Prey 3 | PMIC-MADDPG (the reproduction's weights) | 5 | -10.00 | n/a | n/a | 40.00 | 25 % |"
+        in lines
+    )
+    assert not any(line.startswith("| Cooperative Navigation") for line in lines)  # no runs there
