@@ -691,6 +691,7 @@ class ResultsPage:
                     "",
                 ]
         lines += self.no_tuning_shaping_lines()
+        lines += self.no_tuning_wildlife_lines()
         (ties, ties_planned), (reproduction, planned) = (arm_runs(self.results, arm) for arm in TIES_ALONE)
         if ties_planned and len(ties) == ties_planned and planned and len(reproduction) == planned:
             entry = Entry("T", "the tie rule alone", TIES_ALONE[0], TIES_ALONE[1], primary=False)
@@ -737,6 +738,42 @@ class ResultsPage:
             "",
         ]
 
+    def no_tuning_wildlife_lines(self) -> list[str]:
+        """N1's secondary measures on Wildlife Rescue, once a no-tuning or tie-rule run has finished: per arm, the
+        joint behaviours of its runs' final evaluation episodes, and what D+ held by fifths of training
+        (:meth:`positive_buffer_lines`) in the no-tuning and tie-rule runs."""
+        task = next(task for task in NO_TUNING_TASKS if task.no_tuning.folder == "no_tuning_wildlife_rescue")
+        behaviours = ("tiger_tiger", "deer_deer", "cat_cat", "other")
+        rows = []
+        for arm in (task.no_tuning, TIES_ALONE[0], task.reproduction, task.maddpg):
+            runs, _ = arm_runs(self.results, arm)
+            summaries = [json.loads((run["dir"] / "summary.json").read_text()) for _, run in sorted(runs.items())]
+            if not summaries:
+                continue
+            cells = []
+            for behaviour in behaviours:
+                values = [summary.get(f"final_eval_{behaviour}") for summary in summaries]
+                known = [float(value) for value in values if value is not None]
+                cells.append(f"{sum(known) / len(known):.2f} [{min(known):.2f}, {max(known):.2f}]" if known else "n/a")
+            rows.append(f"| {arm_label(arm, task)} | {len(summaries)} | " + " | ".join(cells) + " |")
+        positive = self.positive_buffer_lines("no_tuning_wildlife_rescue")
+        if not positive:  # no no-tuning or tie-rule run has finished: nothing of N1's own to set beside the others
+            return []
+        lines = []
+        if rows:
+            lines += [
+                "Secondary, descriptive, on Wildlife Rescue: the joint behaviours of each run's final evaluation "
+                "episodes (the fraction that ended tiger/tiger, deer/deer, cat/cat or otherwise), mean over the "
+                "arm's finished runs [lowest, highest run]; MADDPG and the reproduction's weights from "
+                "`wildlife_rescue`, seeds 0-4.",
+                "",
+                "| arm | seeds | tiger/tiger | deer/deer | cat/cat | other |",
+                "|---|---|---|---|---|---|",
+                *rows,
+                "",
+            ]
+        return lines + positive
+
     def positive_buffer_lines(self, name: str) -> list[str]:
         """What D+ held over each PMIC run of ``name``: its lowest, mean and highest return at the end of each
         fifth of training (the routing logs' last value in that fifth), and the frame from which its lowest
@@ -764,7 +801,7 @@ class ResultsPage:
                 if lowest != highest:
                     break
                 same_from = (step, lowest)
-            configuration = " ".join(f"{k}={v}" for k, v in overrides.items() if k.startswith("pmic."))
+            configuration = " ".join(sorted(f"{k}={v}" for k, v in overrides.items() if k.startswith("pmic.")))
             method = label(configuration)
             rows.append(f"| {method} | {overrides.get('seed')} | " + " | ".join(cells) + " |")
             if same_from is not None and same_from[0] < frames:

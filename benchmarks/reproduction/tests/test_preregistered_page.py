@@ -193,3 +193,43 @@ def test_n1_tables_the_bonus_against_the_return_per_arm_of_the_entry_seeds_only(
         in lines
     )
     assert not any(line.startswith("| Cooperative Navigation") for line in lines)  # no runs there
+
+
+def test_n1_on_wildlife_rescue_tables_each_arms_joint_behaviours_and_what_d_plus_held(tmp_path):
+    from reproduction.results_page import ResultsPage
+
+    results = tmp_path / "results"
+    page = ResultsPage(results, tmp_path / "RESULTS.md")
+    _folder(results, "wildlife_rescue", {"pmic.enabled=True": [3.0] * 5, "pmic.enabled=False": [2.0] * 5})
+    no_tuning = (
+        "pmic.enabled=True,pmic.weights=reward_scale,pmic.alpha=0.1,pmic.beta=0.1,pmic.positive_ties=replace_oldest"
+    )
+    _folder(results, "no_tuning_wildlife_rescue", {no_tuning: [4.0] * 5})
+    assert page.no_tuning_wildlife_lines() == []  # no routing logs of N1's own runs: nothing to set beside the others
+
+    def summary(run: Path, tiger: float, other: float) -> None:
+        info = json.loads((run / "summary.json").read_text())
+        info |= {"final_eval_tiger_tiger": tiger, "final_eval_deer_deer": 0.0, "final_eval_cat_cat": 0.0}
+        (run / "summary.json").write_text(json.dumps(info | {"final_eval_other": other}))
+
+    for seed in range(5):
+        summary(results / "wildlife_rescue" / "runs" / f"00{seed}", 0.0, 1.0)  # the reproduction's weights
+        summary(results / "wildlife_rescue" / "runs" / f"01{seed}", 0.0, 1.0)  # MADDPG
+        run = results / "no_tuning_wildlife_rescue" / "runs" / f"00{seed}"
+        summary(run, 0.25 * (seed % 2), 1 - 0.25 * (seed % 2))  # tiger/tiger in a quarter of seeds 1 and 3's
+        routing = run / "logs" / "maddpg_pmic" / "scalars" / "pmic"
+        routing.mkdir(parents=True)
+        # D+ by fifths of the 600 frames: its lowest return 1 until 360, then 7 (and its highest 7) to the end
+        (routing / "positive_min_return.csv").write_text("120,1.0\n240,1.0\n360,7.0\n480,7.0\n600,7.0\n")
+        (routing / "positive_mean_return.csv").write_text("120,3.0\n240,4.0\n360,7.0\n480,7.0\n600,7.0\n")
+        (routing / "positive_max_return.csv").write_text("120,6.0\n240,7.0\n360,7.0\n480,7.0\n600,7.0\n")
+    lines = page.no_tuning_wildlife_lines()
+    assert (
+        "| PMIC, no tuning | 5 | 0.10 [0.00, 0.25] | 0.00 [0.00, 0.00] | 0.00 [0.00, 0.00] | 0.90 [0.75, 1.00] |"
+        in lines
+    )
+    assert "| PMIC-MADDPG (the reproduction's weights) | 5 | 0.00 [0.00, 0.00] |" in "\n".join(lines)
+    assert any(line.startswith("| MADDPG | 5 | ") for line in lines)
+    assert not any(line.startswith("| PMIC-MADDPG, ties enter D+") for line in lines)  # none of its runs yet
+    assert "| PMIC, no tuning | 0 | 1 / 3.0 / 6 | 1 / 4.0 / 7 | 7 / 7.0 / 7 | 7 / 7.0 / 7 | 7 / 7.0 / 7 |" in lines
+    assert any(line.startswith("In 5 of the 5 PMIC, no tuning runs, D+'s lowest and highest return") for line in lines)
