@@ -23,17 +23,16 @@ An experiment is a campaign: every run is trained to the next frame milestone
 further, by ``examples/maddpg_pmic.py -m ... total_frames=<milestone> resume=auto``, one
 sweep per group of configurations (``hydra/launcher=local``: every job at once, one torch
 thread each; ``slurm`` sends the same jobs to a cluster), into
-``outputs/reproduce/<experiment>/<group>/<overrides>``. A segment that would not fit in what
-is left of ``--minutes`` (by the group's last frames/s) is not started; with the local
-launcher one that overruns it is stopped as Ctrl-C stops it: each run ends its batch and
-writes a checkpoint, and the next invocation goes on from there. Each stop writes every
-unfinished run's compact resume state into ``benchmarks/results/<experiment>/resume/``
-(commit it: a fresh clone continues from it), and every finished run's config, overrides,
-summary, evaluation CSVs and training return and PMIC-bonus CSVs into
-``benchmarks/results/<experiment>/runs/`` (the committed run data), with the aggregate there
-(``benchmarks/aggregate.py``: curves, final table with intervals) and the campaign's
-progress in ``experiment.json``. ``benchmarks/write_results.py`` turns every aggregate into
-``docs/RESULTS.md``.
+``outputs/reproduce/<experiment>/<group>/<overrides>``. A segment that would not fit in
+what is left of ``--minutes`` (by the group's last frames/s) is not started; with the local
+launcher one that overruns it is stopped, and its runs keep their last milestone's
+checkpoint. Each stop writes every unfinished run's compact resume state into
+``benchmarks/results/<experiment>/resume/`` (commit it: a fresh clone continues from it),
+and every finished run's config, overrides, summary, evaluation CSVs and training return
+and PMIC-bonus CSVs into ``benchmarks/results/<experiment>/runs/`` (the committed run data),
+with the aggregate there (``benchmarks/aggregate.py``: curves, final table with intervals)
+and the campaign's progress in ``experiment.json``. ``benchmarks/write_results.py`` turns
+every aggregate into ``docs/RESULTS.md``.
 """
 
 from __future__ import annotations

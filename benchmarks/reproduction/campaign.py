@@ -328,32 +328,22 @@ def seed_run_dir(source: Path, run_dir: Path) -> Path:
     return target
 
 
-#: how long a sweep stopped at its deadline may take to end its batches and write its checkpoints before it is killed
-DEADLINE_GRACE_SECONDS = 600.0
-
-
-def launch(
-    command: list[str], deadline: float | None, cwd: Path | None = None, grace: float = DEADLINE_GRACE_SECONDS
-) -> bool:
+def launch(command: list[str], deadline: float | None, cwd: Path | None = None) -> bool:
     """Runs a sweep in a process group of its own; returns whether it ended before ``deadline``.
 
-    At the deadline the sweep is stopped as Ctrl-C stops it: every process of it gets SIGINT,
-    so that each run ends its batch and writes a checkpoint (at those frames, not at a
-    milestone), and ``launch`` waits for them; a run still going ``grace`` seconds later is
-    killed (SIGKILL) and keeps its last checkpoint (checkpoints are atomic). Stopped by Ctrl-C,
-    or by SIGTERM (:func:`stop_on_sigterm`), it passes SIGINT the same way, waits for all of
-    them, and raises the interrupt again; a second Ctrl-C while it waits kills them.
+    At the deadline the sweep is killed (SIGKILL): its runs keep their last milestone's
+    checkpoint. Stopped by Ctrl-C, or by SIGTERM (:func:`stop_on_sigterm`), it passes SIGINT to
+    every process of the sweep, so that each run ends its batch and writes a checkpoint
+    (``torchrl_pmic.experiments.run``), waits for all of them, and raises the interrupt again; a
+    second Ctrl-C while it waits kills them.
     """
     print("$", " ".join(command[1:]), flush=True)
     process = subprocess.Popen(command, cwd=cwd, start_new_session=True)
     try:
         while process.poll() is None:
             if deadline is not None and time.time() > deadline:
-                print("the invocation's --minutes are spent: each run ends its batch and writes a checkpoint")
-                os.killpg(process.pid, signal.SIGINT)
-                if not wait_for_group(process, timeout=grace):
-                    os.killpg(process.pid, signal.SIGKILL)
-                    wait_for_group(process)
+                os.killpg(process.pid, signal.SIGKILL)  # checkpoints are atomic: each run keeps its last one
+                wait_for_group(process)
                 return False
             time.sleep(1.0)
     except KeyboardInterrupt:
@@ -371,23 +361,15 @@ def launch(
     return True
 
 
-def wait_for_group(process: subprocess.Popen, poll_seconds: float = 0.2, timeout: float | None = None) -> bool:
-    """Waits until ``process`` and every other process of its process group have ended, or ``timeout``
-    seconds have passed; returns whether they all ended.
+def wait_for_group(process: subprocess.Popen, poll_seconds: float = 0.2) -> None:
+    """Waits until ``process`` and every other process of its process group have ended.
 
     The sweep's runs are its launcher's children: one can outlive the launcher while it writes
     its checkpoint, and the campaign must not read its run directory until it has.
     """
-    end = None if timeout is None else time.time() + timeout
-    try:
-        process.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return False
+    process.wait()
     while group_alive(process.pid):
-        if end is not None and time.time() > end:
-            return False
         time.sleep(poll_seconds)
-    return True
 
 
 def group_alive(pgid: int) -> bool:

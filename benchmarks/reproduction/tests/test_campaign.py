@@ -5,7 +5,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -260,52 +259,6 @@ def test_a_stopped_sweep_passes_sigint_to_its_runs_and_waits_for_their_checkpoin
     with pytest.raises(KeyboardInterrupt):
         campaign.launch([sys.executable, "-c", launcher], deadline=None)
     assert saved.read_text() == "checkpoint"  # launch came back only once the run had written it
-
-
-class _ClockPastTheDeadlineOnce:
-    """reproduce's clock, jumping a day ahead once ``ready`` exists (the sweep's run is up)."""
-
-    def __init__(self, ready: Path):
-        self.ready, self.real = ready, campaign.time
-
-    def time(self) -> float:
-        return self.real.time() + (86_400 if self.ready.exists() else 0)
-
-    def sleep(self, seconds: float) -> None:
-        self.real.sleep(min(seconds, 0.05))
-
-
-def test_a_sweep_past_its_deadline_is_stopped_as_ctrl_c_stops_it(tmp_path, monkeypatch):
-    ready, saved = tmp_path / "ready", tmp_path / "saved"
-    launcher = (
-        f"import signal, subprocess, sys, time; signal.signal(signal.SIGINT, signal.default_int_handler); "
-        f"subprocess.Popen([sys.executable, '-c', {_RUN_THAT_CHECKPOINTS_ON_SIGINT!r}, {str(ready)!r}, "
-        f"{str(saved)!r}]); time.sleep(60)"
-    )
-    monkeypatch.setattr(campaign, "time", _ClockPastTheDeadlineOnce(ready))
-    assert campaign.launch([sys.executable, "-c", launcher], deadline=campaign.time.time() + 3600) is False
-    assert saved.read_text() == "checkpoint"  # the run ended its batch and wrote its checkpoint first
-
-
-def test_a_run_that_does_not_stop_at_the_deadline_is_killed_after_the_grace(tmp_path, monkeypatch):
-    ready = tmp_path / "ready"
-    stubborn = (
-        "import pathlib, signal, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
-        f"pathlib.Path({str(ready)!r}).write_text(''); time.sleep(120)"
-    )
-    monkeypatch.setattr(campaign, "time", _ClockPastTheDeadlineOnce(ready))
-    process_groups = []
-    real_popen = campaign.subprocess.Popen
-
-    def popen(*args, **kwargs):
-        process_groups.append(real_popen(*args, **kwargs))
-        return process_groups[-1]
-
-    monkeypatch.setattr(campaign.subprocess, "Popen", popen)
-    started = time.monotonic()
-    assert campaign.launch([sys.executable, "-c", stubborn], deadline=campaign.time.time() + 3600, grace=1.0) is False
-    assert time.monotonic() - started < 60  # not the run's 120 s: killed once the grace was over
-    assert not campaign.group_alive(process_groups[0].pid)
 
 
 def test_sigterm_stops_a_campaign_as_ctrl_c_does():
