@@ -266,6 +266,54 @@ def _task_pids(marker: str) -> list[int]:
     return pids
 
 
+def test_a_campaign_started_in_the_background_stops_on_sigterm_with_a_checkpoint_per_run(tmp_path):
+    # started as `nohup ... &` starts it (SIGINT ignored), stopped with SIGTERM mid-batch: each run must get one
+    # SIGINT (not submitit's controller too, which passes a second on: "stopped at once", no checkpoint) and end
+    # its batch with a checkpoint at those frames, which the compact resume state then holds
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    if not Path("/proc").is_dir():
+        pytest.skip("finds the sweep's processes through /proc")
+    extra = [item for item in TINY if not item.startswith(("eval.interval_frames", "checkpoint.", "progress"))]
+    extra = [item if not item.startswith("collector.frames_per_batch") else "collector.frames_per_batch=4000"
+             for item in extra]  # fmt: skip
+    command = [
+        sys.executable, str(ROOT / "benchmarks" / "reproduce.py"), "cooperative_navigation", "--seeds", "0",
+        "--frames", "400000", "--milestone", "400000", "--results", str(tmp_path / "results"),
+        "--outputs", str(tmp_path / "outputs"), "--extra", *extra,
+    ]  # fmt: skip
+    campaign = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    outputs = tmp_path / "outputs" / "cooperative_navigation" / "maddpg_and_pmic"
+
+    def frames() -> list[int]:
+        logs = [path.read_text().split() for path in outputs.glob("*/logs/*/scalars/train/return.csv")]
+        return [int(rows[-1].split(",")[0]) for rows in logs if rows]
+
+    deadline = time.monotonic() + 240
+    while not (len(frames()) == 2 and min(frames()) >= 4000):  # both into their second batch
+        assert campaign.poll() is None and time.monotonic() < deadline, campaign.stdout.read().decode()[-3000:]
+        time.sleep(0.2)
+    campaign.send_signal(signal.SIGTERM)
+    output = campaign.communicate(timeout=300)[0].decode()
+    assert "stopped by KeyboardInterrupt: SIGTERM" in output, output[-3000:]
+    logs = "".join(path.read_text() for path in outputs.rglob(".submitit/*/*_log.err"))
+    assert logs.count("SIGINT: stopping once this batch's updates finish") == 2, logs[-3000:]
+    assert "stopped at once" not in logs, logs[-3000:]
+    meta = json.loads((tmp_path / "results" / "cooperative_navigation" / "experiment.json").read_text())
+    for name in ("pmic.enabled=True,seed=0", "pmic.enabled=False,seed=0"):
+        stopped_at = meta["frames_done"][f"maddpg_and_pmic/{name}"]
+        assert 4000 < stopped_at < 400000 and stopped_at % 4000 == 0  # the end of a batch, not a milestone
+        assert (outputs / name / "checkpoints" / f"frames_{stopped_at:012d}").is_dir()
+        info = json.loads((tmp_path / "results/cooperative_navigation/resume/maddpg_and_pmic" / name / "resume.json")
+                          .read_text())  # fmt: skip
+        assert info["frames"] == stopped_at
+
+
 @pytest.mark.slow
 def test_a_preempted_submitit_job_is_requeued_and_continues_exactly(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")

@@ -14,6 +14,7 @@ optimisers, the counters, RNG states and the CSV logs so far stay).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -37,12 +38,14 @@ __all__ = [
     "export_compact",
     "folder_bytes",
     "group_alive",
+    "group_members",
     "launch",
     "milestones",
     "next_milestone",
     "plan_runs",
     "plan_seed_sets",
     "resume_frames",
+    "runs_of_sweep",
     "seed_run_dir",
     "stop_on_sigterm",
     "wait_for_group",
@@ -333,12 +336,14 @@ def launch(command: list[str], deadline: float | None, cwd: Path | None = None) 
 
     At the deadline the sweep is killed (SIGKILL): its runs keep their last milestone's
     checkpoint. Stopped by Ctrl-C, or by SIGTERM (:func:`stop_on_sigterm`), it passes SIGINT to
-    every process of the sweep, so that each run ends its batch and writes a checkpoint
+    the sweep's runs (:func:`runs_of_sweep`), so that each ends its batch and writes a checkpoint
     (``torchrl_pmic.experiments.run``), waits for all of them, and raises the interrupt again; a
-    second Ctrl-C while it waits kills them.
+    second Ctrl-C while it waits kills them. The sweep starts with SIGINT's default action, so
+    that its runs handle it even where ``reproduce.py`` itself ignores it (started in the
+    background).
     """
     print("$", " ".join(command[1:]), flush=True)
-    process = subprocess.Popen(command, cwd=cwd, start_new_session=True)
+    process = subprocess.Popen(command, cwd=cwd, start_new_session=True, preexec_fn=_default_sigint)
     try:
         while process.poll() is None:
             if deadline is not None and time.time() > deadline:
@@ -349,7 +354,9 @@ def launch(command: list[str], deadline: float | None, cwd: Path | None = None) 
     except KeyboardInterrupt:
         print("stopping the sweep: each run ends its batch and writes a checkpoint (Ctrl-C again kills them)")
         try:
-            os.killpg(process.pid, signal.SIGINT)
+            for pid in runs_of_sweep(process.pid):
+                with contextlib.suppress(ProcessLookupError):  # it ended meanwhile
+                    os.kill(pid, signal.SIGINT)
             wait_for_group(process)
         except KeyboardInterrupt:
             os.killpg(process.pid, signal.SIGKILL)
@@ -372,24 +379,56 @@ def wait_for_group(process: subprocess.Popen, poll_seconds: float = 0.2) -> None
         time.sleep(poll_seconds)
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def group_members(pgid: int) -> list[tuple[int, str]] | None:
+    """``(pid, command line)`` of every live process of process group ``pgid`` (zombies left out);
+    ``None`` without procfs."""
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return None
+    members = []
+    for stat in proc.glob("[0-9]*/stat"):
+        try:
+            # "pid (comm) state ppid pgrp ...": comm may hold spaces and parentheses, so split after its last ")"
+            state, _ppid, pgrp = stat.read_text().rsplit(")", 1)[1].split()[:3]
+            if int(pgrp) != pgid or state == "Z":
+                continue
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError, ValueError):
+            continue  # it ended while being read
+        members.append((int(stat.parent.name), cmdline))
+    return members
+
+
+def runs_of_sweep(pgid: int) -> list[int]:
+    """The processes of a sweep (process group ``pgid``) that a stop signal goes to: the runs.
+
+    With the local launcher these are submitit's task processes (``submitit.core._submit``);
+    its controller, in the same group, must not get the signal: it passes it on to its tasks
+    and kills those still alive a second later (``kill_tasks``), before a run with a full
+    replay has written its checkpoint. Where no such process is found (no procfs, another
+    launcher), every process of the group.
+    """
+    members = group_members(pgid)
+    tasks = [pid for pid, cmdline in members or [] if "submitit.core._submit" in cmdline]
+    if tasks:
+        return tasks
+    return [pid for pid, _ in members] if members is not None else [-pgid]
+
+
 def group_alive(pgid: int) -> bool:
     """Whether a process of process group ``pgid`` still runs (a zombie, ended but not yet reaped, does not)."""
-    proc = Path("/proc")
-    if not proc.is_dir():  # no procfs: any member, zombies too
+    members = group_members(pgid)
+    if members is None:  # no procfs: any member, zombies too
         try:
             os.killpg(pgid, 0)
         except ProcessLookupError:
             return False
         return True
-    for stat in proc.glob("[0-9]*/stat"):
-        try:
-            # "pid (comm) state ppid pgrp ...": comm may hold spaces and parentheses, so split after its last ")"
-            state, _ppid, pgrp = stat.read_text().rsplit(")", 1)[1].split()[:3]
-        except (OSError, IndexError, ValueError):
-            continue  # it ended while being read
-        if int(pgrp) == pgid and state != "Z":
-            return True
-    return False
+    return bool(members)
 
 
 def stop_on_sigterm() -> None:
