@@ -348,7 +348,8 @@ def shaping_table(rows: list[tuple], experiment: str | None = None) -> list[str]
         "the sampled batches, per step, times the episode length) and the training return per episode "
         "(from each run's `train/pmic_bonus.csv` and `train/return.csv`); the bonus's two terms on the same "
         "batches, alpha x MINE and -beta x CLUB per episode (`train/pmic_bonus_mine_per_episode`, "
-        "`train/pmic_bonus_club_per_episode`); and the estimators beside them: CLUB's mean log-variance and "
+        "`train/pmic_bonus_club_per_episode`; a post hoc split, added after the runs); and the estimators "
+        "beside them: CLUB's mean log-variance and "
         "the two estimates per sample on their own buffers (`train/club_log_var`, `train/mi_mine` on D+, "
         "`train/mi_club` on D-; n/a: runs made before these were logged):",
         "",
@@ -367,14 +368,18 @@ def shaping_table(rows: list[tuple], experiment: str | None = None) -> list[str]
 
 def mine_term_lines(rows: list[tuple], experiment: str | None) -> list[str]:
     """A note on the configurations whose MINE term lowers the reward although MINE's estimate on D+ is positive."""
-    negative = [row for row in rows if row[7] is not None and row[7] < 0 and row[5] is not None and row[5] > 0]
+    negative = [
+        configuration
+        for configuration, _, _, _, _, mine, _, mine_term, _ in rows
+        if mine_term is not None and mine_term < 0 and mine is not None and mine > 0
+    ]
     if not negative:
         return []
-    names = ", ".join(label(row[0], experiment) for row in negative)
+    names = ", ".join(label(configuration, experiment) for configuration in negative)
     return [
         f"MINE's term lowers the reward here ({names}): on the sampled batches MINE's per-sample estimate is "
         "below zero (its JSD bound is unbounded below), while on D+, where it trains, it is positive; the "
-        "batches' state-action pairs score as unlike D+'s.",
+        "batches' state-action pairs score as unlike D+'s (post hoc: the terms were split after the runs).",
         "",
     ]
 
@@ -718,7 +723,7 @@ class ResultsPage:
                     continue
                 cells = {key: "n/a" if value is None else f"{value:.2f}" for key, value in means.items()}
                 bonus, ret = means["bonus"], means["return"]
-                share = f"{100 * abs(bonus) / abs(ret):.0f} %" if bonus is not None and ret else "n/a"
+                share = f"{100 * abs(bonus) / abs(ret):.0f} %" if ret else "n/a"
                 rows.append(
                     f"| {task.task} | {arm_label(arm, task)} | {means['seeds']} | {cells['bonus']} | "
                     f"{cells['mine_term']} | {cells['club_term']} | {cells['return']} | {share} |"
@@ -728,8 +733,9 @@ class ResultsPage:
         return [
             "Secondary, descriptive (the entry's secondary measure): the reward's two parts over the last fifth of "
             "training, mean over each arm's finished runs: PMIC's bonus per episode (its mean on the sampled "
-            "batches, per step, times the episode length), its terms alpha x MINE and -beta x CLUB, the training "
-            "return per episode, and the bonus's size against the return's.",
+            "batches, per step, times the episode length), the training return per episode and the bonus's size "
+            "against the return's; beside them, post hoc (not in the entry), the bonus's terms alpha x MINE and "
+            "-beta x CLUB.",
             "",
             "| task | arm | seeds | PMIC bonus per episode | MINE's term | CLUB's term | training return | "
             "bonus / return |",
@@ -742,6 +748,9 @@ class ResultsPage:
         """N1's secondary measures on Wildlife Rescue, once a no-tuning or tie-rule run has finished: per arm, the
         joint behaviours of its runs' final evaluation episodes, and what D+ held by fifths of training
         (:meth:`positive_buffer_lines`) in the no-tuning and tie-rule runs."""
+        positive = self.positive_buffer_lines("no_tuning_wildlife_rescue")
+        if not positive:  # no no-tuning or tie-rule run has finished: nothing of N1's own to set beside the others
+            return []
         task = next(task for task in NO_TUNING_TASKS if task.no_tuning.folder == "no_tuning_wildlife_rescue")
         behaviours = ("tiger_tiger", "deer_deer", "cat_cat", "other")
         rows = []
@@ -756,9 +765,6 @@ class ResultsPage:
                 known = [float(value) for value in values if value is not None]
                 cells.append(f"{sum(known) / len(known):.2f} [{min(known):.2f}, {max(known):.2f}]" if known else "n/a")
             rows.append(f"| {arm_label(arm, task)} | {len(summaries)} | " + " | ".join(cells) + " |")
-        positive = self.positive_buffer_lines("no_tuning_wildlife_rescue")
-        if not positive:  # no no-tuning or tie-rule run has finished: nothing of N1's own to set beside the others
-            return []
         lines = []
         if rows:
             lines += [
