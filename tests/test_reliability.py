@@ -204,7 +204,7 @@ def test_ctrl_c_finishes_the_batch_writes_checkpoint_curve_summary_and_the_comma
     assert not (tmp_path / "outputs").exists()  # the resume made no folder of its own
 
 
-def test_sigterm_stops_the_same_way_and_a_second_signal_stops_at_once(tmp_path):
+def test_sigterm_stops_the_same_way(tmp_path):
     term = tmp_path / "term"
     process = start(tmp_path, term, "total_frames=4000")
     wait_for(process, lambda: logged_batches(term) >= 1, "SIGTERM")
@@ -214,20 +214,92 @@ def test_sigterm_stops_the_same_way_and_a_second_signal_stops_at_once(tmp_path):
     assert out.strip().splitlines()[-1].startswith("stopped by SIGTERM at ")
     assert json.loads((term / "summary.json").read_text())["stopped_by"] == "SIGTERM"
 
-    twice = tmp_path / "twice"
-    process = start(tmp_path, twice, "total_frames=40000", "checkpoint.interval_frames=400", "checkpoint.keep=50")
-    wait_for(process, lambda: latest_frames(twice) >= 800, "a second Ctrl-C")
-    process.send_signal(signal.SIGINT)
-    time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
-    out, err = process.communicate(timeout=60)
-    assert process.returncode == 130 and "Traceback" not in err, err[-2000:]
-    assert "SIGINT again: stopped at once; the last checkpoint" in err
+
+# The example with Ctrl-C pressed at chosen points, from inside the run (no race with its speed): after the batch
+# that ends at `at_frames` (its checkpoint written), as finish() is called, and after it (as the process exits).
+SIGNALLED = textwrap.dedent(
+    """
+    import os, runpy, signal, sys, time
+    from torchrl_pmic.experiments.run import Run
+    at_frames, at_batch, at_finish, at_exit = map(int, sys.argv[1:5])
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (pytest's children may ignore it)
+
+    def press(count):
+        for _ in range(count):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # its handler runs before the next press
+
+    original_end_batch, original_finish = Run.end_batch, Run.finish
+
+    def end_batch(run, *args, **kwargs):
+        original_end_batch(run, *args, **kwargs)
+        if run.frames == at_frames:
+            press(at_batch)
+
+    def finish(run, **extra):
+        press(at_finish)
+        try:
+            return original_finish(run, **extra)
+        finally:
+            press(at_exit)
+
+    Run.end_batch, Run.finish = end_batch, finish
+    sys.argv = sys.argv[5:]
+    runpy.run_path(sys.argv[0], run_name="__main__")
+    """
+)
+
+
+def signalled_run(tmp_path, run_dir, *overrides, at_frames=-1, at_batch=0, at_finish=0, at_exit=0):
+    presses = [str(count) for count in (at_frames, at_batch, at_finish, at_exit)]
+    return subprocess.run(
+        [sys.executable, "-c", SIGNALLED, *presses, str(EXAMPLE), *TINY, *overrides, f"hydra.run.dir={run_dir}"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        env={**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "0"},
+    )  # fmt: skip
+
+
+def again_line(run_dir: Path, frames: int) -> str:
+    kept = run_dir / "checkpoints" / f"frames_{frames:012d}"
+    return f"SIGINT again: stopped at once; the last checkpoint, {kept}, is intact"
+
+
+def test_a_second_ctrl_c_stops_at_once_and_keeps_the_last_checkpoint(tmp_path):
     from torchrl_pmic.experiments import checkpoint
 
-    state = checkpoint.read_state(twice)  # the last checkpoint is intact
-    assert state["frames"] >= 800 and not (twice / "summary.json").exists()
-    assert checkpoint.latest_checkpoint(twice).name == f"frames_{state['frames']:012d}"
+    twice = tmp_path / "twice"
+    result = signalled_run(
+        tmp_path, twice, "total_frames=4000", "checkpoint.interval_frames=400", at_frames=1200, at_batch=2
+    )
+    assert result.returncode == 130 and "Traceback" not in result.stderr, result.stderr[-2000:]
+    assert again_line(twice, 1200) in result.stderr
+    state = checkpoint.read_state(twice)  # the last checkpoint is whole, and nothing else was written
+    assert state["frames"] == 1200 and checkpoint.latest_checkpoint(twice).name == "frames_000000001200"
+    assert not (twice / "summary.json").exists()
+
+
+def test_ctrl_c_once_the_loop_has_ended_lets_the_run_finish_and_a_second_stops_at_once(tmp_path):
+    # between the loop's end and the process's, Ctrl-C found Python's default handler: "stopped by
+    # Ctrl-C before training began: nothing was written to continue from", after training
+    once = tmp_path / "once"
+    result = signalled_run(tmp_path, once, "total_frames=800", at_finish=1)
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr[-2000:]
+    finishing = "SIGINT: the run is finishing: writing the curve and the summary (Ctrl-C again stops at once)"
+    assert finishing in result.stderr and "before training began" not in result.stderr
+    info = json.loads((once / "summary.json").read_text())
+    assert info["frames"] == 800 and "stopped_by" not in info
+
+    twice = tmp_path / "twice"
+    result = signalled_run(tmp_path, twice, "total_frames=800", at_finish=2)
+    assert result.returncode == 130 and again_line(twice, 800) in result.stderr, result.stderr[-2000:]
+    assert not (twice / "summary.json").exists()
+
+    # stopped by Ctrl-C, then Ctrl-C again as the process exits (after the "stopped by" line)
+    exiting = tmp_path / "exiting"
+    result = signalled_run(tmp_path, exiting, "total_frames=4000", at_frames=400, at_batch=1, at_exit=1)
+    assert result.returncode == 130 and again_line(exiting, 400) in result.stderr, result.stderr[-2000:]
+    assert result.stdout.strip().splitlines()[-1].startswith("stopped by SIGINT at 400 of 4000 frames")
+    assert json.loads((exiting / "summary.json").read_text())["stopped_by"] == "SIGINT"
 
 
 @pytest.fixture(scope="module")

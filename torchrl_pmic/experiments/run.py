@@ -39,7 +39,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack
 from pathlib import Path
 from typing import cast
 
@@ -180,6 +180,8 @@ class Run:
         self.resumes: list[dict] = []
         self.stopped_by: str | None = None
         self._stop_signal: int | None = None
+        self._held_signals: dict | None = None  # the handlers the stop handlers replaced
+        self._loop_over = False  # batches() has ended: a signal now only finds the run finishing
         self._saved_frames = -1  # the frames of the last checkpoint written or resumed from
         self._last_checkpoint: Path | None = None
         self._config = cast(dict, OmegaConf.to_container(cfg, resolve=True))  # kept in every checkpoint
@@ -367,22 +369,24 @@ class Run:
         OmegaConf.save(options, tmp)
         os.replace(tmp, record)
 
-    @contextmanager
-    def _stop_signals(self) -> Iterator[None]:
+    def _hold_stop_signals(self) -> None:
         """SIGINT and SIGTERM set :attr:`stopped_by`'s signal, for the loop to stop at the end of its
-        batch; a second one stops at once. Signals another framework handles (submitit's) are left to it."""
-        previous = {}
-        if threading.current_thread() is threading.main_thread():
-            for signum in (signal.SIGINT, signal.SIGTERM):
-                handler = signal.getsignal(signum)
-                if handler in (signal.default_int_handler, signal.SIG_DFL):
-                    previous[signum] = handler
-                    signal.signal(signum, self._on_stop_signal)
-        try:
-            yield
-        finally:
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
+        batch; a second one stops at once. Signals another framework handles (submitit's) are left to it.
+        Held from :meth:`batches` to the end of :meth:`finish`: a signal between them must not reach
+        Python's default handler (a ``KeyboardInterrupt`` then claims nothing was written)."""
+        if self._held_signals is not None or threading.current_thread() is not threading.main_thread():
+            return
+        self._held_signals = {}
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(signum)
+            if handler in (signal.default_int_handler, signal.SIG_DFL):
+                self._held_signals[signum] = handler
+                signal.signal(signum, self._on_stop_signal)
+
+    def _release_stop_signals(self) -> None:
+        for signum, handler in (self._held_signals or {}).items():
+            signal.signal(signum, handler)
+        self._held_signals = None
 
     def _on_stop_signal(self, signum, frame) -> None:
         name = signal.Signals(signum).name
@@ -396,6 +400,13 @@ class Run:
             os.write(2, f"\n{name} again: stopped at once; {kept}\n".encode())
             os._exit(128 + signum)
         self._stop_signal = signum
+        if self._loop_over:
+            os.write(
+                2,
+                f"\n{name}: the run is finishing: writing the curve and the summary "
+                f"({again} again stops at once)\n".encode(),
+            )
+            return
         os.write(
             2,
             f"\n{name}: stopping once this batch's updates finish, then writing a checkpoint, the curve and "
@@ -415,7 +426,9 @@ class Run:
         :meth:`finish` as after the last one.
         """
         collector = make_collector()
-        with self._stop_signals():
+        self._hold_stop_signals()
+        ended = False
+        try:
             try:
                 iterator = iter(collector)
                 if self._refill_to and not self.done:  # nothing to refill for where no training follows
@@ -434,8 +447,12 @@ class Run:
                     self.stopped_by = signal.Signals(self._stop_signal).name
                     if self.cfg.checkpoint.enabled and self.frames != self._saved_frames:
                         self.save_checkpoint()
+                ended = self._loop_over = True
             finally:
                 collector.shutdown()
+        finally:
+            if not ended:  # an error or a loop left early: finish() may never come
+                self._release_stop_signals()
 
     def count_updates(self, count: int) -> Iterator[int]:
         """Counts ``count`` updates into :attr:`updates`, yielding each one's number (from 1, over the
@@ -548,11 +565,16 @@ class Run:
                 written and a last line has said where and which command continues the run:
                 status 128 + the signal's number (130 for Ctrl-C), as a shell reports it.
         """
-        with self._stop_signals():  # a signal now: the run is finishing anyway (a second one stops at once)
+        self._hold_stop_signals()  # a signal now: the run is finishing anyway (a second one stops at once)
+        try:
             summary = self._finish(extra)
-        if self.stopped_by is not None:
+        except BaseException:
+            self._release_stop_signals()
+            raise
+        if self.stopped_by is not None:  # the handlers stay: a second signal while the process exits stops at once
             print(self._stopped_line(), flush=True)
             raise SystemExit(128 + signal.Signals[self.stopped_by].value)
+        self._release_stop_signals()
         return summary
 
     def _stopped_line(self) -> str:
