@@ -142,6 +142,7 @@ def main(cfg) -> None:
             reward_key=REWARD,
             title=f"{'PMIC-' if cfg.pmic.enabled else ''}MASAC on {cfg.env.name}",
             pmic=pmic,
+            script=__file__,  # the stopped line's "continue with:" (in a submitit job, argv[0] is submitit's)
         )
 
     # ---- training

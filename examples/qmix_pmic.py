@@ -153,6 +153,7 @@ def main(cfg) -> None:
             title=f"{'PMIC-' if cfg.pmic.enabled else ''}{cfg.qmix.mixer.upper()} on {cfg.env.name}",
             pmic=pmic,
             to_replay=lambda data: with_team_reward(data).reshape(-1),  # what D holds (its refill on resume)
+            script=__file__,  # the stopped line's "continue with:" (in a submitit job, argv[0] is submitit's)
         )
 
     # ---- training

@@ -304,6 +304,9 @@ def test_a_campaign_started_in_the_background_stops_on_sigterm_with_a_checkpoint
     logs = "".join(path.read_text() for path in outputs.rglob(".submitit/*/*_log.err"))
     assert logs.count("SIGINT: stopping once this batch's updates finish") == 2, logs[-3000:]
     assert "stopped at once" not in logs, logs[-3000:]
+    printed = "".join(path.read_text() for path in outputs.rglob(".submitit/*/*_log.out"))
+    continue_with = f"continue with: python {ROOT / 'examples' / 'maddpg_pmic.py'} resume={outputs}/"
+    assert printed.count(continue_with) == 2 and "_submit.py" not in printed, printed[-3000:]  # not submitit's script
     meta = json.loads((tmp_path / "results" / "cooperative_navigation" / "experiment.json").read_text())
     for name in ("pmic.enabled=True,seed=0", "pmic.enabled=False,seed=0"):
         stopped_at = meta["frames_done"][f"maddpg_and_pmic/{name}"]

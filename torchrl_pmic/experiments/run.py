@@ -114,6 +114,9 @@ class Run:
             run records and checks on resume (:func:`~torchrl_pmic.experiments.provenance.code_commit`).
             Defaults to ``None``: the repository of the running script, else that of the current
             directory (:func:`~torchrl_pmic.experiments.provenance.find_repository`).
+        script (str or Path, optional): the script the stopped line's "continue with:" command runs.
+            Defaults to ``None``: ``sys.argv[0]``, which in a job a launcher started from its own
+            entry point (submitit's ``_submit.py``) is not the user's: the examples give their ``__file__``.
 
     Raises:
         ValueError: ``resume=`` names a checkpoint that cannot be read, one made with other
@@ -170,11 +173,13 @@ class Run:
         pmic=None,
         to_replay: Callable | None = None,
         repository: str | Path | None = None,
+        script: str | Path | None = None,
     ):
         self.cfg, self.run_dir, self.name, self.title, self.pmic = cfg, Path(run_dir), name, title, pmic
         self.stateful, self.replay = stateful, replay
         self.to_replay = to_replay or (lambda data: data.reshape(-1))
         self.commit = code_commit(repository)
+        self.script = str(script) if script is not None else sys.argv[0]
         self.forced_resumes: list[dict] = []
         self.compact_resumes: list[dict] = []
         self.resumes: list[dict] = []
@@ -584,7 +589,7 @@ class Run:
                 f"{stopped}: the curve and summary so far are in {self.run_dir}; no checkpoint "
                 f"(checkpoint.enabled=false), so the run cannot be continued"
             )
-        command = f"python {shlex.quote(sys.argv[0])} resume={shlex.quote(str(self.run_dir))}"
+        command = f"python {shlex.quote(self.script)} resume={shlex.quote(str(self.run_dir))}"
         where = f"checkpoint {self._last_checkpoint}, curve and summary in {self.run_dir}"
         return f"{stopped}: {where}; continue with: {command}"
 
