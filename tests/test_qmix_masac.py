@@ -289,17 +289,10 @@ def test_masac_parts_train_actor_critic_and_estimators():
         assert any(not torch.equal(p, before[n]) for n, p in loss.named_parameters() if n.startswith(part))
 
 
-@pytest.mark.parametrize("example", ["qmix_pmic", "masac_pmic"])
-def test_resume_continues_exactly(tmp_path, example):
-    # the straight run's copy, cut back to its checkpoint at 800 frames (as a run killed after it), resumed to 1600
-    _, straight = run(tmp_path, example, "total_frames=1600", "checkpoint.interval_frames=800", name="straight")
-    cut = tmp_path / "cut"
-    shutil.copytree(straight, cut)
-    shutil.rmtree(cut / "checkpoints/frames_000000001600")
-    (cut / "checkpoints/latest").write_text("frames_000000000800")
-    run(tmp_path, example, "total_frames=1600", f"resume={cut}", name="ignored")
-    a = torch.load(straight / "checkpoints/frames_000000001600/state.pt", weights_only=True)
-    b = torch.load(cut / "checkpoints/frames_000000001600/state.pt", weights_only=True)
+def assert_same_state(a_dir: Path, b_dir: Path, frames: int) -> None:
+    """The two runs' checkpoints at ``frames`` hold the same tensors, bit for bit, and the same curve."""
+    name = f"checkpoints/frames_{frames:012d}/state.pt"
+    a, b = (torch.load(run_dir / name, weights_only=True) for run_dir in (a_dir, b_dir))
     parts = [key for key, value in a.items() if isinstance(value, dict) and key != "logger"]
     assert {"loss", "policy", "mi_loss", "mi_optim"} <= set(parts)
     for part in parts:
@@ -308,3 +301,20 @@ def test_resume_continues_exactly(tmp_path, example):
             if isinstance(value, torch.Tensor):
                 torch.testing.assert_close(value, b[part][key], rtol=0, atol=0, equal_nan=True)
     assert a["eval_history"] == b["eval_history"]
+
+
+@pytest.mark.parametrize("example", ["qmix_pmic", "masac_pmic"])
+def test_resume_continues_exactly(tmp_path, example):
+    _, straight = run(tmp_path, example, "total_frames=1600", "checkpoint.interval_frames=800", name="straight")
+    # killed after its checkpoint at 800 frames: the straight run's copy, cut back to it, resumed to 1600
+    cut = tmp_path / "cut"
+    shutil.copytree(straight, cut)
+    shutil.rmtree(cut / "checkpoints/frames_000000001600")
+    (cut / "checkpoints/latest").write_text("frames_000000000800")
+    run(tmp_path, example, "total_frames=1600", f"resume={cut}", name="ignored")
+    assert_same_state(straight, cut, 1600)
+    # ended at its total_frames (final evaluation, summary), then given more frames
+    _, ended = run(tmp_path, example, "total_frames=800", name="ended")
+    resumed, _ = run(tmp_path, example, "total_frames=1600", f"resume={ended}", name="ignored")
+    assert summary(resumed)["frames"] == "1600" and summary(resumed)["run_dir"] == str(ended)
+    assert_same_state(straight, ended, 1600)
