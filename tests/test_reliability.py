@@ -301,6 +301,14 @@ def test_ctrl_c_once_the_loop_has_ended_lets_the_run_finish_and_a_second_stops_a
     assert result.stdout.strip().splitlines()[-1].startswith("stopped by SIGINT at 400 of 4000 frames")
     assert json.loads((exiting / "summary.json").read_text())["stopped_by"] == "SIGINT"
 
+    # finished, then Ctrl-C as the process exits (the run's handlers given back): it says what was written
+    finished = tmp_path / "finished"
+    result = signalled_run(tmp_path, finished, "total_frames=800", at_exit=1)
+    assert result.returncode == 130 and "Traceback" not in result.stderr, result.stderr[-2000:]
+    said = f"stopped by Ctrl-C after the run in {finished} had finished, its curve and summary written"
+    assert result.stderr.strip().splitlines()[-1] == f"{said}; no training was under way"
+    assert json.loads((finished / "summary.json").read_text())["frames"] == 800
+
 
 @pytest.fixture(scope="module")
 def made(tmp_path_factory):

@@ -580,6 +580,19 @@ def _remove_refused_run_dir() -> None:
             break
 
 
+def _interrupted_line() -> str:
+    from torchrl_pmic.experiments.run import FINISHED_RUN_DIRS  # run.py imports this module
+
+    if not FINISHED_RUN_DIRS:
+        return "stopped by Ctrl-C before training began: nothing was written to continue from"
+    last, count = FINISHED_RUN_DIRS[-1], len(FINISHED_RUN_DIRS)
+    if count == 1:
+        finished = f"the run in {last} had finished, its curve and summary written"
+    else:
+        finished = f"{count} runs had finished (the last in {last}), each with its curve and summary written"
+    return f"stopped by Ctrl-C after {finished}; no training was under way"
+
+
 @contextmanager
 def hydra_errors_as_one_line() -> Iterator[None]:
     """Hydra's own refusals as one ``error:`` line each, exit status 1: wrap the call of a ``@hydra.main`` app.
@@ -589,7 +602,9 @@ def hydra_errors_as_one_line() -> Iterator[None]:
     - an unknown config choice (``env=simple_tagg``): the real choices (not the schemas
       registered beside them), and the closest;
     - a malformed override: Hydra's first line;
-    - Ctrl-C before training began: one line saying nothing was written to continue from, exit status 130.
+    - Ctrl-C outside a run's training (where the run's own handler stops it): one line, exit
+      status 130, saying nothing was written to continue from, or, after runs of this process
+      finished (a sweep's, or one run's as the process exits), which, and that each was written whole.
 
     Other exceptions pass unchanged. Hydra raises these, instead of printing them over
     several lines, under ``HYDRA_FULL_ERROR=1``, which this sets while the app runs;
@@ -629,7 +644,7 @@ def hydra_errors_as_one_line() -> Iterator[None]:
     except OverrideParseException as err:
         raise SystemExit(f"error: {str(err).splitlines()[0]}") from None
     except KeyboardInterrupt:  # before the run's own handler (training) or after it: nothing to save then
-        print("stopped by Ctrl-C before training began: nothing was written to continue from", file=sys.stderr)
+        print(_interrupted_line(), file=sys.stderr)
         raise SystemExit(130) from None
     finally:
         if previous is None:

@@ -58,6 +58,10 @@ from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
 __all__ = ["Run", "mean_metrics", "set_threads"]
 
+#: the folders of the runs that finished in this process, in order: a Ctrl-C after them lost nothing
+#: (:func:`~torchrl_pmic.experiments.config.hydra_errors_as_one_line` says so)
+FINISHED_RUN_DIRS: list[Path] = []
+
 
 def set_threads(cfg) -> int:
     """``torch.set_num_threads``: ``cfg.threads``, else the Hydra launcher's ``cpus_per_task``
@@ -579,6 +583,7 @@ class Run:
         if self.stopped_by is not None:  # the handlers stay: a second signal while the process exits stops at once
             print(self._stopped_line(), flush=True)
             raise SystemExit(128 + signal.Signals[self.stopped_by].value)
+        FINISHED_RUN_DIRS.append(self.run_dir)
         self._release_stop_signals()
         return summary
 
