@@ -24,7 +24,8 @@ further, by ``examples/maddpg_pmic.py -m ... total_frames=<milestone> resume=aut
 sweep per group of configurations (``hydra/launcher=local``: every job at once, one torch
 thread each; ``slurm`` sends the same jobs to a cluster), into
 ``outputs/reproduce/<experiment>/<group>/<overrides>``. A segment that would not fit in
-what is left of ``--minutes`` (by the group's last frames/s) is not started; with the local
+what is left of ``--minutes`` (by the group's last frames/s; for a group's first segment, the
+slowest other group's per run, an estimate) is not started; with the local
 launcher one that overruns it is stopped, and its runs keep their last milestone's
 checkpoint. Each stop writes every unfinished run's compact resume state into
 ``benchmarks/results/<experiment>/resume/`` (commit it: a fresh clone continues from it),
@@ -141,6 +142,9 @@ class Campaign:
     def run_dir(self, run: PlannedRun) -> Path:
         return self.outputs / run.group / run.name
 
+    def group_size(self, group: str) -> int:
+        return sum(run.group == group for run in self.runs)
+
     def resume_dir(self, run: PlannedRun) -> Path:
         return self.results / "resume" / run.group / run.name
 
@@ -254,6 +258,8 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
     run of the group launched alone (``seconds_per_frame_alone``), else from one of the
     group's sweeps, which bounds it (a run alone is no slower than beside the ``--parallel``
     others of a sweep): the group's seconds per frame times the part of the group one sweep holds.
+    A group with no sweep timed yet (its first segment) is estimated from the slowest group of the
+    experiment timed, per run: an estimate, not a bound, said as such where it stops the invocation.
     ``on_segment`` is called after each sweep that ended (to record how far the invocation got).
     """
     started = time.time()
@@ -281,22 +287,31 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
                     share, what = 1.0, f"{run.key} alone ({frames} frames)"
                 measured = speed if run is None else speed_alone
                 per_frame = measured.get(group)
-                if per_frame is None and run is not None and group in speed:
+                group_speed, basis = speed.get(group), "its last speed"
+                if group_speed is None and (timed := [other for other in groups if other in speed]):
+                    # no sweep of this group timed yet: estimated from the slowest group timed, per run (an
+                    # estimate, not a bound: a group's runs may cost more or less per frame than another's)
+                    other = max(timed, key=lambda name: speed[name] / campaign.group_size(name))
+                    group_speed = speed[other] / campaign.group_size(other) * len(of_group)
+                    basis = f"{other}'s last speed per run ({group} has no sweep timed yet)"
+                if per_frame is None and run is None:
+                    per_frame = group_speed
+                if per_frame is None and run is not None and group_speed is not None:
                     # no run of the group timed alone yet: one of its sweeps bounds it (a run alone is no slower
                     # than --parallel runs side by side), the part of the group's time one sweep takes
-                    per_frame = speed[group] * min(args.parallel or len(of_group), len(of_group)) / len(of_group)
+                    per_frame = group_speed * min(args.parallel or len(of_group), len(of_group)) / len(of_group)
                 if deadline is not None and per_frame is not None:
                     needed = per_frame * frames * share
                     if time.time() + needed > deadline:
                         if needed > 60 * args.minutes:  # it can never fit: say so rather than retry it forever
                             raise SystemExit(
                                 f"error: --minutes {args.minutes:g}: a segment of {what} takes about "
-                                f"{needed / 60:.0f} min here; give --minutes {needed / 60 * 1.1:.0f} or more, or a "
-                                f"smaller --milestone (a new campaign)"
+                                f"{needed / 60:.0f} min here at {basis}; give --minutes "
+                                f"{needed / 60 * 1.1:.0f} or more, or a smaller --milestone (a new campaign)"
                             )
                         return (
                             f"the next milestone ({target} frames) of {what} needs about {needed / 60:.1f} min "
-                            f"at its last speed, more than the {(deadline - time.time()) / 60:.1f} min left"
+                            f"at {basis}, more than the {(deadline - time.time()) / 60:.1f} min left"
                         )
                 launch_start = time.time()
                 command = sweep_command(args, fixed, groups[group], group, run, target, campaign.frames, seeds)

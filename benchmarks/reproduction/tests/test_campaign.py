@@ -164,6 +164,25 @@ def test_a_run_alone_never_timed_alone_is_budgeted_at_one_sweeps_part_of_the_gro
     assert not (outputs / behind.name).exists()  # nothing launched
 
 
+def test_a_groups_first_segment_is_estimated_from_the_slowest_group_timed_per_run(tmp_path):
+    runs = {run.group: run for run in campaign.plan_runs(EXPERIMENTS["wildlife_rescue"][1], "0")}
+    outputs = tmp_path / "outputs" / "wildlife_rescue"
+    for group in ("maddpg", "pmic_maddpg"):  # at the milestone; maximise_only's run has not started
+        _fake_run(outputs / group / runs[group].name, 800)
+    experiment = tmp_path / "results" / "wildlife_rescue"
+    experiment.mkdir(parents=True)
+    meta = {"frames_per_run": 4000, "milestone_frames": 800, "seeds": "0", "extra": [], "groups": list(runs)}
+    meta |= {"seconds_per_frame": {"maddpg": 0.5, "pmic_maddpg": 1.0}}  # one run each: 800 frames in 400 s, 800 s
+    (experiment / "experiment.json").write_text(json.dumps(meta))
+    refused = _reproduce(tmp_path, "wildlife_rescue", "--minutes", "0.1")
+    assert refused.returncode != 0
+    assert (
+        "error: --minutes 0.1: a segment of maximise_only (800 frames per run) takes about 13 min here at "
+        "pmic_maddpg's last speed per run (maximise_only has no sweep timed yet)" in refused.stderr
+    ), refused.stderr[-2000:]
+    assert not (outputs / "maximise_only").exists()  # nothing launched
+
+
 def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
     refused = _reproduce(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
     assert refused.returncode != 0
