@@ -1,0 +1,12 @@
+- seed=1
+- pmic.enabled=True
+- pmic.weights=reward_scale
+- pmic.alpha=0.1
+- pmic.beta=0.1
+- pmic.positive_ties=replace_oldest
+- env=wildlife_rescue
+- total_frames=1000000
+- eval.interval_frames=100000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
