@@ -286,20 +286,18 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
                 else:
                     share, what = 1.0, f"{run.key} alone ({frames} frames)"
                 measured = speed if run is None else speed_alone
-                per_frame = measured.get(group)
-                group_speed, basis = speed.get(group), "its last speed"
-                if group_speed is None and (timed := [other for other in groups if other in speed]):
+                per_frame, group_speed, basis = measured.get(group), speed.get(group), "its last speed"
+                if per_frame is None and group_speed is None and (timed := [name for name in groups if name in speed]):
                     # no sweep of this group timed yet: estimated from the slowest group timed, per run (an
                     # estimate, not a bound: a group's runs may cost more or less per frame than another's)
                     other = max(timed, key=lambda name: speed[name] / campaign.group_size(name))
                     group_speed = speed[other] / campaign.group_size(other) * len(of_group)
                     basis = f"{other}'s last speed per run ({group} has no sweep timed yet)"
-                if per_frame is None and run is None:
-                    per_frame = group_speed
-                if per_frame is None and run is not None and group_speed is not None:
-                    # no run of the group timed alone yet: one of its sweeps bounds it (a run alone is no slower
+                if per_frame is None and group_speed is not None:
+                    # a run alone never timed alone: one of the group's sweeps bounds it (a run alone is no slower
                     # than --parallel runs side by side), the part of the group's time one sweep takes
-                    per_frame = group_speed * min(args.parallel or len(of_group), len(of_group)) / len(of_group)
+                    alone = min(args.parallel or len(of_group), len(of_group)) / len(of_group)
+                    per_frame = group_speed if run is None else group_speed * alone
                 if deadline is not None and per_frame is not None:
                     needed = per_frame * frames * share
                     if time.time() + needed > deadline:

@@ -436,7 +436,6 @@ class Run:
         """
         collector = make_collector()
         self._hold_stop_signals()
-        ended = False
         try:
             try:
                 iterator = iter(collector)
@@ -456,11 +455,11 @@ class Run:
                     self.stopped_by = signal.Signals(self._stop_signal).name
                     if self.cfg.checkpoint.enabled and self.frames != self._saved_frames:
                         self.save_checkpoint()
-                ended = self._loop_over = True
+                self._loop_over = True
             finally:
                 collector.shutdown()
         finally:
-            if not ended:  # an error or a loop left early: finish() may never come
+            if not self._loop_over:  # an error or a loop left early: finish() may never come
                 self._release_stop_signals()
 
     def count_updates(self, count: int) -> Iterator[int]:
