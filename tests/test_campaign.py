@@ -222,6 +222,34 @@ def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_fina
     assert build(cfg, tmp_path / "run")[0].final_eval == first.final_eval
 
 
+def test_a_loop_left_early_gives_the_stop_signals_back_and_an_ended_one_holds_them_until_finish(tmp_path):
+    from torchrl_pmic.experiments.environments import make_collector
+
+    def handlers():
+        return {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+
+    before = handlers()
+    cfg = _composed(
+        "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=160",
+        "eval.interval_frames=0", "checkpoint.interval_frames=0", "progress=false",
+    )  # fmt: skip
+    left, env, maddpg, replay, _ = build(cfg, tmp_path / "left")
+    for data in left.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+        assert handlers() != before  # held while training
+        replay.extend(data.reshape(-1))
+        left.end_batch(data, {})
+        break  # the generator is closed here: finish() may never come
+    assert handlers() == before
+
+    ended, env, maddpg, replay, _ = build(cfg, tmp_path / "ended")
+    for data in ended.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+        replay.extend(data.reshape(-1))
+        ended.end_batch(data, {})
+    assert handlers() != before  # the loop has ended; a signal now must not reach Python's default handler
+    ended.finish()
+    assert handlers() == before
+
+
 def test_a_run_records_and_checks_on_resume_the_commit_of_the_repository_it_is_given(tmp_path):
     from torchrl_pmic.experiments.environments import make_collector
     from torchrl_pmic.experiments.provenance import code_commit

@@ -433,6 +433,11 @@ class Run:
         After SIGINT or SIGTERM the batch under way is collected, trained on and ended
         (:meth:`end_batch`), then a checkpoint is written and no batch follows: call
         :meth:`finish` as after the last one.
+
+        The run holds SIGINT and SIGTERM from here to the end of :meth:`finish` (a loop left
+        early by ``break`` or an error gives them back): a script that ends its loop without
+        calling :meth:`finish` keeps them held, and its first Ctrl-C then only says the run is
+        finishing.
         """
         collector = make_collector()
         self._hold_stop_signals()
