@@ -1,0 +1,9 @@
+- seed=0
+- pmic.enabled=True
+- pmic.positive_ties=replace_oldest
+- env=wildlife_rescue
+- total_frames=1000000
+- eval.interval_frames=100000
+- checkpoint.interval_frames=0
+- progress=False
+- resume=auto
