@@ -713,10 +713,12 @@ class ResultsPage:
 
     def no_tuning_shaping_lines(self) -> list[str]:
         """N1's secondary measure: per task and PMIC arm, the bonus per episode against the training return over
-        the last fifth of training (:func:`shaping_means` over the arm's finished runs)."""
+        the last fifth of training (:func:`shaping_means` over the arm's finished runs); on Wildlife Rescue the
+        tie rule alone beside them."""
         rows = []
         for task in NO_TUNING_TASKS:
-            for arm in (task.no_tuning, task.reproduction):
+            arms = (task.no_tuning, task.reproduction)
+            for arm in arms + ((TIES_ALONE[0],) if task.no_tuning.folder == TIES_ALONE[0].folder else ()):
                 runs, _ = arm_runs(self.results, arm)
                 means = shaping_means([run["dir"] for _, run in sorted(runs.items())])
                 if means is None:

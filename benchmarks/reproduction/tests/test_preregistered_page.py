@@ -193,6 +193,27 @@ def test_n1_tables_the_bonus_against_the_return_per_arm_of_the_entry_seeds_only(
         in lines
     )
     assert not any(line.startswith("| Cooperative Navigation") for line in lines)  # no runs there
+    assert not any(line.startswith("| Wildlife Rescue") for line in lines)
+
+
+def test_n1_tables_the_tie_rule_alones_bonus_beside_the_no_tuning_arms_on_wildlife_rescue(tmp_path):
+    from reproduction.results_page import ResultsPage
+
+    results = tmp_path / "results"
+    no_tuning = "pmic.enabled=True,pmic.weights=reward_scale,pmic.positive_ties=replace_oldest"
+    ties = "pmic.enabled=True,pmic.positive_ties=replace_oldest"
+    _folder(results, "no_tuning_wildlife_rescue", {no_tuning: [1.0] * 5, ties: [2.0] * 5})
+    for index, bonus in ((0, -0.01), (1, -0.1)):
+        for seed in range(5):
+            run = results / "no_tuning_wildlife_rescue" / "runs" / f"{index:02d}{seed}"
+            (run / ".hydra" / "config.yaml").write_text("pmic:\n  enabled: true\nenv:\n  max_steps: 100\n")
+            train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
+            train.mkdir(parents=True)
+            (train / "pmic_bonus.csv").write_text(f"0,0.0\n500,{bonus}\n")
+            (train / "return.csv").write_text("0,0.0\n500,-2.0\n")
+    lines = ResultsPage(results, tmp_path / "RESULTS.md").no_tuning_shaping_lines()
+    assert "| Wildlife Rescue | PMIC, no tuning | 5 | -1.00 | n/a | n/a | -2.00 | 50 % |" in lines
+    assert "| Wildlife Rescue | PMIC-MADDPG, ties enter D+ | 5 | -10.00 | n/a | n/a | -2.00 | 500 % |" in lines
 
 
 def test_n1_on_wildlife_rescue_tables_each_arms_joint_behaviours_and_what_d_plus_held(tmp_path):
