@@ -230,8 +230,8 @@ def test_a_loop_left_early_gives_the_stop_signals_back_and_an_ended_one_holds_th
 
     before = handlers()
     cfg = _composed(
-        "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=160",
-        "eval.interval_frames=0", "checkpoint.interval_frames=0", "progress=false",
+        "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80",
+        "total_frames=160", "eval.interval_frames=0", "checkpoint.interval_frames=0", "progress=false",
     )  # fmt: skip
     left, env, maddpg, replay, _ = build(cfg, tmp_path / "left")
     for data in left.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
