@@ -25,7 +25,8 @@ sweep per group of configurations (``hydra/launcher=local``: every job at once, 
 thread each; ``slurm`` sends the same jobs to a cluster), into
 ``outputs/reproduce/<experiment>/<group>/<overrides>``. A segment that would not fit in
 what is left of ``--minutes`` (by the group's last frames/s; for a group's first segment, the
-slowest other group's per run, an estimate) is not started; with the local
+slowest other group's per run, or in an experiment with none timed, the slowest group's per run
+of a committed experiment on the same task and machine: estimates) is not started; with the local
 launcher one that overruns it is stopped, and its runs keep their last milestone's
 checkpoint. Each stop writes every unfinished run's compact resume state into
 ``benchmarks/results/<experiment>/resume/`` (commit it: a fresh clone continues from it),
@@ -248,6 +249,40 @@ def sweep_command(
     ]
 
 
+def this_machine() -> str:
+    """This machine as an invocation records it (``experiment.json``'s ``machine``)."""
+    return f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used"
+
+
+def committed_speed_per_run(results: Path, experiment: str, extra: list[str]) -> tuple[float, str] | None:
+    """The slowest seconds per frame per run of the groups timed in the other committed experiments that run
+    ``experiment``'s example with its fixed overrides (its task) and ``extra``, every invocation of them on a
+    machine described as this one (:func:`this_machine`); with the experiment and group it came from. ``None``
+    where there is none.
+
+    Args:
+        results (Path): the committed experiments' folder (``benchmarks/results``).
+        experiment (str): the experiment whose first group has no sweep timed.
+        extra (list of str): the campaign's ``--extra`` overrides, which the other's must equal.
+    """
+    fixed, best = EXPERIMENTS[experiment][0], None
+    for name, (other_fixed, *_) in sorted(EXPERIMENTS.items()):
+        meta_file = results / name / "experiment.json"
+        if name == experiment or other_fixed != fixed or example_of(name) != example_of(experiment):
+            continue
+        if not meta_file.exists():
+            continue
+        meta = json.loads(meta_file.read_text())
+        machines = {invocation.get("machine") for invocation in meta.get("invocations", [])} or {meta.get("machine")}
+        if meta.get("extra", []) != extra or machines != {this_machine()}:
+            continue
+        for group, per_frame in meta.get("seconds_per_frame", {}).items():
+            size = sum(key.startswith(f"{group}/") for key in meta.get("frames_done", {}))
+            if size and (best is None or per_frame / size > best[0]):
+                best = (per_frame / size, f"{name}'s {group}")
+    return best
+
+
 def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment=lambda: None) -> str:
     """Takes the runs milestone by milestone until all are done or ``--minutes`` are spent; returns why it stopped.
 
@@ -259,7 +294,9 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
     group's sweeps, which bounds it (a run alone is no slower than beside the ``--parallel``
     others of a sweep): the group's seconds per frame times the part of the group one sweep holds.
     A group with no sweep timed yet (its first segment) is estimated from the slowest group of the
-    experiment timed, per run: an estimate, not a bound, said as such where it stops the invocation.
+    experiment timed, per run, and where none is, from the slowest group per run of the committed
+    experiments on the same task and machine (:func:`committed_speed_per_run`): an estimate, not a
+    bound, said as such where it stops the invocation; with neither, the segment is started unchecked.
     ``on_segment`` is called after each sweep that ended (to record how far the invocation got).
     """
     started = time.time()
@@ -293,6 +330,18 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
                     other = max(timed, key=lambda name: speed[name] / campaign.group_size(name))
                     group_speed = speed[other] / campaign.group_size(other) * len(of_group)
                     basis = f"{other}'s last speed per run ({group} has no sweep timed yet)"
+                elif (
+                    per_frame is None
+                    and group_speed is None
+                    and (committed := committed_speed_per_run(args.results, campaign.experiment, args.extra))
+                ):
+                    # no group of this experiment timed yet: the slowest per run of another experiment on this task
+                    # and machine (an estimate: its code and its runs' options may cost more or less per frame)
+                    group_speed = committed[0] * len(of_group)
+                    basis = (
+                        f"{committed[1]}'s speed per run, committed on this task and machine (no group of "
+                        f"{campaign.experiment} timed yet)"
+                    )
                 if per_frame is None and group_speed is not None:
                     # a run alone never timed alone: one of the group's sweeps bounds it (a run alone is no slower
                     # than --parallel runs side by side), the part of the group's time one sweep takes
@@ -523,7 +572,7 @@ def main(argv: list[str] | None = None) -> None:
             "started": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
             "wall_seconds": 0.0,
             "commit": commit,
-            "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used",
+            "machine": this_machine(),
             "groups": list(groups),
             "parallel": args.parallel,
             "frames_before": before,

@@ -183,6 +183,44 @@ def test_a_groups_first_segment_is_estimated_from_the_slowest_group_timed_per_ru
     assert not (outputs / "maximise_only").exists()  # nothing launched
 
 
+def _committed(results: Path, name: str, per_frame: dict[str, float], runs: int, **meta) -> None:
+    """A committed experiment.json of ``name``: each group's seconds per frame, ``runs`` runs per group."""
+    done = {f"{group}/x,seed={seed}": 800 for group in per_frame for seed in range(runs)}
+    (results / name).mkdir(parents=True)
+    meta = {"frames_per_run": 1_000_000, "frames_done": done, "seconds_per_frame": per_frame, "extra": [], **meta}
+    (results / name / "experiment.json").write_text(json.dumps(meta))
+
+
+def test_an_experiments_first_segment_is_estimated_from_a_committed_one_on_its_task_and_machine(tmp_path):
+    import reproduce
+
+    results, here = tmp_path / "results", reproduce.this_machine()
+    # wildlife_rescue's pmic_maddpg: 5 runs side by side at 0.01 s per frame, 0.002 per run: the slowest per run
+    _committed(results, "wildlife_rescue", {"maddpg": 0.005, "pmic_maddpg": 0.01}, 5, invocations=[{"machine": here}])
+    _committed(results, "predator_prey", {"maddpg_and_pmic": 1.0}, 5, invocations=[{"machine": here}])  # other task
+    refused = _reproduce(tmp_path, "no_tuning_wildlife_rescue", "--seeds", "0", "--frames", "1000000", "--minutes", "1")
+    assert refused.returncode != 0
+    # no_tuning's one run: 0.002 s per frame x 500000 frames = 1000 s
+    assert (
+        "error: --minutes 1: a segment of no_tuning (500000 frames per run) takes about 17 min here at "
+        "wildlife_rescue's pmic_maddpg's speed per run, committed on this task and machine (no group of "
+        "no_tuning_wildlife_rescue timed yet)" in refused.stderr
+    ), refused.stderr[-2000:]
+    assert not (tmp_path / "outputs" / "no_tuning_wildlife_rescue").exists()  # nothing launched
+    assert reproduce.committed_speed_per_run(results, "no_tuning_wildlife_rescue", []) == (
+        pytest.approx(0.002),
+        "wildlife_rescue's pmic_maddpg",
+    )
+    # other --extra overrides, or timed on another machine (or partly): no estimate from it
+    assert reproduce.committed_speed_per_run(results, "no_tuning_wildlife_rescue", ["env.num_envs=8"]) is None
+    for machines in (["another machine"], [here, "another machine"]):
+        (results / "wildlife_rescue" / "experiment.json").unlink()
+        (results / "wildlife_rescue").rmdir()
+        invocations = [{"machine": machine} for machine in machines]
+        _committed(results, "wildlife_rescue", {"pmic_maddpg": 0.01}, 5, invocations=invocations)
+        assert reproduce.committed_speed_per_run(results, "no_tuning_wildlife_rescue", []) is None
+
+
 def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
     refused = _reproduce(tmp_path, "predator_prey", "--seeds", "0", "--frames", "800", "--parallel", "1")
     assert refused.returncode != 0
