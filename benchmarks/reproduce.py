@@ -42,7 +42,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -55,6 +54,7 @@ from reproduction.campaign import (
     RUN_SUBDIR,
     PlannedRun,
     checkpoint_frames,
+    committed_speed_per_run,
     export_compact,
     folder_bytes,
     launch,
@@ -65,6 +65,7 @@ from reproduction.campaign import (
     resume_frames,
     seed_run_dir,
     stop_on_sigterm,
+    this_machine,
 )
 from reproduction.paper import EXPERIMENTS, REUSE, example_of
 from torchrl_pmic.experiments.provenance import code_commit
@@ -247,40 +248,6 @@ def sweep_command(
         f"hydra.job.config.override_dirname.exclude_keys=[{','.join(excluded)}]",
         *args.extra,
     ]
-
-
-def this_machine() -> str:
-    """This machine as an invocation records it (``experiment.json``'s ``machine``)."""
-    return f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, no GPU used"
-
-
-def committed_speed_per_run(results: Path, experiment: str, extra: list[str]) -> tuple[float, str] | None:
-    """The slowest seconds per frame per run of the groups timed in the other committed experiments that run
-    ``experiment``'s example with its fixed overrides (its task) and ``extra``, every invocation of them on a
-    machine described as this one (:func:`this_machine`); with the experiment and group it came from. ``None``
-    where there is none.
-
-    Args:
-        results (Path): the committed experiments' folder (``benchmarks/results``).
-        experiment (str): the experiment whose first group has no sweep timed.
-        extra (list of str): the campaign's ``--extra`` overrides, which the other's must equal.
-    """
-    fixed, best = EXPERIMENTS[experiment][0], None
-    for name, (other_fixed, *_) in sorted(EXPERIMENTS.items()):
-        meta_file = results / name / "experiment.json"
-        if name == experiment or other_fixed != fixed or example_of(name) != example_of(experiment):
-            continue
-        if not meta_file.exists():
-            continue
-        meta = json.loads(meta_file.read_text())
-        machines = {invocation.get("machine") for invocation in meta.get("invocations", [])} or {meta.get("machine")}
-        if meta.get("extra", []) != extra or machines != {this_machine()}:
-            continue
-        for group, per_frame in meta.get("seconds_per_frame", {}).items():
-            size = sum(key.startswith(f"{group}/") for key in meta.get("frames_done", {}))
-            if size and (best is None or per_frame / size > best[0]):
-                best = (per_frame / size, f"{name}'s {group}")
-    return best
 
 
 def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment=lambda: None) -> str:

@@ -192,9 +192,7 @@ def _committed(results: Path, name: str, per_frame: dict[str, float], runs: int,
 
 
 def test_an_experiments_first_segment_is_estimated_from_a_committed_one_on_its_task_and_machine(tmp_path):
-    import reproduce
-
-    results, here = tmp_path / "results", reproduce.this_machine()
+    results, here = tmp_path / "results", campaign.this_machine()
     # wildlife_rescue's pmic_maddpg: 5 runs side by side at 0.01 s per frame, 0.002 per run: the slowest per run
     _committed(results, "wildlife_rescue", {"maddpg": 0.005, "pmic_maddpg": 0.01}, 5, invocations=[{"machine": here}])
     _committed(results, "predator_prey", {"maddpg_and_pmic": 1.0}, 5, invocations=[{"machine": here}])  # other task
@@ -207,18 +205,18 @@ def test_an_experiments_first_segment_is_estimated_from_a_committed_one_on_its_t
         "no_tuning_wildlife_rescue timed yet)" in refused.stderr
     ), refused.stderr[-2000:]
     assert not (tmp_path / "outputs" / "no_tuning_wildlife_rescue").exists()  # nothing launched
-    assert reproduce.committed_speed_per_run(results, "no_tuning_wildlife_rescue", []) == (
+    assert campaign.committed_speed_per_run(results, "no_tuning_wildlife_rescue", []) == (
         pytest.approx(0.002),
         "wildlife_rescue's pmic_maddpg",
     )
     # other --extra overrides, or timed on another machine (or partly): no estimate from it
-    assert reproduce.committed_speed_per_run(results, "no_tuning_wildlife_rescue", ["env.num_envs=8"]) is None
+    assert campaign.committed_speed_per_run(results, "no_tuning_wildlife_rescue", ["env.num_envs=8"]) is None
     for machines in (["another machine"], [here, "another machine"]):
         (results / "wildlife_rescue" / "experiment.json").unlink()
         (results / "wildlife_rescue").rmdir()
         invocations = [{"machine": machine} for machine in machines]
         _committed(results, "wildlife_rescue", {"pmic_maddpg": 0.01}, 5, invocations=invocations)
-        assert reproduce.committed_speed_per_run(results, "no_tuning_wildlife_rescue", []) is None
+        assert campaign.committed_speed_per_run(results, "no_tuning_wildlife_rescue", []) is None
 
 
 def test_parallel_below_the_runs_of_one_seed_is_refused_before_training(tmp_path):
