@@ -291,24 +291,19 @@ def run_campaign(args, campaign: Campaign, fixed, groups, meta: dict, on_segment
                     share, what = 1.0, f"{run.key} alone ({frames} frames)"
                 measured = speed if run is None else speed_alone
                 per_frame, group_speed, basis = measured.get(group), speed.get(group), "its last speed"
-                if per_frame is None and group_speed is None and (timed := [name for name in groups if name in speed]):
-                    # no sweep of this group timed yet: estimated from the slowest group timed, per run (an
-                    # estimate, not a bound: a group's runs may cost more or less per frame than another's)
-                    other = max(timed, key=lambda name: speed[name] / campaign.group_size(name))
-                    group_speed = speed[other] / campaign.group_size(other) * len(of_group)
-                    basis = f"{other}'s last speed per run ({group} has no sweep timed yet)"
-                elif (
-                    per_frame is None
-                    and group_speed is None
-                    and (committed := committed_speed_per_run(args.results, campaign.experiment, args.extra))
-                ):
-                    # no group of this experiment timed yet: the slowest per run of another experiment on this task
-                    # and machine (an estimate: its code and its runs' options may cost more or less per frame)
-                    group_speed = committed[0] * len(of_group)
-                    basis = (
-                        f"{committed[1]}'s speed per run, committed on this task and machine (no group of "
-                        f"{campaign.experiment} timed yet)"
-                    )
+                if per_frame is None and group_speed is None:  # no sweep of this group timed yet: estimates
+                    # (not bounds: a group's runs may cost more or less per frame than another's, or other code's)
+                    if timed := [name for name in groups if name in speed]:  # the slowest group timed, per run
+                        other = max(timed, key=lambda name: speed[name] / campaign.group_size(name))
+                        group_speed = speed[other] / campaign.group_size(other) * len(of_group)
+                        basis = f"{other}'s last speed per run ({group} has no sweep timed yet)"
+                    elif committed := committed_speed_per_run(args.results, campaign.experiment, args.extra):
+                        # none of this experiment: the slowest per run of another on this task and machine
+                        group_speed = committed[0] * len(of_group)
+                        basis = (
+                            f"{committed[1]}'s speed per run, committed on this task and machine (no group of "
+                            f"{campaign.experiment} timed yet)"
+                        )
                 if per_frame is None and group_speed is not None:
                     # a run alone never timed alone: one of the group's sweeps bounds it (a run alone is no slower
                     # than --parallel runs side by side), the part of the group's time one sweep takes

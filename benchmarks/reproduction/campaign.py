@@ -463,9 +463,8 @@ def committed_speed_per_run(results: Path, experiment: str, extra: list[str]) ->
     fixed, best = EXPERIMENTS[experiment][0], None
     for name, (other_fixed, *_) in sorted(EXPERIMENTS.items()):
         meta_file = results / name / "experiment.json"
-        if name == experiment or other_fixed != fixed or example_of(name) != example_of(experiment):
-            continue
-        if not meta_file.exists():
+        same_task = name != experiment and other_fixed == fixed and example_of(name) == example_of(experiment)
+        if not same_task or not meta_file.exists():
             continue
         meta = json.loads(meta_file.read_text())
         machines = {invocation.get("machine") for invocation in meta.get("invocations", [])} or {meta.get("machine")}

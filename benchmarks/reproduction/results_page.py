@@ -737,7 +737,7 @@ class ResultsPage:
             "training, mean over each arm's finished runs: PMIC's bonus per episode (its mean on the sampled "
             "batches, per step, times the episode length), the training return per episode and the bonus's size "
             "against the return's; beside them, post hoc (not in the entry), the bonus's terms alpha x MINE and "
-            "-beta x CLUB.",
+            "-beta x CLUB, and on Wildlife Rescue the tie rule alone's row.",
             "",
             "| task | arm | seeds | PMIC bonus per episode | MINE's term | CLUB's term | training return | "
             "bonus / return |",
