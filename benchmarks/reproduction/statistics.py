@@ -2,11 +2,15 @@
 
 A comparison's evidence is :func:`compare`: the two-sided Welch t-test with its t-interval
 of the difference, the exact permutation test beside it, each arm's mean with its t-interval
-and percentile-bootstrap interval, and the Mann-Whitney U test as a secondary measure.
-:func:`holm` corrects the primary comparisons' p-values together. The t distribution and
-the Mann-Whitney test come from SciPy (the ``sweeps`` extra, with the aggregation); the
-permutation test is exact, by enumerating every split of the pooled values (in halves, so
-that 15 seeds per arm, about 1.6e8 splits, take well under a second).
+and percentile-bootstrap interval, and the exact Mann-Whitney U test as a secondary measure.
+:func:`holm` corrects a family of comparisons' p-values together. The t distribution and the
+mid-ranks come from SciPy (the ``sweeps`` extra, with the aggregation). Both exact tests
+enumerate every split of the pooled values (in halves, so that 15 seeds per arm, about 1.6e8
+splits, take well under a second): the permutation test of the values' means
+(:func:`exact_permutation_test`), and the same test of their mid-ranks, which is the exact
+Mann-Whitney test also where values tie (:func:`mann_whitney_exact`). SciPy's own
+``mannwhitneyu`` is not used: its ``method="auto"`` is asymptotic wherever the pooled values
+tie, and its ``"exact"`` assumes there are no ties.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ __all__ = [
     "compare",
     "exact_permutation_test",
     "holm",
+    "mann_whitney_exact",
     "noninferiority_test",
     "t_interval",
     "welch_test",
@@ -57,8 +62,8 @@ class Comparison:
         t, df, p_welch (float): the Welch t statistic, its Welch-Satterthwaite degrees of
             freedom and its two-sided p-value.
         p_permutation (float): the exact two-sided permutation test's p-value.
-        p_mann_whitney (float): the two-sided Mann-Whitney U test's p-value (SciPy's ``"auto"``:
-            exact without ties at these sizes).
+        p_mann_whitney (float): the exact two-sided Mann-Whitney U test's p-value, ties
+            included (:func:`mann_whitney_exact`).
     """
 
     n_a: int
@@ -171,6 +176,34 @@ def exact_permutation_test(a: Sequence[float], b: Sequence[float], rtol: float =
     return extreme / math.comb(pooled.size, n_a)
 
 
+def mann_whitney_exact(a: Sequence[float], b: Sequence[float]) -> float:
+    """The exact two-sided Mann-Whitney U test, ties included: the exact permutation test
+    (:func:`exact_permutation_test`) of the pooled values' mid-ranks.
+
+    The pooled values are ranked, tied values sharing the mean of their ranks (mid-ranks).
+    ``U = R_a - n_a (n_a + 1) / 2`` (``R_a`` the first arm's rank sum) and the difference of the
+    arms' mean ranks are both linear in ``R_a``, so the share of splits whose mean ranks differ at
+    least as much as observed is the share whose ``|U - n_a n_b / 2|`` is at least the observed
+    one: the exact distribution of U under every split, with the ties as they are, not the normal
+    approximation that SciPy's ``mannwhitneyu`` uses wherever values tie.
+
+    Args:
+        a, b (sequence of float): the two arms' per-seed values.
+
+    Examples:
+        Mid-ranks of 1, 2, 2, 2, 3, 3 are 1, 3, 3, 3, 5.5, 5.5; the first arm's rank sum is 7 of an
+        expected 10.5, and 6 of the 20 splits (rank sums 7 or 14) lie as far from it:
+
+        >>> mann_whitney_exact([1.0, 2.0, 2.0], [2.0, 3.0, 3.0])
+        0.3
+    """
+    from scipy import stats
+
+    x, y = _values(a, "a"), _values(b, "b")
+    ranks = stats.rankdata(np.concatenate([x, y]), method="average")
+    return exact_permutation_test(ranks[: x.size], ranks[x.size :])
+
+
 def bootstrap_interval(values: Sequence[float], others: Sequence[float] | None = None, *, resamples: int = 10_000,
                        seed: int = 0, confidence: float = 0.95) -> Interval:  # fmt: skip
     """The mean (or, with ``others``, ``mean(values) - mean(others)``) with its percentile-bootstrap interval.
@@ -242,11 +275,9 @@ def compare(a: Sequence[float], b: Sequence[float]) -> Comparison:
 
     Examples:
         >>> result = compare([1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0])
-        >>> round(result.p_welch, 4), result.p_permutation, str(result.mean_b)
-        (0.1516, 0.2, '5.00 [0.89, 9.11]')
+        >>> round(result.p_welch, 4), result.p_permutation, round(result.p_mann_whitney, 4), str(result.mean_b)
+        (0.1516, 0.2, 0.2286, '5.00 [0.89, 9.11]')
     """
-    from scipy import stats
-
     t, df, p, difference = welch_test(a, b)
     return Comparison(
         n_a=len(a),
@@ -261,5 +292,5 @@ def compare(a: Sequence[float], b: Sequence[float]) -> Comparison:
         df=df,
         p_welch=p,
         p_permutation=exact_permutation_test(a, b),
-        p_mann_whitney=float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue),
+        p_mann_whitney=mann_whitney_exact(a, b),
     )

@@ -13,6 +13,7 @@ from reproduction.statistics import (  # noqa: E402
     compare,
     exact_permutation_test,
     holm,
+    mann_whitney_exact,
     noninferiority_test,
     t_interval,
     welch_test,
@@ -112,9 +113,55 @@ def test_bootstrap_intervals_are_percentiles_of_resampled_means():
     assert interval.estimate == pytest.approx(a.mean() - b.mean())
 
 
+def _brute_force_mann_whitney(a, b):
+    """The exact two-sided Mann-Whitney p by enumeration: U counts each pair won by ``a`` as 1 and each tie
+    as 1/2, and p is the share of splits of the pooled values whose ``|U - n_a n_b / 2|`` is at least the
+    observed one."""
+    pooled, n_a, n_b = list(a) + list(b), len(a), len(b)
+
+    def u(first, second):
+        return sum((x > y) + 0.5 * (x == y) for x in first for y in second)
+
+    observed = abs(u(a, b) - n_a * n_b / 2)
+    hits = 0
+    for chosen in itertools.combinations(range(len(pooled)), n_a):
+        first = [pooled[i] for i in chosen]
+        second = [pooled[i] for i in range(len(pooled)) if i not in chosen]
+        hits += abs(u(first, second) - n_a * n_b / 2) >= observed - 1e-9
+    return hits / math.comb(len(pooled), n_a)
+
+
+def test_the_exact_mann_whitney_test_with_ties_by_hand():
+    # mid-ranks of 1, 2, 2, 2, 3, 3: 1, 3, 3, 3, 5.5, 5.5; the first arm's rank sum 7 against 10.5 expected;
+    # of the 20 splits, {1, 3, 3} (3 ways, sum 7) and {3, 5.5, 5.5} (3 ways, sum 14) are as extreme: 6 / 20
+    assert mann_whitney_exact([1.0, 2.0, 2.0], [2.0, 3.0, 3.0]) == pytest.approx(0.3, abs=1e-15)
+    # what the page printed before: SciPy's "auto" is asymptotic with ties, its "exact" assumes none
+    assert stats.mannwhitneyu([1.0, 2.0, 2.0], [2.0, 3.0, 3.0], alternative="two-sided").pvalue != pytest.approx(0.3)
+
+
+@pytest.mark.parametrize(
+    "a,b",
+    [
+        ([1.0, 2.0, 2.0, 3.0], [2.0, 3.0, 4.0, 4.0, 5.0]),
+        ([10.0, 10.0, 7.5, 12.0, 7.5], [7.5, 3.0, 10.0, 1.0, 3.0]),
+        ([5.0, 5.0, 5.0], [5.0, 5.0, 6.0]),
+    ],
+)
+def test_the_exact_mann_whitney_test_with_ties_is_the_enumerated_distribution_of_u(a, b):
+    assert mann_whitney_exact(a, b) == pytest.approx(_brute_force_mann_whitney(a, b), abs=1e-12)
+
+
+def test_the_exact_mann_whitney_test_without_ties_is_scipys_exact_test():
+    assert mann_whitney_exact(A, B) == pytest.approx(
+        stats.mannwhitneyu(A, B, alternative="two-sided", method="exact").pvalue, abs=1e-12
+    )
+
+
 def test_compare_gathers_every_figure_and_refuses_bad_input():
     result = compare(A, B)
-    assert result.p_mann_whitney == pytest.approx(stats.mannwhitneyu(A, B, alternative="two-sided").pvalue)
+    assert result.p_mann_whitney == mann_whitney_exact(A, B)
+    tied = compare([1.0, 2.0, 2.0], [2.0, 3.0, 3.0])
+    assert tied.p_mann_whitney == pytest.approx(0.3)  # exact, not SciPy's asymptotic 0.157
     assert result.p_welch == pytest.approx(stats.ttest_ind(A, B, equal_var=False).pvalue)
     assert (result.n_a, result.n_b) == (7, 6)
     with pytest.raises(ValueError, match="a: expected at least two per-seed values"):
