@@ -42,6 +42,7 @@ ADDED = {
     "pmic.positive_ties": "keep_oldest",
     "pmic.estimate_floor": 0.1,
     "pmic.compile": False,
+    "pmic.mine_bonus_floor": None,
 }
 
 #: recorded overrides of options since merged, and how they are spelled today

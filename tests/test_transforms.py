@@ -74,6 +74,21 @@ def test_exact_arithmetic_and_bonus_key():
     torch.testing.assert_close(out["next", "agents", "reward"], reward + expected_bonus.view(B, 1, 1))
 
 
+def test_mine_bonus_floor_floors_mines_value_in_the_bonus_only():
+    td = transitions()
+    mine = td["agents", "observation"].sum((-2, -1))
+    club = td["agents", "action"].sum((-2, -1))
+    assert (mine < 0).any() and (mine > 0).any()  # the floor has something to do
+    out = make_transform(mine_bonus_floor=0.0)(td.clone())
+    torch.testing.assert_close(out["next", "pmic_reward_mine"].squeeze(-1), 0.5 * mine.clamp_min(0.0))
+    torch.testing.assert_close(out["next", "pmic_reward_club"].squeeze(-1), -2.0 * club)  # CLUB's term as it was
+    below = make_transform(mine_bonus_floor=-1.5)(td.clone())["next", "pmic_reward_mine"].squeeze(-1)
+    torch.testing.assert_close(below, 0.5 * mine.clamp_min(-1.5))
+    assert "mine_bonus_floor=0.0" in repr(make_transform(mine_bonus_floor=0)) and "floor" not in repr(make_transform())
+    with pytest.raises(ValueError, match="mine_bonus_floor must be a finite number of nats or None, got nan"):
+        make_transform(mine_bonus_floor=float("nan"))
+
+
 def test_the_bonus_terms_are_written_apart_and_sum_to_the_bonus():
     td = transitions()
     out = make_transform()(td.clone())  # alpha 0.5 on the state's sum, beta 2 on the action's

@@ -291,6 +291,13 @@ class PMICRewardTransform(Transform):
             small reward gives a small bonus, never a large one. Defaults to 0.1
             (the estimates' first logged means on Wildlife Rescue: MINE 0.19, CLUB
             0.014 nats; 0.5 to 1.9 nats once trained).
+        mine_bonus_floor (float, optional): floors MINE's per-sample value at this many
+            nats in the bonus, ``alpha * max(MINE(s, u), mine_bonus_floor)``, before any
+            scaling that ``weights`` asks for; MINE's training, on its own batches, is
+            unchanged. A departure from the paper and the authors' code, which add the
+            value as it is: with ``0``, a sample the critic scores below 0 nats (a pair
+            unlike those MINE trained on) gets no MINE term rather than a negative one.
+            Defaults to ``None``: the value as it is.
 
     Examples:
         >>> import torch
@@ -345,6 +352,7 @@ class PMICRewardTransform(Transform):
         weights: Literal["nats", "reward_units", "reward_scale"] = "nats",
         scale_momentum: float = 0.99,
         estimate_floor: float = 0.1,
+        mine_bonus_floor: float | None = None,
     ) -> None:
         inherit_reward_key = reward_key is None and in_keys is None
         named_in = {"state_key": state_key, "action_key": action_key, "reward_key": reward_key}
@@ -391,6 +399,11 @@ class PMICRewardTransform(Transform):
         if not 0.0 < estimate_floor < float("inf"):
             raise ValueError(f"estimate_floor must be a positive number of nats, got {estimate_floor}.")
         self.estimate_floor = estimate_floor
+        if mine_bonus_floor is not None:
+            mine_bonus_floor = float(mine_bonus_floor)
+            if mine_bonus_floor != mine_bonus_floor or abs(mine_bonus_floor) == float("inf"):
+                raise ValueError(f"mine_bonus_floor must be a finite number of nats or None, got {mine_bonus_floor}.")
+        self.mine_bonus_floor = mine_bonus_floor
         # the running scales exist only when used, so that the default's state_dict is as it was
         scaled = weights != "nats"
         self.mine_scale = RunningRMS(scale_momentum) if scaled else None
@@ -533,6 +546,8 @@ class PMICRewardTransform(Transform):
         if self.alpha:
             mine = _needed(self.mine, "alpha", self.alpha, "mine")
             mine_values = mine(state, self._action_for(mine, action, state.dtype))
+            if self.mine_bonus_floor is not None:
+                mine_values = mine_values.clamp_min(self.mine_bonus_floor)
             mine_term = self.alpha * self._scaled(mine_values, self.mine_scale)
         if self.beta:
             club = _needed(self.club, "beta", self.beta, "club")
@@ -545,6 +560,31 @@ class PMICRewardTransform(Transform):
         if reward_scale is not None:
             mine_term, club_term = mine_term * reward_scale, club_term * reward_scale
         return mine_term, club_term
+
+    @torch.no_grad()
+    def estimates(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
+        """MINE's and CLUB's per-sample values on ``tensordict``, in nats, as the bonus reads them
+        before its weights, floor and scales: ``{"mine": [*batch], "club": [*batch]}``, an estimator
+        that is ``None`` left out. A report: it updates no running scale and draws no random number.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl_pmic import CLUB, MINE, PMICRewardTransform
+            >>> transform = PMICRewardTransform(MINE(6, 2), CLUB(6, 2), state_key="s", action_key="u")
+            >>> values = transform.estimates(TensorDict({"s": torch.randn(32, 6), "u": torch.randn(32, 2)}, [32]))
+            >>> {name: tuple(value.shape) for name, value in values.items()}
+            {'mine': (32,), 'club': (32,)}
+        """
+        state = joint_entry(tensordict, self.state_key, what="the state PMICRewardTransform reads (state_key)")
+        action = joint_entry(
+            tensordict, self.action_key, floating=False, what="the action PMICRewardTransform reads (action_key)"
+        )
+        return {
+            name: estimator(state, self._action_for(estimator, action, state.dtype))
+            for name, estimator in (("mine", self.mine), ("club", self.club))
+            if estimator is not None
+        }
 
     def _action_for(self, estimator: nn.Module, action: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
         """The action as ``estimator`` reads it: floats as they are, integers for a CategoricalCLUB as
@@ -650,7 +690,9 @@ class PMICRewardTransform(Transform):
             f"{type(self).__name__}(alpha={self.alpha}, beta={self.beta}, "
             f"state_key={self.state_key!r}, action_key={self.action_key!r}, "
             f"reward_key={self.reward_key!r}, bonus_key={self.bonus_key!r}, warmup={self.warmup}"
-            + (f", weights={self.weights!r})" if self.weights != "nats" else ")")
+            + (f", weights={self.weights!r}" if self.weights != "nats" else "")
+            + (f", mine_bonus_floor={self.mine_bonus_floor}" if self.mine_bonus_floor is not None else "")
+            + ")"
         )
 
 

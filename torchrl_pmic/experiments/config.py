@@ -14,6 +14,7 @@ logger, checkpoints) and add their algorithm's nodes: :class:`MADDPGExperimentCo
 from __future__ import annotations
 
 import difflib
+import math
 import os
 import shutil
 import sys
@@ -284,6 +285,9 @@ class PMICConfig(Node):
     weights: str = "nats"
     scale_momentum: float = 0.99  # the running averages' decay per sampled batch
     estimate_floor: float = 0.1  # reward_scale: the smallest RMS (nats) an MI term is divided by
+    # MINE's per-sample value floored at this many nats in the bonus only (not in MINE's training): a departure;
+    # null (the paper) adds it as it is
+    mine_bonus_floor: Optional[float] = None
     # torch.compile the estimators' step and the bonus (PMIC.compile): the same computation, its values within
     # float32 rounding, not bit for bit, hence off; the first calls pay for compiling (tens of seconds on a CPU)
     compile: bool = False
@@ -304,6 +308,10 @@ class PMICConfig(Node):
             f"{name('scale_momentum')} must be in [0, 1), got {node.scale_momentum}",
         )
         _need(node.estimate_floor > 0, f"{name('estimate_floor')} must be > 0 (nats), got {node.estimate_floor}")
+        _need(
+            node.mine_bonus_floor is None or math.isfinite(node.mine_bonus_floor),
+            f"{name('mine_bonus_floor')} must be a finite number of nats or null, got {node.mine_bonus_floor}",
+        )
         _need(
             node.segment_length is None or node.segment_length >= 1,
             f"{name('segment_length')} must be >= 1 or null, got {node.segment_length}",
