@@ -50,6 +50,7 @@ from torchrl_pmic.experiments.config import (
 )
 from torchrl_pmic.experiments.environments import make_collector, make_envs
 from torchrl_pmic.experiments.maddpg import build_maddpg
+from torchrl_pmic.experiments.mechanism import action_determinism, estimate_quantiles
 from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.networks import adam
 from torchrl_pmic.experiments.pmic import PMIC, state_key_of
@@ -126,6 +127,7 @@ def main(cfg) -> None:
             weights=cfg.pmic.weights,
             scale_momentum=cfg.pmic.scale_momentum,
             estimate_floor=cfg.pmic.estimate_floor,
+            mine_bonus_floor=cfg.pmic.mine_bonus_floor,  # null: MINE's value as it is (the paper)
         ).to(cfg.device)
         replay.append_transform(transform)  # shapes the reward of every batch D samples
         mi_loss = DualMILoss(mine, club).to(cfg.device)  # on the device before Adam takes its parameters
@@ -159,6 +161,7 @@ def main(cfg) -> None:
     # ---- training
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update
     for data in run.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+        determinism = action_determinism(maddpg.policy, data)  # a report: the noise added (no RNG drawn)
         maddpg.anneal_noise(data.numel())
         replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         records = []
@@ -172,7 +175,9 @@ def main(cfg) -> None:
                 if pmic is not None:
                     record.update(pmic.bonus_record(batch))  # the bonus and its MINE and CLUB terms
                 records.append(record)
-        run.end_batch(data, mean_metrics(records))
+            if pmic is not None and records:  # a report: MINE's, CLUB's per-sample quantiles on the last batches
+                records[-1].update(estimate_quantiles(pmic, batch))
+        run.end_batch(data, {**determinism, **mean_metrics(records)})
     run.finish(pmic=cfg.pmic.enabled)
 
 

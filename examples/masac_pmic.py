@@ -115,6 +115,7 @@ def main(cfg) -> None:
             weights=cfg.pmic.weights,
             scale_momentum=cfg.pmic.scale_momentum,
             estimate_floor=cfg.pmic.estimate_floor,
+            mine_bonus_floor=cfg.pmic.mine_bonus_floor,  # null: MINE's value as it is (the paper)
         ).to(cfg.device)
         replay.append_transform(transform)  # shapes the reward of every batch D samples
         mi_loss = DualMILoss(mine, club).to(cfg.device)  # on the device before Adam takes its parameters

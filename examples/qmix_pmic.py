@@ -41,6 +41,7 @@ from torchrl_pmic.experiments.config import (
     resumed_config,
 )
 from torchrl_pmic.experiments.environments import make_collector, make_envs
+from torchrl_pmic.experiments.mechanism import estimate_quantiles, greedy_share
 from torchrl_pmic.experiments.memory import keep_freed_memory
 from torchrl_pmic.experiments.networks import adam
 from torchrl_pmic.experiments.pmic import PMIC, state_key_of
@@ -126,6 +127,7 @@ def main(cfg) -> None:
             weights=cfg.pmic.weights,
             scale_momentum=cfg.pmic.scale_momentum,
             estimate_floor=cfg.pmic.estimate_floor,
+            mine_bonus_floor=cfg.pmic.mine_bonus_floor,  # null: MINE's value as it is (the paper)
         ).to(cfg.device)
         replay.append_transform(transform)  # shapes the team reward of every batch D samples
         mi_loss = DualMILoss(mine, club).to(cfg.device)  # on the device before Adam takes its parameters
@@ -160,6 +162,7 @@ def main(cfg) -> None:
     updates_per_batch = cfg.collector.frames_per_batch // cfg.train.frames_per_update
     for data in run.batches(lambda: make_collector(env, qmix.policy_explore, cfg)):
         data = with_team_reward(data)
+        greedy = greedy_share(data)  # a report: the share of greedy actions collected
         qmix.anneal_noise(data.numel())
         replay.extend(data.reshape(-1))  # flat; D+/D- tell episodes apart by ("collector", "traj_ids")
         records = []
@@ -173,7 +176,9 @@ def main(cfg) -> None:
                 if pmic is not None:
                     record.update(pmic.bonus_record(batch))  # the bonus and its MINE and CLUB terms
                 records.append(record)
-        run.end_batch(data, {"train/epsilon": qmix.epsilon, **mean_metrics(records)})
+            if pmic is not None and records:  # a report: MINE's, CLUB's per-sample quantiles on the last batches
+                records[-1].update(estimate_quantiles(pmic, batch))
+        run.end_batch(data, {"train/epsilon": qmix.epsilon, **greedy, **mean_metrics(records)})
     run.finish(pmic=cfg.pmic.enabled, mixer=cfg.qmix.mixer)
 
 

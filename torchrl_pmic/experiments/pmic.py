@@ -128,6 +128,7 @@ def _build(env, cfg, action_key, reward_key, action_sizes):
         weights=pmic.weights,
         scale_momentum=pmic.scale_momentum,
         estimate_floor=pmic.estimate_floor,
+        mine_bonus_floor=pmic.mine_bonus_floor,
     )
     mi_loss = DualMILoss(mine, club)
     # on the run's device, before the optimiser takes their parameters: the estimators (shared by the
@@ -236,6 +237,9 @@ class PMIC:
     ) -> None:
         self.replay, self.transform, self.mi_loss, self.optimizer = replay, transform, mi_loss, optimizer
         self.estimator_interval = estimator_interval
+        #: the batches the last estimator step drew, ``{"positive": D+'s, "negative": D-'s}`` (a side it
+        #: skipped left out): what :func:`~torchrl_pmic.experiments.mechanism.estimate_quantiles` reports on
+        self.last_drawn: dict[str, TensorDictBase] = {}
         self.compiled = bool(compile)
         if self.compiled:
             # in place, so that what holds these modules (the transform, the loss, the checkpoints) is unchanged
@@ -262,6 +266,7 @@ class PMIC:
             batches["positive"] = draw(positive)
         if self.transform.beta > 0 and len(negative) >= 2:
             batches["negative"] = draw(negative)
+        self.last_drawn = batches
         if not batches:
             return {}
         out = self.mi_loss(TensorDict(batches, []))
