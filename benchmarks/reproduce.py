@@ -67,7 +67,8 @@ from reproduction.campaign import (
     stop_on_sigterm,
     this_machine,
 )
-from reproduction.paper import EXPERIMENTS, REUSE, example_of
+from reproduction.paper import ENTRIES, EXPERIMENTS, REUSE, example_of
+from reproduction.registration import check_registered
 from torchrl_pmic.experiments.provenance import code_commit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,7 +80,8 @@ DEFAULT_SEEDS = "0,1,2,3,4"
 RESUME_BUDGET_BYTES = 100 * 2**20
 
 #: training logs kept besides the evaluation CSVs: the return, PMIC's bonus (the reward's two parts) and its MINE and
-#: CLUB terms, the estimates and CLUB's log-variance
+#: CLUB terms, the estimates and CLUB's log-variance; and what drives the bonus (torchrl_pmic.experiments.mechanism):
+#: the per-sample estimates' quantiles on the sampled batch, D+ and D-, how deterministic the policy is, epsilon
 KEPT_TRAIN_LOGS = (
     "return.csv",
     "pmic_bonus.csv",
@@ -89,6 +91,15 @@ KEPT_TRAIN_LOGS = (
     "mi_mine.csv",
     "mi_club.csv",
     "club_log_var.csv",
+    *(
+        f"{name}_{where}_q{q}.csv"
+        for name, where in (("mine", "batch"), ("club", "batch"), ("mine", "positive"), ("club", "negative"))
+        for q in ("05", "50", "95")
+    ),
+    "action_spread.csv",
+    "actor_action_gap.csv",
+    "greedy_share.csv",
+    "epsilon.csv",
 )
 #: the options the campaign sets on every run (left out of the runs' directory names)
 CAMPAIGN_KEYS = ("total_frames", "eval.interval_frames", "checkpoint.interval_frames", "progress", "resume")
@@ -504,6 +515,9 @@ def main(argv: list[str] | None = None) -> None:
             f"commit {meta.get('commit')}); pass --restart to replace it with a campaign (git history keeps it)"
         )
     check_reused(args)
+    registered = None
+    if args.experiment in ENTRIES and not args.copy_only:  # the third campaign: its entry and run record first
+        registered = check_registered(args.experiment, ENTRIES[args.experiment], ROOT)
     if not args.ongoing and not args.copy_only:  # a new campaign: nothing of an earlier one may mix in
         for folder in (out / "runs", out / "resume", *(args.outputs / args.experiment / group for group in all_groups)):
             shutil.rmtree(folder, ignore_errors=True)
@@ -540,6 +554,7 @@ def main(argv: list[str] | None = None) -> None:
             "frames_before": before,
             "frames_after": before,
             "stopped": NO_END_RECORDED,
+            **({"registered": registered} if registered else {}),
         }
         meta.setdefault("invocations", []).append(invocation)
 

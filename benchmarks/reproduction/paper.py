@@ -12,7 +12,17 @@ otherwise (docs/reproducing.md); ``--frames`` sets another.
 
 from __future__ import annotations
 
-__all__ = ["EXAMPLE", "EXPERIMENTS", "METHODS", "NO_TUNING", "REUSE", "example_of", "method_name"]
+__all__ = [
+    "ENTRIES",
+    "EXAMPLE",
+    "EXPERIMENTS",
+    "METHODS",
+    "NO_TUNING",
+    "PAPER_SCALE_QMIX",
+    "REUSE",
+    "example_of",
+    "method_name",
+]
 
 #: experiment -> (fixed overrides, {group: overrides swept or set}, default frames, title)
 EXPERIMENTS = {
@@ -127,8 +137,46 @@ EXPERIMENTS.update(
     }
 )
 REUSE.update({f"no_tuning_{task}": [task] for task in ("cooperative_navigation", "predator_prey", "wildlife_rescue")})
+#: docs/preregistration.md, the third campaign: P4 (Predator-Prey 12 on new seeds), P5 (PMIC-QMIX at the paper's
+#: scale, alpha 0.01 and beta 0.1, and its secondary arm with MINE's value floored at 0 in the bonus) and P6
+#: (Predator-Prey 24, the existing ``predator_prey_24``). P5's PMIC arm says ``mine_bonus_floor=null`` (the
+#: default, the paper's bonus) so that its runs' overrides tell it from the secondary arm's
+PAPER_SCALE_QMIX = ["pmic.enabled=true", "pmic.alpha=0.01", "pmic.beta=0.1"]
+EXPERIMENTS.update(
+    {
+        "predator_prey_12_confirm": (
+            ["env=predator_prey_12"],
+            {"maddpg_and_pmic": ["pmic.enabled=true,false"]},
+            2_000_000,
+            "Predator-Prey, 12 predators, new seeds: MADDPG vs PMIC-MADDPG (P4)",
+        ),
+        "qmix_paper_scale": (
+            ["env=predator_prey"],
+            {"qmix": ["pmic.enabled=false"], "pmic_qmix": [*PAPER_SCALE_QMIX, "pmic.mine_bonus_floor=null"]},
+            2_000_000,
+            "Predator-Prey 3 with discrete moves: QMIX vs PMIC-QMIX at alpha 0.01, beta 0.1 (P5)",
+        ),
+        "qmix_paper_scale_mine_floor": (
+            ["env=predator_prey"],
+            {"pmic_qmix_mine_floor": [*PAPER_SCALE_QMIX, "pmic.mine_bonus_floor=0"]},
+            2_000_000,
+            "Predator-Prey 3 with discrete moves: PMIC-QMIX at alpha 0.01, beta 0.1, MINE floored at 0 in the bonus "
+            "(P5, secondary)",
+        ),
+    }
+)
+#: the pre-registered entry (docs/preregistration.md) each experiment of the third campaign runs for:
+#: ``benchmarks/reproduce.py`` trains none of them before main's committed page holds the entry and its run record
+ENTRIES = {
+    "predator_prey_12_confirm": "P4",
+    "qmix_paper_scale": "P5",
+    "qmix_paper_scale_mine_floor": "P5",
+    "predator_prey_24": "P6",
+}
 #: the example an experiment runs, where it is not examples/maddpg_pmic.py
-EXAMPLE = {"qmix_gate": "qmix_pmic", "qmix_predator_prey": "qmix_pmic"}
+EXAMPLE = {
+    name: "qmix_pmic" for name in ("qmix_gate", "qmix_predator_prey", "qmix_paper_scale", "qmix_paper_scale_mine_floor")
+}
 
 
 def example_of(experiment: str) -> str:
@@ -153,6 +201,10 @@ METHODS = {
         "PMIC, no tuning"
     ),
     "pmic.enabled=True pmic.positive_ties=replace_oldest": "PMIC-MADDPG, ties enter D+",
+    "pmic.alpha=0.01 pmic.beta=0.1 pmic.enabled=True pmic.mine_bonus_floor=null": "PMIC-MADDPG, alpha 0.01, beta 0.1",
+    "pmic.alpha=0.01 pmic.beta=0.1 pmic.enabled=True pmic.mine_bonus_floor=0": (
+        "PMIC-MADDPG, alpha 0.01, beta 0.1, MINE floored at 0 in the bonus"
+    ),
     "exploration.annealing_frames=500000 exploration.noise=gaussian pmic.enabled=False": (
         "MADDPG, Gaussian noise 0.5 -> 0.05 over 500k frames"
     ),
