@@ -170,12 +170,12 @@ def test_ctrl_c_finishes_the_batch_writes_checkpoint_curve_summary_and_the_comma
     assert process.returncode == 130, err[-2000:]
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     assert "SIGINT: stopping once this batch's updates finish" in err
-    last = out.strip().splitlines()[-1]
-    assert last.startswith("stopped by SIGINT at ") and "continue with: " in last, out[-2000:]
-    frames = int(last.split(" at ")[1].split()[0])
+    stopped_line, last = out.strip().splitlines()[-2:]
+    assert stopped_line.startswith("stopped by SIGINT at ") and last.startswith("continue with: "), out[-2000:]
+    frames = int(stopped_line.split(" at ")[1].split()[0])
     assert 800 <= frames < 2800 and frames % 400 == 0
     # the checkpoint the stop wrote, the curve and the summary so far
-    assert latest_frames(stopped) == frames and f"checkpoint {stopped}/checkpoints/frames_{frames:012d}" in last
+    assert latest_frames(stopped) == frames and f"checkpoint {stopped}/checkpoints/frames_{frames:012d}" in stopped_line
     info = json.loads((stopped / "summary.json").read_text())
     assert info["frames"] == frames and info["stopped_by"] == "SIGINT"
     assert (stopped / "learning_curve.png").stat().st_size > 1000
@@ -211,7 +211,7 @@ def test_sigterm_stops_the_same_way(tmp_path):
     process.send_signal(signal.SIGTERM)
     out, err = process.communicate(timeout=300)
     assert process.returncode == 143 and "Traceback" not in err, err[-2000:]
-    assert out.strip().splitlines()[-1].startswith("stopped by SIGTERM at ")
+    assert out.strip().splitlines()[-2].startswith("stopped by SIGTERM at ")  # then "continue with: ..."
     assert json.loads((term / "summary.json").read_text())["stopped_by"] == "SIGTERM"
 
 
@@ -298,7 +298,7 @@ def test_ctrl_c_once_the_loop_has_ended_lets_the_run_finish_and_a_second_stops_a
     exiting = tmp_path / "exiting"
     result = signalled_run(tmp_path, exiting, "total_frames=4000", at_frames=400, at_batch=1, at_exit=1)
     assert result.returncode == 130 and again_line(exiting, 400) in result.stderr, result.stderr[-2000:]
-    assert result.stdout.strip().splitlines()[-1].startswith("stopped by SIGINT at 400 of 4000 frames")
+    assert result.stdout.strip().splitlines()[-2].startswith("stopped by SIGINT at 400 of 4000 frames")
     assert json.loads((exiting / "summary.json").read_text())["stopped_by"] == "SIGINT"
 
     # finished, then Ctrl-C as the process exits (the run's handlers given back): it says what was written

@@ -44,15 +44,16 @@ from pathlib import Path
 from typing import cast
 
 from omegaconf import OmegaConf
-from torchrl.data import TensorDictReplayBuffer
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.entries import team_reward
 from torchrl_pmic.envs import episode_metrics
 from torchrl_pmic.experiments import checkpoint, logging
 from torchrl_pmic.experiments.config import resume_options
 from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
+from torchrl_pmic.experiments.output import RunOutput
 from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
 from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
@@ -202,6 +203,7 @@ class Run:
         self.shaping_history: list[list] = []
         self.final_eval: dict[str, float] = {}
         self.random_return: float | None = None
+        self.output = RunOutput(cfg.total_frames, cfg.progress)  # printed, and written to the job's log file
         logger_state = None
         resume = self._resume_path()
         if resume is not None:
@@ -265,6 +267,7 @@ class Run:
             logging.truncate_csv_logs(self.run_dir, self.frames)  # rows a killed run logged after it
             if changed and cfg.resume != "auto":
                 self._record_options(state["config"])
+            self.output.say(self._resumed_line(resume))
         self.logger = logging.make_logger(
             cfg.logger.backend, self.run_dir, name, project=cfg.logger.project, mode=cfg.logger.mode, state=logger_state
         )
@@ -278,20 +281,20 @@ class Run:
         batch_frames = cfg.collector.frames_per_batch
         if cfg.total_frames % batch_frames:
             batches = -(-cfg.total_frames // batch_frames)
-            print(
+            self.output.say(
                 f"note: total_frames={cfg.total_frames} is not a whole number of collector batches "
                 f"(collector.frames_per_batch={batch_frames}): the run trains {batches * batch_frames} "
-                f"frames ({batches} batches)",
-                flush=True,
+                f"frames ({batches} batches)"
             )
         self._outputs = ExitStack()
-        if cfg.progress:  # library logging (TorchRL's INFO lines) printed above the bar, not through it
+        bar = cfg.progress and self.output.terminal  # off a terminal: progress lines instead (RunOutput.progress)
+        if bar:  # library logging (TorchRL's INFO lines) printed above the bar, not through it
             self._outputs.enter_context(logging_redirect_tqdm(loggers=[pylogging.root, pylogging.getLogger("torchrl")]))
         self.bar = tqdm(
             total=cfg.total_frames,
             initial=self.frames,
             unit="frames",
-            disable=not cfg.progress,
+            disable=not bar,
             dynamic_ncols=True,
             smoothing=0,  # the rate and the ETA from the mean over the run: they settle instead of swinging
         )
@@ -491,16 +494,18 @@ class Run:
             if self._stop_signal is not None:  # stopped while refilling: the checkpoint resumed from stays the last
                 return
             data = next(iterator)
-            # the base class's extend: D+/D- and the return window stay as the checkpoint had them
-            TensorDictReplayBuffer.extend(self.replay, self.to_replay(data))
+            if isinstance(self.replay, DualProgressiveReplayBuffer):  # D+/D- and the return window stay as restored
+                self.replay.extend(self.to_replay(data), route=False)
+            else:
+                self.replay.extend(self.to_replay(data))
             added += data.numel()
         seconds = round(time.perf_counter() - start, 1)
         self.compact_resumes.append({"frames": self.frames, "refilled_transitions": added, "seconds": seconds})
         self._refill_to = 0
-        print(
+        self.output.say(
             f"resume: compact state (no main replay): refilled D with {added} transitions collected by the "
             f"restored policy in {seconds} s; training continues at {self.frames} frames",
-            flush=True,
+            write=tqdm.write if not self.bar.disable else None,
         )
 
     def end_batch(self, data, metrics: dict, *, episode_reward_key=("next", "agents", "episode_reward")) -> None:
@@ -540,6 +545,7 @@ class Run:
             postfix["eval"] = f"{self.eval_history[-1][1]:.1f}"
         self._report_warmup(postfix)
         self.bar.set_postfix(postfix)
+        self.output.progress(self.frames, metrics["perf/fps"], postfix)
 
         cfg, last = self.cfg, self.done
         batch_frames = cfg.collector.frames_per_batch
@@ -557,7 +563,7 @@ class Run:
         shortfall = self.pmic.warmup_shortfall() if self.pmic is not None else None
         if shortfall is None or self.frames < self.cfg.pmic.warmup_report_frames:
             if self.pmic_inactive is not None:
-                tqdm.write(f"note: PMIC active from {self.frames} frames: D+ reached its warm-up", file=sys.stdout)
+                self.output.say(f"note: PMIC active from {self.frames} frames: D+ reached its warm-up", tqdm.write)
             self.pmic_inactive = None
             return
         held, needed = shortfall
@@ -565,7 +571,7 @@ class Run:
         postfix["pmic"] = f"inactive {held}/{needed}"
         if not self._reported_inactive:
             self._reported_inactive = True
-            tqdm.write(f"note: {_inactive_line(self.pmic_inactive)}", file=sys.stdout)
+            self.output.say(f"note: {_inactive_line(self.pmic_inactive)}", tqdm.write)
 
     def finish(self, **extra) -> dict:
         """The learning curve, ``summary.json`` and the ``summary:`` line; returns the summary.
@@ -585,9 +591,11 @@ class Run:
             self._release_stop_signals()
             raise
         if self.stopped_by is not None:  # the handlers stay: a second signal while the process exits stops at once
-            print(self._stopped_line(), flush=True)
+            self.output.say(self._stopped_line())
+            self.output.close()
             raise SystemExit(128 + signal.Signals[self.stopped_by].value)
         FINISHED_RUN_DIRS.append(self.run_dir)
+        self.output.close()
         self._release_stop_signals()
         return summary
 
@@ -600,7 +608,17 @@ class Run:
             )
         command = f"python {shlex.quote(self.script)} resume={shlex.quote(str(self.run_dir))}"
         where = f"checkpoint {self._last_checkpoint}, curve and summary in {self.run_dir}"
-        return f"{stopped}: {where}; continue with: {command}"
+        return f"{stopped}: {where}\ncontinue with: {command}"
+
+    def _resumed_line(self, resume: Path) -> str:
+        """Where a resumed run goes on from, or that it has finished already."""
+        frames, total = self.frames, self.cfg.total_frames
+        if frames >= total:
+            return (
+                f"resume: the run in {self.run_dir} has finished ({frames:,} of total_frames={total:,}): nothing to "
+                f"train; its summary follows (a larger total_frames=... trains it further)"
+            )
+        return f"resume: resuming from frame {frames:,} of {total:,} ({resume})"
 
     def _finish(self, extra: dict) -> dict:
         self.bar.close()
@@ -643,11 +661,11 @@ class Run:
         logging.write_json(self.run_dir / "summary.json", summary)
         if self.logger is not None and hasattr(self.logger.experiment, "finish"):
             self.logger.experiment.finish()  # wandb
-        print("summary: " + " ".join(f"{key}={_one_word(value)}" for key, value in summary.items()))
+        self.output.say("summary: " + " ".join(f"{key}={_one_word(value)}" for key, value in summary.items()))
         if self.pmic_inactive is not None:
-            print(f"note: {_inactive_line(self.pmic_inactive)}")
+            self.output.say(f"note: {_inactive_line(self.pmic_inactive)}")
         if bonus is not None and train_return is not None and abs(bonus) > abs(train_return):
-            print(
+            self.output.say(
                 f"note: over the last fifth of training PMIC's bonus per episode ({bonus}) outweighs the "
                 f"training return per episode ({train_return}): the shaping is the task, not a nudge; "
                 f"pmic.alpha and pmic.beta weigh its two terms (at small budgets this is expected, also "
