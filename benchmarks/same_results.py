@@ -5,6 +5,7 @@
     python benchmarks/same_results.py HEAD HEAD --second-extra pmic.beta=0   # does an override change the run?
     python benchmarks/same_results.py --runs outputs/a outputs/b   # two runs already trained: their logs only
     python benchmarks/same_results.py campaign-6 HEAD --example qmix_pmic   # the QMIX example's run instead
+    python benchmarks/same_results.py HEAD HEAD --threads 2   # does a seeded run reproduce itself at 2 threads?
 
 Checks out each commit into a temporary git worktree, trains the same short run of
 ``examples/maddpg_pmic.py`` (``--example``: another example) there (one torch thread, PMIC on,
@@ -33,7 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ("maddpg_pmic", "qmix_pmic", "masac_pmic")
 
 
-def train(commit: str, workdir: Path, frames: int, overrides: list[str], example: str = "maddpg_pmic") -> Path:
+def train(
+    commit: str, workdir: Path, frames: int, overrides: list[str], example: str = "maddpg_pmic", threads: int = 1
+) -> Path:
     """Trains the short run at ``commit`` in a worktree under ``workdir`` (itself the run's own
     folder: the same commit may be given twice); returns the run directory."""
     tree, run_dir = workdir / "tree", workdir / "run"
@@ -42,7 +45,7 @@ def train(commit: str, workdir: Path, frames: int, overrides: list[str], example
         check=True,
         stdout=subprocess.DEVNULL,
     )
-    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": str(threads)}
     try:
         subprocess.run(
             [
@@ -56,6 +59,9 @@ def train(commit: str, workdir: Path, frames: int, overrides: list[str], example
                 "checkpoint.enabled=false",
                 "progress=false",
                 *overrides,
+                # a commit before the threads option's default of one thread read threads=null as torch's
+                # default, which OMP_NUM_THREADS sets
+                *([f"threads={threads}"] if threads != 1 else []),
                 f"hydra.run.dir={run_dir}",
             ],
             cwd=tree,
@@ -122,6 +128,13 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--second-extra", action="append", default=[], metavar="OVERRIDE", help="an override for the second run only"
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads of both runs (OMP_NUM_THREADS and threads=; default 1): the arithmetic of a reduction "
+        "split over threads may differ from one thread's, so each setting is compared with itself",
+    )
     parser.add_argument("overrides", nargs="*", help="more overrides for both runs (after --)")
     args = parser.parse_intermixed_args(argv)  # the commits, then options, then -- and the overrides
     if args.runs:
@@ -135,14 +148,25 @@ def main(argv=None) -> int:
         return 1 if differ or not both else 0
     with tempfile.TemporaryDirectory(prefix="same-results-") as tmp:
         runs = [
-            train(args.first, Path(tmp) / "first", args.frames, args.overrides, args.example),
-            train(args.second, Path(tmp) / "second", args.frames, [*args.overrides, *args.second_extra], args.example),
+            train(args.first, Path(tmp) / "first", args.frames, args.overrides, args.example, args.threads),
+            train(
+                args.second,
+                Path(tmp) / "second",
+                args.frames,
+                [*args.overrides, *args.second_extra],
+                args.example,
+                args.threads,
+            ),
         ]
         both, differ, one_only = compared_logs(*runs)
     report(differ, one_only)
     first, second = (f"{name} ({_short(name)})" for name in (args.first, args.second))
     second = " ".join([second, *args.second_extra])
-    print(f"{first} vs {second}, {args.frames} frames: {len(both)} CSV logs compared, {verdict(differ, one_only)}")
+    threads = f", {args.threads} threads" if args.threads != 1 else ""
+    print(
+        f"{first} vs {second}, {args.frames} frames{threads}: {len(both)} CSV logs compared, "
+        f"{verdict(differ, one_only)}"
+    )
     return 1 if differ or not both else 0
 
 

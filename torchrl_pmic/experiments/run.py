@@ -66,8 +66,14 @@ FINISHED_RUN_DIRS: list[Path] = []
 
 def set_threads(cfg) -> int:
     """``torch.set_num_threads``: ``cfg.threads``, else the Hydra launcher's ``cpus_per_task``
-    (``hydra/launcher=local`` gives each job of a sweep one thread), else torch's default.
-    Returns the number of threads in use."""
+    (``hydra/launcher=local`` gives each job of a sweep one thread), else one thread.
+
+    One thread by default, not torch's one per core: on a small machine that other work shares,
+    torch's threads wait for each other on every operation (a 2-core machine with one core
+    busy ran the default run 6.5 times slower with two threads than with one), while on an
+    idle one a second thread gains less than 1.5x (docs/costs.md). Where more threads are set
+    than the cores other work leaves free, one line says so. Returns the number of threads in use.
+    """
     import torch
 
     threads = cfg.threads
@@ -76,9 +82,46 @@ def set_threads(cfg) -> int:
 
         if HydraConfig.initialized():
             threads = HydraConfig.get().launcher.get("cpus_per_task")
-    if threads:
-        torch.set_num_threads(int(threads))
-    return torch.get_num_threads()
+    torch.set_num_threads(int(threads or 1))
+    threads = torch.get_num_threads()
+    busy = busy_cores()
+    cores = os.cpu_count() or 1
+    if threads > 1 and busy is not None and threads > cores - busy + 0.5:
+        print(
+            f"note: {threads} torch threads, and other work keeps {busy:.1f} of this machine's {cores} cores busy: "
+            f"the threads will wait for each other and the run may be several times slower; threads=1 avoids it",
+            flush=True,
+        )
+    return threads
+
+
+def busy_cores(seconds: float = 0.1) -> float | None:
+    """How many of the machine's cores other processes keep busy now, from two readings of ``/proc/stat``
+    ``seconds`` apart (Linux; ``None`` elsewhere). Taken before the run starts, it counts other work.
+
+    Examples:
+        >>> busy = busy_cores()
+        >>> busy is None or 0.0 <= busy <= (os.cpu_count() or 1)
+        True
+    """
+
+    def reading() -> tuple[int, int] | None:
+        try:
+            fields = [int(value) for value in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        except (OSError, ValueError):
+            return None
+        idle = fields[3] + (fields[4] if len(fields) > 4 else 0)  # idle and iowait
+        return sum(fields[:8]), idle  # user nice system idle iowait irq softirq steal
+
+    first = reading()
+    if first is None:
+        return None
+    time.sleep(seconds)
+    second = reading()
+    if second is None or second[0] <= first[0]:
+        return None
+    total, idle = second[0] - first[0], second[1] - first[1]
+    return (os.cpu_count() or 1) * (total - idle) / total
 
 
 def mean_metrics(records: list[dict], prefix: str = "train/") -> dict[str, float]:
