@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.data import LazyTensorStorage
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_pmic import DualProgressiveReplayBuffer
 
@@ -349,6 +349,33 @@ def test_empty_restarts_the_warm_up():
     assert t.active
     rb.empty()
     assert not t.active
+
+
+def test_extend_without_routing_writes_d_alone():
+    rb = make_rb(positive=100, negative=100)
+    rb.extend(episodes_batch([1.0, 2.0])[:-1])  # one episode routed, the other 3 steps in
+    routed = {
+        "stats": rb.routing_stats(),
+        "pending": rb._assembler.pending_lengths(),
+        "positive": rb.positive.storage[: len(rb.positive)].clone(),
+    }
+    more = episodes_batch([5.0, 7.0], start_obs=100.0)
+    index = rb.extend(more, route=False)
+    assert index.tolist() == list(range(7, 15)) and len(rb) == 15
+    assert "index" not in more.keys()  # the caller's batch is left as it was, as the routed extend leaves it
+    assert rb.routing_stats() == routed["stats"] and rb._assembler.pending_lengths() == routed["pending"]
+    assert (rb.positive.storage[: len(rb.positive)] == routed["positive"]).all() and len(rb.negative) == 0
+    # what TorchRL's own extend writes to D, past the routing (as a compact resume refilled D before)
+    reference = make_rb(positive=100, negative=100)
+    reference.extend(episodes_batch([1.0, 2.0])[:-1])
+    TensorDictReplayBuffer.extend(reference, more.clone())
+    assert (rb.storage[:15] == reference.storage[:15]).all()
+    # the routing goes on where it was: the pending episode ends with the next routed step
+    rb.extend(episodes_batch([1.0, 2.0])[-1:])
+    assert sorted(rb.positive.writer.returns()) == [1.0, 2.0]
+    # a collector batch [envs, T] is written flat to a storage with ndim=1, as extend writes it
+    rb.extend(torch.stack([more, more]), route=False)
+    assert len(rb) == 32 and (rb.storage[16:24]["observation"] == more["observation"]).all()
 
 
 def test_add_routes_step_by_step_as_extend_routes_the_batch():

@@ -274,11 +274,30 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         }
 
     # ---------------------------------------------------------- writing
-    def extend(self, tensordicts: TensorDictBase, *, update_priority: bool | None = None):
+    def extend(self, tensordicts: TensorDictBase, *, update_priority: bool | None = None, route: bool = True):
         """Writes every transition to D and routes the episodes that finished.
 
         Returns D's write indices, as
         :meth:`TensorDictReplayBuffer.extend <torchrl.data.TensorDictReplayBuffer.extend>` does.
+
+        Keyword Args:
+            update_priority (bool, optional): as in TorchRL's ``extend``.
+            route (bool): ``False`` writes the transitions to D alone, as TorchRL's ``extend``
+                writes them (flattened for a storage with ``ndim=1``): nothing reaches D+ or D-,
+                and the return window, the episodes routed and the unfinished episodes stay as
+                they are; the reward and done entries are not read. For refilling D after D+,
+                D- and the routing state were restored without it. Defaults to ``True``.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl.data import LazyTensorStorage
+            >>> from torchrl_pmic import DualProgressiveReplayBuffer
+            >>> rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(100), reward_key="r", done_key="d")
+            >>> batch = TensorDict({"r": torch.ones(10), "d": torch.arange(10) % 5 == 4}, [10])
+            >>> _ = rb.extend(batch, route=False)
+            >>> len(rb), len(rb.positive) + len(rb.negative), rb.routing_stats()["episodes_routed"]
+            (10, 0, 0.0)
         """
         if not isinstance(tensordicts, TensorDictBase):
             raise TypeError(f"{type(self).__name__}.extend takes a TensorDict, got {type(tensordicts).__name__}.")
@@ -289,6 +308,9 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             )
         if batch.batch_size.numel() == 0:
             return torch.zeros(0, dtype=torch.long)
+        if not route:
+            flat = batch.reshape(-1) if batch.batch_dims >= 2 else batch
+            return super().extend(self._as_stored(batch, flat).copy(), update_priority=update_priority)
         flat, spans = stream_spans(batch, traj_key=self.traj_key, env_shape=self._stream_shape)
         if batch.batch_dims >= 2:
             self._stream_shape = batch.shape[:-1]
