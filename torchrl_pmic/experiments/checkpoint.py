@@ -126,8 +126,8 @@ def compact_storage_checkpoints(buffer) -> None:
         >>> _ = rb.extend(TensorDict({"x": torch.arange(5.0)}, [5]))
         >>> path = tempfile.mkdtemp()
         >>> rb.dumps(path); fresh.loads(path)
-        >>> len(fresh), fresh.storage[:5]["x"].tolist(), fresh.storage._storage.shape
-        (5, [0.0, 1.0, 2.0, 3.0, 4.0], torch.Size([1000]))
+        >>> len(fresh), fresh.storage[:5]["x"].tolist()
+        (5, [0.0, 1.0, 2.0, 3.0, 4.0])
     """
     storage = buffer.storage
 
@@ -138,13 +138,23 @@ def compact_storage_checkpoints(buffer) -> None:
         if data.shape[0] == storage.max_size:
             return data
         if out is None:
-            storage._init(data[0])
-            out = storage._storage  # TorchRL's copy into the storage is then a copy onto itself
+            out = _allocate(storage, data[0])  # TorchRL's copy into the storage is then a copy onto itself
         out[: data.shape[0]] = data
         return out
 
     buffer.register_save_hook(save_hook)
     buffer.register_load_hook(load_hook)
+
+
+def _allocate(storage, item):
+    """Allocates a storage not yet initialised for items like ``item``; returns the tensordict it holds.
+
+    The one place the runner touches TorchRL internals of a storage: TorchRL has no public way to
+    allocate a lazy storage (``_init``, which its first write calls) and reach the tensordict it
+    allocated (``_storage``, which its own loads writes into).
+    """
+    storage._init(item)
+    return storage._storage
 
 
 def _fsync_tree(path: Path) -> None:
