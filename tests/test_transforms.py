@@ -2,6 +2,10 @@
 transform protocol (TransformBase: env checks with float32 and float64 rewards, Compose, model, replay buffer),
 discrete actions, and the reward key a DualProgressiveReplayBuffer hands over."""
 
+import ast
+import copy
+import inspect
+import pickle
 from functools import partial
 from pathlib import Path
 
@@ -14,6 +18,7 @@ from torchrl.envs import EnvBase, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.transforms import Compose
 from torchrl.envs.utils import check_env_specs
 
+import torchrl_pmic
 from torchrl_pmic import (
     CLUB,
     MINE,
@@ -178,26 +183,67 @@ def test_warmup_on_a_dual_buffer():
     assert (rb.sample()["next", "pmic_reward"] != 0).any()
 
 
-def test_warmup_attaches_through_constructor_and_compose():
-    t = make_transform(warmup=7)
-    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), batch_size=2, transform=Compose(t))
-    assert t.warmup_source is rb.positive
+JOINS = ["constructor", "constructor_compose", "append", "append_compose", "nested_compose", "insert"]
 
 
-@pytest.mark.parametrize("how", ["append_compose", "insert", "nested_compose", "chain_append"])
-def test_warmup_source_found_however_the_transform_joins_a_dual_buffer(how):
-    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), batch_size=2)
-    t = make_transform(warmup=7)
-    if how == "append_compose":
+def _join(how, t, **buffer_kwargs):
+    """A DualProgressiveReplayBuffer that ``t`` joins the way ``how`` says."""
+    transform = {"constructor": t, "constructor_compose": Compose(t)}.get(how)
+    rb = DualProgressiveReplayBuffer(
+        storage=LazyTensorStorage(1000), batch_size=B, positive_capacity=100, transform=transform, **buffer_kwargs
+    )
+    if how == "append":
+        rb.append_transform(t)
+    elif how == "append_compose":
         rb.append_transform(Compose(t))
-    elif how == "insert":
-        rb.insert_transform(0, t)
     elif how == "nested_compose":
         rb.append_transform(Compose(Compose(t)))
-    else:  # TorchRL's own Compose.append, past the buffer's methods
-        rb.transform.append(t)
+    elif how == "insert":
+        rb.insert_transform(0, t)
+    return rb
+
+
+@pytest.mark.parametrize("how", JOINS)
+def test_the_buffer_hands_its_positive_buffer_and_reward_key_to_a_transform_however_it_joins(how):
+    t = make_transform(warmup=7)
+    rb = _join(how, t, reward_key=("next", "reward"))
     assert t.warmup_source is rb.positive and not t.active
-    assert not hasattr(rb, "_attach_transforms")  # no hook: the transform looks it up
+    assert t.reward_key == t.in_keys[2] == t.out_keys[0] == ("next", "reward")
+    # held by the transform, not looked up: the link is its attribute
+    assert vars(t)["_buffer_warmup_source"] is rb.positive
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_buffers_transform_waits_for_the_copys_own_positive_buffer(how):
+    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(1000), batch_size=B, positive_capacity=100)
+    rb.append_transform(make_transform(warmup=20))
+    rb.extend(_episodes(3))  # 15 transitions in D+: still warming up
+    copied = pickle.loads(pickle.dumps(rb)) if how == "pickle" else copy.deepcopy(rb)
+    t, t_copy = rb.transform[0], copied.transform[0]
+    assert t_copy is not t and t_copy.warmup_source is copied.positive and not t_copy.active
+    rb.extend(_episodes(1, offset=1000.0))  # the original's D+ reaches 20, not the copy's
+    assert t.active and not t_copy.active
+    assert (copied.sample()["next", "pmic_reward"] == 0).all()
+    copied.extend(_episodes(1, offset=1000.0))
+    assert t_copy.active and (copied.sample()["next", "pmic_reward"] != 0).any()
+    copied.reward_key = ("next", "team")  # the copy's key reaches the copy's transform only
+    assert t_copy.reward_key == ("next", "team") and t.reward_key == ("next", "agents", "reward")
+
+
+@pytest.mark.parametrize("how", ["state_dict", "dumps"])
+def test_a_restored_buffers_transform_counts_the_restored_positive_buffer(how, tmp_path):
+    rb = _join("append", make_transform(warmup=20))
+    rb.extend(_episodes(4))  # 20 transitions in D+: on
+    fresh = _join("constructor_compose", make_transform(warmup=20))
+    t = fresh.transform[0]
+    assert not t.active
+    if how == "state_dict":
+        fresh.load_state_dict(rb.state_dict())
+    else:
+        rb.dumps(tmp_path / "rb")
+        fresh.loads(tmp_path / "rb")
+    assert t.warmup_source is fresh.positive and len(fresh.positive) == 20 and t.active
+    assert (fresh.sample()["next", "pmic_reward"] != 0).any()
 
 
 def test_warmup_source_argument_wins_and_works_on_any_buffer():
@@ -234,15 +280,17 @@ def test_keys_are_torchrl_in_keys_and_out_keys():
         ("next", "pmic_reward_club")
     ]
     assert not hasattr(t, "tensor_keys") and not hasattr(t, "set_keys")  # one key system
-    # the *_key attributes are views of the lists, both ways
-    t.reward_key, t.state_key, t.mine_bonus_key = ("next", "reward"), "state", ("next", "mine")
-    assert t.in_keys == ["state", ("agents", "action"), ("next", "reward")]
-    assert t.out_keys == [("next", "reward"), ("next", "bonus"), ("next", "mine"), ("next", "pmic_reward_club")]
+    # TorchRL's own in_keys and out_keys, set by Transform.__init__; the *_key attributes name their entries
+    assert "in_keys" not in vars(PMICRewardTransform) and "out_keys" not in vars(PMICRewardTransform)
+    assert [t.state_key, t.action_key, t.reward_key] == t.in_keys
+    assert [t.reward_key, t.bonus_key, t.mine_bonus_key, t.club_bonus_key] == t.out_keys
+    for name in ("state_key", "action_key", "reward_key", "bonus_key", "mine_bonus_key", "club_bonus_key"):
+        with pytest.raises(AttributeError):
+            setattr(t, name, ("next", "other"))
+    # changed as on any TorchRL transform: both lists assigned, the reward in each
     t.in_keys = [("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")]
-    assert t.out_keys[0] == t.reward_key == ("next", "agents", "reward")  # shaped in place: one entry
-    t.out_keys = [("next", "team"), ("next", "pmic_reward"), ("next", "m"), ("next", "c")]
-    assert t.in_keys[2] == ("next", "team") and (t.mine_bonus_key, t.club_bonus_key) == (("next", "m"), ("next", "c"))
-    t.in_keys = [("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")]
+    t.out_keys = [("next", "agents", "reward"), ("next", "pmic_reward"), ("next", "m"), ("next", "c")]
+    assert (t.bonus_key, t.mine_bonus_key, t.club_bonus_key) == (("next", "pmic_reward"), ("next", "m"), ("next", "c"))
     out = t.clone()(transitions())  # the keys it names are the keys it reads and writes
     assert {("next", "pmic_reward"), ("next", "m"), ("next", "c")} <= set(out.keys(True))
 
@@ -267,7 +315,7 @@ def test_keys_through_transform_init():
     with pytest.raises(ValueError, match=r"out_keys\[0\] must be in_keys\[2\]"):
         PMICRewardTransform(None, None, 0, 0, out_keys=[("next", "r"), ("next", "b"), ("next", "m"), ("next", "c")])
     with pytest.raises(ValueError, match="out_keys must list 4 keys"):
-        named.out_keys = [("next", "agents", "reward")]
+        PMICRewardTransform(None, None, 0, 0, out_keys=[("next", "agents", "reward")])
 
 
 def test_default_keys_agree_with_the_losses_and_the_buffer():
@@ -643,18 +691,11 @@ def test_integer_action_indices_without_sizes_are_refused_with_what_to_pass():
 # ---------------------------------------------------------------- one reward key for the buffer and its transform
 
 
-@pytest.mark.parametrize("how", ["append_transform", "constructor", "compose_append", "insert"])
+@pytest.mark.parametrize("how", ["append", "constructor_compose", "insert"])
 def test_the_buffers_reward_key_reaches_a_transform_given_none(how):
     team = ("next", "reward")
     t = make_transform(warmup=0)
-    kwargs = {"transform": Compose(t)} if how == "constructor" else {}
-    rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(100), batch_size=B, reward_key=team, **kwargs)
-    if how == "append_transform":
-        rb.append_transform(t)
-    elif how == "insert":
-        rb.insert_transform(0, t)
-    elif how == "compose_append":  # past the buffer's methods: the transform finds the key when it runs
-        rb.transform.append(t)
+    rb = _join(how, t, reward_key=team)
     data = transitions(100, reward_key=team)
     rb.extend(data)
     sample = rb.sample()
@@ -668,33 +709,71 @@ def test_the_buffers_reward_key_reaches_a_transform_given_none(how):
 
 
 def test_a_reward_key_given_to_the_transform_stays():
-    t = make_transform(reward_key=("next", "agents", "reward"))
     rb = DualProgressiveReplayBuffer(storage=LazyTensorStorage(10), reward_key=("next", "reward"))
-    rb.append_transform(t)
-    assert t.reward_key == ("next", "agents", "reward")
+    named = make_transform(reward_key=("next", "agents", "reward"))
+    listed = PMICRewardTransform(
+        StateSum(1.0),
+        ActionSum(1.0),
+        in_keys=[("agents", "observation"), ("agents", "action"), ("next", "agents", "reward")],
+    )
     free = make_transform()
-    rb.append_transform(free)
-    free.reward_key = ("next", "mine")  # set by hand: no longer the buffer's
-    rb.reward_key = ("next", "other")
-    assert free.reward_key == ("next", "mine")
+    for t in (named, listed, free):
+        rb.append_transform(t)
+    assert named.reward_key == listed.reward_key == ("next", "agents", "reward") and free.reward_key == (
+        "next",
+        "reward",
+    )
+    rb.reward_key = ("next", "other")  # the buffer's key, changed, reaches the one given none only
+    assert named.reward_key == listed.reward_key == ("next", "agents", "reward")
+    assert free.reward_key == free.out_keys[0] == ("next", "other")
+    assert all(t.warmup_source is rb.positive for t in (named, listed, free))
 
 
-def test_torchrl_internals_are_touched_in_one_function_each():
-    """The container of a transform and a storage's length have no public hook in TorchRL: each is
-    read or written in one function that says so, and nowhere else in the plugin."""
-    import ast
-    import inspect
-
-    import torchrl_pmic
-
-    where: dict[str, set[str]] = {"_container": set(), "_len": set()}
-    package = Path(inspect.getfile(torchrl_pmic)).parent
-    for path in package.glob("*.py"):
+def _functions_touching(paths, names, *, strings=True):
+    """``{name: {"file.py:function", ...}}``: the functions whose code names any of ``names``, as an
+    attribute or (with ``strings``) as a string such as ``__dict__.get("_container")``."""
+    where: dict[str, set[str]] = {name: set() for name in names}
+    for path in paths:
         for function in ast.walk(ast.parse(path.read_text())):
             if not isinstance(function, ast.FunctionDef):
                 continue
             for node in ast.walk(function):
-                name = node.value if isinstance(node, ast.Constant) else getattr(node, "attr", None)
+                name = node.value if strings and isinstance(node, ast.Constant) else getattr(node, "attr", None)
                 if name in where:
                     where[name].add(f"{path.name}:{function.name}")
-    assert where == {"_container": {"transforms.py:_holding_composes"}, "_len": {"writers.py:_set_storage_length"}}
+    return where
+
+
+def test_torchrl_internals_are_touched_in_one_function_each():
+    """A storage's length (the plugin) and a lazy storage's allocation (the runner's checkpoints) have no
+    public hook in TorchRL: each is read or written in one function that says so, and nowhere else. The
+    transform's container is not read at all: the buffer hands its transforms what they share. (A writer's
+    own ``self._storage``, which TorchRL's ``Writer`` base class sets for its subclasses, is not counted.)"""
+    package = Path(inspect.getfile(torchrl_pmic)).parent
+    plugin = _functions_touching(package.glob("*.py"), ("_container", "_len", "_init"))
+    assert plugin == {"_container": set(), "_len": {"writers.py:_set_storage_length"}, "_init": set()}
+    # attributes only: the runner's strings include the "_init" of an exploration module's "sigma_init"
+    runner_files = (package / "experiments").glob("*.py")
+    runner = _functions_touching(runner_files, ("_container", "_len", "_storage", "_init"), strings=False)
+    assert runner == {
+        "_container": set(),
+        "_len": set(),
+        "_storage": {"checkpoint.py:_allocate"},
+        "_init": {"checkpoint.py:_allocate"},
+    }
+
+
+def test_no_method_of_torchrls_buffers_is_called_past_a_subclass():
+    """``TensorDictReplayBuffer.extend(rb, ...)`` on a DualProgressiveReplayBuffer skips its routing unseen:
+    the runner says ``rb.extend(..., route=False)`` instead."""
+    package = Path(inspect.getfile(torchrl_pmic)).parent
+    past = [
+        f"{path.name}:{node.lineno}"
+        for path in [*package.glob("*.py"), *(package / "experiments").glob("*.py")]
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Attribute)
+        and isinstance(node.func.value, ast.Name)
+        and node.func.value.id.endswith("ReplayBuffer")
+    ]
+    assert past == []

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, Literal, cast
 
@@ -12,10 +12,11 @@ import torch
 from tensordict import TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.transforms import Compose, Transform
 
 from torchrl_pmic.entries import missing_entry_error, read_entry, team_reward
 from torchrl_pmic.episodes import EpisodeAssembler, RoutingPlan, stream_spans
-from torchrl_pmic.transforms import share_with_chain
+from torchrl_pmic.transforms import PMICRewardTransform
 from torchrl_pmic.writers import TopReturnWriter
 
 
@@ -57,9 +58,14 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
 
     :meth:`add` routes too (one transition, the next step of a flat stream);
     :meth:`empty` empties D, D+ and D- and forgets the return window and the
-    unfinished episodes. A :class:`~torchrl_pmic.PMICRewardTransform` among D's
-    transforms warms up on D+ and, given no ``reward_key`` of its own, shapes this
-    buffer's ``reward_key``.
+    unfinished episodes. A :class:`~torchrl_pmic.PMICRewardTransform` that joins D's
+    transforms (through ``transform=``, :meth:`append_transform` or
+    :meth:`insert_transform`, nested Composes included) warms up on D+ and, given no
+    ``reward_key`` of its own, shapes this buffer's ``reward_key``: the buffer hands
+    both to it then (:meth:`~torchrl_pmic.PMICRewardTransform.set_buffer_defaults`), and
+    the transform holds them, so that a pickled or deep-copied buffer's transform counts
+    the copy's D+. TorchRL's ``rb.transform.append(t)`` goes past the buffer: it hands
+    over nothing.
 
     Args:
         storage, sampler, writer, transform, batch_size, ...: D's components, as in
@@ -196,23 +202,29 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
         self._returns_sum = 0.0  # running, and checkpointed, so that a resume is exact
         self._episodes_routed = 0
         self._stream_shape: torch.Size | None = None
-        # a PMICRewardTransform anywhere in D's transforms warms up on D+ and shapes our reward key
-        share_with_chain(self.transform, warmup_source=self.positive, reward_key=self._reward_key)
+        self._share_with_transforms()  # those given as transform=...
 
     # ---------------------------------------------------------- transforms
     def append_transform(self, transform, *, invert: bool = False):
         """As :meth:`ReplayBuffer.append_transform <torchrl.data.ReplayBuffer.append_transform>`;
-        a :class:`~torchrl_pmic.PMICRewardTransform` given no ``reward_key`` takes this buffer's at once."""
+        a :class:`~torchrl_pmic.PMICRewardTransform` in ``transform`` warms up on D+ and, given no
+        ``reward_key``, takes this buffer's."""
         out = super().append_transform(transform, invert=invert)
-        share_with_chain(self.transform)
+        self._share_with_transforms()
         return out
 
     def insert_transform(self, index: int, transform, *, invert: bool = False):
         """As :meth:`ReplayBuffer.insert_transform <torchrl.data.ReplayBuffer.insert_transform>`;
-        a :class:`~torchrl_pmic.PMICRewardTransform` given no ``reward_key`` takes this buffer's at once."""
+        a :class:`~torchrl_pmic.PMICRewardTransform` in ``transform`` warms up on D+ and, given no
+        ``reward_key``, takes this buffer's."""
         out = super().insert_transform(index, transform, invert=invert)
-        share_with_chain(self.transform)
+        self._share_with_transforms()
         return out
+
+    def _share_with_transforms(self) -> None:
+        """Hands D+ (the warm-up source) and the reward key to every PMICRewardTransform among D's transforms."""
+        for transform in _pmic_transforms(self.transform):
+            transform.set_buffer_defaults(warmup_source=self.positive, reward_key=self._reward_key)
 
     # ---------------------------------------------------------- properties
     @property
@@ -224,7 +236,7 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
     @reward_key.setter
     def reward_key(self, key: NestedKey) -> None:
         self._reward_key = unravel_key(key)
-        share_with_chain(self.transform, reward_key=self._reward_key)
+        self._share_with_transforms()
 
     @property
     def positive_ties(self) -> str:
@@ -509,3 +521,12 @@ class DualProgressiveReplayBuffer(TensorDictReplayBuffer):
             else:
                 side.loads(path / name)
         self._load_routing_state(routing)
+
+
+def _pmic_transforms(transform: Transform) -> Iterator[PMICRewardTransform]:
+    """Every :class:`~torchrl_pmic.PMICRewardTransform` in a chain of transforms, nested Composes included."""
+    if isinstance(transform, PMICRewardTransform):
+        yield transform
+    elif isinstance(transform, Compose):
+        for inner in transform.transforms:
+            yield from _pmic_transforms(inner)

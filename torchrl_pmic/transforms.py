@@ -2,22 +2,21 @@
 
 from __future__ import annotations
 
-import weakref
-from collections.abc import Iterator, Sequence, Sized
-from typing import Any, Literal
+from collections.abc import Sequence, Sized
+from typing import Literal
 
 import torch
 from tensordict import TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Composite, Unbounded
-from torchrl.envs.transforms import Compose, Transform
+from torchrl.envs.transforms import Transform
 
 from torchrl_pmic.entries import float_joint_action, joint_entry, read_entry
 from torchrl_pmic.estimators import CategoricalCLUB
 from torchrl_pmic.scaling import RunningMeanAbs, RunningRMS
 
-__all__ = ["PMICRewardTransform", "set_warmup_source", "share_with_chain"]
+__all__ = ["PMICRewardTransform"]
 
 #: the reward PMIC shapes when nothing else says which: TorchRL's multi-agent per-agent reward
 DEFAULT_REWARD_KEY: NestedKey = ("next", "agents", "reward")
@@ -26,11 +25,6 @@ _DEFAULT_OUT_KEYS: tuple[NestedKey, ...] = (
     ("next", "pmic_reward_mine"),
     ("next", "pmic_reward_club"),
 )
-
-#: what the owner of a chain of transforms hands to the PMICRewardTransforms in it (a replay
-#: buffer's Compose -> {"warmup_source": ..., "reward_key": ...}); weak, so a chain that goes
-#: away leaves nothing behind, and nothing is written onto TorchRL's Compose
-_CHAIN_DEFAULTS: weakref.WeakKeyDictionary[Compose, dict[str, Any]] = weakref.WeakKeyDictionary()
 
 
 def _strip_next(key: NestedKey) -> NestedKey:
@@ -41,134 +35,11 @@ def _strip_next(key: NestedKey) -> NestedKey:
     return key
 
 
-def _holding_composes(transform: Transform) -> Iterator[Compose]:
-    """The Composes that hold ``transform``, innermost first.
-
-    The one place the plugin reads a TorchRL internal of transforms. TorchRL has no public
-    hook for "the Compose that holds this transform": ``Transform.container`` skips
-    Composes on its way to an env (and raises on a replay buffer's chain, which has none),
-    ``Transform.parent`` builds an env. So this follows the weak reference TorchRL keeps in
-    ``Transform.__dict__["_container"]`` (set by ``Compose`` and ``set_container``).
-    """
-    ref = transform.__dict__.get("_container")
-    chain = ref() if ref is not None else None
-    while isinstance(chain, Compose):
-        yield chain
-        ref = chain.__dict__.get("_container")
-        chain = ref() if ref is not None else None
-
-
-def _chain_default(transform: Transform, name: str) -> Any:
-    """What the innermost marked chain holding ``transform`` says for ``name`` (``None``: nothing)."""
-    for compose in _holding_composes(transform):
-        value = _CHAIN_DEFAULTS.get(compose, {}).get(name)
-        if value is not None:
-            return value
-    return None
-
-
-def _pmic_transforms(transforms: Transform) -> Iterator[PMICRewardTransform]:
-    """Every :class:`PMICRewardTransform` in a chain, nested Composes included."""
-    if isinstance(transforms, PMICRewardTransform):
-        yield transforms
-    elif isinstance(transforms, Compose):
-        for transform in transforms.transforms:
-            yield from _pmic_transforms(transform)
-
-
-def share_with_chain(
-    transforms: Compose, *, warmup_source: Sized | None = None, reward_key: NestedKey | None = None
-) -> None:
-    """Marks a chain: its :class:`PMICRewardTransform`\\ s, now and later, default to these.
-
-    What :class:`~torchrl_pmic.DualProgressiveReplayBuffer` calls on its own transforms:
-    a transform given no ``warmup_source`` counts ``warmup_source`` (its positive buffer),
-    and one given no ``reward_key`` shapes ``reward_key`` (the entry the buffer routes by).
-    A transform added to the chain later (with ``rb.append_transform`` or TorchRL's
-    ``Compose.append``) finds the mark when it runs.
-
-    Args:
-        transforms (Compose): the chain, e.g. a replay buffer's ``rb.transform``.
-
-    Keyword Args:
-        warmup_source (Sized, optional): what the warm-up counts.
-        reward_key (NestedKey, optional): the reward to shape, replay-buffer form.
-
-    Examples:
-        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-        >>> from torchrl_pmic import CLUB, MINE, PMICRewardTransform
-        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
-        >>> t = PMICRewardTransform(MINE(4, 2), CLUB(4, 2))  # no reward_key: the chain's, once marked
-        >>> _ = rb.append_transform(t)
-        >>> share_with_chain(rb.transform, reward_key=("next", "reward"))
-        >>> t.reward_key
-        ('next', 'reward')
-    """
-    if not isinstance(transforms, Compose):
-        raise TypeError(f"share_with_chain marks a Compose, got {type(transforms).__name__}.")
-    if warmup_source is not None and not hasattr(warmup_source, "__len__"):
-        raise TypeError(f"The warm-up source must have a len(), got {type(warmup_source).__name__}.")
-    marks = _CHAIN_DEFAULTS.setdefault(transforms, {})
-    if warmup_source is not None:
-        marks["warmup_source"] = warmup_source
-    if reward_key is not None:
-        marks["reward_key"] = unravel_key(reward_key)
-    for transform in _pmic_transforms(transforms):
-        transform._adopt_chain_keys()
-
-
-def set_warmup_source(transforms: Compose, source: Sized) -> None:
-    """Marks a chain of transforms: every :class:`PMICRewardTransform` in it warms up on ``source``.
-
-    A :class:`PMICRewardTransform` anywhere inside ``transforms`` (nested
-    Composes included, added before or after this call) that was given no
-    ``warmup_source`` of its own keeps its bonus at zero until
-    ``len(source)`` reaches its ``warmup``. A
-    :class:`~torchrl_pmic.DualProgressiveReplayBuffer` marks its own transforms
-    with its positive buffer this way, so ``rb.append_transform(t)`` needs nothing more.
-
-    Args:
-        transforms (Compose): the chain, e.g. a replay buffer's ``rb.transform``.
-        source (Sized): what the warm-up counts, e.g. a replay buffer.
-
-    Examples:
-        >>> import torch
-        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-        >>> from torchrl_pmic import CLUB, MINE, PMICRewardTransform
-        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
-        >>> demonstrations = [0] * 3  # anything with a len()
-        >>> set_warmup_source(rb.transform, demonstrations)
-        >>> t = PMICRewardTransform(MINE(4, 2), CLUB(4, 2), warmup=5)
-        >>> _ = rb.append_transform(t)
-        >>> t.warmup_source is demonstrations, t.active
-        (True, False)
-    """
-    if not isinstance(transforms, Compose):
-        raise TypeError(f"set_warmup_source marks a Compose, got {type(transforms).__name__}.")
-    if not hasattr(source, "__len__"):
-        raise TypeError(f"The warm-up source must have a len(), got {type(source).__name__}.")
-    share_with_chain(transforms, warmup_source=source)
-
-
 def _needed(estimator: nn.Module | None, name: str, weight: float, estimator_name: str) -> nn.Module:
     """The estimator a nonzero weight uses (replaced by ``None`` after construction: an error)."""
     if estimator is None:
         raise ValueError(f"{name}={weight} needs an estimator, but {estimator_name} is None.")
     return estimator
-
-
-def _entry_property(which: str, index: int, doc: str) -> property:
-    """A ``*_key`` attribute: a view of one entry of ``in_keys`` or ``out_keys``, the one key record."""
-
-    def get(self: PMICRewardTransform) -> NestedKey:
-        return getattr(self, which)[index]
-
-    def set_(self: PMICRewardTransform, key: NestedKey) -> None:
-        keys = list(getattr(self, which))
-        keys[index] = key
-        setattr(self, which, keys)
-
-    return property(get, set_, doc=doc)
 
 
 class PMICRewardTransform(Transform):
@@ -188,12 +59,14 @@ class PMICRewardTransform(Transform):
     batch needs at least two samples.
 
     **Keys.** The transform's keys are TorchRL's :attr:`in_keys` and :attr:`out_keys`,
-    written as a sampled batch holds them:
+    set by :class:`~torchrl.envs.transforms.Transform`'s constructor and written as a
+    sampled batch holds them:
     ``in_keys = [state_key, action_key, reward_key]`` and
     ``out_keys = [reward_key, bonus_key, mine_bonus_key, club_bonus_key]`` (the reward is
-    shaped in place, so it is both; setting it in one list sets it in the other). Pass
-    either the lists or the ``*_key`` arguments; the ``*_key`` attributes read and write
-    entries of the lists.
+    shaped in place, so it is in both). Pass either the lists or the ``*_key`` arguments;
+    the ``*_key`` attributes are read-only names for entries of the lists. To change a key
+    after construction, assign both lists (the reward key is ``in_keys[2]`` and
+    ``out_keys[0]``), as for any TorchRL transform.
 
     **Discrete actions.** The action may be floating point, or integers as TorchRL
     stores discrete actions: a one-hot encoding, or one index per agent. A
@@ -206,11 +79,13 @@ class PMICRewardTransform(Transform):
     estimators and the stored data is never modified (the sample is a copy).
     On a :class:`~torchrl_pmic.DualProgressiveReplayBuffer` a warm-up keeps the
     bonus at zero until the positive buffer holds ``warmup`` transitions, and a
-    transform given no ``reward_key`` shapes the buffer's ``reward_key`` (the buffer
-    marks its transforms with :func:`~torchrl_pmic.transforms.share_with_chain`, which
-    the transform finds through its TorchRL container, also inside a
-    :class:`~torchrl.envs.transforms.Compose`);
-    on any other buffer the bonus applies from the first sample, unless
+    transform given no ``reward_key`` shapes the buffer's ``reward_key``: the buffer
+    hands both over with :meth:`set_buffer_defaults` when the transform joins it (its
+    ``transform=`` argument, :meth:`~torchrl.data.ReplayBuffer.append_transform` or
+    :meth:`~torchrl.data.ReplayBuffer.insert_transform`, also inside a
+    :class:`~torchrl.envs.transforms.Compose`), and the transform holds them as
+    attributes, so that a pickled or deep-copied buffer's transform counts the copy's
+    positive buffer. On any other buffer the bonus applies from the first sample, unless
     ``warmup_source`` says what to count.
 
     **On an environment** (``TransformedEnv(env, t)``) it runs at collection time
@@ -236,8 +111,8 @@ class PMICRewardTransform(Transform):
         state_key (NestedKey): the global state. Defaults to ``"state"``.
         action_key (NestedKey): the joint action. Defaults to ``"action"``.
         reward_key (NestedKey): the reward to shape. Defaults to the ``reward_key`` of the
-            :class:`~torchrl_pmic.DualProgressiveReplayBuffer` the transform sits on, else
-            ``("next", "agents", "reward")``.
+            :class:`~torchrl_pmic.DualProgressiveReplayBuffer` the transform joins (see
+            :meth:`set_buffer_defaults`), else ``("next", "agents", "reward")``.
         bonus_key (NestedKey): where the bonus is written. Defaults to ``("next", "pmic_reward")``.
         mine_bonus_key (NestedKey): where MINE's term ``alpha * MINE(s, u)`` is written.
             Defaults to ``("next", "pmic_reward_mine")``.
@@ -251,8 +126,9 @@ class PMICRewardTransform(Transform):
             ``warmup_source``). Defaults to 500.
         warmup_source (Sized, optional): what the warm-up counts, wherever the
             transform runs: the bonus stays zero until ``len(warmup_source) >=
-            warmup``, e.g. ``rb.positive``. ``None`` (default) uses the source
-            of the transform chain it sits in (see :attr:`warmup_source`).
+            warmup``, e.g. ``rb.positive``. ``None`` (default): the positive buffer of
+            the :class:`~torchrl_pmic.DualProgressiveReplayBuffer` the transform joins
+            (see :meth:`set_buffer_defaults`), else no warm-up.
         weights (str): what ``alpha`` and ``beta`` are measured in. ``"nats"`` (default;
             the paper's and the authors' bonus): they multiply the estimates as they
             are, ``alpha * MINE - beta * CLUB``. The two others are departures from the
@@ -276,8 +152,7 @@ class PMICRewardTransform(Transform):
               everywhere (a sparse task before its first payment) gives no bonus.
               Each weight sizes its own term, not the bonus: the terms have opposite
               signs, so with ``alpha == beta`` they cancel where the two normalised
-              estimates move alike (on "PMIC, no tuning"'s screens, alpha = beta = 0.1
-              gave a bonus of 3 % of the return, not 10 %).
+              estimates move alike, and the bonus is then smaller than either weight.
         scale_momentum (float): the running averages' decay per batch. Defaults to 0.99.
         estimate_floor (float): with ``weights="reward_scale"``, the smallest RMS, in nats,
             a term is divided by. Dividing by the RMS makes any estimate a term of full
@@ -288,9 +163,7 @@ class PMICRewardTransform(Transform):
             ``1 / estimate_floor``: a term reaches its full weight once its estimates
             are ``estimate_floor`` nats or more in RMS, and below that it is smaller in
             proportion. The reward scale ``s_r`` gets no floor: it multiplies, so a
-            small reward gives a small bonus, never a large one. Defaults to 0.1
-            (the estimates' first logged means on Wildlife Rescue: MINE 0.19, CLUB
-            0.014 nats; 0.5 to 1.9 nats once trained).
+            small reward gives a small bonus, never a large one. Defaults to 0.1.
         mine_bonus_floor (float, optional): floors MINE's per-sample value at this many
             nats in the bonus, ``alpha * max(MINE(s, u), mine_bonus_floor)``, before any
             scaling that ``weights`` asks for; MINE's training, on its own batches, is
@@ -326,7 +199,8 @@ class PMICRewardTransform(Transform):
     """
 
     _warmup_source: Sized | None
-    _inherit_reward_key: bool
+    _buffer_warmup_source: Sized | None
+    _reward_key_given: bool
 
     #: the values of ``weights``
     WEIGHTS = ("nats", "reward_units", "reward_scale")
@@ -354,7 +228,7 @@ class PMICRewardTransform(Transform):
         estimate_floor: float = 0.1,
         mine_bonus_floor: float | None = None,
     ) -> None:
-        inherit_reward_key = reward_key is None and in_keys is None
+        reward_key_given = reward_key is not None or in_keys is not None
         named_in = {"state_key": state_key, "action_key": action_key, "reward_key": reward_key}
         named_out = {"bonus_key": bonus_key, "mine_bonus_key": mine_bonus_key, "club_bonus_key": club_bonus_key}
         for listed, list_name, named in ((in_keys, "in_keys", named_in), (out_keys, "out_keys", named_out)):
@@ -381,8 +255,9 @@ class PMICRewardTransform(Transform):
                 f"got in_keys[2]={in_keys[2]!r} and out_keys[0]={out_keys[0]!r}."
             )
         super().__init__(in_keys=in_keys, out_keys=out_keys)
-        # the reward follows the replay buffer this transform sits on, unless it was said
-        self._inherit_reward_key = inherit_reward_key
+        # the reward follows the replay buffer this transform joins, unless it was said
+        self._reward_key_given = reward_key_given
+        self._buffer_warmup_source = None  # what set_buffer_defaults hands over
         self.mine = mine
         self.club = club
         self.action_sizes = None if action_sizes is None else tuple(int(n) for n in action_sizes)
@@ -412,48 +287,73 @@ class PMICRewardTransform(Transform):
 
     # ---------------------------------------------------------- keys
     @property
-    def in_keys(self) -> list[NestedKey]:
-        """The entries read, as a sampled batch holds them (``[state_key, action_key, reward_key]``)."""
-        return list(Transform.in_keys.fget(self))  # type: ignore[attr-defined]
-
-    @in_keys.setter
-    def in_keys(self, value: Sequence[NestedKey]) -> None:
-        keys = _listed_keys("in_keys", value, ("state", "action", "reward"))
-        Transform.in_keys.fset(self, keys)  # type: ignore[attr-defined]
-        out = self.__dict__.get("_out_keys")
-        if out and out[0] != keys[2]:  # one entry, read and written
-            Transform.out_keys.fset(self, [keys[2], *out[1:]])  # type: ignore[attr-defined]
-        self.__dict__["_inherit_reward_key"] = False
+    def state_key(self) -> NestedKey:
+        """The global state's entry (``in_keys[0]``)."""
+        return self.in_keys[0]
 
     @property
-    def out_keys(self) -> list[NestedKey]:
-        """The entries written (``[reward_key, bonus_key, mine_bonus_key, club_bonus_key]``)."""
-        return list(Transform.out_keys.fget(self))  # type: ignore[attr-defined]
+    def action_key(self) -> NestedKey:
+        """The joint action's entry (``in_keys[1]``)."""
+        return self.in_keys[1]
 
-    @out_keys.setter
-    def out_keys(self, value: Sequence[NestedKey]) -> None:
-        keys = _listed_keys("out_keys", value, ("reward", "bonus", "mine_bonus", "club_bonus"))
-        Transform.out_keys.fset(self, keys)  # type: ignore[attr-defined]
-        ins = self.__dict__.get("_in_keys")
-        if ins and ins[2] != keys[0]:
-            Transform.in_keys.fset(self, [*ins[:2], keys[0]])  # type: ignore[attr-defined]
-            self.__dict__["_inherit_reward_key"] = False
+    @property
+    def reward_key(self) -> NestedKey:
+        """The reward shaped (``in_keys[2]``, also ``out_keys[0]``)."""
+        return self.in_keys[2]
 
-    state_key = _entry_property("in_keys", 0, "The global state's entry (``in_keys[0]``).")
-    action_key = _entry_property("in_keys", 1, "The joint action's entry (``in_keys[1]``).")
-    reward_key = _entry_property("in_keys", 2, "The reward shaped (``in_keys[2]``, also ``out_keys[0]``).")
-    bonus_key = _entry_property("out_keys", 1, "Where the bonus is written (``out_keys[1]``).")
-    mine_bonus_key = _entry_property("out_keys", 2, "MINE's term of the bonus (``out_keys[2]``).")
-    club_bonus_key = _entry_property("out_keys", 3, "CLUB's term of the bonus (``out_keys[3]``).")
+    @property
+    def bonus_key(self) -> NestedKey:
+        """Where the bonus is written (``out_keys[1]``)."""
+        return self.out_keys[1]
 
-    def _adopt_chain_keys(self) -> None:
-        """Takes the reward key of the chain it sits on, if it was given none."""
-        if not self.__dict__.get("_inherit_reward_key", False):
-            return
-        key = _chain_default(self, "reward_key")
-        if key is not None and key != self.in_keys[2]:
-            Transform.in_keys.fset(self, [*self.in_keys[:2], key])  # type: ignore[attr-defined]
-            Transform.out_keys.fset(self, [key, *self.out_keys[1:]])  # type: ignore[attr-defined]
+    @property
+    def mine_bonus_key(self) -> NestedKey:
+        """MINE's term of the bonus (``out_keys[2]``)."""
+        return self.out_keys[2]
+
+    @property
+    def club_bonus_key(self) -> NestedKey:
+        """CLUB's term of the bonus (``out_keys[3]``)."""
+        return self.out_keys[3]
+
+    def set_buffer_defaults(self, *, warmup_source: Sized | None = None, reward_key: NestedKey | None = None) -> None:
+        """Takes what the replay buffer this transform joins offers, where the transform was given none.
+
+        :class:`~torchrl_pmic.DualProgressiveReplayBuffer` calls it with its positive buffer
+        and its ``reward_key`` when the transform joins it (its ``transform=`` argument,
+        ``append_transform`` or ``insert_transform``, nested Composes included) and again
+        when its ``reward_key`` is assigned. TorchRL's own ``rb.transform.append(t)`` goes
+        past the buffer, so it hands over nothing. Both are kept as attributes of the
+        transform: a pickled or deep-copied buffer's transform refers to the copy's
+        positive buffer.
+
+        Keyword Args:
+            warmup_source (Sized, optional): what the warm-up counts where no
+                ``warmup_source`` was given to the constructor (or assigned).
+            reward_key (NestedKey, optional): the reward to shape, replay-buffer form,
+                where neither ``reward_key`` nor ``in_keys`` was given to the
+                constructor; it becomes ``in_keys[2]`` and ``out_keys[0]``.
+
+        Examples:
+            >>> from torchrl_pmic import CLUB, MINE, PMICRewardTransform
+            >>> t = PMICRewardTransform(MINE(4, 2), CLUB(4, 2), warmup=5)  # no reward_key of its own
+            >>> demonstrations = [0] * 3  # anything with a len()
+            >>> t.set_buffer_defaults(warmup_source=demonstrations, reward_key=("next", "reward"))
+            >>> t.reward_key, t.out_keys[0], t.warmup_source is demonstrations, t.active
+            (('next', 'reward'), ('next', 'reward'), True, False)
+            >>> given = PMICRewardTransform(MINE(4, 2), CLUB(4, 2), reward_key=("next", "agents", "reward"))
+            >>> given.set_buffer_defaults(reward_key=("next", "reward"))
+            >>> given.reward_key  # its own stays
+            ('next', 'agents', 'reward')
+        """
+        if warmup_source is not None:
+            _check_sized(warmup_source, "The warm-up source")
+            self._buffer_warmup_source = warmup_source
+        if reward_key is not None and not self._reward_key_given:
+            key = unravel_key(reward_key)
+            # TorchRL's own setters; mypy cannot type Transform's key properties
+            self.in_keys = [*self.in_keys[:2], key]  # type: ignore[has-type]
+            self.out_keys = [key, *self.out_keys[1:]]  # type: ignore[has-type]
 
     # ---------------------------------------------------------- weights
     @property
@@ -489,20 +389,18 @@ class PMICRewardTransform(Transform):
         """The sized object the warm-up counts (a replay buffer, say); ``len(warmup_source)``
         transitions switch the bonus on.
 
-        The one given to the constructor (or assigned); otherwise the one that
-        :func:`~torchrl_pmic.transforms.set_warmup_source` marked on a
-        :class:`~torchrl.envs.transforms.Compose` holding this transform, as a
-        :class:`~torchrl_pmic.DualProgressiveReplayBuffer`
-        marks its transforms with its positive buffer; otherwise ``None`` (no warm-up).
+        The one given to the constructor (or assigned); otherwise the one
+        :meth:`set_buffer_defaults` handed over, as a
+        :class:`~torchrl_pmic.DualProgressiveReplayBuffer` hands over its positive buffer;
+        otherwise ``None`` (no warm-up).
         """
-        own = self.__dict__.get("_warmup_source")
-        return own if own is not None else _chain_default(self, "warmup_source")
+        return self._warmup_source if self._warmup_source is not None else self._buffer_warmup_source
 
     @warmup_source.setter
     def warmup_source(self, source: Sized | None) -> None:
-        if source is not None and not hasattr(source, "__len__"):
-            raise TypeError(f"warmup_source must have a len() (a replay buffer, say), got {type(source).__name__}.")
-        self.__dict__["_warmup_source"] = source  # not a submodule, even if it is one
+        if source is not None:
+            _check_sized(source, "warmup_source")
+        self._warmup_source = source
 
     @property
     def active(self) -> bool:
@@ -638,7 +536,6 @@ class PMICRewardTransform(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """The replay-buffer path: shape the rewards of a sampled batch."""
-        self._adopt_chain_keys()
         return self._add_bonus(tensordict, tensordict, self.reward_key, self._written_keys(strip_next=False))
 
     _call = forward
@@ -694,6 +591,11 @@ class PMICRewardTransform(Transform):
             + (f", mine_bonus_floor={self.mine_bonus_floor}" if self.mine_bonus_floor is not None else "")
             + ")"
         )
+
+
+def _check_sized(source: object, what: str) -> None:
+    if not hasattr(source, "__len__"):
+        raise TypeError(f"{what} must have a len() (a replay buffer, say), got {type(source).__name__}.")
 
 
 def _listed_keys(name: str, value: Sequence[NestedKey], entries: tuple[str, ...]) -> list[NestedKey]:
