@@ -9,6 +9,7 @@ any copy of the results (``benchmarks/write_results.py --results``). The statist
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import subprocess
 from dataclasses import dataclass
@@ -22,15 +23,20 @@ from reproduction.paper import REUSE
 __all__ = [
     "Arm",
     "arm_runs",
+    "arm_shaping",
+    "batch_club",
+    "club_term_source",
     "curve",
     "current_defaults",
     "entry_commit",
+    "entry_commits",
     "first_config",
     "last_value",
     "mean_random_return",
     "nearest",
     "random_mean",
     "read_csv",
+    "resume_counts",
     "run_config",
     "run_overrides",
     "run_shaping",
@@ -136,7 +142,12 @@ def warmup_of(config) -> int:
 @dataclass(frozen=True)
 class Arm:
     """One side of a pre-registered comparison: the runs of ``folder`` whose overrides hold ``overrides``
-    (and, with ``seeds``, whose seed is one of them)."""
+    (and, with ``seeds``, whose seed is one of them).
+
+    An override's value is matched as Hydra writes it in a run's ``.hydra/overrides.yaml`` (as given on
+    the command line, or as parsed for a swept one: ``true`` becomes ``True``), without regard to case:
+    ``pmic.mine_bonus_floor=null`` matches the runs given ``null``, not those given ``0``; an empty value
+    matches the runs that do not set the key."""
 
     name: str
     folder: str
@@ -177,6 +188,25 @@ def arm_runs(results: Path, arm: Arm) -> tuple[dict[int, dict], int]:
             "late": float(np.mean(late)) if late else None,
         }
     return runs, planned
+
+
+def resume_counts(run_dirs: list[Path]) -> dict:
+    """How the runs resumed, from their ``summary.json``: ``runs`` (those with a summary), ``compact`` (those
+    resumed from compact state at least once: the main replay refilled), ``compact_frames`` (the frames of
+    those resumes, sorted, each once) and ``forced`` (those resumed on other code, ``--force-resume``).
+
+    Examples:
+        >>> resume_counts([])
+        {'runs': 0, 'compact': 0, 'compact_frames': [], 'forced': 0}
+    """
+    summaries = [json.loads((run / "summary.json").read_text()) for run in run_dirs if (run / "summary.json").exists()]
+    frames = sorted({int(item["frames"]) for summary in summaries for item in summary.get("compact_resumes", [])})
+    return {
+        "runs": len(summaries),
+        "compact": sum(bool(summary.get("compact_resumes")) for summary in summaries),
+        "compact_frames": frames,
+        "forced": sum(bool(summary.get("forced_resumes")) for summary in summaries),
+    }
 
 
 #: the bonus's two terms per episode, as the runs log them
@@ -220,6 +250,59 @@ def shaping_means(run_dirs: list[Path]) -> dict[str, float | None] | None:
     return means
 
 
+def arm_shaping(run_dirs: list[Path]) -> dict | None:
+    """S5 of docs/preregistration.md for one arm's runs, over the last fifth of training: ``seeds`` (the runs),
+    ``return`` (the mean training return per episode, over the runs that logged it, PMIC's or not),
+    ``bonus`` (PMIC's bonus per episode, mean over the PMIC runs that logged it; ``None`` for an arm
+    without PMIC), and ``mine_term`` and ``club_term`` (alpha x MINE and -beta x CLUB per episode, mean over
+    the runs that logged both, named in ``term_runs``: ``[(run folder name, seed)]``). ``None`` where no run
+    logged a training return."""
+    returns = [value for value in (window_mean(next(run.glob("logs/*/scalars/train"), run) / "return.csv")
+                                   for run in run_dirs) if value is not None]  # fmt: skip
+    if not returns:
+        return None
+    pmic = [(run, shaping) for run in run_dirs if (shaping := run_shaping(run)) is not None]
+    with_terms = [(run, shaping) for run, shaping in pmic if all(shaping[key] is not None for key in BONUS_TERMS)]
+
+    def mean(values):
+        return sum(values) / len(values) if values else None
+
+    return {
+        "seeds": len(run_dirs),
+        "return": mean(returns),
+        "bonus": mean([shaping["bonus"] for _, shaping in pmic]),
+        "bonus_runs": len(pmic),
+        **{key: mean([shaping[key] for _, shaping in with_terms]) for key in BONUS_TERMS},
+        "term_runs": [(run.name, run_overrides(run).get("seed")) for run, _ in with_terms],
+    }
+
+
+def club_term_source(run_dir: Path) -> tuple[Path, float] | None:
+    """Where a run's CLUB per sample on its sampled batches can be read back from: ``(its CLUB-term log,
+    beta x episode length)``, the log being ``train/pmic_bonus_club_per_episode`` (``-beta x CLUB`` per sample,
+    its mean on the batch times the episode length). ``None`` where the run logged no such term, or beta is 0,
+    or its weights are not in nats (``pmic.weights``: then the term is divided by running scales, and CLUB's
+    mean cannot be read back from it)."""
+    config = run_config(run_dir)
+    term_file = next(run_dir.glob("logs/*/scalars/train/pmic_bonus_club_per_episode.csv"), None)
+    if config is None or term_file is None or not config.pmic.get("beta"):
+        return None
+    if config.pmic.get("weights", "nats") != "nats":
+        return None
+    return term_file, float(config.pmic.beta) * config.env.max_steps
+
+
+def batch_club(run_dir: Path, frames: int, tolerance: int) -> float | None:
+    """The run's mean CLUB per sample, in nats, on the batch D sampled nearest to ``frames`` (within
+    ``tolerance``): ``-term / (beta x episode length)`` from CLUB's term of the bonus there
+    (:func:`club_term_source`); ``None`` where that cannot be read, or nothing was logged near those frames."""
+    source = club_term_source(run_dir)
+    if source is None:
+        return None
+    term = nearest(source[0], frames, tolerance)
+    return None if term is None else -term / source[1]
+
+
 def shaping_rows(results: Path, name: str) -> list[tuple]:
     """``(configuration, seeds, bonus per episode, training return, CLUB log-variance, MINE on D+,
     CLUB on D-, MINE's term per episode, CLUB's term per episode)`` per PMIC configuration, over the
@@ -261,3 +344,43 @@ def entry_commit(root: Path) -> str:
     )  # fmt: skip
     lines = result.stdout.split("\n") if result.returncode == 0 else []
     return next((line for line in reversed(lines) if line.strip()), "not recorded")
+
+
+def _section(page: str, heading: str) -> str | None:
+    """The text of the section of ``page`` whose heading line starts with ``heading``, to the next ``## ``."""
+    lines = page.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith(heading)), None)
+    if start is None:
+        return None
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+    return "\n".join(lines[start:end])
+
+
+@functools.cache
+def entry_commits(root: Path, heading: str, page: str = "docs/preregistration.md") -> tuple[str | None, list[tuple]]:
+    """The commit that added an entry of ``page`` (its heading line, starting with ``heading``) and each of its
+    amendments (its paragraphs that begin ``Amendment``): ``(commit, [(amendment's date, commit)])``, each
+    commit the oldest in git's history whose change added the line (``git log -S``), as 7 hex digits. The
+    page as committed at ``HEAD`` is read (not the checkout's copy), once per process (cached);
+    ``(None, [])`` where it lacks the entry or there is no history.
+    """
+
+    def git(*args: str) -> str:
+        result = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True)
+        return result.stdout if result.returncode == 0 else ""
+
+    section = _section(git("show", f"HEAD:{page}"), heading)
+    if section is None:
+        return None, []
+
+    def added(line: str) -> str | None:
+        commits = git("log", "--format=%H", "-S", line, "--", page).split()
+        return commits[-1][:7] if commits else None
+
+    paragraphs = [part for part in section.split("\n\n") if part.startswith("Amendment")]
+    amendments = []
+    for paragraph in paragraphs:
+        first = paragraph.splitlines()[0]
+        date = first.split(",")[1].strip().split(":")[0] if "," in first else ""
+        amendments.append((date, added(first)))
+    return added(section.splitlines()[0]), amendments

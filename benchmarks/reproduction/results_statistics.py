@@ -24,6 +24,7 @@ __all__ = [
     "LateMeans",
     "NoTuningTask",
     "NoTuningTest",
+    "families",
     "finished_comparisons",
     "holm_adjusted_welch",
     "intervals_apart",
@@ -43,7 +44,16 @@ def overlap(ra: dict, rb: dict) -> bool:
 
 @dataclass(frozen=True)
 class Entry:
-    """A comparison of docs/preregistration.md: its heading there, the arms, and whether it is primary."""
+    """A comparison of docs/preregistration.md: its heading there, the arms, whether it is primary and in
+    which family of Holm's correction, and the secondary measures the entry names.
+
+    ``secondary`` holds the names of the measures the entry fixed beside the primary one: ``"S1"`` (the
+    primary test on ``fresh_seeds`` alone), ``"S2"`` (the mean of the last fifth's evaluations), ``"S4"``
+    (the exact Mann-Whitney test of the final returns), ``"S5"`` (the bonus and its terms against the
+    training return) and ``"pooled"`` (the primary test on these runs pooled with those of the entry
+    ``pooled_with``); any other figure the page gives beside it is post hoc. ``section`` is the entry's
+    heading in docs/preregistration.md (``## <key>.`` unless given), where its commit and amendments are
+    found."""
 
     key: str
     title: str
@@ -52,7 +62,28 @@ class Entry:
     primary: bool
     #: the seeds on which no measure was chosen (secondary S1), where some were reused
     fresh_seeds: tuple[int, ...] | None = None
+    #: the family of primary comparisons whose Welch p-values Holm's correction adjusts together
+    family: str | None = None
+    secondary: tuple[str, ...] = ()
+    #: the entry whose runs these are pooled with (secondary "pooled")
+    pooled_with: str | None = None
+    section: str | None = None
 
+    @property
+    def heading(self) -> str:
+        """The start of the entry's heading line in docs/preregistration.md."""
+        return self.section or f"## {self.key}."
+
+
+#: the measures P1 fixed beside its primary one, and P2's and P3's "S2, S3, S4 and S5 as in P1"; P4 to P6 name S2, S4
+#: and S5 (P4 also the pooled test); S3 is the experiments' IQM column, the mechanism measures are descriptive
+_P1_SECONDARY = ("S1", "S2", "S3", "S4", "S5")
+_AS_IN_P1 = ("S2", "S3", "S4", "S5")
+_THIRD = ("S2", "S4", "S5")
+#: P5's PMIC-QMIX at the paper's scale (alpha 0.01, beta 0.1); its runs say ``mine_bonus_floor=null`` (the paper's
+#: bonus, the default) as Hydra writes it in overrides.yaml, which tells them from the secondary arm's floor of 0
+_PAPER_SCALE = ("pmic.enabled=True", "pmic.alpha=0.01", "pmic.beta=0.1")
+_P5_SEEDS = (0, 1, 2, 3, 4, 7, 8, 9, 10, 11)
 
 #: docs/preregistration.md's comparisons, in its order
 PREREGISTERED = [
@@ -63,13 +94,18 @@ PREREGISTERED = [
         Arm("MADDPG", "predator_prey", ("pmic.enabled=False",)),
         primary=True,
         fresh_seeds=tuple(range(5, 15)),
+        family="second campaign",
+        secondary=_P1_SECONDARY,
     ),
     Entry(
         "P2",
         "PMIC-MADDPG against MADDPG on Predator-Prey 12",
-        Arm("PMIC-MADDPG", "predator_prey_12", ("pmic.enabled=True",)),
-        Arm("MADDPG", "predator_prey_12", ("pmic.enabled=False",)),
+        # pinned to the entry's seeds, so that seeds added to its folder never move its verdict or numbers
+        Arm("PMIC-MADDPG", "predator_prey_12", ("pmic.enabled=True",), seeds=tuple(range(5))),
+        Arm("MADDPG", "predator_prey_12", ("pmic.enabled=False",), seeds=tuple(range(5))),
         primary=True,
+        family="second campaign",
+        secondary=_AS_IN_P1,
     ),
     Entry(
         "P3",
@@ -77,6 +113,8 @@ PREREGISTERED = [
         Arm("PMIC-QMIX", "qmix_predator_prey", ("pmic.enabled=True",)),
         Arm("QMIX", "qmix_predator_prey", ("pmic.enabled=False",)),
         primary=True,
+        family="second campaign",
+        secondary=_AS_IN_P1,
     ),
     *(
         Entry(
@@ -85,6 +123,7 @@ PREREGISTERED = [
             Arm(name, "ablations", (override,)),
             Arm("PMIC-MADDPG", "predator_prey", ("pmic.enabled=True",), seeds=tuple(range(5))),
             primary=False,
+            section="## Secondary comparisons: the ablations",
         )
         for i, (name, override) in enumerate(
             (
@@ -95,7 +134,65 @@ PREREGISTERED = [
             start=1,
         )
     ),
+    Entry(
+        "P4",
+        "PMIC-MADDPG against MADDPG on Predator-Prey 12, new seeds",
+        Arm("PMIC-MADDPG", "predator_prey_12_confirm", ("pmic.enabled=True",), seeds=tuple(range(5, 15))),
+        Arm("MADDPG", "predator_prey_12_confirm", ("pmic.enabled=False",), seeds=tuple(range(5, 15))),
+        primary=True,
+        family="third campaign",
+        secondary=("pooled", *_THIRD),
+        pooled_with="P2",
+    ),
+    Entry(
+        "P5",
+        "PMIC-QMIX at the paper's scale against QMIX on Predator-Prey 3 with discrete moves",
+        Arm("PMIC-QMIX", "qmix_paper_scale", (*_PAPER_SCALE, "pmic.mine_bonus_floor=null"), seeds=_P5_SEEDS),
+        Arm("QMIX", "qmix_paper_scale", ("pmic.enabled=False",), seeds=_P5_SEEDS),
+        primary=True,
+        family="third campaign",
+        secondary=_THIRD,
+    ),
+    Entry(
+        "P5b",
+        "P5's secondary arm: PMIC-QMIX with MINE's value floored at 0 in the bonus against PMIC-QMIX at the "
+        "paper's scale",
+        Arm(
+            "PMIC-QMIX, MINE floored at 0",
+            "qmix_paper_scale_mine_floor",
+            (*_PAPER_SCALE, "pmic.mine_bonus_floor=0"),
+            seeds=tuple(range(5)),
+        ),
+        Arm("PMIC-QMIX", "qmix_paper_scale", (*_PAPER_SCALE, "pmic.mine_bonus_floor=null"), seeds=tuple(range(5))),
+        primary=False,
+        # "with each arm's bonus per episode and its MINE term over the last fifth beside it": S5's table
+        secondary=("S5",),
+        section="## P5.",
+    ),  # fmt: skip
+    Entry(
+        "P6",
+        "PMIC-MADDPG against MADDPG on Predator-Prey 24",
+        Arm("PMIC-MADDPG", "predator_prey_24", ("pmic.enabled=True",), seeds=tuple(range(5))),
+        Arm("MADDPG", "predator_prey_24", ("pmic.enabled=False",), seeds=tuple(range(5))),
+        primary=True,
+        family="third campaign",
+        secondary=_THIRD,
+    ),
 ]
+
+
+def families() -> dict[str, list[str]]:
+    """``{family: [its primary comparisons' keys]}``, in the order of :data:`PREREGISTERED`.
+
+    Examples:
+        >>> families()
+        {'second campaign': ['P1', 'P2', 'P3'], 'third campaign': ['P4', 'P5', 'P6']}
+    """
+    out: dict[str, list[str]] = {}
+    for entry in PREREGISTERED:
+        if entry.primary:
+            out.setdefault(entry.family, []).append(entry.key)
+    return out
 
 
 @dataclass(frozen=True)
@@ -143,16 +240,30 @@ def finished_comparisons(read: dict[str, tuple[tuple[dict, int], tuple[dict, int
     }
 
 
-def holm_adjusted_welch(finished: dict[str, tuple[dict, dict]]) -> dict[str, float]:
-    """The primary comparisons' Welch p-values, Holm-corrected together; an unfinished one enters at p = 1."""
-    primary = [entry for entry in PREREGISTERED if entry.primary]
-    welch = {
-        entry.key: compare([v["final"] for v in finished[entry.key][0].values()],
-                           [v["final"] for v in finished[entry.key][1].values()]).p_welch
-        if entry.key in finished else 1.0
-        for entry in primary
-    }  # fmt: skip
-    return dict(zip(welch, holm(list(welch.values()))))
+def _welch_p(runs: tuple[dict, dict]) -> float:
+    return compare(*([v["final"] for _, v in sorted(side.items())] for side in runs)).p_welch
+
+
+def holm_adjusted_welch(
+    finished: dict[str, tuple[dict, dict]], replaced: dict[str, float] | None = None
+) -> dict[str, float]:
+    """The primary comparisons' Welch p-values, Holm-corrected within each family (:func:`families`); an
+    unfinished one enters its family at p = 1. ``replaced`` puts other p-values in some comparisons' place
+    (P1's on its new seeds alone, for its caveat).
+
+    Examples:
+        >>> runs = ({0: {"final": 3.0}, 1: {"final": 4.0}, 2: {"final": 5.0}},
+        ...         {0: {"final": 1.0}, 1: {"final": 2.0}, 2: {"final": 2.5}})
+        >>> {key: round(p, 4) for key, p in holm_adjusted_welch({"P1": runs, "P4": runs}).items()}
+        {'P1': 0.1327, 'P2': 1.0, 'P3': 1.0, 'P4': 0.1327, 'P5': 1.0, 'P6': 1.0}
+    """
+    replaced = replaced or {}
+    adjusted = {}
+    for keys in families().values():
+        welch = [replaced[key] if key in replaced else _welch_p(finished[key]) if key in finished else 1.0
+                 for key in keys]  # fmt: skip
+        adjusted.update(zip(keys, holm(welch)))
+    return adjusted
 
 
 def said(result: Comparison, p_used: float) -> str:

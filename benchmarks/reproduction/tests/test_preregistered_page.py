@@ -105,11 +105,12 @@ def test_p3_says_whether_its_gate_passed_run_by_run(tmp_path):
     assert gate_lines(folder)[0].endswith("5.00 against 0.00. Every run beat it: the gate passed.")
 
 
-def _folder(results: Path, name: str, arms: dict[str, list[float]]) -> None:
-    """An experiment of finished 600-frame runs: ``{"key=value,key=value": per-seed finals}``."""
+def _folder(results: Path, name: str, arms: dict[str, list[float]], seeds=None) -> None:
+    """An experiment of finished 600-frame runs: ``{"key=value,key=value": per-seed finals}`` (of ``seeds``,
+    0, 1, ... unless given)."""
     experiment, frames_done = results / name, {}
     for index, (overrides, values) in enumerate(arms.items()):
-        for seed, final in enumerate(values):
+        for seed, final in zip(seeds or range(len(values)), values):
             frames_done[f"group/{overrides},seed={seed}"] = 600
             run = experiment / "runs" / f"{index:02d}{seed}"
             (run / ".hydra").mkdir(parents=True)
@@ -254,3 +255,93 @@ def test_n1_on_wildlife_rescue_tables_each_arms_joint_behaviours_and_what_d_plus
     assert not any(line.startswith("| PMIC-MADDPG, ties enter D+") for line in lines)  # none of its runs yet
     assert "| PMIC, no tuning | 0 | 1 / 3.0 / 6 | 1 / 4.0 / 7 | 7 / 7.0 / 7 | 7 / 7.0 / 7 | 7 / 7.0 / 7 |" in lines
     assert any(line.startswith("In 5 of the 5 PMIC, no tuning runs, D+'s lowest and highest return") for line in lines)
+
+
+def test_holm_runs_within_each_family_and_an_unfinished_comparison_enters_its_own_at_one():
+    from reproduction.results_statistics import families, holm_adjusted_welch
+
+    assert families() == {"second campaign": ["P1", "P2", "P3"], "third campaign": ["P4", "P5", "P6"]}
+
+    def runs(values):
+        return {seed: {"final": value} for seed, value in enumerate(values)}
+
+    p1, p4 = compare(PMIC, MADDPG).p_welch, compare(MADDPG, [0.5, 3.0, 1.5, 2.0]).p_welch
+    alone = holm_adjusted_welch({"P1": (runs(PMIC), runs(MADDPG))})
+    both = holm_adjusted_welch({"P1": (runs(PMIC), runs(MADDPG)), "P4": (runs(MADDPG), runs([0.5, 3.0, 1.5, 2.0]))})
+    assert alone["P1"] == both["P1"] == pytest.approx(holm([p1, 1.0, 1.0])[0])  # P4 leaves P1's family alone
+    assert both["P4"] == pytest.approx(holm([p4, 1.0, 1.0])[0])  # P5 and P6 unfinished: p = 1 in their family
+    assert alone["P4"] == alone["P5"] == alone["P6"] == 1.0
+
+
+def test_the_committed_p1_p3_keep_their_holm_adjusted_p_whatever_the_third_campaign_holds():
+    from reproduction.results_data import arm_runs
+    from reproduction.results_statistics import PREREGISTERED, finished_comparisons, holm_adjusted_welch
+
+    results = ROOT / "benchmarks" / "results"
+    read = {entry.key: (arm_runs(results, entry.a), arm_runs(results, entry.b)) for entry in PREREGISTERED}
+    finished = finished_comparisons(read)
+    assert {"P1", "P2", "P3"} <= set(finished)
+    welch = [
+        compare(*([v["final"] for v in side.values()] for side in finished[key])).p_welch for key in ("P1", "P2", "P3")
+    ]
+    adjusted = holm_adjusted_welch(finished)
+    assert [adjusted[key] for key in ("P1", "P2", "P3")] == pytest.approx(holm(welch))
+    assert [round(adjusted[key], 3) for key in ("P1", "P2", "P3")] == [0.032, 0.154, 0.154]  # as committed
+
+
+def test_p2_stays_pinned_to_seeds_0_4_when_its_folder_holds_more(tmp_path):
+    from reproduction.results_data import arm_runs
+    from reproduction.results_statistics import PREREGISTERED
+
+    results = tmp_path / "results"
+    _folder(results, "predator_prey_12", {"pmic.enabled=True": [9.0, 8.0, 7.0, 6.0, 5.0, 40.0],
+                                          "pmic.enabled=False": [1.0, 2.0, 3.0, 4.0, 5.0, 0.0]})  # fmt: skip
+    p2 = next(entry for entry in PREREGISTERED if entry.key == "P2")
+    for arm in (p2.a, p2.b):
+        runs, planned = arm_runs(results, arm)
+        assert (sorted(runs), planned) == ([0, 1, 2, 3, 4], 5)
+
+
+def _p5_folders(results: Path, seeds: list[int]) -> None:
+    """P5's two folders as reproduce.py and Hydra write them: the planned runs' keys from paper.py's groups, and
+    each run's overrides.yaml as Hydra writes a multirun job's (swept values parsed, the others as given)."""
+    from reproduction.campaign import plan_runs
+    from reproduction.paper import EXPERIMENTS
+
+    for name in ("qmix_paper_scale", "qmix_paper_scale_mine_floor"):
+        experiment, frames_done = results / name, {}
+        for run in plan_runs(EXPERIMENTS[name][1], ",".join(map(str, seeds))):
+            frames_done[run.key] = 600
+            folder = experiment / "runs" / f"{run.index:03d}"
+            (folder / ".hydra").mkdir(parents=True)
+            given = [*EXPERIMENTS[name][1][run.group], f"seed={run.key.rsplit('seed=', 1)[1]}"]
+            (folder / ".hydra" / "overrides.yaml").write_text("".join(f"- {item}\n" for item in given))
+            final = 10.0 + run.index if "pmic.enabled=True" in run.key else 2.0 + run.index % 3
+            (folder / "summary.json").write_text(json.dumps({"frames": 600, "final_eval_return": final}))
+            curve = folder / "logs" / "qmix_pmic" / "scalars" / "eval" / "return.csv"
+            curve.parent.mkdir(parents=True)
+            curve.write_text(f"0,0.0\n600,{final}\n")
+        meta = {"frames_per_run": 600, "milestone_frames": 300, "seeds": "0", "frames_done": frames_done}
+        (experiment / "experiment.json").write_text(json.dumps(meta))
+
+
+def test_p5s_arms_match_mine_bonus_floor_null_as_hydra_writes_it_and_tell_the_secondary_arm_apart(tmp_path):
+    from reproduction.results_data import arm_runs
+    from reproduction.results_statistics import PREREGISTERED
+
+    results = tmp_path / "results"
+    _p5_folders(results, [0, 1, 2, 3, 4, 7, 8, 9, 10, 11])
+    overrides = (results / "qmix_paper_scale" / "runs" / "010" / ".hydra" / "overrides.yaml").read_text()
+    assert "- pmic.mine_bonus_floor=null\n" in overrides  # as given, as Hydra writes it
+    entries = {entry.key: entry for entry in PREREGISTERED}
+    pmic, qmix = (arm_runs(results, arm) for arm in (entries["P5"].a, entries["P5"].b))
+    assert (sorted(pmic[0]), pmic[1]) == ([0, 1, 2, 3, 4, 7, 8, 9, 10, 11], 10)
+    assert (sorted(qmix[0]), qmix[1]) == ([0, 1, 2, 3, 4, 7, 8, 9, 10, 11], 10)
+    assert all("mine_bonus_floor=null" in (run["dir"] / ".hydra" / "overrides.yaml").read_text()
+               for run in pmic[0].values())  # fmt: skip
+    floor, against = (arm_runs(results, arm) for arm in (entries["P5b"].a, entries["P5b"].b))
+    assert (sorted(floor[0]), floor[1]) == ([0, 1, 2, 3, 4], 5)  # seeds 0-4 of qmix_paper_scale_mine_floor
+    assert (sorted(against[0]), against[1]) == ([0, 1, 2, 3, 4], 5)  # P5's PMIC arm on the same seeds
+    assert all("qmix_paper_scale_mine_floor" in str(run["dir"]) for run in floor[0].values())
+    assert all("mine_bonus_floor=null" in (run["dir"] / ".hydra" / "overrides.yaml").read_text()
+               for run in against[0].values())  # fmt: skip
