@@ -17,15 +17,20 @@ from reproduction.campaign import NO_END_RECORDED
 from reproduction.paper import REUSE, method_name
 from reproduction.results_data import (
     arm_runs,
+    arm_shaping,
+    batch_club,
+    club_term_source,
     current_defaults,
     curve,
     entry_commit,
+    entry_commits,
     first_config,
     last_value,
     mean_random_return,
     nearest,
     random_mean,
     read_csv,
+    resume_counts,
     run_config,
     run_overrides,
     shaping_means,
@@ -37,6 +42,7 @@ from reproduction.results_statistics import (
     PREREGISTERED,
     TIES_ALONE,
     Entry,
+    families,
     finished_comparisons,
     holm_adjusted_welch,
     intervals_apart,
@@ -45,7 +51,7 @@ from reproduction.results_statistics import (
     overlap,
     said,
 )
-from reproduction.statistics import compare
+from reproduction.statistics import Comparison, compare
 
 __all__ = ["ResultsPage", "write_page"]
 
@@ -135,7 +141,7 @@ SCALE_NOTES = {
 
 TEST_HEADER = [
     "| test | seeds | final eval return: mean [95% t-interval] | mean [95% bootstrap] | difference [95% Welch "
-    "t-interval] | difference [95% bootstrap] | Welch p | exact permutation p | Mann-Whitney p |",
+    "t-interval] | difference [95% bootstrap] | Welch p | exact permutation p | exact Mann-Whitney p |",
     "|---|---|---|---|---|---|---|---|---|",
 ]
 
@@ -236,9 +242,33 @@ def gate_lines(folder: Path) -> list[str]:
     ]
 
 
-def preregistered_keys(folder_name: str) -> list[str]:
-    """The pre-registered comparisons (P1, P2, ...) whose runs are those of this results folder."""
-    return [entry.key for entry in PREREGISTERED if entry.a.folder == folder_name]
+def preregistered_keys(folder_name: str, measure: str | None = None) -> list[str]:
+    """The pre-registered comparisons (P1, P2, ...) whose runs are those of this results folder (with
+    ``measure``, those of them whose entry names it among its secondary measures: ``"S2"``, ``"S5"``)."""
+    return [
+        entry.key
+        for entry in PREREGISTERED
+        if entry.a.folder == folder_name and (measure is None or measure in entry.secondary)
+    ]
+
+
+def seed_list(seeds) -> str:
+    """Seeds in words, runs of consecutive ones as ranges.
+
+    Examples:
+        >>> seed_list([0, 1, 2, 3, 4, 7, 8, 9]), seed_list(["010", "011", "012"]), seed_list([3])
+        ('0-4, 7-9', '010-012', '3')
+    """
+    items = sorted(seeds, key=int)
+    width = len(str(items[0])) if items and isinstance(items[0], str) else 0
+    groups: list[list[int]] = []
+    for value in map(int, items):
+        if groups and value == groups[-1][-1] + 1:
+            groups[-1].append(value)
+        else:
+            groups.append([value])
+    text = [f"{g[0]:0{width}d}" + (f"-{g[-1]:0{width}d}" if len(g) > 1 else "") for g in groups]
+    return ", ".join(text)
 
 
 def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
@@ -278,13 +308,24 @@ def late_evaluation_lines(folder: Path, meta: dict) -> list[str]:
             for other in others
         ]
         lines += [f"On this measure {'; '.join(clauses)}.", ""]
-    entries = preregistered_keys(folder.name)
-    if entries:
+    named, unnamed = (
+        preregistered_keys(folder.name, "S2"),
+        [key for key in preregistered_keys(folder.name) if key not in preregistered_keys(folder.name, "S2")],
+    )
+    if named:
         lines += [
-            f"This is not the pre-registered S2 ({', '.join(entries)}, above), though both are means of the "
+            f"This is not the pre-registered S2 ({', '.join(named)}, above), though both are means of the "
             f"last fifth's evaluations: S2 takes the evaluations after {start:.0f} frames, this measure those "
             f"from {start:.0f} frames on, the one at {start:.0f} included, as the first campaign reported it. "
             "So the two give different numbers; S2 is the one fixed before its data.",
+            "",
+        ]
+    elif unnamed:
+        lines += [
+            f"This is not the last fifth's row of {', '.join(unnamed)} (above, post hoc there too: their entry "
+            f"names no such measure), though both are means of the last fifth's evaluations: that row takes the "
+            f"evaluations after {start:.0f} frames, this measure those from {start:.0f} frames on, the one at "
+            f"{start:.0f} included, as the first campaign reported it. So the two give different numbers.",
             "",
         ]
     return lines
@@ -294,16 +335,66 @@ def p_value(value: float) -> str:
     return f"{value:.3f}" if value >= 0.001 else f"{value:.1e}"
 
 
-def comparison_rows(entry: Entry, a: dict[int, dict], b: dict[int, dict], kind: str, seeds=None) -> list[str]:
-    """The table rows of one test: each arm's mean and the difference, t- and bootstrap intervals, p-values."""
+def mann_whitney_cell(p: float, post_hoc: bool) -> str:
+    """The exact Mann-Whitney p, marked post hoc where no entry names it for this row (its S4 is on the final
+    returns of the primary comparison only)."""
+    return f"{p_value(p)} (post hoc)" if post_hoc else p_value(p)
+
+
+def comparison_cells(result: Comparison, post_hoc_mann_whitney: bool) -> str:
+    """A test row's cells after its label and seeds: the means, the difference and the p-values."""
+    return (
+        f"{result.mean_a} / {result.mean_b} | {result.bootstrap_a} / {result.bootstrap_b} | {result.difference} "
+        f"| {result.difference_bootstrap} | {p_value(result.p_welch)} | {p_value(result.p_permutation)} "
+        f"| {mann_whitney_cell(result.p_mann_whitney, post_hoc_mann_whitney)} |"
+    )
+
+
+def comparison_rows(
+    entry: Entry, a: dict[int, dict], b: dict[int, dict], kind: str, seeds=None, post_hoc_mann_whitney: bool = True
+) -> list[str]:
+    """The table rows of one test: each arm's mean and the difference, t- and bootstrap intervals, p-values
+    (the Mann-Whitney test's marked post hoc unless ``post_hoc_mann_whitney`` is False)."""
     xa = [a[seed]["final"] for seed in sorted(a) if seeds is None or seed in seeds]
     xb = [b[seed]["final"] for seed in sorted(b) if seeds is None or seed in seeds]
     result = compare(xa, xb)
     return [
-        f"| {kind} | {entry.a.name} {result.n_a} / {entry.b.name} {result.n_b} | {result.mean_a} / {result.mean_b} "
-        f"| {result.bootstrap_a} / {result.bootstrap_b} | {result.difference} | {result.difference_bootstrap} "
-        f"| {p_value(result.p_welch)} | {p_value(result.p_permutation)} | {p_value(result.p_mann_whitney)} |"
+        f"| {kind} | {entry.a.name} {result.n_a} / {entry.b.name} {result.n_b} | "
+        + comparison_cells(result, post_hoc_mann_whitney)
     ]
+
+
+def run_name(run: dict, configuration: str, experiment: str) -> str:
+    """A run's configuration by its method's name: the experiment's configuration name (:func:`label`), else
+    the run's own ``pmic.*`` overrides together (a configuration named by what sets it apart from the others
+    of its folder: "PMIC, no tuning" beside the tie rule alone)."""
+    name = label(configuration, experiment)
+    if name != configuration:
+        return name
+    own = " ".join(sorted(f"{k}={v}" for k, v in run_overrides(run["dir"]).items() if k.startswith("pmic.")))
+    return label(own, experiment) if own else name
+
+
+def resume_parts(arms: list[tuple[str, list[Path]]]) -> tuple[str, str]:
+    """Per arm (``[(name, its runs' folders)]``): how many resumed from compact state (and at which frames),
+    and how many on other code, in words."""
+    compact, forced = [], []
+    for name, run_dirs in arms:
+        counts = resume_counts(run_dirs)
+        at = f" (at {', '.join(map(str, counts['compact_frames']))} frames)" if counts["compact"] else ""
+        compact.append(f"{name} {counts['compact']} of {counts['runs']}{at}")
+        forced.append(f"{name} {counts['forced']}")
+    return ", ".join(compact), ", ".join(forced)
+
+
+def resumes_per_arm(arms: list[tuple[str, list[Path]]], runs: str = "Runs") -> str:
+    """The shared rule's count (docs/preregistration.md, "Runs"): per arm, the runs resumed from compact state
+    and those resumed on other code, as a sentence about ``runs``."""
+    compact, forced = resume_parts(arms)
+    return (
+        f"{runs} resumed from compact state (main replay refilled, see docs/reproducing.md), per arm: {compact}; "
+        f"on other code (`--force-resume`): {forced}."
+    )
 
 
 def campaign_line(folder: Path) -> str | None:
@@ -315,9 +406,12 @@ def campaign_line(folder: Path) -> str | None:
     if "runs_planned" not in meta:
         return None
     done = list(meta["frames_done"].values())
-    summaries = [json.loads(p.read_text()) for p in sorted(folder.glob("runs/*/summary.json"))]
-    compact = sum(bool(summary.get("compact_resumes")) for summary in summaries)
-    forced = sum(bool(summary.get("forced_resumes")) for summary in summaries)
+    arms: dict[str, list[Path]] = {}
+    if list(folder.glob("runs/*/summary.json")):
+        for configuration, members in collect(folder / "runs").items():
+            for run in members:
+                arms.setdefault(run_name(run, configuration, folder.name), []).append(run["dir"])
+    resumed = f" {resumes_per_arm(list(arms.items()), 'Finished runs')}" if arms else " No run has finished yet."
     state = "finished" if meta["runs_finished"] == meta["runs_planned"] else "under way"
     invocations = meta.get("invocations", [])
     unended = sum(item.get("stopped") == NO_END_RECORDED for item in invocations)
@@ -331,8 +425,7 @@ def campaign_line(folder: Path) -> str | None:
         f"- Campaign {state}: {meta['runs_finished']} of {meta['runs_planned']} runs finished at "
         f"{meta['frames_per_run']} frames; every run at {min(done) if done else 0} frames or more (milestones "
         f"every {meta['milestone_frames']}), over {len(invocations)} invocation(s) of "
-        f"`benchmarks/reproduce.py`{killed}. Of the finished runs, {compact} resumed from compact state (main replay "
-        f"refilled, see docs/reproducing.md) and {forced} on other code (`--force-resume`)."
+        f"`benchmarks/reproduce.py`{killed}.{resumed}"
     )
 
 
@@ -343,12 +436,19 @@ def shaping_table(rows: list[tuple], experiment: str | None = None) -> list[str]
     def cell(value):
         return "n/a" if value is None else f"{value:.2f}"
 
+    named = preregistered_keys(experiment, "S5") if experiment else []
+    split = (
+        f"named by {', '.join(named)}'s S5, secondary (its table above gives them per arm, from the runs that "
+        "logged them); n/a here where not every run counted logged them"
+        if named
+        else "a post hoc split, added after the runs"
+    )
     return [
         "The reward's two parts over the last fifth of training, mean over seeds: PMIC's bonus (its mean on "
         "the sampled batches, per step, times the episode length) and the training return per episode "
         "(from each run's `train/pmic_bonus.csv` and `train/return.csv`); the bonus's two terms on the same "
         "batches, alpha x MINE and -beta x CLUB per episode (`train/pmic_bonus_mine_per_episode`, "
-        "`train/pmic_bonus_club_per_episode`; a post hoc split, added after the runs); and the estimators "
+        f"`train/pmic_bonus_club_per_episode`; {split}); and the estimators "
         "beside them: CLUB's mean log-variance and "
         "the two estimates per sample on their own buffers (`train/club_log_var`, `train/mi_mine` on D+, "
         "`train/mi_club` on D-; n/a: runs made before these were logged):",
@@ -376,10 +476,12 @@ def mine_term_lines(rows: list[tuple], experiment: str | None) -> list[str]:
     if not negative:
         return []
     names = ", ".join(label(configuration, experiment) for configuration in negative)
+    named = preregistered_keys(experiment, "S5") if experiment else []
+    when = f"{', '.join(named)}'s S5 named the terms" if named else "post hoc: the terms were split after the runs"
     return [
         f"MINE's term lowers the reward here ({names}): on the sampled batches MINE's per-sample estimate is "
         "below zero (its JSD bound is unbounded below), while on D+, where it trains, it is positive; the "
-        "batches' state-action pairs score as unlike D+'s (post hoc: the terms were split after the runs).",
+        f"batches' state-action pairs score as unlike D+'s ({when}).",
         "",
     ]
 
@@ -469,7 +571,10 @@ def defaults_line(folder: Path, meta: dict) -> str:
 
 
 def authors_scale_table(folder: Path, experiment: str = "predator_prey") -> list[str]:
-    """Our PMIC bonus per episode against the authors' code's at the same frames (:data:`AUTHORS_CLUB`)."""
+    """Our PMIC bonus per episode and CLUB per sample against the authors' code's at the same frames
+    (:data:`AUTHORS_CLUB`), like with like: both CLUBs are the mean per sample on the batch the update
+    sampled (ours from CLUB's term of the bonus, :func:`~reproduction.results_data.batch_club`), each run's
+    value that of its batch nearest to the frames (within one collector batch)."""
     figures, predators, source = AUTHORS_CLUB[experiment]
     configs = {run: run_config(run) for run in sorted((folder / "runs").glob("*"))}
     runs = [
@@ -483,15 +588,29 @@ def authors_scale_table(folder: Path, experiment: str = "predator_prey") -> list
         return []
     first = configs[runs[0]]
     beta, steps, batch = first.pmic.beta, first.env.max_steps, first.collector.frames_per_batch
+    logged = [run for run in runs if club_term_source(run) is not None]
+    which = (
+        f"the {len(logged)} of them whose CLUB it can be read from (runs {seed_list([run.name for run in logged])})"
+        if logged and len(logged) < len(runs)
+        else "each of them"
+        if logged
+        else "none of them (no run logged CLUB's term with weights in nats)"
+    )
     lines = [
         f"PMIC's bonus on the authors' scale. The authors' code on its own predator-prey with {predators} predators "
         + (f"(seed 1, `benchmarks/results/{source}`)" if source else "(seed 1)")
         + ": mean CLUB per sample on the sampled batches; their bonus per episode about "
-        f"-beta x {steps} x CLUB (beta = {beta}). Ours: the bonus per episode (`train/pmic_bonus_per_episode`, "
-        f"the batch nearest to those frames, within {batch}), and CLUB on D- (`train/mi_club`), mean "
-        f"[min, max] over the {len(runs)} PMIC runs. Target: ours at most twice theirs.",
+        f"-beta x {steps} x CLUB (beta = {beta}). Ours, mean [min, max] over the {len(runs)} PMIC runs, each run's "
+        f"value on the batch it sampled nearest to those frames (within {batch}): the bonus per episode "
+        "(`train/pmic_bonus_per_episode`), and CLUB per sample on that batch, the authors' measure, from "
+        f"{which}. The rule: CLUB's term of the bonus is -beta x CLUB per sample, its mean on the batch times "
+        f"the episode length logged (`train/pmic_bonus_club_per_episode`), so CLUB's mean per sample there is "
+        "-term / (beta x episode length), where the weights are in nats (`pmic.weights=nats`: elsewhere the term "
+        "is divided by running scales, and the cell is n/a). The per-sample quantiles of newer runs "
+        "(`train/club_batch_q50`, ...) are not used: the authors' figure is a mean. n/a: no run logged the term "
+        "near those frames. Target: our bonus at most twice theirs.",
         "",
-        "| frames | authors' CLUB / sample | authors' bonus / episode | our CLUB / sample (D-) | "
+        "| frames | authors' CLUB / sample | authors' bonus / episode | our CLUB / sample (sampled batch) | "
         "our bonus / episode | ratio | within 2x |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -499,7 +618,7 @@ def authors_scale_table(folder: Path, experiment: str = "predator_prey") -> list
         theirs = -beta * steps * club
         scalars = [run / "logs/maddpg_pmic/scalars/train" for run in runs]
         ours = [v for v in (nearest(s / "pmic_bonus_per_episode.csv", frames, batch) for s in scalars) if v is not None]
-        our_club = [v for v in (nearest(s / "mi_club.csv", frames, batch) for s in scalars) if v is not None]
+        our_club = [v for v in (batch_club(run, frames, batch) for run in runs) if v is not None]
         if not ours:
             continue
         mean = sum(ours) / len(ours)
@@ -563,14 +682,18 @@ class ResultsPage:
     def preregistered_section(self) -> list[str]:
         """Each pre-registered comparison: its verdict by the test fixed before its runs, or how far its runs are;
         with every p-value labelled primary, secondary or post hoc."""
+        named_families = "; ".join(f"the {family}: {', '.join(keys)}" for family, keys in families().items())
         lines = [
             "## Pre-registered comparisons",
             "",
             f"Fixed before their runs in [preregistration.md](preregistration.md) (entries added in commit "
-            f"{entry_commit(ROOT)}). Per-seed value: the final evaluation return; test: two-sided Welch at 0.05 with "
-            "the exact permutation test beside it; Holm's correction over the three primary comparisons, an "
-            "unfinished one entering at p = 1. Intervals: t-based beside percentile-bootstrap (10,000 resamples, "
-            "seed 0). A comparison gets a verdict only once every run it planned has finished.",
+            f"{entry_commit(ROOT)}; each verdict names the commit of its entry and of each amendment). Per-seed "
+            "value: the final evaluation return; test: two-sided Welch at 0.05 with the exact permutation test "
+            f"beside it; Holm's correction within each family of primary comparisons ({named_families}), an "
+            "unfinished one entering its family at p = 1. Intervals: t-based beside percentile-bootstrap (10,000 "
+            "resamples, seed 0). The exact Mann-Whitney test (the permutation test of the mid-ranks, ties "
+            "included) is S4 where an entry names it, on the primary comparison's final returns; elsewhere it is "
+            "post hoc, and marked so. A comparison gets a verdict only once every run it planned has finished.",
             "",
         ]
         # each arm's runs read once
@@ -590,6 +713,7 @@ class ResultsPage:
                     f"{entry.b.name} runs done"
                     + (" (none planned yet)" if not (planned_a and planned_b) else "")
                     + ". No verdict yet.",
+                    *self.commit_lines(entry),
                     "",
                 ]
             else:
@@ -597,39 +721,144 @@ class ResultsPage:
                 result = compare(xa, xb)
                 p_used = adjusted[entry.key] if entry.primary else result.p_welch
                 what = (
-                    f"Holm-adjusted Welch p {p_value(p_used)}"
+                    f"Holm-adjusted Welch p {p_value(p_used)} in its family, the {entry.family} "
+                    f"({', '.join(families()[entry.family])})"
                     if entry.primary
-                    else f"Welch p {p_value(p_used)} (secondary)"
+                    else f"Welch p {p_value(p_used)} (secondary, unadjusted)"
                 )
                 disagree = (result.p_permutation < 0.05) != (result.p_welch < 0.05)
                 lines += [
                     f"**Verdict: {said(result, p_used)}** ({what}; difference {result.difference}).",
                     *(["The exact permutation test's p lies on the other side of 0.05 from the Welch test's."]
                       if disagree else []),
+                    *self.reused_seeds_lines(entry, a, b, finished),
+                    *self.commit_lines(entry),
                     "",
                 ]  # fmt: skip
             if a and b:
+                arms = [(entry.a.name, [run["dir"] for run in a.values()]),
+                        (entry.b.name, [run["dir"] for run in b.values()])]  # fmt: skip
+                lines += [resumes_per_arm(arms), ""]
                 lines += TEST_HEADER
-                label_ = "primary" if entry.key in finished and entry.primary else "secondary"
-                if entry.key not in finished:
+                done = entry.key in finished
+                label_ = "primary" if done and entry.primary else "secondary"
+                if not done:
                     label_ = "post hoc (interim: runs seen before or while the comparison runs)"
-                lines += comparison_rows(entry, a, b, label_)
+                # the Mann-Whitney p is S4 on the primary comparison's row only; a row that is post hoc says so itself
+                lines += comparison_rows(
+                    entry, a, b, label_, post_hoc_mann_whitney=done and not (entry.primary and "S4" in entry.secondary)
+                )
                 fresh = entry.fresh_seeds
-                if fresh and entry.key in finished and min(len(set(a) & set(fresh)), len(set(b) & set(fresh))) >= 2:
+                if (
+                    fresh
+                    and done
+                    and "S1" in entry.secondary
+                    and min(len(set(a) & set(fresh)), len(set(b) & set(fresh))) >= 2
+                ):
                     lines += comparison_rows(entry, a, b, "secondary (S1: the new seeds alone)", seeds=fresh)
+                if done and "pooled" in entry.secondary and entry.pooled_with in finished:
+                    (pa, _), (pb, _) = read[entry.pooled_with]
+                    pooled_a, pooled_b = {**pa, **a}, {**pb, **b}
+                    lines += comparison_rows(
+                        entry,
+                        pooled_a,
+                        pooled_b,
+                        f"secondary (pooled: {entry.pooled_with}'s seeds {seed_list(pa)} and these, "
+                        f"seeds {seed_list(pooled_a)})",
+                    )
                 common = sorted(set(a) & set(b))
                 late_a, late_b = [a[s]["late"] for s in sorted(a)], [b[s]["late"] for s in sorted(b)]
                 if len(common) >= 2 and all(side[seed]["late"] is not None for side in (a, b) for seed in side):
                     late = compare(late_a, late_b)
-                    kind = "secondary (S2)" if entry.key in finished else "post hoc (S2, interim)"
+                    if not done:
+                        kind, post_hoc = "post hoc (S2, interim)", False
+                    elif "S2" in entry.secondary:
+                        kind, post_hoc = "secondary (S2)", True
+                    else:
+                        kind, post_hoc = "post hoc (not in the entry)", False
                     lines.append(
-                        f"| {kind}: mean of the last fifth's evaluations | {late.n_a} / {late.n_b} | {late.mean_a} / "
-                        f"{late.mean_b} | {late.bootstrap_a} / {late.bootstrap_b} | {late.difference} | "
-                        f"{late.difference_bootstrap} | {p_value(late.p_welch)} | {p_value(late.p_permutation)} | "
-                        f"{p_value(late.p_mann_whitney)} |"
+                        f"| {kind}: mean of the last fifth's evaluations | {late.n_a} / {late.n_b} | "
+                        + comparison_cells(late, post_hoc)
                     )
                 lines.append("")
+                if done and "S5" in entry.secondary:
+                    lines += self.s5_lines(entry, a, b)
         return lines
+
+    def commit_lines(self, entry: Entry) -> list[str]:
+        """The commit that added the entry to docs/preregistration.md and each amendment's (from git)."""
+        commit, amendments = entry_commits(ROOT, entry.heading)
+        whose = "" if entry.heading == f"## {entry.key}." else f" (`{entry.heading}`)"
+        if commit is None:
+            return [f"Its entry{whose} is not yet in docs/preregistration.md as committed."]
+        listed = ", ".join(f"{sha} ({date})" for date, sha in amendments) if amendments else "none"
+        return [f"Entry{whose}: commit {commit}; amendments: {listed}."]
+
+    def reused_seeds_lines(self, entry: Entry, a: dict, b: dict, finished: dict) -> list[str]:
+        """Beside a verdict on seeds partly reused (``fresh_seeds``): which were reused, and the verdict's test
+        on the fresh seeds alone, that p in the comparison's place in its family's Holm correction."""
+        fresh = entry.fresh_seeds
+        if not fresh or not entry.primary:
+            return []
+        reused = sorted((set(a) | set(b)) - set(fresh))
+        xa = [a[seed]["final"] for seed in sorted(a) if seed in fresh]
+        xb = [b[seed]["final"] for seed in sorted(b) if seed in fresh]
+        if not reused or min(len(xa), len(xb)) < 2:
+            return []
+        alone = compare(xa, xb)
+        replaced = holm_adjusted_welch(finished, {entry.key: alone.p_welch})[entry.key]
+        return [
+            f"Caveat: seeds {seed_list(reused)} were reused after their result had been seen, as the entry "
+            f"declared. On the {alone.n_a if alone.n_a == alone.n_b else f'{alone.n_a} / {alone.n_b}'} new seeds "
+            f"alone ({seed_list(sorted((set(a) | set(b)) & set(fresh)))}, S1) the difference is "
+            f"{alone.difference.estimate:.2f}, Welch p {p_value(alone.p_welch)}; with that p in {entry.key}'s "
+            f"place, Holm over the {entry.family} ({', '.join(families()[entry.family])}) gives "
+            f"{p_value(replaced)}."
+        ]
+
+    def s5_lines(self, entry: Entry, a: dict, b: dict) -> list[str]:
+        """S5 of the entry: per arm, the training return, PMIC's bonus and its two terms per episode over the last
+        fifth of training (:func:`~reproduction.results_data.arm_shaping`)."""
+        rows = []
+        for arm, runs in ((entry.a, a), (entry.b, b)):
+            shaping = arm_shaping([runs[seed]["dir"] for seed in sorted(runs)])
+            if shaping is None:
+                continue
+
+            def cell(value, pmic=shaping["bonus"] is not None):
+                return "-" if not pmic else "n/a" if value is None else f"{value:.2f}"
+
+            term_runs = shaping["term_runs"]
+            which = (
+                "-"
+                if shaping["bonus"] is None
+                else "none"
+                if not term_runs
+                else f"all {len(term_runs)}"
+                if len(term_runs) == shaping["seeds"]
+                else f"{len(term_runs)} of {shaping['seeds']}: runs {seed_list([name for name, _ in term_runs])} "
+                f"(seeds {seed_list([seed for _, seed in term_runs])})"
+            )
+            bonus = "none (PMIC off)" if shaping["bonus"] is None else f"{shaping['bonus']:.2f}"
+            rows.append(
+                f"| {arm.name} | {shaping['seeds']} | {shaping['return']:.2f} | {bonus} | "
+                f"{cell(shaping['mine_term'])} | {cell(shaping['club_term'])} | {which} |"
+            )
+        if not rows:
+            return []
+        return [
+            f"Secondary (S5), descriptive: per arm, over the last fifth of training, mean over the arm's runs: the "
+            "training return per episode, PMIC's bonus per episode (its mean on the sampled batches, per step, "
+            "times the episode length) and its terms alpha x MINE and -beta x CLUB per episode on the same batches "
+            f"(`benchmarks/results/{entry.a.folder}/runs/*/logs/*/scalars/train/`). The terms come from the runs "
+            "that logged them (the last column), the return and the bonus from every run.",
+            "",
+            "| arm | seeds | training return | PMIC bonus per episode | MINE's term | CLUB's term | runs with the "
+            "terms |",
+            "|---|---|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
 
     def no_tuning_section(self) -> list[str]:
         """N1 (docs/preregistration.md): "PMIC, no tuning" not worse than the reproduction's weights (NI) and
@@ -647,10 +876,15 @@ class ResultsPage:
             "least one.",
             "",
         ]
-        finals, waiting = {}, []
+        finals, waiting, resumed = {}, [], []
         for task in NO_TUNING_TASKS:
             arms = (task.no_tuning, task.reproduction, task.maddpg)
             sides = [arm_runs(self.results, arm) for arm in arms]
+            if any(runs for runs, _ in sides):
+                per_arm = [(arm_label(arm, task), [run["dir"] for run in runs.values()])
+                           for arm, (runs, _) in zip(arms, sides)]  # fmt: skip
+                compact, forced = resume_parts(per_arm)
+                resumed.append((f"{task.task}: {compact}", f"{task.task}: {forced}"))
             if all(planned and len(runs) == planned for runs, planned in sides):
                 finals[task.task] = tuple([runs[seed]["final"] for seed in sorted(runs)] for runs, _ in sides)
             else:
@@ -689,12 +923,25 @@ class ResultsPage:
                     if ni and sup
                     else '"PMIC, no tuning" stays an option'
                 )
+                commit, amendments = entry_commits(ROOT, "## N1.")
+                listed = ", ".join(f"{sha} ({date})" for date, sha in amendments) if amendments else "none"
                 lines += [
                     f"**Verdict: {outcome}** (NI {'holds' if ni else 'is not shown'} on all three tasks; SUP holds on "
                     + (", ".join(sup) if sup else "none")
                     + ").",
+                    f"Entry: commit {commit}; amendments: {listed}." if commit else "",
                     "",
                 ]
+        if resumed:
+            lines += [
+                "Runs resumed from compact state (main replay refilled, see docs/reproducing.md; the shared rule "
+                "counts them per arm): "
+                + "; ".join(compact for compact, _ in resumed)
+                + ". On other code (`--force-resume`): "
+                + "; ".join(forced for _, forced in resumed)
+                + ".",
+                "",
+            ]
         lines += self.no_tuning_shaping_lines()
         lines += self.no_tuning_wildlife_lines()
         (ties, ties_planned), (reproduction, planned) = (arm_runs(self.results, arm) for arm in TIES_ALONE)
@@ -707,6 +954,13 @@ class ResultsPage:
                 "",
                 *TEST_HEADER,
                 *comparison_rows(entry, ties, reproduction, "secondary"),
+                "",
+                resumes_per_arm(
+                    [
+                        (arm.name, [run["dir"] for run in side.values()])
+                        for arm, side in zip(TIES_ALONE, (ties, reproduction))
+                    ]
+                ),
                 "",
             ]
         return lines

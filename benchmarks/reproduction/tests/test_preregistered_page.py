@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("scipy")
 
-from reproduction.statistics import compare, holm  # noqa: E402
+from reproduction.statistics import compare, holm, mann_whitney_exact  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[3]
 PMIC = [10.0, 6.0, 12.5, 8.0]
@@ -52,23 +52,29 @@ def _page(tmp_path: Path) -> str:
     return text[text.index("### P1.") : text.index("### P2.")]
 
 
-def test_a_finished_primary_comparison_gets_its_verdict_from_holm_over_the_three(tmp_path):
+def test_a_finished_primary_comparison_gets_its_verdict_from_holm_over_the_three_of_its_family(tmp_path):
+    from reproduction.results_page import p_value
+
     _campaign(tmp_path / "results", {"True": PMIC, "False": MADDPG}, planned_seeds=4)
     section = _page(tmp_path)
     result = compare(PMIC, MADDPG)
     adjusted = holm([result.p_welch, 1.0, 1.0])[0]  # P2 and P3 have not run: they enter at p = 1
     assert adjusted == pytest.approx(3 * result.p_welch) and adjusted < 0.05
-    assert f"**Verdict: PMIC better** (Holm-adjusted Welch p {adjusted:.3f}; difference {result.difference})." in (
-        section
-    )
+    assert (
+        f"**Verdict: PMIC better** (Holm-adjusted Welch p {adjusted:.3f} in its family, the second campaign (P1, P2, "
+        f"P3); difference {result.difference})."
+    ) in section
     assert (
         f"| primary | PMIC-MADDPG 4 / MADDPG 4 | {result.mean_a} / {result.mean_b} | {result.bootstrap_a} / "
-        f"{result.bootstrap_b} | {result.difference} | {result.difference_bootstrap} |"
+        f"{result.bootstrap_b} | {result.difference} | {result.difference_bootstrap} | {p_value(result.p_welch)} | "
+        f"{p_value(result.p_permutation)} | {p_value(mann_whitney_exact(PMIC, MADDPG))} |"  # S4: not post hoc
     ) in section
     late = compare([v - 0.5 for v in PMIC], [v - 0.5 for v in MADDPG])  # the mean of the 500- and 600-frame ones
     assert (
         f"| secondary (S2): mean of the last fifth's evaluations | 4 / 4 | {late.mean_a} / {late.mean_b} |" in section
     )
+    # the Mann-Whitney test of the S2 values is no entry's: post hoc
+    assert f"| {p_value(late.p_mann_whitney)} (post hoc) |" in section.split("secondary (S2)")[1].splitlines()[0]
 
 
 def test_an_unfinished_comparison_has_no_verdict_and_its_interim_figures_are_post_hoc(tmp_path):
@@ -140,6 +146,10 @@ def test_n1_gets_its_verdict_from_holm_over_its_six_tests_and_the_decision_rule(
         no_tuning_arm = {"pmic.enabled=True,pmic.weights=reward_scale,pmic.positive_ties=replace_oldest": values}
         ties = {"pmic.enabled=True,pmic.positive_ties=replace_oldest": [4.0, 5.0, 6.0, 5.5, 4.5]}
         _folder(results, f"no_tuning_{task}", {**no_tuning_arm, **(ties if task == "wildlife_rescue" else {})})
+    for run in sorted((results / "no_tuning_wildlife_rescue" / "runs").glob("00*")):  # no tuning's: a new machine
+        summary = json.loads((run / "summary.json").read_text())
+        summary["compact_resumes"] = [{"frames": 300, "refilled_transitions": 300, "seconds": 1.0}]
+        (run / "summary.json").write_text(json.dumps(summary))
     page = tmp_path / "RESULTS.md"
     subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(results), "--out", str(page)],
@@ -160,6 +170,17 @@ def test_n1_gets_its_verdict_from_holm_over_its_six_tests_and_the_decision_rule(
     assert "SUP holds on Cooperative Navigation, Predator-Prey 3)." in section
     ties = compare([4.0, 5.0, 6.0, 5.5, 4.5], reproduction)
     assert f"| secondary | PMIC-MADDPG, ties enter D+ 5 / PMIC-MADDPG 5 | {ties.mean_a} / {ties.mean_b} |" in section
+    assert f"| {p_value(ties.p_mann_whitney)} (post hoc) |" in section  # no entry names a Mann-Whitney test there
+    assert "Entry: commit 89edbc5; amendments: none." in section
+    assert (
+        "Runs resumed from compact state (main replay refilled, see docs/reproducing.md; the shared rule counts them "
+        "per arm): Cooperative Navigation: PMIC, no tuning 0 of 5, PMIC-MADDPG (the reproduction's weights) 0 of 5, "
+        "MADDPG 0 of 5; Predator-Prey 3:" in section
+    )
+    assert (
+        "Wildlife Rescue: PMIC, no tuning 5 of 5 (at 300 frames), PMIC-MADDPG (the reproduction's weights) 0 of 5"
+        in (section)
+    )
 
 
 def test_n1_tables_the_bonus_against_the_return_per_arm_of_the_entry_seeds_only(tmp_path):
@@ -257,6 +278,23 @@ def test_n1_on_wildlife_rescue_tables_each_arms_joint_behaviours_and_what_d_plus
     assert any(line.startswith("In 5 of the 5 PMIC, no tuning runs, D+'s lowest and highest return") for line in lines)
 
 
+def _full_page(tmp_path: Path) -> str:
+    page = tmp_path / "RESULTS.md"
+    subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "write_results.py"), "--results", str(tmp_path / "results"),
+         "--out", str(page)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    return page.read_text()
+
+
+def _section(text: str, key: str) -> str:
+    """The page's section of one pre-registered comparison, to the next heading."""
+    start = text.index(f"### {key}.")
+    ends = [i for i in (text.find("\n### ", start + 4), text.find("\n## ", start + 4)) if i >= 0]
+    return text[start : min(ends)]
+
+
 def test_holm_runs_within_each_family_and_an_unfinished_comparison_enters_its_own_at_one():
     from reproduction.results_statistics import families, holm_adjusted_welch
 
@@ -345,3 +383,182 @@ def test_p5s_arms_match_mine_bonus_floor_null_as_hydra_writes_it_and_tell_the_se
     assert all("qmix_paper_scale_mine_floor" in str(run["dir"]) for run in floor[0].values())
     assert all("mine_bonus_floor=null" in (run["dir"] / ".hydra" / "overrides.yaml").read_text()
                for run in against[0].values())  # fmt: skip
+
+
+def test_the_third_campaign_gets_its_own_family_on_the_page_and_p5s_secondary_arm_none(tmp_path):
+    from reproduction.results_page import p_value
+
+    results = tmp_path / "results"
+    _p5_folders(results, [0, 1, 2, 3, 4, 7, 8, 9, 10, 11])
+    _campaign(results, {"True": PMIC, "False": MADDPG}, planned_seeds=4)  # P1 finished too
+    text = _full_page(tmp_path)
+    pmic = [10.0 + i for i in range(10, 20)]  # the PMIC group's runs are planned after the QMIX group's
+    qmix = [2.0 + i % 3 for i in range(10)]
+    p5 = compare(pmic, qmix)
+    adjusted = holm([p5.p_welch, 1.0, 1.0])[0]
+    assert (
+        f"Holm-adjusted Welch p {p_value(adjusted)} in its family, the third campaign (P4, P5, P6); "
+        f"difference {p5.difference})." in _section(text, "P5")
+    )
+    p1 = holm([compare(PMIC, MADDPG).p_welch, 1.0, 1.0])[0]  # P5 moves nothing in P1's family
+    assert f"Holm-adjusted Welch p {p_value(p1)} in its family, the second campaign (P1, P2, P3)" in _section(
+        text, "P1"
+    )
+    floor = _section(text, "P5b")
+    secondary = compare([10.0 + i for i in range(5)], [10.0 + i for i in range(10, 15)])
+    assert f"(Welch p {p_value(secondary.p_welch)} (secondary, unadjusted); difference" in floor
+    assert "Holm" not in floor and "Entry (`## P5.`): commit " in floor
+    assert f"| secondary | PMIC-QMIX, MINE floored at 0 5 / PMIC-QMIX 5 | {secondary.mean_a} / " in floor
+    for key in ("P4", "P6"):
+        assert "(none planned yet). No verdict yet." in _section(text, key)
+
+
+def test_p4s_secondary_pools_p2s_seeds_with_its_own(tmp_path):
+    from reproduction.results_page import p_value
+
+    results = tmp_path / "results"
+    p2 = {"pmic.enabled=True": [30.0, 20.0, 45.0, 25.0, 35.0], "pmic.enabled=False": [17.0, 15.0, 20.0, 19.0, 18.0]}
+    p4 = {"pmic.enabled=True": [28.0, 22.0, 31.0], "pmic.enabled=False": [21.0, 16.0, 24.0]}
+    _folder(results, "predator_prey_12", p2)
+    _folder(results, "predator_prey_12_confirm", p4, seeds=[5, 6, 7])
+    text = _full_page(tmp_path)
+    section = _section(text, "P4")
+    own = compare(p4["pmic.enabled=True"], p4["pmic.enabled=False"])
+    assert f"Holm-adjusted Welch p {p_value(holm([own.p_welch, 1, 1])[0])} in its family, the third campaign" in section
+    pooled = compare(
+        p2["pmic.enabled=True"] + p4["pmic.enabled=True"], p2["pmic.enabled=False"] + p4["pmic.enabled=False"]
+    )
+    assert (
+        f"| secondary (pooled: P2's seeds 0-4 and these, seeds 0-7) | PMIC-MADDPG 8 / MADDPG 8 | {pooled.mean_a} / "
+        f"{pooled.mean_b} |" in section
+    )
+    assert f"| {p_value(pooled.p_mann_whitney)} (post hoc) |" in section  # S4 is on the primary row only
+    # P2's verdict is its own seeds' and family's
+    own2 = compare(p2["pmic.enabled=True"], p2["pmic.enabled=False"])
+    assert f"Holm-adjusted Welch p {p_value(holm([1, own2.p_welch, 1])[1])} in its family, the second" in (
+        _section(text, "P2")
+    )
+
+
+def test_p1s_caveat_gives_the_new_seeds_alone_and_holm_with_that_p_in_p1s_place(tmp_path):
+    from reproduction.results_page import p_value
+
+    pmic, maddpg = [10.0, 6.0, 12.5, 8.0, 9.0, 14.0, 7.5], [1.0, 4.0, 2.5, 5.0, 3.0, 6.0, 2.0]
+    _campaign(tmp_path / "results", {"True": pmic, "False": maddpg}, planned_seeds=7)
+    section = _section(_full_page(tmp_path), "P1")
+    new = compare(pmic[5:], maddpg[5:])
+    assert (
+        f"Caveat: seeds 0-4 were reused after their result had been seen, as the entry declared. On the 2 new seeds "
+        f"alone (5-6, S1) the difference is {new.difference.estimate:.2f}, Welch p {p_value(new.p_welch)}; with that "
+        f"p in P1's place, Holm over the second campaign (P1, P2, P3) gives {p_value(holm([new.p_welch, 1, 1])[0])}."
+    ) in section
+
+
+def test_p1s_caveat_on_the_committed_runs():
+    from reproduction.results_data import arm_runs
+    from reproduction.results_page import ResultsPage
+    from reproduction.results_statistics import PREREGISTERED, finished_comparisons
+
+    results = ROOT / "benchmarks" / "results"
+    read = {entry.key: (arm_runs(results, entry.a), arm_runs(results, entry.b)) for entry in PREREGISTERED}
+    finished = finished_comparisons(read)
+    p1 = PREREGISTERED[0]
+    (line,) = ResultsPage(results, ROOT / "docs" / "RESULTS.md").reused_seeds_lines(p1, *finished["P1"], finished)
+    # issue 48's figures: on the ten new seeds 11.78, p 0.056; Holm over P1-P3 with it in P1's place 0.168
+    assert "On the 10 new seeds alone (5-14, S1) the difference is 11.78, Welch p 0.056;" in line
+    assert line.endswith("Holm over the second campaign (P1, P2, P3) gives 0.168.")
+
+
+def test_each_verdict_names_its_entrys_commit_and_every_amendments(tmp_path):
+    from reproduction.results_data import entry_commits
+
+    repo = tmp_path / "repo"
+    (repo / "docs").mkdir(parents=True)
+    page = repo / "docs" / "preregistration.md"
+
+    def commit(text: str, message: str) -> str:
+        page.write_text(text)
+        for args in (["add", "docs/preregistration.md"], ["commit", "-q", "-m", message]):
+            subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+        return subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()[:7]  # fmt: skip
+
+    subprocess.run(["git", "-C", str(repo), "init", "-q"], check=True)
+    for key, value in (("user.name", "t"), ("user.email", "t@example.org")):
+        subprocess.run(["git", "-C", str(repo), "config", key, value], check=True)
+    entry = "# Pre-registration\n\n## P9. A test (primary)\n\nFixed.\n"
+    first = commit(entry, "P9")
+    later = entry + "\nAmendment, 2027-01-02, before its runs: one\nline more.\n\n## P10. Another\n\nFixed.\n"
+    second = commit(later, "P9's amendment, P10")
+    third = commit(later.replace("Fixed.\n", "Fixed, reworded.\n"), "a reword that adds no amendment")
+    assert third != second
+    assert entry_commits(repo, "## P9.") == (first, [("2027-01-02", second)])
+    assert entry_commits(repo, "## P10.") == (second, [])
+    assert entry_commits(repo, "## P11.") == (None, [])
+    # the page's: P2's entry and its two amendments, from this repository's history
+    from reproduction.results_page import ResultsPage
+    from reproduction.results_statistics import PREREGISTERED
+
+    lines = ResultsPage(tmp_path, tmp_path / "RESULTS.md").commit_lines(PREREGISTERED[1])
+    assert lines == ["Entry: commit f926598; amendments: 826d622 (2026-12-18), 62a4a91 (2026-12-24)."]
+
+
+def test_the_s5_table_gives_each_arms_return_and_the_terms_from_the_runs_that_logged_them(tmp_path):
+    results = tmp_path / "results"
+    _campaign(results, {"True": PMIC, "False": MADDPG}, planned_seeds=4)
+    for run in sorted((results / "predator_prey" / "runs").glob("*")):
+        pmic = "pmic.enabled=True" in (run / ".hydra" / "overrides.yaml").read_text()
+        seed = int(next(line for line in (run / ".hydra" / "overrides.yaml").read_text().splitlines()
+                        if "seed=" in line).split("=")[1])  # fmt: skip
+        (run / ".hydra" / "config.yaml").write_text(f"pmic:\n  enabled: {str(pmic).lower()}\nenv:\n  max_steps: 25\n")
+        train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
+        train.mkdir(parents=True)
+        (train / "return.csv").write_text(f"0,0.0\n500,{20.0 + seed if pmic else 10.0}\n")  # last fifth: >= 400
+        if pmic:
+            (train / "pmic_bonus.csv").write_text("0,0.0\n500,-0.2\n")  # -5 per episode
+            if seed >= 2:  # seeds 2 and 3 logged the terms
+                (train / "pmic_bonus_mine_per_episode.csv").write_text("0,0.0\n500,-1.0\n")
+                (train / "pmic_bonus_club_per_episode.csv").write_text("0,0.0\n500,-4.0\n")
+    section = _section(_full_page(tmp_path), "P1")
+    assert "Secondary (S5), descriptive: per arm" in section
+    assert "| PMIC-MADDPG | 4 | 21.50 | -5.00 | -1.00 | -4.00 | 2 of 4: runs 002-003 (seeds 2-3) |" in section
+    assert "| MADDPG | 4 | 10.00 | none (PMIC off) | - | - | - |" in section
+
+
+def test_compact_resumes_are_counted_per_arm(tmp_path):
+    from reproduction.results_page import campaign_line
+
+    results = tmp_path / "results"
+    _campaign(results, {"True": PMIC, "False": MADDPG}, planned_seeds=4)
+    folder = results / "predator_prey"
+    meta = json.loads((folder / "experiment.json").read_text()) | {"runs_planned": 8, "runs_finished": 8}
+    (folder / "experiment.json").write_text(json.dumps(meta))
+    for run in sorted(folder.glob("runs/*"))[:3]:  # three of PMIC-MADDPG's runs moved machines at 300 frames
+        summary = json.loads((run / "summary.json").read_text())
+        summary["compact_resumes"] = [{"frames": 300, "refilled_transitions": 300, "seconds": 1.0}]
+        (run / "summary.json").write_text(json.dumps(summary))
+    line = campaign_line(folder)
+    assert (
+        "Finished runs resumed from compact state (main replay refilled, see docs/reproducing.md), per arm: "
+        "PMIC-MADDPG 3 of 4 (at 300 frames), MADDPG 0 of 4; on other code (`--force-resume`): PMIC-MADDPG 0, "
+        "MADDPG 0."
+    ) in line
+    section = _section(_full_page(tmp_path), "P1")
+    assert "per arm: PMIC-MADDPG 3 of 4 (at 300 frames), MADDPG 0 of 4;" in section
+
+
+def test_the_ablations_last_fifth_row_and_their_mann_whitney_p_are_post_hoc(tmp_path):
+    from reproduction.results_page import late_evaluation_lines, p_value
+
+    results = tmp_path / "results"
+    _folder(results, "predator_prey", {"pmic.enabled=True": [40.0, 35.0, 45.0, 38.0, 42.0]})
+    _folder(results, "ablations", {"pmic.beta=0": [20.0, 30.0, 25.0, 28.0, 22.0]})
+    section = _section(_full_page(tmp_path), "A1")
+    result = compare([20.0, 30.0, 25.0, 28.0, 22.0], [40.0, 35.0, 45.0, 38.0, 42.0])
+    assert f"(Welch p {p_value(result.p_welch)} (secondary, unadjusted);" in section
+    assert f"| {p_value(result.p_mann_whitney)} (post hoc) |" in section  # the ablations' entry names no S4
+    assert "| post hoc (not in the entry): mean of the last fifth's evaluations | 5 / 5 |" in section  # nor S2
+    folder = results / "ablations"
+    text = "\n".join(late_evaluation_lines(folder, json.loads((folder / "experiment.json").read_text())))
+    assert "This is not the last fifth's row of A1, A2, A3 (above, post hoc there too" in text
+    assert "pre-registered S2" not in text

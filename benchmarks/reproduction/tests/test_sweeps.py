@@ -226,8 +226,9 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     # last fifth of each CSV: bonus, MINE's term, CLUB's term, return, CLUB's log-variance, MINE on D+, CLUB on D-
     assert "| PMIC-MADDPG | 5 | -25.00 | -1.00 | -24.00 | 4.00 | -0.90 | n/a | 0.80 |" in text
     assert "MINE's term lowers the reward" not in text  # no MINE on D+ logged, so nothing to set it against
-    assert "| 50000 | 0.26 | -0.65 | 0.50 [0.50, 0.50] | -1.20 [-1.40, -1.00] | 1.85 | yes |" in text
-    assert "| 100000 | 0.93 | -2.33 | 0.80 [0.80, 0.80] | -2.00 [-2.00, -2.00] | 0.86 | yes |" in text
+    # our CLUB per sample on the sampled batch: -(CLUB's term per episode) / (beta x 25): 2 / 2.5 and 24 / 2.5
+    assert "| 50000 | 0.26 | -0.65 | 0.80 [0.80, 0.80] | -1.20 [-1.40, -1.00] | 1.85 | yes |" in text
+    assert "| 100000 | 0.93 | -2.33 | 9.60 [9.60, 9.60] | -2.00 [-2.00, -2.00] | 0.86 | yes |" in text
     assert "| 75000 |" not in text  # no batch of ours within 3200 frames of it
     # CLUB's log-variance at fifths of the 600 frames: the logged value nearest to 120, 240, ... 600
     assert "| predator_prey | 5 | -0.500 | -0.500 | -0.900 | -0.900 | -0.900 |" in text
@@ -235,6 +236,38 @@ def test_results_page_is_written_from_the_files(sweep, tmp_path):
     assert (
         "outweighs the training return over the last fifth of training: with the old defaults, PMIC-MADDPG "
         "on predator_prey (-25.0 against 4.0): there CLUB's log-variance range of (-5, 5)" in text
+    )
+
+
+def test_the_authors_scale_table_sets_our_club_on_the_sampled_batch_beside_theirs(tmp_path):
+    from reproduction.results_page import authors_scale_table
+
+    folder = tmp_path / "predator_prey_12"
+    for index, (weights, term) in enumerate([("nats", -5.0), ("nats", -7.5), ("nats", None), ("reward_scale", -1.0)]):
+        run = folder / "runs" / f"{index:03d}"
+        _fake_run(run, [f"seed={index}", "pmic.enabled=True"], [0.0, 1.0])
+        (run / ".hydra" / "config.yaml").write_text(
+            f"pmic:\n  enabled: true\n  beta: 0.1\n  weights: {weights}\nenv:\n  max_steps: 25\n"
+            "collector:\n  frames_per_batch: 3200\n"
+        )
+        train = run / "logs" / "maddpg_pmic" / "scalars" / "train"
+        train.mkdir(parents=True)
+        (train / "pmic_bonus_per_episode.csv").write_text("48000,-5.0\n51200,-6.0\n")
+        (train / "mi_club.csv").write_text("48000,0.1\n")  # CLUB on D-, not the authors' measure: not shown
+        if term is not None:  # the nearest batch to 50,000 is 51,200's; 48,000's is farther
+            (train / "pmic_bonus_club_per_episode.csv").write_text(f"48000,-100.0\n51200,{term}\n")
+    lines = authors_scale_table(folder, "predator_prey_12")
+    # 5 / 2.5 = 2.00 and 7.5 / 2.5 = 3.00; the run without the term and the one in reward_scale give none
+    assert "| 50000 | 1.88 | -4.70 | 2.50 [2.00, 3.00] | -6.00 [-6.00, -6.00] | 1.28 | yes |" in lines
+    assert "from the 2 of them whose CLUB it can be read from (runs 000-001)" in lines[0]
+    assert "-term / (beta x episode length), where the weights are in nats" in lines[0]
+    for index in (0, 1):
+        (folder / "runs" / f"{index:03d}" / ".hydra" / "config.yaml").write_text(
+            "pmic:\n  enabled: true\n  beta: 0.1\n  weights: reward_scale\nenv:\n  max_steps: 25\n"
+            "collector:\n  frames_per_batch: 3200\n"
+        )
+    assert "| 50000 | 1.88 | -4.70 | n/a | -6.00 [-6.00, -6.00] | 1.28 | yes |" in authors_scale_table(
+        folder, "predator_prey_12"
     )
 
 
