@@ -431,3 +431,166 @@ def test_bounds_bracket_truth_in_higher_dimension(seed):
     upper = train_and_estimate(CLUBLoss(CLUB(dim, dim, log_var_bound=WIDE)), dim, rho, steps=1000, lr=3e-3, seed=seed)
     assert truth - 0.25 < lower < truth + 0.05
     assert upper > truth - 0.05
+
+
+# ---------------------------------------------------------------- TorchRL's _reduce_loss: the default's values, masks
+
+
+def default_reference(loss_fn, td):
+    """The default ("mean") loss as it was computed before the losses reduced through ``_reduce_loss``."""
+    state, action = td["state"], td["action"]
+    if isinstance(loss_fn, CLUBLoss):
+        return -loss_fn.club.log_likelihood(state, action).mean()
+    if loss_fn.mine.bound == "jsd":
+        return -loss_fn.mine(state, action).mean()
+    joint, marginal = loss_fn.mine.critic_terms(state, action)
+    lme = loss_fn.mine.marginal_log_mean_exp(marginal)
+    return -(joint.mean() - torch.exp(lme - lme.detach()))  # a fresh moving average starts at the batch's own term
+
+
+@pytest.mark.parametrize("estimator", ["jsd_fused", "jsd_tensor", "jsd_marginals", "dv", "club", "categorical_club"])
+def test_default_reduction_goes_through_reduce_loss_with_the_same_bits(estimator):
+    torch.manual_seed(0)
+    loss_fn = {
+        "jsd_fused": lambda: MINELoss(MINE(6, 2)),
+        "jsd_tensor": lambda: MINELoss(MINE(6, 2, implementation="tensor")),
+        "jsd_marginals": lambda: MINELoss(MINE(6, 2, marginals=8)),
+        "dv": lambda: MINELoss(MINE(6, 2, bound="dv")),
+        "club": lambda: CLUBLoss(CLUB(6, 2)),
+        "categorical_club": lambda: CLUBLoss(CategoricalCLUB(6, [3])),
+    }[estimator]()
+    td = flat_batch(n=256)
+    if estimator == "categorical_club":
+        td["action"] = torch.randint(3, (256, 1))
+    reduced = []
+    original = type(loss_fn)._reduce_loss
+    object.__setattr__(
+        loss_fn, "_reduce_loss", lambda *args, **kwargs: reduced.append(1) or original(loss_fn, *args, **kwargs)
+    )
+    key = loss_fn.out_keys[0]
+    loss = loss_fn(td)[key]
+    assert reduced, "the loss was not reduced by LossModule._reduce_loss"
+    params = list(loss_fn.parameters())
+    grads = torch.autograd.grad(loss, params)
+    expected = default_reference(loss_fn, td)
+    expected_grads = torch.autograd.grad(expected, params)
+    assert torch.equal(loss, expected)  # bit for bit: the runner's logs stay as they were
+    assert all(torch.equal(grad, other) for grad, other in zip(grads, expected_grads))
+
+
+def masked_batch(n=32):
+    """A batch whose last quarter is padding: NaN states and actions, marked False by ("collector", "mask")."""
+    td = flat_batch(n=n)
+    valid = torch.arange(n) < 3 * n // 4
+    td["state"][~valid] = float("nan")
+    td["action"][~valid] = float("nan")
+    td["collector", "mask"] = valid.unsqueeze(-1)  # [n, 1], as TorchRL writes it
+    return td, valid
+
+
+@pytest.mark.parametrize("estimator", ["jsd", "dv", "club"])
+def test_a_masked_sample_is_neither_a_joint_nor_a_marginal_sample(estimator):
+    td, valid = masked_batch()
+    key = "loss_club" if estimator == "club" else "loss_mine"
+    loss_fn = reduced_losses("mean", estimator)
+    out = loss_fn(td)
+    assert torch.isfinite(out[key]) and all(torch.isfinite(value) for value in out.values())
+    loss_fn.eval()  # the DV moving average as it is: the same state for both calls
+    torch.testing.assert_close(loss_fn(td), loss_fn(td[valid].exclude("collector")), rtol=0, atol=0)
+    out[key].backward()
+    assert all(torch.isfinite(p.grad).all() for p in loss_fn.parameters())
+    # reduction="none": the batch's shape, zeros where masked, the valid samples' losses elsewhere
+    per_sample_fn = reduced_losses("none", estimator)
+    per_sample_fn.eval()
+    per_sample = per_sample_fn(td)[key]
+    assert per_sample.shape == (32,) and torch.equal(per_sample[~valid], torch.zeros(8))
+    torch.testing.assert_close(per_sample[valid], per_sample_fn(td[valid].exclude("collector"))[key], rtol=0, atol=0)
+    # loss_mask_key as TorchRL's losses take it: None reads every sample (NaN here), a key names the one mask
+    per_sample_fn.loss_mask_key = None
+    assert torch.isnan(per_sample_fn(td)[key]).any()
+    td["my_mask"] = td.pop(("collector", "mask"))
+    per_sample_fn.loss_mask_key = "my_mask"
+    assert torch.equal(per_sample_fn(td)[key][~valid], torch.zeros(8))
+
+
+def test_dual_loss_mask_key_applies_to_both_losses_and_bad_masks_are_named():
+    torch.manual_seed(0)
+    loss_fn = DualMILoss(MINE(6, 2), CLUB(6, 2))
+    td, _ = masked_batch()
+    out = loss_fn(dual(td, td))
+    assert torch.isfinite(out["loss_mine"]) and torch.isfinite(out["loss_club"])
+    loss_fn.loss_mask_key = None
+    assert loss_fn.mine_loss.loss_mask_key is None and loss_fn.club_loss.loss_mask_key is None
+    out = loss_fn(dual(td, td))
+    assert torch.isnan(out["loss_mine"]) and torch.isnan(out["loss_club"])
+    loss_fn.loss_mask_key = "auto"
+    td["collector", "mask"] = torch.ones(32, 2, dtype=torch.bool)
+    with pytest.raises(
+        ValueError, match=r"loss mask \('collector', 'mask'\) must have the batch's shape \(32,\).*got \(32, 2\)"
+    ):
+        loss_fn(dual(td, td))
+    td["collector", "mask"] = torch.ones(32, 1)
+    with pytest.raises(TypeError, match=r"loss mask \('collector', 'mask'\) must be a bool tensor, got torch.float32"):
+        loss_fn(dual(td, td))
+
+
+# ---------------------------------------------------------------- DualMILoss.on_replay: the estimator step of a loop
+
+
+def replay(n, batch_size=16, state_dim=6, action_dim=2):
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=batch_size)
+    if n:
+        buffer.extend(flat_batch(n=n, state_dim=state_dim, action_dim=action_dim))
+    return buffer
+
+
+def test_on_replay_with_both_buffers_is_the_forward_on_their_samples():
+    torch.manual_seed(0)
+    loss_fn = DualMILoss(MINE(6, 2), CLUB(6, 2))
+    positive, negative = replay(40), replay(40)
+    torch.manual_seed(1)
+    out = loss_fn.on_replay(positive, negative)
+    torch.manual_seed(1)
+    expected = loss_fn(dual(positive.sample(), negative.sample()))
+    assert list(out.keys()) == loss_fn.out_keys
+    torch.testing.assert_close(out, expected, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("held", [(0, 40), (1, 40), (40, 0), (0, 0)])
+def test_on_replay_skips_a_buffer_with_fewer_than_two_transitions(held):
+    torch.manual_seed(0)
+    mine, club = MINE(6, 2), CLUB(6, 2)
+    loss_fn = DualMILoss(mine, club)
+    optim = torch.optim.Adam(loss_fn.parameters(), lr=0.1)
+    before = {name: p.detach().clone() for name, p in loss_fn.named_parameters()}
+    out = loss_fn.on_replay(replay(held[0]), replay(held[1]))  # no RuntimeError: cannot sample from an empty storage
+    assert list(out.keys()) == loss_fn.out_keys  # every key, whichever sides ran
+    (out["loss_mine"] + out["loss_club"]).backward()  # the loop's line works from the first batch on
+    optim.step()
+    for side, estimator, keys in (
+        (0, mine, ["loss_mine", "mi_mine"]),
+        (1, club, ["loss_club", "mi_club", "club_log_var"]),
+    ):
+        moved = [
+            not torch.equal(p, before[name])
+            for name, p in loss_fn.named_parameters()
+            if p in set(estimator.parameters())
+        ]
+        if held[side] >= 2:
+            assert all(torch.isfinite(out[key]) for key in keys) and any(moved)
+        else:  # a zero loss outside any graph, NaN estimates; the optimiser leaves the estimator as it was
+            assert out[keys[0]].item() == 0 and all(torch.isnan(out[key]) for key in keys[1:])
+            assert all(p.grad is None for p in estimator.parameters()) and not any(moved)
+
+
+def test_on_replay_takes_none_for_a_side_and_names_what_it_refuses():
+    loss_fn = DualMILoss(MINE(6, 2), CLUB(6, 2))
+    out = loss_fn.on_replay(replay(40), None)  # maximise only
+    assert torch.isfinite(out["loss_mine"]) and torch.isnan(out["mi_club"])
+    assert torch.isnan(loss_fn.on_replay(replay(40), replay(40), min_samples=50)["mi_mine"])
+    with pytest.raises(ValueError, match=r"min_samples must be an int >= 2 .*got 1"):
+        loss_fn.on_replay(replay(40), replay(40), min_samples=1)
+    with pytest.raises(TypeError, match=r"negative must be a TorchRL replay buffer .*got TensorDict"):
+        loss_fn.on_replay(replay(40), flat_batch())

@@ -8,6 +8,17 @@ likelihood (on negative-buffer batches), and :class:`DualMILoss` does both in
 one call. Every loss reads a ``"state"`` and an ``"action"`` entry (configurable
 with ``set_keys``); multi-agent entries such as ``("agents", "observation")`` are
 flattened into one joint vector per sample by :func:`~torchrl_pmic.entries.joint_entry`.
+
+The losses reduce through TorchRL's ``LossModule._reduce_loss``, as TorchRL's own losses
+do. Two things differ from a per-sample loss such as a TD error, because each sample's terms
+pair it with every other sample of the batch (its marginal samples):
+
+- a validity mask in the input (:attr:`~torchrl.objectives.LossModule.loss_mask_key`, ``"auto"``
+  by default: TorchRL's ``("collector", "mask")`` and ``"shifted_valid"``) leaves the masked
+  samples out *before* the estimator reads the batch, so that they serve neither as joint nor
+  as marginal samples; with ``reduction="none"`` their entries are zeros, in the batch's shape;
+- priority weights are not applied (``use_prioritized_weights = False``): D+ and D- sample
+  uniformly, and a per-sample weight would not reweight the pairs the bounds are made of.
 """
 
 from __future__ import annotations
@@ -21,6 +32,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase, unravel_key
 from tensordict.utils import NestedKey
 from torch import Tensor, nn
+from torchrl.data import ReplayBuffer
 from torchrl.objectives.common import LossModule
 
 from torchrl_pmic.entries import float_joint_action, joint_entry
@@ -44,15 +56,6 @@ def _detached(tensor: Tensor) -> Tensor:
     return tensor.detach() if tensor.requires_grad else tensor
 
 
-def _reduce(per_sample: Tensor, reduction: str) -> Tensor:
-    """``per_sample`` summed, averaged or as it is (``"none"``)."""
-    if reduction == "mean":
-        return per_sample.mean()
-    if reduction == "sum":
-        return per_sample.sum()
-    return per_sample
-
-
 class _EstimatorLoss(LossModule):
     """Shared keys and input reading of the MI-estimator losses."""
 
@@ -70,6 +73,8 @@ class _EstimatorLoss(LossModule):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
+    # every sample's terms pair it with the others: a per-sample priority weight would not reweight them
+    use_prioritized_weights = False
 
     @property
     def in_keys(self):
@@ -80,12 +85,41 @@ class _EstimatorLoss(LossModule):
 
     action_sizes: tuple[int, ...] | None = None
 
+    def _loss_mask(self, tensordict: TensorDictBase) -> Tensor | None:
+        """The input's validity masks (:attr:`loss_mask_key`) ANDed, in the batch's shape; ``None`` without one."""
+        mask = None
+        for key in self._loss_mask_keys():
+            entry = tensordict.get(key, None)
+            if entry is None:
+                continue
+            if not isinstance(entry, Tensor) or entry.dtype != torch.bool:
+                what = entry.dtype if isinstance(entry, Tensor) else type(entry).__name__
+                raise TypeError(f"{type(self).__name__}'s loss mask {key!r} must be a bool tensor, got {what}.")
+            while entry.ndim > tensordict.batch_dims and entry.shape[-1] == 1:
+                entry = entry.squeeze(-1)  # TorchRL's masks carry a trailing singleton dimension
+            if entry.shape != tensordict.batch_size:
+                raise ValueError(
+                    f"{type(self).__name__}'s loss mask {key!r} must have the batch's shape "
+                    f"{tuple(tensordict.batch_size)} (one flag per sample, trailing singleton dimensions allowed), "
+                    f"got {tuple(entry.shape)}."
+                )
+            mask = entry if mask is None else mask & entry
+        return mask
+
+    def _in_batch_shape(self, loss: Tensor, mask: Tensor | None) -> Tensor:
+        """A ``reduction="none"`` loss of the valid samples set back in the batch's shape, zeros where masked."""
+        if mask is None or self.reduction != "none":
+            return loss
+        return loss.new_zeros(mask.shape).masked_scatter(mask, loss)
+
     def _read(self, tensordict: TensorDictBase, estimator: nn.Module):
+        """The joint state and action of the valid samples, and the validity mask (``None``: all valid)."""
         if tensordict.batch_dims == 0:
             raise ValueError(
                 f"{type(self).__name__} needs a tensordict with a batch dimension, "
                 f"got batch_size={tuple(tensordict.batch_size)}."
             )
+        mask = self._loss_mask(tensordict)
         # The data may come from actors that carry gradients: only the estimator learns here.
         name = type(self).__name__
         state = _detached(
@@ -109,7 +143,9 @@ class _EstimatorLoss(LossModule):
                 action_dim=getattr(estimator, "action_dim", None),
                 reader=f"{name}'s {type(estimator).__name__} (pass action_sizes=[...] for indices)",
             )
-        return state, action
+        if mask is not None:  # the masked samples are neither joint nor marginal samples: left out here
+            state, action = state[mask], action[mask]
+        return state, action, mask
 
 
 class MINELoss(_EstimatorLoss):
@@ -128,7 +164,9 @@ class MINELoss(_EstimatorLoss):
 
     States and actions are detached, so gradients only reach the estimator. Integer
     actions (TorchRL's discrete actions) are read as floats: a one-hot as it is, one index
-    per agent one-hot encoded with ``action_sizes``.
+    per agent one-hot encoded with ``action_sizes``. Samples that the input's validity mask
+    (``loss_mask_key``) marks invalid are left out before the estimator reads the batch
+    (:mod:`torchrl_pmic.objectives`).
 
     Args:
         mine (MINE): the estimator to train.
@@ -194,11 +232,11 @@ class MINELoss(_EstimatorLoss):
         self.log_ema.copy_(torch.where(torch.isnan(self.log_ema), lme, updated))
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        state, action = self._read(tensordict, self.mine)
+        state, action, mask = self._read(tensordict, self.mine)
         if self.mine.bound == "jsd":
             per_sample = self.mine(state, action)  # with the fused implementation, one autograd node over all pairs
             bound = per_sample.mean()
-            loss = -bound if self.reduction == "mean" else _reduce(-per_sample, self.reduction)
+            loss = self._reduce_loss(-per_sample)
         else:
             joint, marginal = self.mine.critic_terms(state, action)
             lme = self.mine.marginal_log_mean_exp(marginal)
@@ -206,11 +244,12 @@ class MINELoss(_EstimatorLoss):
                 self._update_log_ema(lme.detach())
             log_ema = torch.where(torch.isnan(self.log_ema), lme.detach(), self.log_ema)
             bound = joint.mean() - lme
-            if self.reduction == "mean":
-                loss = -(joint.mean() - torch.exp(lme - log_ema))
+            batch_term = torch.exp(lme - log_ema)  # the surrogate's marginal term: one for the whole batch
+            if self.reduction == "mean":  # -(mean_i T_ii - batch_term): the joint terms' mean, the batch term once
+                loss = batch_term - self._reduce_loss(joint)
             else:
-                per_sample = -(joint - torch.exp(lme - log_ema)).reshape(state.shape[:-1])
-                loss = _reduce(per_sample, self.reduction)
+                loss = self._reduce_loss(-(joint - batch_term).reshape(state.shape[:-1]))
+        loss = self._in_batch_shape(loss, mask)
         return TensorDict({"loss_mine": loss, "mi_mine": bound.detach()}, batch_size=[])
 
 
@@ -226,7 +265,9 @@ class CLUBLoss(_EstimatorLoss):
     integer indices or a one-hot encoding; with a Gaussian ``CLUB`` an integer one-hot is
     cast to floats.
 
-    States and actions are detached, so gradients only reach the estimator.
+    States and actions are detached, so gradients only reach the estimator. Samples that the
+    input's validity mask (``loss_mask_key``) marks invalid are left out before the estimator
+    reads the batch (:mod:`torchrl_pmic.objectives`).
 
     Args:
         club (CLUB or CategoricalCLUB): the estimator to train.
@@ -265,10 +306,9 @@ class CLUBLoss(_EstimatorLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         discrete = isinstance(self.club, CategoricalCLUB)  # integer action indices allowed
-        state, action = self._read(tensordict, self.club)
+        state, action, mask = self._read(tensordict, self.club)
         terms = self.club.likelihood_and_bound(state, action, **({} if discrete else {"return_log_var": True}))
-        loss = -terms[0].mean() if self.reduction == "mean" else _reduce(-terms[0], self.reduction)
-        out = {"loss_club": loss, "mi_club": terms[1].mean()}
+        out = {"loss_club": self._in_batch_shape(self._reduce_loss(-terms[0]), mask), "mi_club": terms[1].mean()}
         if not discrete:
             out["club_log_var"] = terms[2].mean()
         return TensorDict(out, batch_size=[])
@@ -288,6 +328,10 @@ class DualMILoss(_EstimatorLoss):
     Summing the ``"loss_*"`` entries gives the paper's Eq. (11).
     :attr:`~torchrl.objectives.LossModule.out_keys` are the two losses' (no ``"club_log_var"`` with a
     :class:`~torchrl_pmic.estimators.CategoricalCLUB`).
+
+    In a training loop, :meth:`on_replay` draws the two batches from D+ and D- itself and
+    skips a side whose buffer is still (nearly) empty, as D+ and D- are until episodes finish.
+    :attr:`~torchrl.objectives.LossModule.loss_mask_key` applies to both losses.
 
     Args:
         mine (MINE): the lower-bound estimator.
@@ -318,6 +362,9 @@ class DualMILoss(_EstimatorLoss):
         [('positive', 'state'), ('positive', 'action')]
     """
 
+    #: the fewest transitions :meth:`on_replay` samples a buffer from: MINE and CLUB pair each sample with the others
+    MIN_SAMPLES = 2
+
     def __init__(
         self,
         mine: MINE,
@@ -344,6 +391,83 @@ class DualMILoss(_EstimatorLoss):
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         self.mine_loss.set_keys(**kwargs)
         self.club_loss.set_keys(**kwargs)
+
+    @property
+    def loss_mask_key(self) -> NestedKey | Literal["auto"] | None:
+        """The validity mask both losses read in their batches (``"auto"``, a key, or ``None``)."""
+        return self.mine_loss.loss_mask_key
+
+    @loss_mask_key.setter
+    def loss_mask_key(self, value: NestedKey | Literal["auto"] | None) -> None:
+        self.mine_loss.loss_mask_key = value
+        self.club_loss.loss_mask_key = value
+
+    def on_replay(
+        self, positive: ReplayBuffer | None, negative: ReplayBuffer | None, *, min_samples: int = MIN_SAMPLES
+    ) -> TensorDictBase:
+        """The estimator step's losses on a batch sampled from ``positive`` (D+) and one from ``negative`` (D-).
+
+        Each buffer is sampled with its own ``sample()`` (its batch size, sampler and transforms), and
+        the batches go through the forward: with both sides sampled, the output is
+        ``self(TensorDict({"positive": positive.sample(), "negative": negative.sample()}, []))``.
+        A buffer that holds fewer than ``min_samples`` transitions, as D+ and D- do until episodes
+        finish, is not sampled (nor is a side given as ``None``): its loss is a zero scalar that
+        reaches no parameter, so that its estimator's gradients stay ``None`` and an optimiser
+        leaves it as it is, and its estimates (``"mi_*"``, ``"club_log_var"``) are NaN. The output
+        holds every key of :attr:`~torchrl.objectives.LossModule.out_keys` whichever sides were sampled,
+        so ``(out["loss_mine"] + out["loss_club"]).backward()`` works from the first batch on.
+
+        Args:
+            positive (ReplayBuffer or None): D+, the buffer MINE's batch is sampled from.
+            negative (ReplayBuffer or None): D-, the buffer CLUB's batch is sampled from.
+
+        Keyword Args:
+            min_samples (int, optional): the fewest transitions a buffer must hold to be sampled,
+                at least 2. Defaults to ``2``.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+            >>> from torchrl_pmic.estimators import CLUB, MINE
+            >>> _ = torch.manual_seed(0)
+            >>> loss_fn = DualMILoss(MINE(8, 2), CLUB(8, 2))
+            >>> def buffer():
+            ...     return TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=16)
+            >>> positive, negative = buffer(), buffer()
+            >>> _ = negative.extend(TensorDict({"state": torch.randn(50, 8), "action": torch.randn(50, 2)}, [50]))
+            >>> out = loss_fn.on_replay(positive, negative)  # D+ is empty: MINE's side is skipped
+            >>> out["loss_mine"], out["mi_mine"]
+            (tensor(0., requires_grad=True), tensor(nan))
+            >>> (out["loss_mine"] + out["loss_club"]).backward()
+            >>> all(p.grad is None for p in loss_fn.mine_loss.parameters())
+            True
+        """
+        if isinstance(min_samples, bool) or not isinstance(min_samples, int) or min_samples < self.MIN_SAMPLES:
+            raise ValueError(
+                f"DualMILoss.on_replay's min_samples must be an int >= {self.MIN_SAMPLES} (MINE and CLUB pair "
+                f"each sample with the others), got {min_samples!r}."
+            )
+        batches = {}
+        for side, buffer in (("positive", positive), ("negative", negative)):
+            if buffer is None:
+                continue
+            if not (hasattr(buffer, "sample") and hasattr(buffer, "__len__")):
+                raise TypeError(
+                    f"DualMILoss.on_replay's {side} must be a TorchRL replay buffer (with sample() and len()) "
+                    f"or None, got {type(buffer).__name__}."
+                )
+            if len(buffer) >= min_samples:
+                batches[side] = buffer.sample()
+        entries = dict(self(TensorDict(batches, [])).items()) if batches else {}
+        for side, loss in (("positive", self.mine_loss), ("negative", self.club_loss)):
+            if side not in batches:  # a zero loss outside any graph, NaN estimates
+                like = next(loss.parameters())
+                entries.update(
+                    {key: torch.full((), math.nan, dtype=like.dtype, device=like.device) for key in loss.out_keys}
+                )
+                entries[loss.out_keys[0]] = torch.zeros((), dtype=like.dtype, device=like.device, requires_grad=True)
+        return TensorDict({key: entries[key] for key in self.out_keys}, batch_size=[])
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """MINE's loss on ``tensordict["positive"]``, CLUB's on ``tensordict["negative"]``."""
