@@ -6,27 +6,41 @@ Every env has one agent group, ``"agents"``, with ``("agents", "observation")``,
 (:class:`~torchrl.envs.StepCounter`), so TD targets bootstrap through them.
 An environment of your own needs no change here: name its factory as
 ``"my_pkg.envs:make_env"`` (``env.name=my_pkg.envs:make_env`` in the examples), or register
-it with :func:`register_env` (docs/adding-an-environment.md).
+it with :func:`register_env` (docs/adding-an-environment.md). :func:`make_env` checks every
+env, registered or not, before anything trains on it: the device (:func:`check_device`), the
+factory's keywords (:data:`FACTORY_KEYWORDS`) and the entries the examples read
+(:func:`check_env_contract`), each refusal one line.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Callable
 
+from tensordict.utils import NestedKey
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, SerialEnv, StepCounter, TransformedEnv
 
 from torchrl_pmic.envs.common import GroupDoneTransform
 
 __all__ = [
+    "CONTRACT",
     "ENVS",
     "EPISODE_METRICS",
+    "FACTORY_KEYWORDS",
+    "GROUP_DONE_FLAGS",
     "GroupDoneTransform",
+    "check_device",
+    "check_env_contract",
+    "check_factory_keywords",
     "env_factory",
     "episode_metrics",
     "make_env",
     "make_vmas_env",
+    "refused_keywords",
     "register_env",
+    "required_keywords",
+    "signature_of",
 ]
 
 #: The registered environment factories, by name (:func:`register_env` adds one).
@@ -132,9 +146,12 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
     """Builds the environment registered as ``name``, or the one a factory of your own builds.
 
     A factory of your own (``name="my_pkg.envs:make_env"``, see :func:`env_factory`) is called
-    as the registered ones are, and must return a TorchRL env with the agent group
-    ``"agents"`` (``("agents", "observation")``, ``("agents", "action")``,
-    ``("agents", "reward")``), which the examples read.
+    as the registered ones are, with the keywords ``num_envs``, ``seed`` and ``device`` and
+    ``kwargs``. Before the call the device is checked (:func:`check_device`) and the factory's
+    signature for those three keywords; the env it returns, registered or not, is checked for
+    what every example reads (:func:`check_env_contract`): the agent group ``"agents"``
+    (``("agents", "observation")``, ``("agents", "action")``, ``("agents", "reward")``) and the
+    root ``done`` flag.
 
     Args:
         name (str): one of :data:`ENVS` (``"vmas_simple_spread"``, ``"cooperative_navigation"``,
@@ -147,8 +164,9 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
         **kwargs: passed to the factory (e.g. ``n_agents``, ``max_steps``).
 
     Raises:
-        ValueError: one line: see :func:`env_factory`; or a factory of your own returned
-            something other than a TorchRL env, or one without the ``"agents"`` entries.
+        ValueError: one line: see :func:`env_factory` and :func:`check_device`; or the factory
+            takes no ``num_envs``, ``seed`` or ``device`` keyword, or returned something other
+            than a TorchRL env, or one without what the examples read.
 
     Examples:
         >>> from torchrl_pmic.envs import make_env
@@ -157,27 +175,242 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
         torch.Size([4, 3, 3, 1])
     """
     factory = env_factory(name)
+    check_device(device)
+    check_factory_keywords(name, factory)
     env = factory(num_envs=num_envs, seed=seed, device=device, **kwargs)
-    if ":" in name:
-        _check_contract(name, env)
+    check_env_contract(name, env)
     return env
 
 
-def _check_contract(name: str, env) -> None:
-    """What the examples read of an env, checked for a factory of the user's own."""
+#: the keywords every env factory is called with
+FACTORY_KEYWORDS = ("num_envs", "seed", "device")
+#: what every example reads of an env, ``(spec, key)``: the agent group's observation, action and reward, and the
+#: root done flag (D+ and D- end an episode on it, and the run counts finished episodes by it)
+CONTRACT: tuple[tuple[str, NestedKey], ...] = (
+    ("full_observation_spec", ("agents", "observation")),
+    ("full_action_spec", ("agents", "action")),
+    ("full_reward_spec", ("agents", "reward")),
+    ("full_done_spec", "done"),
+)
+#: the group's done and terminated flags, which MADDPG's ``DDPGLoss`` and MASAC's ``SACLoss`` read beside the
+#: agents' rewards (``("next", "agents", "done")``, ``("next", "agents", "terminated")``)
+GROUP_DONE_FLAGS: tuple[tuple[str, NestedKey], ...] = (
+    ("full_done_spec", ("agents", "done")),
+    ("full_done_spec", ("agents", "terminated")),
+)
+_FLAGS = ("done", "terminated", "truncated")
+
+
+def check_env_contract(name: str, env, reads=CONTRACT, *, reader: str = "the examples") -> None:
+    """Checks that ``env`` has the entries ``reads`` names, in its specs; one line naming what is missing and the fix.
+
+    Args:
+        name (str): the env's name, as the message gives it (``"my_pkg.envs:make_env"``).
+        env: what the factory returned.
+        reads: ``(spec, key)`` pairs, e.g. ``("full_done_spec", ("agents", "done"))``. Defaults to
+            :data:`CONTRACT`; :data:`GROUP_DONE_FLAGS` are the group flags MADDPG and MASAC read. A group's
+            flag must have the shape of the group's reward.
+        reader (str): who reads them, as the message says (``"MADDPG's DDPGLoss"``).
+
+    Raises:
+        ValueError: one line: ``env`` is not a TorchRL env, or it lacks an entry, or a group flag's shape
+            is not the group reward's.
+
+    Examples:
+        >>> from torchrl.envs.libs.vmas import VmasEnv
+        >>> env = VmasEnv("simple_spread", num_envs=2, n_agents=3)
+        >>> check_env_contract("VmasEnv", env)  # the group's observation, action, reward; the root done
+        >>> check_env_contract("VmasEnv", env, GROUP_DONE_FLAGS, reader="MADDPG's DDPGLoss")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: 'VmasEnv' returned an env without ('agents', 'done'), ('agents', 'terminated') in its ...
+        >>> env = env.append_transform(GroupDoneTransform("agents", n_agents=3))  # a TransformedEnv around it
+        >>> check_env_contract("VmasEnv", env, GROUP_DONE_FLAGS, reader="MADDPG's DDPGLoss")
+    """
     if not isinstance(env, EnvBase):
         raise ValueError(f"{name!r} returned a {type(env).__name__}, expected a TorchRL env (torchrl.envs.EnvBase)")
-    for spec, key in (
-        ("full_observation_spec", ("agents", "observation")),
-        ("full_action_spec", ("agents", "action")),
-        ("full_reward_spec", ("agents", "reward")),
-    ):
-        keys = getattr(env, spec).keys(True, True)
-        if key not in keys:
+    for spec_name in dict.fromkeys(spec for spec, _ in reads):
+        spec = getattr(env, spec_name)
+        keys = list(spec.keys(True, True))
+        missing = [key for spec_of, key in reads if spec_of == spec_name and key not in keys]
+        if missing:
             raise ValueError(
-                f"{name!r} returned an env without {key} in its {spec} (it has {sorted(map(str, keys))}); "
-                f"the examples read one agent group 'agents' (docs/adding-an-environment.md)"
+                f"{name!r} returned an env without {', '.join(map(repr, missing))} in its {spec_name} "
+                f"(it has {sorted(map(str, keys))}); {_fix(missing, env, reader)}"
             )
+        for key in (key for spec_of, key in reads if spec_of == spec_name):
+            if not (isinstance(key, tuple) and len(key) == 2 and key[1] in _FLAGS):
+                continue
+            reward_key = (key[0], "reward")
+            if reward_key not in env.full_reward_spec.keys(True, True):
+                continue
+            flag, reward = spec[key].shape, env.full_reward_spec[reward_key].shape
+            if flag != reward:
+                raise ValueError(
+                    f"{name!r} returned an env whose {key!r} has the shape {list(flag)} in its {spec_name}, "
+                    f"not that of {reward_key!r}, {list(reward)}, as {reader} reads them: "
+                    f"{_group_done_fix(key[0], env)}"
+                )
+
+
+def _fix(missing: list, env, reader: str) -> str:
+    """What the message of :func:`check_env_contract` says to do about ``missing``."""
+    first = missing[0]
+    read = " and ".join(repr(("next", *key) if isinstance(key, tuple) else ("next", key)) for key in missing)
+    verb = "are" if len(missing) > 1 else "is"
+    if isinstance(first, tuple) and first[-1] in _FLAGS:
+        return f"{read} {verb} read by {reader} beside the agents' reward: {_group_done_fix(first[0], env)}"
+    if not isinstance(first, tuple) and first in _FLAGS:
+        return f"{read} {verb} read by {reader}: report the flag at the env's root (docs/adding-an-environment.md)"
+    return "the examples read one agent group 'agents' (docs/adding-an-environment.md)"
+
+
+def _group_done_fix(group: str, env) -> str:
+    reward_key = (group, "reward")
+    n_agents = (
+        env.full_reward_spec[reward_key].shape[-2] if reward_key in env.full_reward_spec.keys(True, True) else "N"
+    )
+    return (
+        f"append GroupDoneTransform({group!r}, n_agents={n_agents}) (torchrl_pmic.envs) to the env the factory "
+        f"returns, or build it with make_vmas_env (docs/adding-an-environment.md)"
+    )
+
+
+def check_factory_keywords(name: str, factory: Callable) -> None:
+    """Checks that ``factory`` takes the keywords every env factory is called with (:data:`FACTORY_KEYWORDS`).
+
+    Raises:
+        ValueError: one line naming those it does not take, and the signature it should have.
+
+    Examples:
+        >>> def make_task(*, num_envs, device):
+        ...     pass
+        >>> check_factory_keywords("my_pkg.envs:make_task", make_task)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: 'my_pkg.envs:make_task' takes no seed keyword, which every env factory is called with: ...
+    """
+    refused = refused_keywords(factory, FACTORY_KEYWORDS)
+    if refused:
+        raise ValueError(
+            f"{name!r} takes no {_and(refused)} keyword{'s' if len(refused) > 1 else ''}, which every env factory is "
+            f"called with: define it as def {_name_of(factory)}(*, num_envs, seed, device, **kwargs) "
+            f"(its signature is {signature_of(factory)}; docs/adding-an-environment.md)"
+        )
+
+
+def refused_keywords(factory: Callable, keywords) -> list[str]:
+    """Those of ``keywords`` that ``factory`` cannot be called with by name (it has no such parameter and
+    no ``**kwargs``); none where its signature cannot be read.
+
+    Examples:
+        >>> refused_keywords(lambda *, num_envs, device: None, FACTORY_KEYWORDS)
+        ['seed']
+        >>> refused_keywords(lambda **kwargs: None, FACTORY_KEYWORDS)
+        []
+    """
+    parameters = _parameters(factory)
+    if parameters is None or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        return []
+    named = {p.name for p in parameters if p.kind in (inspect.Parameter.KEYWORD_ONLY, _POSITIONAL_OR_KEYWORD)}
+    return [keyword for keyword in keywords if keyword not in named]
+
+
+def required_keywords(factory: Callable) -> list[str]:
+    """The parameters ``factory`` needs (no default) and that can be passed by name; none where its
+    signature cannot be read.
+
+    Examples:
+        >>> required_keywords(lambda scenario, *, num_envs, seed=0, **kwargs: None)
+        ['scenario', 'num_envs']
+    """
+    parameters = _parameters(factory) or []
+    return [
+        p.name
+        for p in parameters
+        if p.default is inspect.Parameter.empty and p.kind in (inspect.Parameter.KEYWORD_ONLY, _POSITIONAL_OR_KEYWORD)
+    ]
+
+
+_POSITIONAL_OR_KEYWORD = inspect.Parameter.POSITIONAL_OR_KEYWORD
+
+
+def _parameters(factory: Callable) -> list[inspect.Parameter] | None:
+    try:
+        return list(inspect.signature(factory).parameters.values())
+    except (TypeError, ValueError):  # a builtin, or a callable Python cannot read the signature of
+        return None
+
+
+def signature_of(factory: Callable) -> str:
+    """``name(parameters)`` of ``factory``, as the messages give it (its name alone where Python cannot read it)."""
+    try:
+        return f"{_name_of(factory)}{inspect.signature(factory)}"
+    except (TypeError, ValueError):
+        return _name_of(factory)
+
+
+def _name_of(factory: Callable) -> str:
+    return getattr(factory, "__name__", type(factory).__name__)
+
+
+def _and(words) -> str:
+    """``["a", "b", "c"]`` -> ``"a, b and c"``."""
+    words = list(words)
+    return " and ".join([", ".join(words[:-1]), words[-1]] if len(words) > 1 else words)
+
+
+def check_device(device) -> None:
+    """Checks that torch can use ``device`` here; one line that says what is missing and to use ``device=cpu``.
+
+    Args:
+        device (str or torch.device): e.g. ``"cpu"``, ``"cuda"``, ``"cuda:1"``, ``"mps"``.
+
+    Raises:
+        ValueError: one line: torch does not know the device, or this torch has no CUDA (a CPU-only build)
+            or sees no GPU, or fewer than the index asks for, or the device cannot be used here.
+
+    Examples:
+        >>> check_device("cpu")
+        >>> check_device("gpu")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: device='gpu': not a device torch knows (...); use device=cpu or device=cuda
+    """
+    import torch
+
+    where = f"device={str(device)!r}"
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"{where}: not a device torch knows ({first}); use device=cpu or device=cuda") from None
+    if dev.type == "cpu":
+        return
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            if torch.version.cuda is None:
+                why = f"this torch ({torch.__version__}) is built without CUDA"
+            else:
+                why = f"torch {torch.__version__} (CUDA {torch.version.cuda}) sees no CUDA GPU here"
+            raise ValueError(f"{where}: {why}; use device=cpu")
+        count = torch.cuda.device_count()
+        if dev.index is not None and dev.index >= count:
+            raise ValueError(
+                f"{where}: torch sees {count} CUDA device{'s' if count != 1 else ''} here "
+                f"(cuda:0{f' to cuda:{count - 1}' if count > 1 else ''}); use one of them, or device=cpu"
+            )
+        return
+    if dev.type == "mps":
+        mps = getattr(torch.backends, "mps", None)
+        if mps is None or not mps.is_available():
+            raise ValueError(f"{where}: MPS (Apple's GPUs) is not available to this torch here; use device=cpu")
+        return
+    try:
+        torch.empty(0, device=dev)
+    except (RuntimeError, AssertionError, AttributeError) as err:
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"{where}: this torch cannot use it here ({first}); use device=cpu") from None
 
 
 def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, continuous_actions=True, **scenario_kwargs):

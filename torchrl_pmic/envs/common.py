@@ -14,7 +14,9 @@ class GroupDoneTransform(Transform):
     TorchRL's multi-agent objectives read the done flags next to the per-agent
     rewards (``("agents", "done")`` beside ``("agents", "reward")``); VMAS only
     reports root-level flags. This transform adds the group-level copies, of
-    shape ``[*batch, n_agents, 1]``, at reset and at every step.
+    shape ``[*batch, n_agents, 1]``, at reset and at every step, of those of ``keys``
+    the env has (a ``VmasEnv`` without a :class:`~torchrl.envs.StepCounter` has no
+    ``truncated``).
 
     Args:
         group (str): the agent group. Defaults to ``"agents"``.
@@ -30,6 +32,10 @@ class GroupDoneTransform(Transform):
         TransformedEnv(...)
         >>> env.rollout(5)["next", "agents", "done"].shape
         torch.Size([2, 5, 3, 1])
+        >>> plain = VmasEnv("simple_spread", num_envs=2, n_agents=3)  # done and terminated only
+        >>> plain = plain.append_transform(GroupDoneTransform("agents", n_agents=3))
+        >>> sorted(plain.rollout(2)["next", "agents"].keys())
+        ['done', 'observation', 'reward', 'terminated']
     """
 
     def __init__(
@@ -42,6 +48,7 @@ class GroupDoneTransform(Transform):
         super().__init__(in_keys=list(keys), out_keys=[(group, key) for key in keys])
         self.group = group
         self.n_agents = n_agents
+        self.flags = tuple(keys)
 
     def _expand(self, tensordict: TensorDictBase) -> TensorDictBase:
         for key, out_key in zip(self.in_keys, self.out_keys):
@@ -57,6 +64,9 @@ class GroupDoneTransform(Transform):
         return self._expand(tensordict_reset)
 
     def transform_done_spec(self, done_spec):
+        # only the flags the env has (VMAS without a StepCounter has no truncated): the keys follow the spec
+        present = [key for key in self.flags if key in done_spec.keys()]
+        self.in_keys, self.out_keys = present, [(self.group, key) for key in present]
         for key, out_key in zip(self.in_keys, self.out_keys):
             if key in done_spec.keys():
                 root = done_spec[key]

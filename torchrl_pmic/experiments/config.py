@@ -607,8 +607,7 @@ def hydra_errors_as_one_line() -> Iterator[None]:
 
     - a misspelled option (``pmic.alpah=0.1``): the option and the closest valid ones;
     - a wrong type (``pmic.alpha=abc``): the option, the value and the type expected;
-    - an unknown config choice (``env=simple_tagg``): the real choices (not the schemas
-      registered beside them), and the closest;
+    - an unknown config choice (``env=simple_tagg``): the choices, and the closest;
     - a malformed override: Hydra's first line;
     - Ctrl-C outside a run's training (where the run's own handler stops it): one line, exit
       status 130, saying nothing was written to continue from, or, after runs of this process
@@ -698,9 +697,9 @@ def _composition_error(err: Exception) -> str:
 
 
 def _missing_config_error(err) -> str:
-    """One line for an unknown config choice (``env=simple_tagg``): the real choices, not the ``*_schema`` entries."""
+    """One line for an unknown config choice (``env=simple_tagg``): the choices and the closest."""
     missing = getattr(err, "missing_cfg_file", None)
-    options = [option for option in (getattr(err, "options", None) or []) if not option.endswith("_schema")]
+    options = list(getattr(err, "options", None) or [])
     if not missing or "/" not in missing or not options:
         return str(err).splitlines()[0]
     group, choice = missing.rsplit("/", 1)
@@ -1055,19 +1054,28 @@ def _register_resolvers() -> None:
 
 
 def register_configs() -> None:
-    """Registers the schemas (``maddpg_pmic_schema``, ``qmix_pmic_schema``, ``masac_pmic_schema``,
-    the group schemas) and the resolvers ``smac_weight``, ``resume_run_dir`` and ``resume_output_subdir``.
+    """Registers the examples' schemas (``maddpg_pmic_schema``, ``qmix_pmic_schema``, ``masac_pmic_schema``)
+    and the resolvers ``smac_weight``, ``resume_run_dir`` and ``resume_output_subdir``.
 
-    The resolvers are registered when this module is imported, too: a sweep's job process
-    (submitit's) imports it with the example's task function, and resolves
-    ``hydra.output_subdir`` before any of the example's code runs."""
+    The schemas are stored at the top level, where Hydra lists no choices (``--help`` lists
+    only the config groups' options), and nowhere in the ``env`` or ``logger`` groups: each
+    example's schema types its ``env`` and ``logger`` nodes already, so a group schema would
+    only be a choice (``env=env_schema``) that runs the default task with the schema's
+    defaults. The resolvers are registered when this module is imported, too: a sweep's job
+    process (submitit's) imports it with the example's task function, and resolves
+    ``hydra.output_subdir`` before any of the example's code runs.
+
+    Examples:
+        >>> from hydra.core.config_store import ConfigStore
+        >>> register_configs()
+        >>> sorted(name for name in ConfigStore.instance().list("") if name.endswith("_schema.yaml"))
+        ['maddpg_pmic_schema.yaml', 'masac_pmic_schema.yaml', 'qmix_pmic_schema.yaml']
+    """
     cs = ConfigStore.instance()
     cs.store(name="maddpg_pmic_schema", node=MADDPGExperimentConfig)
     cs.store(name="qmix_pmic_schema", node=QMIXExperimentConfig)
     cs.store(name="masac_pmic_schema", node=MASACExperimentConfig)
     _register_resolvers()
-    cs.store(group="env", name="env_schema", node=EnvConfig, package="env")
-    cs.store(group="logger", name="logger_schema", node=LoggerConfig, package="logger")
 
 
 _register_resolvers()
