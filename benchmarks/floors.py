@@ -17,7 +17,7 @@ changing what a run computes, is measured here:
     (a)'s floor) and 3 (PMIC-MADDPG at most 1.50x MADDPG), with what target 3's ratio would
     be were PMIC's part only (a)'s floor, or only the package's all-pairs terms. The
     retired 10x-the-authors' ratio (600 frames/s) is reported, not aimed at.
-(c) The share of MADDPG's update (TorchRL's ``DDPGLoss`` as ``build_maddpg`` builds it) spent
+(c) The share of MADDPG's update (TorchRL's ``DDPGLoss`` as ``examples/maddpg_pmic.py`` builds it) spent
     in matrix products, by the torch profiler, on (b)'s workload and on ``throughput.py``'s
     (VMAS simple_spread, 204 envs, 256-cell Tanh networks, one shared actor, one update at
     batch 1020 per 170 frames), with the cycle there and VMAS's own cost (random actions, no
@@ -123,10 +123,10 @@ def cycles(variants: dict, chunks: int, frames: int) -> dict[str, dict[str, floa
 def matrix_product_share(variant: Variant, updates: int) -> tuple[float, float]:
     """(c): ms per MADDPG update, and the ms of it in matrix-product kernels (torch profiler)."""
     batch = variant.rb.sample()
-    wall = median_ms(lambda: variant.maddpg.update(batch), updates, warmup=5)
+    wall = median_ms(lambda: variant.update(batch), updates, warmup=5)
     with profile() as prof:
         for _ in range(updates):
-            variant.maddpg.update(batch)
+            variant.update(batch)
     products = sum(event.self_cpu_time_total for event in prof.key_averages() if event.key in MATRIX_PRODUCTS)
     return wall, products / 1000 / updates
 

@@ -1,7 +1,7 @@
 """What PMIC costs on top of MADDPG, measured side by side in one process.
 
 Both variants run VMAS simple_spread (3 agents, 25-step episodes) with the MADDPG
-of ``examples/maddpg_pmic.py`` (its ``build_maddpg``: 64-64 actors, a centralised
+of ``examples/maddpg_pmic.py`` (its ``make_maddpg``: 64-64 actors, a centralised
 64-64 critic, DDPGLoss with target networks, TD0, SoftUpdate) and the authors'
 cadence: one update at batch 1024 per 100 environment frames. PMIC adds DualProgressiveReplayBuffer (routing), one MINE
 step on D+ and one CLUB step on D- per update (k = 1), and PMICRewardTransform on

@@ -34,13 +34,12 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
+from reproduction.timing import example
 from torchrl_pmic.entries import joint_entry
 from torchrl_pmic.envs.wildlife_rescue import OUTCOMES
 from torchrl_pmic.experiments.checkpoint import load_checkpoint
 from torchrl_pmic.experiments.config import MADDPGExperimentConfig
 from torchrl_pmic.experiments.environments import make_envs
-from torchrl_pmic.experiments.maddpg import build_maddpg
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
 ACTION = ("agents", "action")
 REWARD = ("next", "agents", "reward")
@@ -62,7 +61,8 @@ COLUMNS = [
 
 
 def load_run(run_dir: Path):
-    """The run's config, env, MADDPG and PMIC parts, with its latest checkpoint loaded."""
+    """The run's config, env, deterministic actors, replay and PMIC parts (``examples/maddpg_pmic.py``'s builders),
+    with its latest checkpoint loaded."""
     cfg = OmegaConf.merge(
         OmegaConf.structured(MADDPGExperimentConfig), OmegaConf.load(run_dir / ".hydra" / "config.yaml")
     )
@@ -72,15 +72,23 @@ def load_run(run_dir: Path):
         )
     torch.manual_seed(cfg.seed)
     env, _ = make_envs(cfg)
-    maddpg = build_maddpg(env, cfg)
-    replay, pmic = build_replay_and_pmic(env, cfg, action_key=ACTION, reward_key=REWARD)
+    builders = example("maddpg_pmic")
+    policy, policy_explore, loss_module, _, actor_optim, critic_optim = builders.make_maddpg(env, cfg)
+    replay, pmic = builders.make_replay_and_pmic(env, cfg)
     state = load_checkpoint(run_dir / "checkpoints", replay)
     if state["replay_restored"] != "full":
         raise ValueError(f"{run_dir}'s checkpoint holds no replay (a compact one): run it with a full checkpoint.")
-    for key, module in {**maddpg.checkpoint_entries(), **pmic.checkpoint_entries()}.items():
-        if module is not None:
-            module.load_state_dict(state[key])
-    return cfg, env, maddpg, replay, pmic, state["frames"]
+    entries = {  # the example's checkpoint keys
+        "policy": policy_explore,
+        "loss": loss_module,
+        "actor_optim": actor_optim,
+        "critic_optim": critic_optim,
+        "mi_loss": pmic.mi_loss,
+        "mi_optim": pmic.optimizer,
+    }
+    for key, module in entries.items():
+        module.load_state_dict(state[key])
+    return cfg, env, policy, replay, pmic, state["frames"]
 
 
 @torch.no_grad()
@@ -205,7 +213,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     generator = torch.Generator().manual_seed(args.seed)
-    cfg, env, maddpg, replay, pmic, frames = load_run(args.run_dir)
+    cfg, env, policy, replay, pmic, frames = load_run(args.run_dir)
     transform = pmic.transform
     lines = [
         f"# PMIC's bonus per joint behaviour: {args.run_dir.name} at {frames} frames",
@@ -228,7 +236,7 @@ def main() -> None:
     policies = {name: scripted_act(env, targets) for name, targets in SCRIPTED.items()}
 
     def own_actors(td):
-        return maddpg.policy(td)
+        return policy(td)
 
     policies["the run's actors (deterministic)"] = own_actors
     for name, act in policies.items():

@@ -29,11 +29,11 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
 
+from reproduction.timing import example
 from torchrl_pmic.envs.wildlife_rescue import ANIMALS, NOTHING, OUTCOMES, joint_behaviour
 from torchrl_pmic.envs.wildlife_rescue import BEHAVIOURS as JOINT
 from torchrl_pmic.experiments.config import check_config, register_configs
 from torchrl_pmic.experiments.environments import make_envs
-from torchrl_pmic.experiments.maddpg import build_maddpg
 
 ROOT = Path(__file__).resolve().parents[1]
 #: scripted joint behaviours: (agent 0's target, agent 1's target), 0 tiger, 1 deer, 2 cat
@@ -111,7 +111,7 @@ def uniform_random(generator: torch.Generator):
 
 def fresh_actor(env, cfg, seed: int):
     torch.manual_seed(seed)
-    policy = build_maddpg(env, cfg).policy_explore
+    policy = example("maddpg_pmic").make_maddpg(env, cfg)[1]  # the actors and their exploration noise
 
     def act(td, scenario):
         with torch.no_grad():

@@ -15,14 +15,29 @@ Python's hash seed).
 import atexit
 import json
 import os
+import runpy
 import select
 import signal
 import subprocess
 import sys
 import tempfile
+from functools import cache
 from pathlib import Path
+from types import SimpleNamespace
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@cache
+def example_module(name: str) -> SimpleNamespace:
+    """``examples/<name>.py``'s module-level names: its builders and keys (``make_maddpg``, ``ACTION``, ...).
+
+    The examples are scripts, not a package: the file is run as a module named ``name``, so that its
+    ``main()`` does not run (runpy, as ``tests/fork_server.py`` runs the examples themselves).
+    """
+    return SimpleNamespace(**runpy.run_path(str(ROOT / "examples" / f"{name}.py"), run_name=name))
+
+
 # small enough for seconds per run, large enough that every part (updates, routing, bonus) runs
 TINY = [
     "env.num_envs=8",

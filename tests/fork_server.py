@@ -45,9 +45,8 @@ PRELOAD = (
     "hydra",
     "omegaconf",
     "tqdm",
-    "torchrl_pmic.experiments.maddpg",
+    "torchrl_pmic.experiments.pmic",
     "torchrl_pmic.experiments.qmix",
-    "torchrl_pmic.experiments.masac",
     "torchrl_pmic.experiments.run",
 )
 

@@ -20,6 +20,7 @@ pytest.importorskip("hydra")
 pytest.importorskip("vmas")
 
 from example_runs import ROOT, TINY, run_example, summary  # noqa: E402
+from test_example_parts import example  # noqa: E402
 
 PARTS = ("policy", "loss", "actor_optim", "critic_optim", "mi_loss", "mi_optim")
 
@@ -45,15 +46,23 @@ def compact_copy(run_dir: Path, destination: Path) -> Path:
 
 
 def build(cfg, run_dir, **run_options):
+    """examples/maddpg_pmic.py's parts (its builders) and its Run; ``(run, env, policy_explore, replay, stateful)``."""
     from torchrl_pmic.experiments.environments import make_envs
-    from torchrl_pmic.experiments.maddpg import build_maddpg
-    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
     from torchrl_pmic.experiments.run import Run
 
+    maddpg_example = example("maddpg_pmic")
     env, eval_env = make_envs(cfg)
-    maddpg = build_maddpg(env, cfg)
-    replay, pmic = build_replay_and_pmic(env, cfg)
-    stateful = {**maddpg.checkpoint_entries(), **pmic.checkpoint_entries()}
+    policy, policy_explore, loss_module, _, actor_optim, critic_optim = maddpg_example.make_maddpg(env, cfg)
+    replay, pmic = maddpg_example.make_replay_and_pmic(env, cfg)
+    stateful = {  # the example's checkpoint keys
+        "policy": policy_explore,
+        "loss": loss_module,
+        "actor_optim": actor_optim,
+        "critic_optim": critic_optim,
+        "mi_loss": pmic.mi_loss,
+        "mi_optim": pmic.optimizer,
+    }
+    assert tuple(stateful) == PARTS
     run = Run(
         cfg,
         run_dir,
@@ -61,12 +70,12 @@ def build(cfg, run_dir, **run_options):
         stateful=stateful,
         replay=replay,
         eval_env=eval_env,
-        eval_policy=maddpg.policy,
+        eval_policy=policy,
         title="t",
         pmic=pmic,
         **run_options,
     )
-    return run, env, maddpg, replay, stateful
+    return run, env, policy_explore, replay, stateful
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +88,6 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     from torchrl_pmic.experiments.checkpoint import load_checkpoint
     from torchrl_pmic.experiments.config import load_run_config
     from torchrl_pmic.experiments.environments import make_collector
-    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
     compact = compact_copy(first, tmp_path / "compact")
     assert not (compact / "replay").exists() and (compact / "replay_compact.pt").exists()
@@ -87,7 +95,7 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
 
     cfg = load_run_config(first)
     cfg.resume, cfg.total_frames, cfg.progress = str(compact), 2400, False
-    run_, env, maddpg, replay, stateful = build(cfg, tmp_path / "second")
+    run_, env, policy_explore, replay, stateful = build(cfg, tmp_path / "second")
     assert run_.run_dir == tmp_path / "second"  # a compact state continues where it is started, and so do its logs
     assert Path(run_.logger.experiment.log_dir).is_relative_to(tmp_path / "second")
     for key, module in stateful.items():
@@ -95,7 +103,7 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     assert (run_.frames, run_.updates, run_.eval_history) == (800, saved["updates"], saved["eval_history"])
     torch.testing.assert_close(torch.get_rng_state(), saved["rng"]["torch"], rtol=0, atol=0)
     # D+, D-, the routing state and the transform (its estimators) as the full checkpoint has them; D empty
-    reference, _ = build_replay_and_pmic(env, cfg)
+    reference, _ = example("maddpg_pmic").make_replay_and_pmic(env, cfg)
     load_checkpoint(first, reference)
     assert len(replay) == 0 < len(reference) == saved["replay_len"] == 800
     for side in ("positive", "negative"):
@@ -104,7 +112,7 @@ def test_a_compact_resume_restores_all_but_the_main_replay_and_refills_it(tmp_pa
     assert_same_tensors(replay.transform.state_dict(), reference.transform.state_dict())
 
     routing_before = replay.routing_stats()
-    batches = run_.batches(lambda: make_collector(env, maddpg.policy_explore, cfg))
+    batches = run_.batches(lambda: make_collector(env, policy_explore, cfg))
     data = next(batches)  # the refill comes first: D holds what it held, nothing else moved
     assert len(replay) == 800 and run_.frames == 800 + data.numel()
     assert replay.routing_stats() == routing_before
@@ -200,8 +208,8 @@ def test_a_run_killed_between_its_last_checkpoint_and_its_summary_keeps_its_fina
         "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=80",
         "eval.episodes=4", "eval.interval_frames=80", "checkpoint.interval_frames=0", "progress=false",
     )  # fmt: skip
-    first, env, maddpg, replay, _ = build(cfg, tmp_path / "run")
-    for data in first.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+    first, env, policy_explore, replay, _ = build(cfg, tmp_path / "run")
+    for data in first.batches(lambda: make_collector(env, policy_explore, cfg)):
         replay.extend(data.reshape(-1))
         first.end_batch(data, {})  # the last batch: evaluated, then checkpointed
     assert set(first.final_eval) == metrics
@@ -233,16 +241,16 @@ def test_a_loop_left_early_gives_the_stop_signals_back_and_an_ended_one_holds_th
         "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80",
         "total_frames=160", "eval.interval_frames=0", "checkpoint.interval_frames=0", "progress=false",
     )  # fmt: skip
-    left, env, maddpg, replay, _ = build(cfg, tmp_path / "left")
-    for data in left.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+    left, env, policy_explore, replay, _ = build(cfg, tmp_path / "left")
+    for data in left.batches(lambda: make_collector(env, policy_explore, cfg)):
         assert handlers() != before  # held while training
         replay.extend(data.reshape(-1))
         left.end_batch(data, {})
         break  # the generator is closed here: finish() may never come
     assert handlers() == before
 
-    ended, env, maddpg, replay, _ = build(cfg, tmp_path / "ended")
-    for data in ended.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+    ended, env, policy_explore, replay, _ = build(cfg, tmp_path / "ended")
+    for data in ended.batches(lambda: make_collector(env, policy_explore, cfg)):
         replay.extend(data.reshape(-1))
         ended.end_batch(data, {})
     assert handlers() != before  # the loop has ended; a signal now must not reach Python's default handler
@@ -268,9 +276,9 @@ def test_a_run_records_and_checks_on_resume_the_commit_of_the_repository_it_is_g
         "env=wildlife_rescue", "env.num_envs=4", "env.max_steps=20", "collector.frames_per_batch=80", "total_frames=80",
         "eval.interval_frames=0", "checkpoint.interval_frames=0", "progress=false",
     )  # fmt: skip
-    first, env, maddpg, replay, _ = build(cfg, tmp_path / "run", repository=repo)
+    first, env, policy_explore, replay, _ = build(cfg, tmp_path / "run", repository=repo)
     assert first.commit == code_commit(repo) != code_commit()
-    for data in first.batches(lambda: make_collector(env, maddpg.policy_explore, cfg)):
+    for data in first.batches(lambda: make_collector(env, policy_explore, cfg)):
         replay.extend(data.reshape(-1))
         first.end_batch(data, {})  # the last batch: checkpointed
     (repo / "torchrl_pmic" / "core.py").write_text("x = 2\n")

@@ -2,13 +2,12 @@
 what they say (the noise added to MADDPG's actions, the greedy share of QMIX's, the estimates' quantiles)."""
 
 import torch
+from example_runs import example_module as example
 from omegaconf import OmegaConf
 
 from torchrl_pmic.envs import make_env
 from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-from torchrl_pmic.experiments.maddpg import build_maddpg
 from torchrl_pmic.experiments.mechanism import action_determinism, estimate_quantiles, greedy_share
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
 
 def _state(modules) -> list[torch.Tensor]:
@@ -19,21 +18,21 @@ def test_action_determinism_measures_the_noise_and_draws_no_random_number():
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
     env = make_env("vmas_simple_spread", num_envs=8)
     torch.manual_seed(0)
-    maddpg = build_maddpg(env, cfg)
-    data = env.rollout(5, maddpg.policy_explore, break_when_any_done=False)
+    policy, policy_explore, *_ = example("maddpg_pmic").make_maddpg(env, cfg)
+    data = env.rollout(5, policy_explore, break_when_any_done=False)
     executed = data["agents", "action"].clone()
-    rng, noise_state = torch.get_rng_state(), _state([maddpg.policy_explore])
-    record = action_determinism(maddpg.policy, data)
+    rng, noise_state = torch.get_rng_state(), _state([policy_explore])
+    record = action_determinism(policy, data)
     assert torch.equal(torch.get_rng_state(), rng)  # no draw: the seeded run goes on as without it
-    assert all(torch.equal(a, b) for a, b in zip(noise_state, _state([maddpg.policy_explore])))
+    assert all(torch.equal(a, b) for a, b in zip(noise_state, _state([policy_explore])))
     assert torch.equal(data["agents", "action"], executed)  # the batch D receives is untouched
-    own = maddpg.policy(data.select(("agents", "observation")).clone())["agents", "action"]
+    own = policy(data.select(("agents", "observation")).clone())["agents", "action"]
     expected_gap = (own - executed).abs().mean()
     torch.testing.assert_close(record["train/actor_action_gap"], expected_gap)
     assert float(record["train/actor_action_gap"]) > 0  # OU noise at its initial scale was added
     torch.testing.assert_close(record["train/action_spread"], executed.reshape(-1, 3, 2).std(0).mean())
     noiseless = data.clone().set(("agents", "action"), own)
-    assert float(action_determinism(maddpg.policy, noiseless)["train/actor_action_gap"]) == 0.0
+    assert float(action_determinism(policy, noiseless)["train/actor_action_gap"]) == 0.0
 
 
 def test_greedy_share_counts_the_argmax_actions_over_the_allowed_ones():
@@ -54,7 +53,7 @@ def test_estimate_quantiles_report_the_bonus_estimates_without_touching_the_tran
     cfg.pmic.positive_capacity, cfg.pmic.weights = 50, "reward_units"  # running scales that a call would move
     env = make_env("vmas_simple_spread", num_envs=16)
     torch.manual_seed(0)
-    replay, pmic = build_replay_and_pmic(env, cfg)
+    replay, pmic = example("maddpg_pmic").make_replay_and_pmic(env, cfg)
     replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))
     assert estimate_quantiles(pmic, replay.sample(64)).keys() == {
         f"{name}_batch_q{q}" for name in ("mine", "club") for q in ("05", "50", "95")

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 from example_runs import ROOT, run_example, summary
+from example_runs import example_module as example
 from omegaconf import OmegaConf
 
 pytest.importorskip("hydra")
@@ -17,9 +18,7 @@ from torchrl.collectors import Collector  # noqa: E402
 
 from torchrl_pmic.experiments.config import MASACExperimentConfig, QMIXExperimentConfig  # noqa: E402
 from torchrl_pmic.experiments.environments import make_envs  # noqa: E402
-from torchrl_pmic.experiments.masac import build_masac  # noqa: E402
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic  # noqa: E402
-from torchrl_pmic.experiments.qmix import ACTION_ONE_HOT, build_qmix, with_team_reward  # noqa: E402
+from torchrl_pmic.experiments.qmix import with_team_reward  # noqa: E402
 
 
 def run(tmp_path, example, *overrides, name="run", check=True, tiny=True):
@@ -184,19 +183,13 @@ def test_qmix_parts_train_the_q_network_and_both_estimators():
     torch.manual_seed(0)
     cfg = _tiny_cfg(QMIXExperimentConfig)
     env, _ = make_envs(cfg, continuous_actions=False)
-    qmix = build_qmix(env, cfg)
-    loss = qmix.loss
-    replay, pmic = build_replay_and_pmic(
-        env,
-        cfg,
-        action_key=ACTION_ONE_HOT,
-        reward_key=("next", "reward"),
-        action_sizes=[qmix.n_actions] * cfg.env.n_agents,
-    )
+    qmix_example = example("qmix_pmic")
+    _, policy_explore, loss, target_updater, optim = qmix_example.make_qmix(env, cfg)
+    replay, pmic = qmix_example.make_replay_and_pmic(env, cfg)
     mi_loss = pmic.mi_loss
     assert type(mi_loss.club_loss.club).__name__ == "CategoricalCLUB"
     collector = Collector(
-        env, qmix.policy_explore, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False
+        env, policy_explore, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False
     )
     data = with_team_reward(next(iter(collector)))
     collector.shutdown()
@@ -212,7 +205,12 @@ def test_qmix_parts_train_the_q_network_and_both_estimators():
         assert all(torch.isfinite(v).all() for v in out.values()) and {"loss_mine", "loss_club"} <= set(out)
         batch = replay.sample()
         assert "pmic_reward" in batch["next"].keys()
-        losses = qmix.update(batch)
+        losses = loss(batch)  # the example's update
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.train.max_grad_norm)
+        optim.step()
+        optim.zero_grad()
+        target_updater.step()
         assert torch.isfinite(losses["loss"])
     assert _changed(mi_loss, before_mi)
     q_params = {n: p for n, p in loss.named_parameters() if "target" not in n}
@@ -268,21 +266,27 @@ def test_masac_parts_train_actor_critic_and_estimators():
     cfg = _tiny_cfg(MASACExperimentConfig)
     cfg.masac.num_qvalue_nets = 1
     env, _ = make_envs(cfg)
-    masac = build_masac(env, cfg)
-    loss = masac.loss
+    masac_example = example("masac_pmic")
+    policy, loss, target_updater, actor_optim, critic_optim, alpha_optim = masac_example.make_masac(env, cfg)
     assert loss.num_qvalue_nets == 1
-    replay, pmic = build_replay_and_pmic(env, cfg)
+    replay, pmic = masac_example.make_replay_and_pmic(env, cfg)
     mi_loss = pmic.mi_loss
-    collector = Collector(
-        env, masac.policy, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False
-    )
+    collector = Collector(env, policy, frames_per_batch=400, total_frames=-1, auto_register_policy_transforms=False)
     replay.extend(next(iter(collector)).reshape(-1))
     collector.shutdown()
     before = {n: p.detach().clone() for n, p in loss.named_parameters()}
     before_mi = {n: p.detach().clone() for n, p in mi_loss.named_parameters()}
     for _ in range(3):
         pmic.estimator_step()
-        losses = masac.update(replay.sample())
+        losses = loss(replay.sample())  # the example's update
+        (losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]).backward()
+        for optim in (critic_optim, actor_optim):
+            torch.nn.utils.clip_grad_norm_(optim.param_groups[0]["params"], cfg.train.max_grad_norm)
+            optim.step()
+            optim.zero_grad()
+        alpha_optim.step()
+        alpha_optim.zero_grad()
+        target_updater.step()
         assert torch.isfinite(losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"])
     assert _changed(mi_loss, before_mi)
     for part in ("actor_network_params", "qvalue_network_params"):

@@ -162,19 +162,20 @@ def test_a_tampered_pickle_in_a_checkpoint_is_refused_before_it_runs(tmp_path):
 
 def test_pmic_weights_option_reaches_the_transform_and_the_checkpoint(tmp_path):
     pytest.importorskip("vmas")
+    from example_runs import example_module as example
     from omegaconf import OmegaConf
 
     from torchrl_pmic.envs import make_env
     from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config
-    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
+    make_replay_and_pmic = example("maddpg_pmic").make_replay_and_pmic
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
     cfg.pmic.weights, cfg.pmic.warmup_transitions, cfg.train.batch_size = "reward_scale", 0, 64
     cfg.pmic.estimate_floor, cfg.pmic.positive_ties = 0.25, "replace_oldest"
     cfg.train.replay_size, cfg.pmic.positive_capacity = 10_000, 50  # D+ full: the rest goes to D-
     check_config(cfg)
     env = make_env("vmas_simple_spread", num_envs=16)
-    replay, pmic = build_replay_and_pmic(env, cfg)
+    replay, pmic = make_replay_and_pmic(env, cfg)
     assert (pmic.transform.weights, pmic.transform.estimate_floor, replay.positive_ties) == (
         "reward_scale",
         0.25,
@@ -186,7 +187,7 @@ def test_pmic_weights_option_reaches_the_transform_and_the_checkpoint(tmp_path):
     assert float(pmic.bonus_record(batch)["pmic_reward_scale"]) == float(pmic.transform.reward_scale.value) > 0
     # the running scales are saved with the replay the transform sits on
     path = checkpoint.save_checkpoint(tmp_path, 100, {"frames": 100}, replay)
-    fresh_replay, fresh = build_replay_and_pmic(env, cfg)
+    fresh_replay, fresh = make_replay_and_pmic(env, cfg)
     checkpoint.load_checkpoint(path, fresh_replay)
     assert float(fresh.transform.club_scale.value) == float(pmic.transform.club_scale.value)
     assert float(fresh.transform.reward_scale.value) == float(pmic.transform.reward_scale.value)
@@ -208,16 +209,16 @@ def test_pmic_weights_option_reaches_the_transform_and_the_checkpoint(tmp_path):
 @pytest.mark.parametrize("implementation", ["fused", "fused_softplus", "tensor"])
 def test_mine_options_reach_the_estimator_and_a_wrong_way_is_refused(implementation):
     pytest.importorskip("vmas")
+    from example_runs import example_module as example
     from omegaconf import OmegaConf
 
     from torchrl_pmic.envs import make_env
     from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config
-    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
 
     cfg = OmegaConf.structured(MADDPGExperimentConfig)
     cfg.pmic.mine.implementation = implementation
     check_config(cfg)
-    _, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg)
+    _, pmic = example("maddpg_pmic").make_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg)
     assert pmic.transform.mine.implementation == implementation
     cfg.pmic.mine.implementation = "log1p"
     with pytest.raises(
@@ -230,12 +231,13 @@ def test_mine_options_reach_the_estimator_and_a_wrong_way_is_refused(implementat
 def test_pmic_estimators_and_their_optimiser_are_on_the_configured_device(monkeypatch, discrete):
     # only a CPU here: the test checks that the parts are moved to cfg.device, and where they end up
     pytest.importorskip("vmas")
+    from example_runs import example_module as example
     from omegaconf import OmegaConf
 
     from torchrl_pmic.envs import make_env
-    from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-    from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, QMIXExperimentConfig
 
+    builders = example("qmix_pmic" if discrete else "maddpg_pmic")  # QMIX's: on the env's discrete actions
     moved = []
     to = torch.nn.Module.to
 
@@ -244,10 +246,10 @@ def test_pmic_estimators_and_their_optimiser_are_on_the_configured_device(monkey
         return to(module, *args, **kwargs)
 
     monkeypatch.setattr(torch.nn.Module, "to", spy)
-    cfg = OmegaConf.structured(MADDPGExperimentConfig)
+    cfg = OmegaConf.structured(QMIXExperimentConfig if discrete else MADDPGExperimentConfig)
     cfg.device, cfg.pmic.weights = "cpu", "reward_scale"  # the transform's running scales too
-    kwargs = {"action_sizes": [5, 5, 5]} if discrete else {}
-    _, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg, **kwargs)
+    env = make_env("vmas_simple_spread", num_envs=2, continuous_actions=not discrete)
+    _, pmic = builders.make_replay_and_pmic(env, cfg)
     assert {("PMICRewardTransform", ("cpu",)), ("DualMILoss", ("cpu",))} <= set(moved)
     estimators = (pmic.transform.mine, pmic.transform.club)
     assert estimators == (pmic.mi_loss.mine_loss.mine, pmic.mi_loss.club_loss.club)  # moved with both

@@ -5,13 +5,16 @@ summary reports), or part by part in one process, setups alternating (``benchmar
 from __future__ import annotations
 
 import math
+import runpy
 import subprocess
 import sys
 import time
 from collections import defaultdict
 from collections.abc import Iterable
 from contextlib import contextmanager
+from functools import cache
 from pathlib import Path
+from types import SimpleNamespace
 
 import torch
 from omegaconf import OmegaConf
@@ -20,8 +23,7 @@ from torchrl.envs import InitTracker
 
 from torchrl_pmic.envs import make_env
 from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-from torchrl_pmic.experiments.maddpg import build_maddpg
-from torchrl_pmic.experiments.pmic import build_replay_and_pmic
+from torchrl_pmic.experiments.networks import clip_grad_norm_per_agent
 
 __all__ = [
     "EXAMPLE_PMIC",
@@ -29,6 +31,7 @@ __all__ = [
     "Timer",
     "Variant",
     "differenced_fps",
+    "example",
     "example_seconds",
     "measure_variant",
     "time_alternating",
@@ -36,6 +39,17 @@ __all__ = [
 ]
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+@cache
+def example(name: str) -> SimpleNamespace:
+    """``examples/<name>.py``'s module-level names: its builders and keys (``make_maddpg``, ``ACTION``, ...).
+
+    The examples are scripts, not a package: the file is run as a module named ``name``, so that its
+    ``main()`` does not run. What a script needs of an example's parts it builds with these, the one
+    place they are built.
+    """
+    return SimpleNamespace(**runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name=name))
 
 
 def example_seconds(example: str, pmic: bool, frames: int, seed: int, overrides: tuple[str, ...] = ()) -> float:
@@ -94,12 +108,13 @@ class Timer:
 
 
 class Variant:
-    """One training setup: the examples' MADDPG (``build_maddpg``), plus PMIC when ``pmic`` is a dict of options.
+    """One training setup: the MADDPG of ``examples/maddpg_pmic.py`` (its ``make_maddpg``), plus PMIC (its
+    ``make_replay_and_pmic``) when ``pmic`` is a dict of options.
 
     :meth:`run` collects and trains as ``examples/maddpg_pmic.py`` does, timing each part
     (collect, extend with the routing, the estimators' step, the sample with the bonus, the
-    MADDPG update) on a :class:`Timer`. Everything not set here is the example's default
-    config (:mod:`torchrl_pmic.experiments.config`).
+    MADDPG update: :meth:`update`, the example's loop's lines) on a :class:`Timer`. Everything
+    not set here is the example's default config (:mod:`torchrl_pmic.experiments.config`).
 
     Args:
         pmic (dict or None): ``None`` for plain MADDPG; else PMIC's options: ``marginals``
@@ -155,8 +170,13 @@ class Variant:
             cfg.pmic.compile = bool(pmic.get("compile", False))
         self.env = make_env(env_name, num_envs=num_envs, seed=seed, n_agents=N_AGENTS, max_steps=MAX_STEPS)
         self.env.append_transform(InitTracker())  # the example's OU noise restarts with each episode
-        self.maddpg = build_maddpg(self.env, cfg)
-        self.rb, pmic_parts = build_replay_and_pmic(self.env, cfg)
+        builders = example("maddpg_pmic")
+        parts = builders.make_maddpg(self.env, cfg)
+        self.policy, self.policy_explore, self.loss_module, self.target_updater = parts[:4]
+        self.actor_optim, self.critic_optim = parts[4:]
+        self.max_grad_norm = cfg.train.max_grad_norm
+        self.clip_actors = torch.nn.utils.clip_grad_norm_ if cfg.model.share_actor_params else clip_grad_norm_per_agent
+        self.rb, pmic_parts = builders.make_replay_and_pmic(self.env, cfg)
         self.pmic_parts, self.one_step = pmic_parts, bool(pmic and pmic.get("one_step"))
         if pmic is not None:
             self.mi_loss, self.transform = pmic_parts.mi_loss, pmic_parts.transform
@@ -166,7 +186,7 @@ class Variant:
             self.club_optim = torch.optim.Adam(self.mi_loss.club_loss.parameters(), lr=cfg.pmic.lr)
         self.collector = Collector(
             self.env,
-            self.maddpg.policy_explore,
+            self.policy_explore,
             frames_per_batch=cfg.collector.frames_per_batch,
             total_frames=-1,
             auto_register_policy_transforms=False,
@@ -193,8 +213,21 @@ class Variant:
                 with timer("sample (pmic: + transform)" if self.pmic else "sample"):
                     batch = self.rb.sample()
                 with timer("maddpg update"):
-                    self.maddpg.update(batch)
+                    self.update(batch)
         return frames
+
+    def update(self, batch) -> None:
+        """MADDPG's update on ``batch``, as the example's loop writes it: ``DDPGLoss``, one backward, the
+        critic's and each actor's clip, the optimisers' steps, ``SoftUpdate``."""
+        losses = self.loss_module(batch)
+        (losses["loss_actor"] + losses["loss_value"]).backward()
+        torch.nn.utils.clip_grad_norm_(self.critic_optim.param_groups[0]["params"], self.max_grad_norm)
+        self.clip_actors(self.actor_optim.param_groups[0]["params"], self.max_grad_norm)
+        self.critic_optim.step()
+        self.critic_optim.zero_grad()
+        self.actor_optim.step()
+        self.actor_optim.zero_grad()
+        self.target_updater.step()
 
     def _estimator_update(self, timer: Timer) -> None:
         if self.one_step:  # what the example runs: one DualMILoss call, one fused Adam step

@@ -1,15 +1,13 @@
-"""What every algorithm of the runner builds alike: its MLPs' arguments and its Adam optimisers."""
+"""What the examples' networks share: their MLPs' arguments from the config, and the gradient clip
+of networks stacked per agent."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-
-import torch
 from torch import nn
 
 from torchrl_pmic.activations import FastTanh
 
-__all__ = ["ACTIVATIONS", "adam", "mlp_kwargs"]
+__all__ = ["ACTIVATIONS", "clip_grad_norm_per_agent", "mlp_kwargs"]
 
 #: ``model.activation`` -> the hidden layers' activation
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh}
@@ -34,7 +32,27 @@ def mlp_kwargs(model_cfg, device) -> dict:
     return dict(num_cells=cells, activation_class=activation, device=device)
 
 
-def adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
-    """``torch.optim.Adam`` with ``fused=True``: one kernel for all of a network's tensors (on
-    the CPU torch otherwise loops over them in Python)."""
-    return torch.optim.Adam(params, lr=lr, fused=True)
+def clip_grad_norm_per_agent(params, max_norm: float) -> None:
+    """Clips the gradient norm of each agent's network on its own, in place.
+
+    ``params`` are the parameters of networks stacked along their first dimension (one
+    entry per agent), as ``MultiAgentMLP(share_params=False)`` keeps them: agent ``a``'s
+    norm is taken over ``p.grad[a]`` of every parameter ``p``, like
+    ``torch.nn.utils.clip_grad_norm_`` applied to each agent's network separately.
+
+    Examples:
+        >>> import torch
+        >>> weight = torch.zeros(2, 3, requires_grad=True)
+        >>> weight.grad = torch.tensor([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]])
+        >>> clip_grad_norm_per_agent([weight], max_norm=1.0)
+        >>> weight.grad
+        tensor([[0.6000, 0.8000, 0.0000],
+                [0.3000, 0.4000, 0.0000]])
+    """
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return
+    squared = sum(g.pow(2).reshape(g.shape[0], -1).sum(-1) for g in grads)
+    scale = (max_norm / (squared.sqrt() + 1e-6)).clamp(max=1.0)
+    for grad in grads:
+        grad.mul_(scale.view(-1, *([1] * (grad.ndim - 1))))

@@ -1,13 +1,14 @@
-"""PMIC in a training run: the estimators' step, the bonus and routing records, and one builder.
+"""PMIC in a training run: the estimators' batches, the bonus and routing records.
 
 The examples (MADDPG, QMIX, MASAC) build the plugin's parts in their own lines (MINE,
-CLUB, ``DualProgressiveReplayBuffer``, ``PMICRewardTransform``, ``DualMILoss``) and hand
-them to :class:`PMIC`, which holds them for the training loop: the loop calls
-:meth:`PMIC.estimator_step` every ``pmic.estimator_interval`` updates and
-:meth:`PMIC.bonus_record` on each shaped batch, and :class:`~torchrl_pmic.experiments.run.Run`
-logs :meth:`PMIC.routing_stats`. :func:`build_replay_and_pmic` builds the same parts from
-the config in one call, for scripts that need PMIC's parts without an example's loop
-(benchmarks, tests).
+CLUB, ``DualProgressiveReplayBuffer``, ``PMICRewardTransform``, ``DualMILoss``, the
+estimators' optimiser: each example's ``make_replay_and_pmic``) and hand them to
+:class:`PMIC`, which holds them for the training loop and its reports: every
+``pmic.estimator_interval`` updates the loop takes :meth:`PMIC.estimator_batch` (D+'s batch
+for MINE, D-'s for CLUB) and writes the estimators' step out (``DualMILoss`` -> backward ->
+Adam step); it records :meth:`PMIC.bonus_record` of each shaped batch, and
+:class:`~torchrl_pmic.experiments.run.Run` logs :meth:`PMIC.routing_stats` and says when the
+bonus still waits for D+ (:meth:`PMIC.warmup_shortfall`).
 """
 
 from __future__ import annotations
@@ -15,136 +16,18 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
+from torchrl.data import RandomSampler, TensorDictReplayBuffer
 
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
-from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
-from torchrl_pmic.experiments.checkpoint import compact_storage_checkpoints
-from torchrl_pmic.experiments.networks import adam
 from torchrl_pmic.objectives import DualMILoss
 from torchrl_pmic.transforms import PMICRewardTransform
 
-__all__ = ["PMIC", "build_replay_and_pmic", "draw", "state_key_of"]
+__all__ = ["PMIC", "draw", "state_key_of"]
 
 
 def state_key_of(env) -> NestedKey:
     """PMIC's ``s``: the env's global ``"state"`` where it has one, else every agent's observation."""
     return "state" if "state" in env.observation_spec.keys() else ("agents", "observation")
-
-
-def build_replay_and_pmic(
-    env,
-    cfg,
-    *,
-    action_key: NestedKey = ("agents", "action"),
-    reward_key: NestedKey = ("next", "agents", "reward"),
-    action_sizes: list[int] | None = None,
-):
-    """The replay buffer D and, with ``cfg.pmic.enabled``, D+/D-, MINE, CLUB and the reward transform.
-
-    What the examples build in their own lines, in the same order (so the same seed gives the
-    same networks), in one call: for scripts that need PMIC's parts without an example's loop.
-
-    Args:
-        env (EnvBase): the training env (for the entry sizes).
-        cfg: the example's config (``train``, ``pmic`` and ``device`` nodes): D's storage, the
-            estimators, the reward transform and the estimators' loss live on ``cfg.device``.
-        action_key (NestedKey): the joint action the estimators read: floats, or TorchRL's integer
-            discrete actions (a one-hot, or one index per agent with ``action_sizes``).
-        reward_key (NestedKey): the reward PMIC routes by and shapes.
-        action_sizes (list of int, optional): the number of actions of each agent, for
-            discrete actions: CLUB is then :class:`~torchrl_pmic.CategoricalCLUB` and
-            ``action_key`` holds the concatenated one-hot actions.
-
-    Returns:
-        ``(replay, pmic)``: D, whose checkpoints hold only its filled part, and a
-        :class:`PMIC`; ``pmic`` is ``None`` with PMIC off (``replay`` is then a plain
-        :class:`~torchrl.data.TensorDictReplayBuffer`).
-
-    Examples:
-        >>> from omegaconf import OmegaConf
-        >>> from torchrl_pmic.envs import make_env
-        >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        >>> replay, pmic = build_replay_and_pmic(make_env("vmas_simple_spread", num_envs=2), cfg)
-        >>> type(replay).__name__, type(pmic.mi_loss).__name__, pmic.replay is replay
-        ('DualProgressiveReplayBuffer', 'DualMILoss', True)
-    """
-    replay, pmic = _build(env, cfg, action_key, reward_key, action_sizes)
-    compact_storage_checkpoints(replay)  # checkpoints hold the filled part only
-    return replay, pmic
-
-
-def _build(env, cfg, action_key, reward_key, action_sizes):
-    storage = LazyTensorStorage(cfg.train.replay_size, device=cfg.device)
-    pmic = cfg.pmic
-    if not pmic.enabled:
-        return TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size), None
-    state_key = state_key_of(env)
-    state_dim = env.observation_spec[state_key].shape[env.batch_dims :].numel()
-    club: CLUB | CategoricalCLUB
-    if action_sizes is None:
-        action_dim = env.full_action_spec[action_key].shape[env.batch_dims :].numel()
-        club = CLUB(state_dim, action_dim, hidden_dim=pmic.club.hidden, log_var_bound=pmic.club.log_var_bound)
-    else:
-        action_dim = sum(action_sizes)
-        club = CategoricalCLUB(state_dim, list(action_sizes), hidden_dim=pmic.club.hidden)
-    mine = MINE(
-        state_dim,
-        action_dim,
-        hidden_dim=pmic.mine.hidden,
-        embed_dim=pmic.mine.embed_dim,
-        bound=pmic.mine.bound,
-        activate_embeddings=pmic.mine.activate_embeddings,
-        marginals=pmic.mine.marginals,
-        implementation=pmic.mine.implementation,
-    )
-    if pmic.dual_buffer:
-        replay = DualProgressiveReplayBuffer(
-            storage=storage,
-            batch_size=cfg.train.batch_size,
-            positive_capacity=pmic.positive_capacity,
-            negative_capacity=pmic.negative_capacity,
-            window=pmic.window,
-            segment_length=pmic.segment_length,
-            reward_key=reward_key,
-            done_key=("next", "done"),
-            positive_batch_size=pmic.batch_size,
-            negative_batch_size=pmic.batch_size,
-            estimator_keys=[state_key, action_key],
-            positive_ties=pmic.positive_ties,
-        )
-    else:  # "w/o Du-PCB": one ordinary buffer feeds both estimators
-        replay = TensorDictReplayBuffer(storage=storage, batch_size=cfg.train.batch_size)
-    transform = PMICRewardTransform(
-        mine,
-        club,
-        alpha=pmic.alpha,
-        beta=pmic.beta,
-        state_key=state_key,
-        action_key=action_key,
-        reward_key=reward_key,
-        warmup=pmic.warmup_transitions,
-        weights=pmic.weights,
-        scale_momentum=pmic.scale_momentum,
-        estimate_floor=pmic.estimate_floor,
-        mine_bonus_floor=pmic.mine_bonus_floor,
-    )
-    mi_loss = DualMILoss(mine, club)
-    # on the run's device, before the optimiser takes their parameters: the estimators (shared by the
-    # transform and the loss), the transform's running scales and the loss' moving average
-    transform.to(cfg.device)
-    mi_loss.to(cfg.device)
-    replay.append_transform(transform)
-    mi_loss.set_keys(state=state_key, action=action_key)
-    return replay, PMIC(
-        replay,
-        transform,
-        mi_loss,
-        adam(mi_loss.parameters(), pmic.lr),
-        estimator_interval=pmic.estimator_interval,
-        compile=pmic.compile,
-    )
 
 
 def draw(buffer: TensorDictReplayBuffer) -> TensorDictBase:
@@ -182,7 +65,7 @@ def draw(buffer: TensorDictReplayBuffer) -> TensorDictBase:
 
 
 class PMIC:
-    """PMIC's parts in one training run, and the estimators' step.
+    """PMIC's parts in one training run: the estimators' batches, the records and reports of the run.
 
     Args:
         replay: the replay D: a :class:`~torchrl_pmic.DualProgressiveReplayBuffer` (MINE
@@ -195,7 +78,7 @@ class PMIC:
         optimizer (torch.optim.Optimizer): the estimators' optimiser.
 
     Keyword Args:
-        estimator_interval (int): the estimators train every this many updates. Defaults to 1.
+        estimator_interval (int): the estimators train every this many updates (:meth:`due`). Defaults to 1.
         compile (bool): ``torch.compile`` the estimators' step and the bonus: ``mi_loss`` (its forward, and
             through AOTAutograd its backward) and the transform's MINE and CLUB (the bonus' forward), each in
             place (:meth:`torch.nn.Module.compile`: their parameters, state dicts and checkpoints are
@@ -203,26 +86,40 @@ class PMIC:
             for bit. The first calls compile. Defaults to ``False``.
 
     Examples:
-        >>> from omegaconf import OmegaConf
+        The estimators' step as the examples' loop writes it out (:meth:`estimator_step` is the same in one
+        call):
+
+        >>> import torch
+        >>> from torchrl.data import LazyTensorStorage
+        >>> from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
         >>> from torchrl_pmic.envs import make_env
-        >>> from torchrl_pmic.experiments.config import MADDPGExperimentConfig
-        >>> cfg = OmegaConf.structured(MADDPGExperimentConfig)
-        >>> cfg.pmic.positive_capacity = 50  # two 25-step episodes
-        >>> env = make_env("vmas_simple_spread", num_envs=16)
-        >>> replay, pmic = build_replay_and_pmic(env, cfg)
+        >>> env = make_env("vmas_simple_spread", num_envs=16)  # 3 agents: 14 observations and 2 actions each
+        >>> keys = {"state": ("agents", "observation"), "action": ("agents", "action")}
+        >>> mine, club = MINE(42, 6), CLUB(42, 6)
+        >>> replay = DualProgressiveReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32, positive_capacity=50)
+        >>> transform = PMICRewardTransform(mine, club, state_key=keys["state"], action_key=keys["action"])
+        >>> _ = replay.append_transform(transform)
+        >>> mi_loss = DualMILoss(mine, club)
+        >>> mi_loss.set_keys(**keys)
+        >>> pmic = PMIC(replay, transform, mi_loss, torch.optim.Adam(mi_loss.parameters(), lr=1e-4))
         >>> replay.extend(env.rollout(25, break_when_any_done=False).reshape(-1))  # doctest: +ELLIPSIS
         tensor(...)
         >>> len(replay.positive), len(replay.negative) > 0  # D+ holds the best two episodes
         (50, True)
         >>> pmic.warmup_shortfall()  # D+'s 50 transitions of the 500 the bonus waits for
         (50, 500)
-        >>> sorted(pmic.estimator_step())
+        >>> mi_batch = pmic.estimator_batch()  # D+'s batch for MINE, D-'s for CLUB
+        >>> mi_losses = pmic.mi_loss(mi_batch)
+        >>> (mi_losses.get("loss_mine", 0) + mi_losses.get("loss_club", 0)).backward()
+        >>> pmic.optimizer.step()
+        >>> pmic.optimizer.zero_grad()
+        >>> sorted(mi_losses.keys())
         ['club_log_var', 'loss_club', 'loss_mine', 'mi_club', 'mi_mine']
         >>> sorted(pmic.bonus_record(replay.sample(32)))
         ['pmic_bonus', 'pmic_bonus_club', 'pmic_bonus_mine']
         >>> pmic.transform.beta = 0.0  # no CLUB term in the reward: CLUB stops training too
-        >>> sorted(pmic.estimator_step())
-        ['loss_mine', 'mi_mine']
+        >>> sorted(pmic.estimator_batch().keys()), sorted(pmic.estimator_step())
+        (['positive'], ['loss_mine', 'mi_mine'])
     """
 
     def __init__(
@@ -237,7 +134,7 @@ class PMIC:
     ) -> None:
         self.replay, self.transform, self.mi_loss, self.optimizer = replay, transform, mi_loss, optimizer
         self.estimator_interval = estimator_interval
-        #: the batches the last estimator step drew, ``{"positive": D+'s, "negative": D-'s}`` (a side it
+        #: the batches the last estimator batch drew, ``{"positive": D+'s, "negative": D-'s}`` (a side it
         #: skipped left out): what :func:`~torchrl_pmic.experiments.mechanism.estimate_quantiles` reports on
         self.last_drawn: dict[str, TensorDictBase] = {}
         self.compiled = bool(compile)
@@ -251,11 +148,14 @@ class PMIC:
         """Whether the estimators train before update number ``update`` (counted from 1)."""
         return update % self.estimator_interval == 0
 
-    def estimator_step(self) -> dict:
-        """One MINE step on D+ and one CLUB step on D- (both on D itself without Du-PCB).
+    def estimator_batch(self) -> TensorDict | None:
+        """The estimators' next batch, ``TensorDict({"positive": D+'s batch, "negative": D-'s batch}, [])``:
+        what :class:`~torchrl_pmic.DualMILoss` reads, MINE's side from D+ and CLUB's from D- (both from D
+        itself without Du-PCB), each drawn by :func:`draw`.
 
-        A side is skipped when the transform's weight for it is 0 (the ablations) or its
-        buffer holds fewer than two transitions. Returns the detached losses and estimates.
+        A side is left out when the transform's weight for it is 0 (the ablations) or its buffer holds
+        fewer than two transitions; ``None`` when both are. The batches drawn are kept in
+        :attr:`last_drawn`.
         """
         if isinstance(self.replay, DualProgressiveReplayBuffer):
             positive, negative = self.replay.positive, self.replay.negative
@@ -267,20 +167,24 @@ class PMIC:
         if self.transform.beta > 0 and len(negative) >= 2:
             batches["negative"] = draw(negative)
         self.last_drawn = batches
-        if not batches:
+        return TensorDict(batches, []) if batches else None
+
+    def estimator_step(self) -> dict:
+        """One MINE step on D+ and one CLUB step on D- (both on D itself without Du-PCB): the examples'
+        loop, written out there, in one call for the scripts that have no example's loop (tests, benchmarks).
+
+        :meth:`estimator_batch`, ``mi_loss`` on it, one backward of the sum of its losses (a side left out
+        counts 0), the optimiser's step and ``zero_grad``. Returns the detached losses and estimates (none
+        when both sides are left out).
+        """
+        mi_batch = self.estimator_batch()
+        if mi_batch is None:
             return {}
-        out = self.mi_loss(TensorDict(batches, []))
-        record = dict(out.items())
-        losses = [value for key, value in record.items() if key.startswith("loss_")]
-        # the losses added as they are (sum() would start from 0: one op and one autograd node more)
-        total = losses[0]
-        for loss in losses[1:]:
-            total = total + loss
-        total.backward()
+        mi_losses = self.mi_loss(mi_batch)
+        (mi_losses.get("loss_mine", 0) + mi_losses.get("loss_club", 0)).backward()
         self.optimizer.step()
         self.optimizer.zero_grad()
-        # the estimates come detached already: only the losses need it
-        return {key: value.detach() if value.requires_grad else value for key, value in record.items()}
+        return dict(mi_losses.detach().items())
 
     def bonus_record(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """The mean bonus of a sampled batch and of its two terms, for the update's record:
@@ -313,8 +217,3 @@ class PMIC:
         if not isinstance(self.replay, DualProgressiveReplayBuffer):
             return {}
         return {key: value for key, value in self.replay.routing_stats().items() if value == value}
-
-    def checkpoint_entries(self) -> dict:
-        """``{checkpoint key: module or optimiser}`` for :class:`~torchrl_pmic.experiments.run.Run`."""
-        # the transform (its running scales with pmic.weights other than nats) is saved with the replay it sits on
-        return {"mi_loss": self.mi_loss, "mi_optim": self.optimizer}
