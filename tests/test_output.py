@@ -27,3 +27,19 @@ def test_a_resumed_run_says_where_it_goes_on_from_and_a_finished_one_that_it_has
         "follows (a larger total_frames=... trains it further)"
     )
     assert summary(again)["frames"] == "1600"
+
+
+def test_the_first_line_names_pmics_weights_and_where_they_came_from(tmp_path):
+    tuned, _ = run_example(tmp_path, "maddpg_pmic", "env=predator_prey", "total_frames=400", name="tuned")
+    assert tuned.stdout.splitlines()[0] == (
+        "PMIC: alpha=0.01, beta=0.1: the paper's pair for predator_prey (conf/tuned/predator_prey.yaml)"
+    )
+    own = ["env.name=torchrl_pmic.envs:make_vmas_env", "+env.kwargs.scenario=simple_spread", "total_frames=400"]
+    factory, _ = run_example(tmp_path, "maddpg_pmic", *own, name="factory")
+    assert factory.stdout.splitlines()[0] == (
+        "PMIC: alpha=0.0001, beta=0.01: those of env=vmas_simple_spread's task file, not tuned for "
+        "torchrl_pmic.envs:make_vmas_env: set pmic.alpha= and pmic.beta= for your task (README, 'Choosing alpha "
+        "and beta')"
+    )
+    plain, _ = run_example(tmp_path, "maddpg_pmic", "pmic.enabled=false", "total_frames=400", name="plain")
+    assert not any(line.startswith("PMIC:") for line in plain.stdout.splitlines())

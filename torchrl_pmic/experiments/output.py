@@ -15,7 +15,7 @@ import sys
 from contextlib import ExitStack
 from typing import TextIO
 
-__all__ = ["PROGRESS_LINES", "RunOutput", "is_terminal", "progress_line"]
+__all__ = ["PROGRESS_LINES", "RunOutput", "is_terminal", "progress_line", "weights_line"]
 
 #: off a terminal, a progress line every this fraction of the run's frames
 PROGRESS_LINES = 10
@@ -53,6 +53,66 @@ def progress_line(frames: int, total: int, fps: float, postfix: dict[str, str]) 
     return line
 
 
+def weights_line(cfg, overrides: list[str] | None = None, tuned: str | None = None) -> str:
+    """The run's first line with PMIC on: the weights in use and where they came from.
+
+    Args:
+        cfg: the run's config (``env.name``, ``pmic.alpha``, ``pmic.beta``).
+        overrides (list of str, optional): the command line's overrides (Hydra's ``overrides.task``).
+        tuned (str, optional): the task file whose tuned settings were loaded (``conf/tuned/<tuned>.yaml``).
+
+    Examples:
+        >>> from omegaconf import OmegaConf
+        >>> cfg = OmegaConf.create({"env": {"name": "predator_prey"}, "pmic": {"alpha": 0.01, "beta": 0.1}})
+        >>> print(weights_line(cfg, [], "predator_prey"))
+        PMIC: alpha=0.01, beta=0.1: the paper's pair for predator_prey (conf/tuned/predator_prey.yaml)
+        >>> print(weights_line(cfg, ["pmic.alpha=0.01"], "predator_prey"))
+        PMIC: alpha=0.01, beta=0.1: alpha from the command line, beta the paper's for predator_prey
+    """
+    pmic, name = cfg.pmic, str(cfg.env.name)
+    given = {item.lstrip("+").split("=", 1)[0] for item in overrides or []}
+    said = [weight for weight in ("alpha", "beta") if f"pmic.{weight}" in given]
+    head = f"PMIC: alpha={pmic.alpha}, beta={pmic.beta}: "
+    if len(said) == 2:
+        return head + "from the command line"
+    if ":" in name:  # a factory of the user's: no pair was tuned for it
+        source = f"those of env={tuned}'s task file" if tuned else "the transform's defaults"
+        rest = "" if not said else f" ({said[0]} from the command line)"
+        return (
+            head + f"{source}, not tuned for {name}{rest}: set pmic.alpha= and pmic.beta= for your task "
+            "(README, 'Choosing alpha and beta')"
+        )
+    if tuned is None:
+        return (
+            head
+            + f"the defaults (no pair tuned for env={name})"
+            + (f", {said[0]} from the command line" if said else "")
+        )
+    if said:
+        other = "beta" if said[0] == "alpha" else "alpha"
+        return head + f"{said[0]} from the command line, {other} the paper's for {tuned}"
+    return head + f"the paper's pair for {tuned} (conf/tuned/{tuned}.yaml)"
+
+
+def hydra_weights_line(cfg) -> str | None:
+    """:func:`weights_line` from Hydra's record of the run (its overrides, the tuned file it loaded); ``None``
+    outside a Hydra app or with PMIC off."""
+    if not cfg.pmic.enabled:
+        return None
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return None
+    from hydra.core.global_hydra import GlobalHydra
+
+    hydra = HydraConfig.get()
+    tuned = hydra.runtime.choices.get("tuned")  # named by env=, whether or not such a file exists
+    if tuned is not None and GlobalHydra.instance().is_initialized():
+        sources = GlobalHydra.instance().config_loader().get_sources()
+        tuned = tuned if any(source.is_config(f"tuned/{tuned}") for source in sources) else None
+    return weights_line(cfg, list(hydra.overrides.task), tuned)
+
+
 class RunOutput:
     """A run's printed lines: to standard output, and to the job's log file.
 
@@ -83,7 +143,7 @@ class RunOutput:
         self.logger.propagate = False  # the console gets print()'s line; the log file gets the record
         self.logger.setLevel(logging.INFO)
         # the job's log file (Hydra's job logging puts a FileHandler on the root logger)
-        files = [handler for handler in logging.getLogger().handlers if isinstance(handler, logging.FileHandler)]
+        files: list[logging.Handler] = [h for h in logging.getLogger().handlers if isinstance(h, logging.FileHandler)]
         library = logging.getLogger("torchrl")
         for handler in files:
             for logger in (self.logger, library):
@@ -91,11 +151,10 @@ class RunOutput:
                     logger.addHandler(handler)
                     self._stack.callback(logger.removeHandler, handler)
         if not is_terminal(sys.stdout):  # TorchRL's INFO lines without their colour codes
-            for handler in library.handlers:
-                if handler not in files and isinstance(handler, logging.StreamHandler):
-                    former = handler.formatter
-                    handler.setFormatter(_PLAIN)
-                    self._stack.callback(handler.setFormatter, former)
+            for stream in library.handlers:
+                if stream not in files and isinstance(stream, logging.StreamHandler):
+                    self._stack.callback(stream.setFormatter, stream.formatter)  # the former one, given back
+                    stream.setFormatter(_PLAIN)
 
     def say(self, line: str, write=None) -> None:
         """Prints ``line`` (with ``write``, e.g. ``tqdm.write``, while a bar is shown) and logs it to the file."""

@@ -53,7 +53,7 @@ from torchrl_pmic.envs import episode_metrics
 from torchrl_pmic.experiments import checkpoint, logging
 from torchrl_pmic.experiments.config import resume_options
 from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
-from torchrl_pmic.experiments.output import RunOutput
+from torchrl_pmic.experiments.output import RunOutput, hydra_weights_line
 from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
 from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
@@ -247,6 +247,9 @@ class Run:
         self.final_eval: dict[str, float] = {}
         self.random_return: float | None = None
         self.output = RunOutput(cfg.total_frames, cfg.progress)  # printed, and written to the job's log file
+        weights = hydra_weights_line(cfg)  # PMIC's weights and where they came from: the run's first line
+        if weights is not None:
+            self.output.say(weights)
         logger_state = None
         resume = self._resume_path()
         if resume is not None:
