@@ -418,8 +418,8 @@ class DualMILoss(_EstimatorLoss):
         so ``(out["loss_mine"] + out["loss_club"]).backward()`` works from the first batch on.
 
         Args:
-            positive (ReplayBuffer or None): D+, the buffer MINE's batch is sampled from.
-            negative (ReplayBuffer or None): D-, the buffer CLUB's batch is sampled from.
+            positive (torchrl.data.ReplayBuffer or None): D+, the buffer MINE's batch is sampled from.
+            negative (torchrl.data.ReplayBuffer or None): D-, the buffer CLUB's batch is sampled from.
 
         Keyword Args:
             min_samples (int, optional): the fewest transitions a buffer must hold to be sampled,

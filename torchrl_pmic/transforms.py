@@ -58,9 +58,11 @@ class PMICRewardTransform(Transform):
     MINE and CLUB take the other samples of the batch as marginal samples, so a
     batch needs at least two samples.
 
-    **Keys.** The transform's keys are TorchRL's :attr:`in_keys` and :attr:`out_keys`,
-    set by :class:`~torchrl.envs.transforms.Transform`'s constructor and written as a
-    sampled batch holds them:
+    **Keys.** The transform's keys are TorchRL's
+    :attr:`~torchrl.envs.transforms.Transform.in_keys` and
+    :attr:`~torchrl.envs.transforms.Transform.out_keys`, set by
+    :class:`~torchrl.envs.transforms.Transform`'s constructor and written as a sampled batch
+    holds them:
     ``in_keys = [state_key, action_key, reward_key]`` and
     ``out_keys = [reward_key, bonus_key, mine_bonus_key, club_bonus_key]`` (the reward is
     shaped in place, so it is in both). Pass either the lists or the ``*_key`` arguments;
