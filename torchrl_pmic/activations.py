@@ -2,10 +2,9 @@
 
 On a CPU torch's ``tanh`` kernel is several times slower than its ``sigmoid``, while
 ``tanh(x) = 2 sigmoid(2x) - 1`` exactly. Computed that way, in place after one scaled copy,
-the activation is faster (the timings: ``docs/costs.md``); the two differ by float32's
-rounding near 1, at most about ``2e-7`` absolute (``tests/test_activations.py``). The
-backward is torch's own ``tanh`` backward on the output, ``grad * (1 - y^2)``. On other
-devices (a GPU's ``tanh`` is one fast instruction) and inside ``torch.vmap``
+the activation is faster; the two differ by float32's rounding near 1, at most about ``2e-7``
+absolute. The backward is torch's own ``tanh`` backward on the output, ``grad * (1 - y^2)``.
+On other devices (a GPU's ``tanh`` is one fast instruction) and inside ``torch.vmap``
 (``MultiAgentMLP(share_params=False)``'s per-agent networks, where the custom function's
 dispatch costs more than it saves) :class:`FastTanh` calls ``torch.tanh``.
 """
@@ -56,7 +55,7 @@ def fast_tanh(x: Tensor) -> Tensor:
 
 def _is_batched(x: Tensor) -> bool:
     """Whether ``x`` is a tensor inside ``torch.vmap``: there the custom function's dispatch costs more than the
-    saving (``MultiAgentMLP(share_params=False)``, timed in ``docs/costs.md``).
+    saving (``MultiAgentMLP(share_params=False)``'s per-agent networks).
     """
     is_batched = getattr(torch._C._functorch, "is_batchedtensor", None)  # private: no public test exists
     return bool(is_batched(x)) if is_batched is not None else False

@@ -17,17 +17,16 @@ Its forward has two ways to the row sums (``row_sums``):
   in ``[1/2, 1)``, so a block's product stays above ``2^-64``, far from float32's
   underflow. On a CPU torch's sigmoid costs less than its softplus (its log1p and exp),
   and one logarithm per 64 entries is nearly free, so MINE's forward is faster than the
-  softplus one (timings: ``docs/costs.md``, ``python benchmarks/mine_bound.py``). The
-  values differ from softplus' by floating-point reassociation, plus float32's rounding
-  of each ``sigmoid(|T|)`` near 1 (at most about ``6e-8`` per entry, absolute): a row
-  whose entries all lie far below 0 sums to about 0 rather than to its tiny true value.
+  softplus one. The values differ from softplus' by floating-point reassociation, plus
+  float32's rounding of each ``sigmoid(|T|)`` near 1 (at most about ``6e-8`` per entry,
+  absolute): a row whose entries all lie far below 0 sums to about 0 rather than to its tiny
+  true value.
 * ``"softplus"``: torch's softplus over the matrix, then the sum.
 
 Both keep the same ``sigmoid(T)``, so their gradients are identical. The results equal the
 plain path's up to floating-point reassociation, and the gradient above ``T = 20``, where
-torch's softplus turns exactly linear (slope 1, here ``sigmoid(T) = 1 - O(e^-20)``)
-(``tests/test_all_pairs.py``). :class:`~torchrl_pmic.MINE` picks one of these paths by its
-``implementation``; their timings are in ``docs/costs.md``.
+torch's softplus turns exactly linear (slope 1, here ``sigmoid(T) = 1 - O(e^-20)``).
+:class:`~torchrl_pmic.MINE` picks one of these paths by its ``implementation``.
 """
 
 from __future__ import annotations

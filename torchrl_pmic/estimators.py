@@ -241,15 +241,14 @@ class MINE(nn.Module):
         implementation (str, optional): how the all-pairs Jensen-Shannon bound is computed
             (``bound="jsd"``, ``marginals=None``; elsewhere it changes nothing). Every choice
             computes the same bound, values and gradients equal up to floating-point
-            reassociation (``tests/test_all_pairs.py``); they differ in speed only
-            (``docs/costs.md``, ``python benchmarks/mine_bound.py``):
+            reassociation; they differ in speed only (:mod:`torchrl_pmic.all_pairs`):
 
             - ``"fused"`` (default): :func:`~torchrl_pmic.all_pairs.jsd_all_pairs`, one
               autograd node instead of a graph over the ``[B, B]`` critic matrix, its row
               sums of ``softplus(T)`` taken as ``relu(T) - log sigmoid(|T|)`` with one
               logarithm per 64 entries (``row_sums="sigmoid_products"``);
             - ``"fused_softplus"``: the same node with torch's softplus for the row sums
-              (the examples' default: the arithmetic their committed runs were made with);
+              (``row_sums="softplus"``);
             - ``"tensor"``: plain tensor operations on :meth:`critic_terms`.
 
     Inputs are ``state`` of shape ``[*batch, state_dim]`` and ``action`` of shape
@@ -490,7 +489,7 @@ class CLUB(nn.Module):
         ``payment_i = 1/2 sum_d B (u_id - mu_d(s_i))^2 / ((B - 1) var_d(s_i))`` on how far the
         action lies from that prediction. A reward of ``-beta * CLUB`` therefore charges each
         state ``beta * charge`` and pays each action ``beta * payment``: a diagnostic for what
-        the bonus rewards (``benchmarks/wildlife_bonus.py``). Detached; shapes ``[*batch]``.
+        the bonus rewards. Detached; shapes ``[*batch]``.
 
         Examples:
             >>> import torch

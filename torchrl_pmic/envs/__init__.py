@@ -6,10 +6,10 @@ Every env has one agent group, ``"agents"``, with ``("agents", "observation")``,
 (:class:`~torchrl.envs.StepCounter`), so TD targets bootstrap through them.
 An environment of your own needs no change here: name its factory as
 ``"my_pkg.envs:make_env"`` (``env.name=my_pkg.envs:make_env`` in the examples), or register
-it with :func:`register_env` (docs/adding-an-environment.md). :func:`make_env` checks every
-env, registered or not, before anything trains on it: the device (:func:`check_device`), the
-factory's keywords (:data:`FACTORY_KEYWORDS`) and the entries the examples read
-(:func:`check_env_contract`), each refusal one line.
+it with :func:`register_env` (the repository's docs: "Adding an environment"). :func:`make_env`
+checks every env, registered or not, before anything trains on it: the device
+(:func:`check_device`), the factory's keywords (:data:`FACTORY_KEYWORDS`) and the entries the
+examples read (:func:`check_env_contract`), each refusal one line.
 """
 
 from __future__ import annotations
@@ -57,7 +57,8 @@ def register_env(name: str, *, metrics: Callable | None = None):
     """Decorator: registers ``factory(num_envs, seed, device, **kwargs) -> EnvBase`` under ``name``.
 
     Args:
-        name (str): the name :func:`make_env` and ``conf/env/<name>.yaml`` use.
+        name (str): the name :func:`make_env` builds the environment by (the examples'
+            ``env.name``).
         metrics (callable, optional): ``rollout -> {name: float}``, what the env reports about
             finished episodes beyond their return (see :func:`episode_metrics`).
     """

@@ -131,8 +131,8 @@ class WildlifeRescue(BaseScenario):
             ``max_steps``, so the two never disagree. Default 60.
         hold_steps (int): ``T_c``, the steps the partner has to join a catch. Default 8.
         catch_radius (float): centre distance at which an agent catches an animal. Default 0.2,
-            calibrated so that MADDPG learns the safe joint behaviours (at 0.12 it did not beat
-            the random policy in 1M frames; docs/wildlife-rescue.md, "Calibration").
+            calibrated so that MADDPG learns the safe joint behaviours (the calibration: the
+            repository's Wildlife Rescue page).
         start_position (tuple): the centre of the agents' start. Default ``(0.0, -0.8)``.
         start_spread (float): agents start uniform within this half-width per axis. Default 0.1.
         agent_force (float): VMAS ``u_multiplier``, the force of a full action. Default 2.0: heading
