@@ -1,5 +1,7 @@
 """torchrl-pmic: PMIC (Progressive Mutual Information Collaboration) for TorchRL."""
 
+from importlib import metadata as _metadata
+
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.entries import joint_entry
 from torchrl_pmic.estimators import CLUB, MINE, CategoricalCLUB
@@ -19,4 +21,8 @@ __all__ = [
     "TopReturnWriter",
     "joint_entry",
 ]
-__version__ = "0.1.0.dev0"
+
+try:  # the one version is pyproject.toml's, as installed
+    __version__ = _metadata.version("torchrl-pmic")
+except _metadata.PackageNotFoundError:  # a source tree on the path, not installed
+    __version__ = "0+unknown"
