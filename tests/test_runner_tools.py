@@ -356,7 +356,7 @@ def test_a_resume_may_change_when_the_inactive_warm_up_is_reported_but_not_the_w
 
 
 def test_a_ctrl_c_outside_training_says_what_was_written(tmp_path, monkeypatch, capsys):
-    from torchrl_pmic.experiments import run
+    from torchrl_pmic.experiments import output
     from torchrl_pmic.experiments.config import hydra_errors_as_one_line
 
     def interrupted() -> tuple[int, str]:
@@ -364,15 +364,15 @@ def test_a_ctrl_c_outside_training_says_what_was_written(tmp_path, monkeypatch, 
             raise KeyboardInterrupt
         return stop.value.code, capsys.readouterr().err.strip()
 
-    monkeypatch.setattr(run, "FINISHED_RUN_DIRS", [])
+    monkeypatch.setattr(output, "FINISHED_RUN_DIRS", [])
     assert interrupted() == (130, "stopped by Ctrl-C before training began: nothing was written to continue from")
-    run.FINISHED_RUN_DIRS.append(tmp_path / "a")
+    output.FINISHED_RUN_DIRS.append(tmp_path / "a")
     assert interrupted() == (
         130,
         f"stopped by Ctrl-C after the run in {tmp_path / 'a'} had finished, its curve and summary written; "
         "no training was under way",
     )
-    run.FINISHED_RUN_DIRS.append(tmp_path / "b")
+    output.FINISHED_RUN_DIRS.append(tmp_path / "b")
     assert interrupted() == (
         130,
         f"stopped by Ctrl-C after 2 runs had finished (the last in {tmp_path / 'b'}), each with its curve and "

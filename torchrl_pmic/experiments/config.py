@@ -26,6 +26,8 @@ from typing import Any, ClassVar, Optional
 
 from hydra.core.config_store import ConfigStore
 
+from torchrl_pmic.experiments import output
+
 __all__ = [
     "ActorCriticModelConfig",
     "ActorCriticTrainConfig",
@@ -589,11 +591,10 @@ def _remove_refused_run_dir() -> None:
 
 
 def _interrupted_line() -> str:
-    from torchrl_pmic.experiments.run import FINISHED_RUN_DIRS  # run.py imports this module
-
-    if not FINISHED_RUN_DIRS:
+    runs = output.FINISHED_RUN_DIRS
+    if not runs:
         return "stopped by Ctrl-C before training began: nothing was written to continue from"
-    last, count = FINISHED_RUN_DIRS[-1], len(FINISHED_RUN_DIRS)
+    last, count = runs[-1], len(runs)
     if count == 1:
         finished = f"the run in {last} had finished, its curve and summary written"
     else:

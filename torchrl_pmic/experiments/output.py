@@ -13,12 +13,18 @@ from __future__ import annotations
 import logging
 import sys
 from contextlib import ExitStack
+from pathlib import Path
 from typing import TextIO
 
-__all__ = ["PROGRESS_LINES", "RunOutput", "is_terminal", "progress_line", "weights_line"]
+__all__ = ["FINISHED_RUN_DIRS", "PROGRESS_LINES", "RunOutput", "is_terminal", "progress_line", "weights_line"]
 
 #: off a terminal, a progress line every this fraction of the run's frames
 PROGRESS_LINES = 10
+
+#: the folders of the runs that finished in this process, in order (:meth:`~torchrl_pmic.experiments.run.Run.finish`
+#: adds each): a Ctrl-C after them lost nothing, and the line
+#: :func:`~torchrl_pmic.experiments.config.hydra_errors_as_one_line` prints then says so
+FINISHED_RUN_DIRS: list[Path] = []
 
 _PLAIN = logging.Formatter("%(asctime)s [%(name)s][%(levelname)s] %(message)s")
 

@@ -50,7 +50,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.entries import team_reward
 from torchrl_pmic.envs import episode_metrics
-from torchrl_pmic.experiments import checkpoint, logging
+from torchrl_pmic.experiments import checkpoint, logging, output
 from torchrl_pmic.experiments.config import resume_options
 from torchrl_pmic.experiments.evaluation import evaluate, evaluate_episodes
 from torchrl_pmic.experiments.output import RunOutput, hydra_weights_line
@@ -58,10 +58,6 @@ from torchrl_pmic.experiments.provenance import check_resume_commit, code_commit
 from torchrl_pmic.experiments.rng import capture_rng, restore_rng
 
 __all__ = ["Run", "mean_metrics", "set_threads"]
-
-#: the folders of the runs that finished in this process, in order: a Ctrl-C after them lost nothing
-#: (:func:`~torchrl_pmic.experiments.config.hydra_errors_as_one_line` says so)
-FINISHED_RUN_DIRS: list[Path] = []
 
 
 def set_threads(cfg) -> int:
@@ -640,7 +636,7 @@ class Run:
             self.output.say(self._stopped_line())
             self.output.close()
             raise SystemExit(128 + signal.Signals[self.stopped_by].value)
-        FINISHED_RUN_DIRS.append(self.run_dir)
+        output.FINISHED_RUN_DIRS.append(self.run_dir)
         self.output.close()
         self._release_stop_signals()
         return summary
