@@ -1,8 +1,17 @@
-"""The release: the package's modules importing without a circle."""
+"""The release: what a base install (torch, torchrl, tensordict) can do, and the package's modules
+importing without a circle.
+
+Run as a script, this file is the base install's check (:func:`base_install_check`), for a venv that
+holds only the package and its dependencies: it imports nothing at the top but the standard library
+(no pytest).
+"""
 
 from __future__ import annotations
 
 import ast
+import importlib
+import importlib.metadata
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -10,9 +19,142 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "torchrl_pmic"
 
+#: the modules the extras a user installs provide, by package (the test, lint, docs and release extras
+#: are the developer's); omegaconf comes with hydra-core, and the runner imports it
+EXTRA_MODULES = {
+    "vmas": "vmas",
+    "pettingzoo": "pettingzoo",
+    "mpe2": "mpe2",
+    "mujoco": "mujoco",
+    "gymnasium": "gymnasium",
+    "gymnasium-robotics": "gymnasium_robotics",
+    "hydra-core": "hydra",
+    "tqdm": "tqdm",
+    "matplotlib": "matplotlib",
+    "wandb": "wandb",
+    "tensorboard": "tensorboard",
+    "hydra-submitit-launcher": "hydra_plugins",
+    "rliable": "rliable",
+    "pandas": "pandas",
+    "scipy": "scipy",
+}
+BLOCKED = (*EXTRA_MODULES.values(), "omegaconf", "submitit")
+USER_EXTRAS = ("vmas", "pettingzoo", "mpe", "mujoco", "envs", "examples", "wandb", "tensorboard", "sweeps")
 
+#: each registered environment, the library it names and the extra that installs it (smacv2 is no extra's:
+#: StarCraft II does not install from PyPI)
+ENV_EXTRAS = {
+    "vmas_simple_spread": ("VMAS", "vmas"),
+    "cooperative_navigation": ("VMAS", "vmas"),
+    "predator_prey": ("VMAS", "vmas"),
+    "wildlife_rescue": ("VMAS", "vmas"),
+    "mpe2_simple_spread": ("PettingZoo's MPE (mpe2)", "mpe"),
+    "halfcheetah_2x3": ("MA-MuJoCo (Gymnasium-Robotics)", "mujoco"),
+    "halfcheetah_6x1": ("MA-MuJoCo (Gymnasium-Robotics)", "mujoco"),
+}
+
+
+def _raises(call, error: type[BaseException]) -> BaseException:
+    try:
+        call()
+    except error as raised:
+        return raised
+    raise AssertionError(f"{call} raised no {error.__name__}")
+
+
+def base_install_check() -> None:
+    """What a user with the base install alone gets: the plugin imports and works on random data, and
+    building an environment or starting the runner raises an ``ImportError`` naming the extra to install."""
+    import torch
+    from tensordict import TensorDict
+    from torchrl.data import LazyTensorStorage
+
+    for module in ("vmas", "mpe2", "gymnasium_robotics", "hydra"):
+        assert importlib.util.find_spec(module) is None, f"{module} is importable: this is no base install"
+
+    import torchrl_pmic
+    from torchrl_pmic import CLUB, MINE, DualMILoss, DualProgressiveReplayBuffer, PMICRewardTransform
+    from torchrl_pmic.envs import ENVS, make_env
+
+    assert torchrl_pmic.__version__ == importlib.metadata.version("torchrl-pmic")
+
+    # the plugin on random data: four envs, 25 steps, 5-step episodes, two agents
+    torch.manual_seed(0)
+    obs, act = ("agents", "observation"), ("agents", "action")
+    mine, club = MINE(2 * 4, 2 * 2), CLUB(2 * 4, 2 * 2)
+    rb = DualProgressiveReplayBuffer(
+        storage=LazyTensorStorage(1000), batch_size=32, positive_capacity=50, negative_capacity=50
+    )
+    rb.append_transform(PMICRewardTransform(mine, club, warmup=10, state_key=obs, action_key=act))
+    envs, steps = 4, 25
+    done = torch.zeros(envs, steps, 1, dtype=torch.bool)
+    done[:, 4::5] = True
+    batch = TensorDict(
+        {
+            "agents": {"observation": torch.randn(envs, steps, 2, 4), "action": torch.rand(envs, steps, 2, 2)},
+            "next": {"done": done, "agents": {"reward": torch.randn(envs, steps, 2, 1)}},
+        },
+        [envs, steps],
+    )
+    rb.extend(batch)
+    assert len(rb) == envs * steps and rb.routing_stats()["episodes_routed"] == envs * steps // 5
+    assert len(rb.positive) >= 10 and len(rb.negative) >= 2, (len(rb.positive), len(rb.negative))
+    mi_loss = DualMILoss(mine, club)
+    mi_loss.set_keys(state=obs, action=act)
+    losses = mi_loss.on_replay(rb.positive, rb.negative)
+    (losses["loss_mine"] + losses["loss_club"]).backward()
+    assert all(param.grad is not None for param in mi_loss.parameters())
+    sample = rb.sample()
+    assert sample["next", "pmic_reward"].shape == (32, 1) and sample["next", "pmic_reward"].isfinite().all()
+    assert sample["next", "pmic_reward"].abs().sum() > 0  # D+ holds its warm-up: the bonus is on
+
+    # every registered environment names its extra (smacv2 says what it needs in its own words)
+    assert set(ENVS) - {"smacv2"} == set(ENV_EXTRAS)
+    for name, (library, extra) in ENV_EXTRAS.items():
+        raised = _raises(lambda name=name: make_env(name), ImportError)
+        assert str(raised) == f'{name} needs {library}: pip install "torchrl-pmic[{extra}]"', str(raised)
+    # the runner names Hydra's
+    import torchrl_pmic.experiments  # the runner's package holds nothing that needs it
+
+    for module, needs in (("config", "Hydra"), ("run", "Hydra and tqdm")):
+        raised = _raises(
+            lambda module=module: importlib.import_module(f"torchrl_pmic.experiments.{module}"), ImportError
+        )
+        expected = f'torchrl_pmic.experiments.{module} needs {needs}: pip install "torchrl-pmic[examples]"'
+        assert str(raised) == expected, str(raised)
+    print(
+        f"base install: torchrl_pmic {torchrl_pmic.__version__} imports, its buffer, transform and losses ran, "
+        f"and {len(ENV_EXTRAS)} environments and the runner name the extra to install"
+    )
+
+
+# ---------------------------------------------------------------- the tests (pytest)
 def _python(code: str, timeout: int = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def test_with_the_base_dependencies_only_the_plugin_works_and_the_rest_names_its_extra():
+    """The base install's check, here with every extra's modules blocked (``sys.modules[name] = None``)."""
+    code = (
+        f"import sys, runpy\nfor name in {BLOCKED!r}:\n    sys.modules[name] = None\n"
+        f"runpy.run_path({str(Path(__file__))!r}, run_name='__main__')"
+    )
+    done = _python(code)
+    assert done.returncode == 0, done.stderr[-4000:]
+    assert done.stdout.strip().splitlines()[-1].startswith("base install: torchrl_pmic "), done.stdout
+
+
+def test_the_blocked_modules_are_those_of_the_users_extras():
+    from packaging.requirements import Requirement
+
+    packages = set()
+    for line in importlib.metadata.requires("torchrl-pmic") or []:
+        requirement = Requirement(line)
+        if requirement.marker is not None and any(
+            requirement.marker.evaluate({"extra": extra}) for extra in USER_EXTRAS
+        ):
+            packages.add(requirement.name)
+    assert packages - {"torchrl-pmic"} == set(EXTRA_MODULES)
 
 
 # ---------------------------------------------------------------- no import circle
@@ -74,3 +216,7 @@ def test_the_runners_config_works_without_its_run_module():
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip() == "130"
     assert "stopped by Ctrl-C before training began" in done.stderr
+
+
+if __name__ == "__main__":
+    base_install_check()

@@ -15,6 +15,7 @@ examples read (:func:`check_env_contract`), each refusal one line.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import inspect
 from collections.abc import Callable
 
@@ -168,6 +169,8 @@ def make_env(name: str, *, num_envs: int = 1, seed: int = 0, device: str = "cpu"
         ValueError: one line: see :func:`env_factory` and :func:`check_device`; or the factory
             takes no ``num_envs``, ``seed`` or ``device`` keyword, or returned something other
             than a TorchRL env, or one without what the examples read.
+        ModuleNotFoundError: a registered environment's library is not installed; the message
+            names the extra that installs it (``pip install "torchrl-pmic[vmas]"``).
 
     Examples:
         >>> from torchrl_pmic.envs import make_env
@@ -414,6 +417,28 @@ def check_device(device) -> None:
         raise ValueError(f"{where}: this torch cannot use it here ({first}); use device=cpu") from None
 
 
+def _require(what: str, library: str, extra: str, *modules: str) -> None:
+    """Raises ``ModuleNotFoundError`` (an ``ImportError``) naming the extra to install where one of
+    ``modules`` is not installed: ``what`` needs ``library``, which the extra ``extra`` installs.
+
+    Examples:
+        >>> _require("vmas_simple_spread", "VMAS", "vmas", "torch")  # installed: nothing to say
+        >>> _require("vmas_simple_spread", "VMAS", "vmas", "no_such_module")
+        Traceback (most recent call last):
+        ...
+        ModuleNotFoundError: vmas_simple_spread needs VMAS: pip install "torchrl-pmic[vmas]"
+    """
+    for module in modules:
+        if importlib.util.find_spec(module) is None:
+            raise ModuleNotFoundError(f'{what} needs {library}: pip install "torchrl-pmic[{extra}]"', name=module)
+
+
+# what _require says of each extra's environments: the library in words, the extra, the modules it installs
+_VMAS = ("VMAS", "vmas", "vmas")
+_MPE = ("PettingZoo's MPE (mpe2)", "mpe", "pettingzoo", "mpe2")
+_MUJOCO = ("MA-MuJoCo (Gymnasium-Robotics)", "mujoco", "pettingzoo", "mujoco", "gymnasium", "gymnasium_robotics")
+
+
 def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, continuous_actions=True, **scenario_kwargs):
     """A VMAS env that keeps this package's contract: truncation at ``max_steps``, group dones.
 
@@ -435,6 +460,7 @@ def make_vmas_env(scenario, *, num_envs, seed, device, n_agents, max_steps, cont
         >>> env.rollout(4)["next", "truncated"][:, -1].all()
         tensor(True)
     """
+    _require("make_vmas_env", *_VMAS)
     from torchrl.envs.libs.vmas import VmasEnv
 
     env = VmasEnv(
@@ -458,6 +484,7 @@ def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
     Built without VMAS's own ``max_steps`` (which VMAS reports as ``terminated``);
     :class:`~torchrl.envs.StepCounter` adds the limit as truncation instead.
     """
+    _require("vmas_simple_spread", *_VMAS)
     return make_vmas_env(
         "simple_spread", num_envs=num_envs, seed=seed, device=device, n_agents=n_agents, max_steps=max_steps, **scenario
     )
@@ -469,6 +496,7 @@ def vmas_simple_spread(*, num_envs, seed, device, n_agents: int = 3, max_steps: 
 def make_cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
     """Cooperative Navigation with the paper's team reward (see
     :mod:`torchrl_pmic.envs.cooperative_navigation`), on VMAS."""
+    _require("cooperative_navigation", *_VMAS)
     from torchrl_pmic.envs.cooperative_navigation import CooperativeNavigation
 
     return make_vmas_env(
@@ -486,6 +514,7 @@ def make_cooperative_navigation(*, num_envs, seed, device, n_agents: int = 3, ma
 def make_predator_prey(*, num_envs, seed, device, n_agents: int = 3, max_steps: int = 25, **scenario):
     """Predator-Prey from the paper (see :mod:`torchrl_pmic.envs.predator_prey`): ``n_agents``
     learning predators, one scripted prey, partial observation, +10 per contact; on VMAS."""
+    _require("predator_prey", *_VMAS)
     from torchrl_pmic.envs.predator_prey import PredatorPrey
 
     return make_vmas_env(
@@ -498,6 +527,7 @@ def make_wildlife_rescue(*, num_envs, seed, device, n_agents: int = 2, max_steps
     """Wildlife Rescue, the paper's motivating example (see :mod:`torchrl_pmic.envs.wildlife_rescue`):
     two rescuers, a tiger, a deer and a cat, the paper's end-of-episode reward matrix, ``T_c = 8``,
     ``T = max_steps = 60``; on VMAS. The final step is a termination (the game is over)."""
+    _require("wildlife_rescue", *_VMAS)
     from torchrl_pmic.envs.wildlife_rescue import WildlifeRescue
 
     return make_vmas_env(
@@ -513,6 +543,7 @@ def make_wildlife_rescue(*, num_envs, seed, device, n_agents: int = 2, max_steps
 
 
 def _halfcheetah(agent_conf, *, num_envs, seed, device, n_agents=None, max_steps: int = 1000, agent_obsk: int = 0):
+    _require(f"halfcheetah_{agent_conf}", *_MUJOCO)
     from torchrl_pmic.envs.mamujoco import halfcheetah
 
     if num_envs == 1:
@@ -556,6 +587,7 @@ def mpe2_simple_spread(
     One group ``"agents"``; the global ``"state"`` is the env's own. ``num_envs > 1``
     runs copies in a :class:`~torchrl.envs.SerialEnv`.
     """
+    _require("mpe2_simple_spread", *_MPE)
     from mpe2 import simple_spread_v3
     from torchrl.envs import PettingZooWrapper
     from torchrl.envs.utils import MarlGroupMapType

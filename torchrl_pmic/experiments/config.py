@@ -24,7 +24,13 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar, Optional
 
-from hydra.core.config_store import ConfigStore
+try:
+    from hydra.core.config_store import ConfigStore
+except ModuleNotFoundError as missing:  # the plugin needs no Hydra; the runner does
+    raise ModuleNotFoundError(
+        'torchrl_pmic.experiments.config needs Hydra: pip install "torchrl-pmic[examples]"',
+        name=missing.name,
+    ) from missing
 
 from torchrl_pmic.experiments import output
 

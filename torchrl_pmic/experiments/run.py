@@ -43,9 +43,15 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import cast
 
-from omegaconf import OmegaConf
-from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
+try:
+    from omegaconf import OmegaConf
+    from tqdm import tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm
+except ModuleNotFoundError as missing:  # the plugin needs neither; the runner does
+    raise ModuleNotFoundError(
+        'torchrl_pmic.experiments.run needs Hydra and tqdm: pip install "torchrl-pmic[examples]"',
+        name=missing.name,
+    ) from missing
 
 from torchrl_pmic.buffers import DualProgressiveReplayBuffer
 from torchrl_pmic.entries import team_reward
