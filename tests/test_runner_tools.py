@@ -259,7 +259,7 @@ def test_pmic_estimators_and_their_optimiser_are_on_the_configured_device(monkey
     assert {id(param) for param in optimised} == {id(param) for param in pmic.mi_loss.parameters()}
 
 
-def test_check_config_needs_an_example_config_and_old_runs_read_on_todays_schema(tmp_path):
+def test_check_config_needs_an_example_config_and_a_run_is_read_on_its_examples_schema(tmp_path):
     from omegaconf import OmegaConf
 
     from torchrl_pmic.experiments.config import (
@@ -271,62 +271,28 @@ def test_check_config_needs_an_example_config_and_old_runs_read_on_todays_schema
 
     with pytest.raises(TypeError, match="check_config needs a structured config of an example's config class"):
         check_config(OmegaConf.create({"pmic": {"window": -5}}))
-    # a QMIX run made when the examples shared MADDPG's schema, before the renames and embed_dim
-    saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
-    pmic = saved["pmic"]
-    pmic["warmup"], pmic["interval"] = pmic.pop("warmup_transitions") + 7, pmic.pop("estimator_interval") + 2
-    del pmic["mine"]["embed_dim"]
-    pmic["mine"]["hidden"] = 100
-    saved["qmix"] = {"mixer": "vdn"}
+    # a QMIX run's options as Hydra writes them: read on QMIX's schema, not MADDPG's
+    saved = OmegaConf.to_container(OmegaConf.structured(QMIXExperimentConfig))
+    saved["qmix"]["mixer"], saved["pmic"]["warmup_transitions"] = "vdn", 700
     (tmp_path / ".hydra").mkdir()
     OmegaConf.save(OmegaConf.create(saved), tmp_path / ".hydra" / "config.yaml")
     cfg = load_run_config(tmp_path, QMIXExperimentConfig)
-    assert (cfg.pmic.warmup_transitions, cfg.pmic.estimator_interval, cfg.pmic.mine.embed_dim) == (507, 3, 100)
-    assert cfg.qmix.mixer == "vdn" and "exploration" not in cfg and "actor_lr" not in cfg.train
+    assert OmegaConf.get_type(cfg) is QMIXExperimentConfig and OmegaConf.to_container(cfg) == saved
     check_config(cfg)
-
-
-@pytest.mark.parametrize(
-    "former, implementation",
-    [
-        ({}, "fused_softplus"),  # a config without either: read with their defaults, true and softplus
-        ({"fused": True, "row_sums": "softplus"}, "fused_softplus"),
-        ({"fused": True, "row_sums": "sigmoid_products"}, "fused"),
-        ({"fused": False, "row_sums": "sigmoid_products"}, "tensor"),
-    ],
-)
-def test_runs_made_with_fused_and_row_sums_read_as_the_implementation_those_gave(tmp_path, former, implementation):
-    from omegaconf import OmegaConf
-
-    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config, load_run_config
-
+    with pytest.raises(ValueError, match=r"config\.yaml: qmix is not an option of MADDPGExperimentConfig \(a run of"):
+        load_run_config(tmp_path)
+    # the package reads today's spelling only: a run made with former option names is the reproduction side's
+    # to read (benchmarks/reproduction/run_configs.py)
     saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
-    del saved["pmic"]["mine"]["implementation"]
-    saved["pmic"]["mine"].update(former)
-    (tmp_path / ".hydra").mkdir()
+    saved["pmic"]["warmup"] = saved["pmic"].pop("warmup_transitions")
     OmegaConf.save(OmegaConf.create(saved), tmp_path / ".hydra" / "config.yaml")
-    cfg = load_run_config(tmp_path)
-    assert cfg.pmic.mine.implementation == implementation
-    assert "fused" not in cfg.pmic.mine and "row_sums" not in cfg.pmic.mine
-    check_config(cfg)
-
-
-@pytest.mark.parametrize("scale_free, weights", [(None, "nats"), (False, "nats"), (True, "reward_units")])
-def test_runs_made_with_scale_free_read_as_the_weights_it_meant(tmp_path, scale_free, weights):
-    from omegaconf import OmegaConf
-
-    from torchrl_pmic.experiments.config import MADDPGExperimentConfig, check_config, load_run_config
-
-    saved = OmegaConf.to_container(OmegaConf.structured(MADDPGExperimentConfig))
-    del saved["pmic"]["weights"], saved["pmic"]["estimate_floor"], saved["pmic"]["positive_ties"]
-    if scale_free is not None:
-        saved["pmic"]["scale_free"] = scale_free
-    (tmp_path / ".hydra").mkdir()
+    with pytest.raises(ValueError, match=r"config\.yaml: pmic\.warmup is not an option of MADDPGExperimentConfig"):
+        load_run_config(tmp_path)
+    saved["pmic"]["warmup_transitions"] = saved["pmic"].pop("warmup")
+    saved["pmic"]["alpha"] = "abc"
     OmegaConf.save(OmegaConf.create(saved), tmp_path / ".hydra" / "config.yaml")
-    cfg = load_run_config(tmp_path)
-    assert cfg.pmic.weights == weights and "scale_free" not in cfg.pmic
-    assert (cfg.pmic.estimate_floor, cfg.pmic.positive_ties) == (0.1, "keep_oldest")  # options added since
-    check_config(cfg)
+    with pytest.raises(ValueError, match=r"config\.yaml: pmic\.alpha: Value 'abc' of type 'str' could not be"):
+        load_run_config(tmp_path)
 
 
 def test_a_run_config_that_is_not_a_mapping_is_refused_with_its_path(tmp_path):

@@ -12,6 +12,8 @@ imports these as ``from reproduction.campaign import ...``. Scripts import this 
 - :mod:`reproduction.aggregate`: a sweep's learning curves and final-performance intervals
   (``benchmarks/aggregate.py``);
 - :mod:`reproduction.statistics`: the pre-registered tests (docs/preregistration.md);
+- :mod:`reproduction.run_configs`: the committed runs' saved configs read on today's schema (the options
+  renamed, merged or dropped since the runs were made);
 - :mod:`reproduction.timing`: the examples' training timed as a user runs it, or part by part
   (``benchmarks/overhead.py``, ``benchmarks/floors.py``, ``benchmarks/time_table.py``).
 

@@ -931,71 +931,52 @@ def _given(cfg) -> set[str] | None:
 
 
 def load_run_config(run_dir, schema: type[ExperimentConfig] | None = None):
-    """A finished run's config (``<run_dir>/.hydra/config.yaml``) on today's schema.
-
-    Runs made before an option was renamed are read with its new name, runs made before
-    ``pmic.mine.embed_dim`` existed get their MINE's embedding width, which was
-    ``pmic.mine.hidden``, runs made with ``pmic.mine.fused`` and ``pmic.mine.row_sums`` get
-    the ``pmic.mine.implementation`` those gave, runs made with ``pmic.scale_free`` the
-    ``pmic.weights`` it meant, and options the schema no longer has (those the examples shared
-    before each had its own config, such as QMIX's ``exploration``) are left out.
+    """A run's config (``<run_dir>/.hydra/config.yaml``, the options Hydra composed for it) on its example's schema.
 
     Args:
         run_dir (str or Path): the run's directory.
         schema (type, optional): the example's config class. Defaults to
             :class:`MADDPGExperimentConfig`.
-    """
-    from pathlib import Path
 
-    from omegaconf import DictConfig, OmegaConf, open_dict
+    Raises:
+        ValueError: one line naming the file: it is not a mapping of options, or it has an option
+            the schema lacks (a run of another example, or one made with other code), or a value of
+            the wrong type.
+
+    Examples:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> from omegaconf import OmegaConf
+        >>> run = Path(tempfile.mkdtemp())
+        >>> (run / ".hydra").mkdir()
+        >>> OmegaConf.save(OmegaConf.create({"seed": 3, "qmix": {"mixer": "vdn"}}), run / ".hydra" / "config.yaml")
+        >>> cfg = load_run_config(run, QMIXExperimentConfig)
+        >>> cfg.seed, cfg.qmix.mixer, cfg.pmic.alpha  # the run's options, the schema's defaults for the rest
+        (3, 'vdn', 0.01)
+        >>> load_run_config(run)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: .../config.yaml: qmix is not an option of MADDPGExperimentConfig (a run of another example, ...
+        >>> import shutil
+        >>> shutil.rmtree(run)
+    """
+    from omegaconf import DictConfig, OmegaConf
+    from omegaconf.errors import ConfigKeyError, ValidationError
 
     path = Path(run_dir) / ".hydra" / "config.yaml"
     saved = OmegaConf.load(path)
     if not isinstance(saved, DictConfig):
         raise ValueError(f"{path}: expected a mapping of options, got a {type(saved).__name__}")
-    with open_dict(saved):
-        pmic = saved.get("pmic")
-        if pmic is not None:
-            for old, new in _FORMER_PMIC_NAMES.items():
-                if pmic.get(old) is not None:
-                    pmic[new] = pmic.pop(old)
-            if "mine" in pmic and "embed_dim" not in pmic.mine:
-                pmic.mine.embed_dim = pmic.mine.get("hidden", MINEConfig.hidden)
-            if "mine" in pmic and "implementation" not in pmic.mine:
-                pmic.mine.implementation = _former_mine_implementation(pmic.mine)
-            if "weights" not in pmic:  # the former pmic.scale_free=true is weights=reward_units
-                pmic.weights = "reward_units" if pmic.pop("scale_free", False) else "nats"
-    base = OmegaConf.structured(schema or MADDPGExperimentConfig)
-    return OmegaConf.merge(base, _known_only(saved, base))
-
-
-#: ``pmic`` options that runs made before their renaming have under their former names
-_FORMER_PMIC_NAMES = {"warmup": "warmup_transitions", "interval": "estimator_interval"}
-
-
-def _former_mine_implementation(mine) -> str:
-    """``pmic.mine.implementation`` of a run made with the former ``fused`` and ``row_sums`` options, their
-    defaults then being ``true`` and ``softplus``."""
-    if not mine.pop("fused", True):
-        mine.pop("row_sums", None)
-        return "tensor"
-    return {"softplus": "fused_softplus", "sigmoid_products": "fused"}[mine.pop("row_sums", "softplus")]
-
-
-def _known_only(saved, base):
-    """``saved`` without the keys ``base`` lacks (options a former, shared schema had), recursively."""
-    from omegaconf import DictConfig, OmegaConf
-
-    kept = {}
-    for key, value in saved.items():
-        if key not in base:
-            continue
-        kept[key] = (
-            _known_only(value, base[key])
-            if isinstance(value, DictConfig) and isinstance(base[key], DictConfig)
-            else value
-        )
-    return OmegaConf.create(kept)
+    schema = schema or MADDPGExperimentConfig
+    try:
+        return OmegaConf.merge(OmegaConf.structured(schema), saved)
+    except ConfigKeyError as err:
+        raise ValueError(
+            f"{path}: {err.full_key} is not an option of {schema.__name__} (a run of another example, whose "
+            f"config class to pass as schema, or one made with other code)"
+        ) from None
+    except ValidationError as err:
+        raise ValueError(f"{path}: {err.full_key}: {str(err).splitlines()[0]}") from None
 
 
 #: The paper's alpha and beta for PMIC on SMAC (its table "Selection of alpha, beta on SMAC").
