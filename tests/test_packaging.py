@@ -1,9 +1,9 @@
-"""The release: what a base install (torch, torchrl, tensordict) can do, and the package's modules
-importing without a circle.
+"""The release: what the wheel holds, what a base install (torch, torchrl, tensordict) can do, and the
+package's modules importing without a circle.
 
-Run as a script, this file is the base install's check (:func:`base_install_check`), for a venv that
-holds only the package and its dependencies: it imports nothing at the top but the standard library
-(no pytest).
+Run as a script, this file is the base install's check (:func:`base_install_check`): ``.ci/run`` runs it
+as ``python -I tests/test_packaging.py`` in a venv that holds only the wheel and its dependencies, so it
+imports nothing at the top but the standard library (no pytest).
 """
 
 from __future__ import annotations
@@ -12,12 +12,16 @@ import ast
 import importlib
 import importlib.metadata
 import importlib.util
+import re
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "torchrl_pmic"
+#: the version, where it is stated (pyproject.toml's [project] table)
+VERSION = re.search(r'^version = "([^"]+)"$', (ROOT / "pyproject.toml").read_text(), re.M).group(1)
 
 #: the modules the extras a user installs provide, by package (the test, lint, docs and release extras
 #: are the developer's); omegaconf comes with hydra-core, and the runner imports it
@@ -155,6 +159,47 @@ def test_the_blocked_modules_are_those_of_the_users_extras():
         ):
             packages.add(requirement.name)
     assert packages - {"torchrl-pmic"} == set(EXTRA_MODULES)
+
+
+def test_the_wheel_ships_the_package_and_nothing_else(tmp_path):
+    """The sdist and the wheel built from it, as ``python -m build`` makes them for a release."""
+    done = subprocess.run(
+        [sys.executable, "-m", "build", "--no-isolation", "--outdir", str(tmp_path), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    (wheel,) = tmp_path.glob("torchrl_pmic-*.whl")
+    (sdist,) = tmp_path.glob("torchrl_pmic-*.tar.gz")
+    assert (wheel.name, sdist.name) == (f"torchrl_pmic-{VERSION}-py3-none-any.whl", f"torchrl_pmic-{VERSION}.tar.gz")
+    names = zipfile.ZipFile(wheel).namelist()
+    info = f"torchrl_pmic-{VERSION}.dist-info/"
+    package = sorted(
+        str(path.relative_to(ROOT))
+        for path in PACKAGE.rglob("*")
+        if path.is_file() and "__pycache__" not in path.parts and path.suffix in (".py", ".typed")
+    )
+    assert "torchrl_pmic/envs/__init__.py" in package and "torchrl_pmic/experiments/run.py" in package
+    assert sorted(name for name in names if not name.startswith(info)) == package
+    assert sorted(name for name in names if name.startswith(info)) == sorted(
+        info + name for name in ("METADATA", "WHEEL", "RECORD", "top_level.txt", "licenses/LICENSE")
+    )
+    outside = ("benchmarks/", "tests/", "docs/", "conf/", "examples/")
+    assert not [name for name in names if name.startswith(outside) or name.endswith((".csv", ".json", ".yaml"))]
+    from packaging.requirements import Requirement
+
+    metadata = zipfile.ZipFile(wheel).read(info + "METADATA").decode().splitlines()
+    assert f"Version: {VERSION}" in metadata
+    requirements = [Requirement(line.split(": ", 1)[1]) for line in metadata if line.startswith("Requires-Dist: ")]
+    base = sorted(requirement.name for requirement in requirements if requirement.marker is None)
+    assert base == ["numpy", "tensordict", "torch", "torchrl"], base  # the rest, extras'
+
+
+def test_the_version_is_pyprojects_as_installed():
+    import torchrl_pmic
+
+    assert torchrl_pmic.__version__ == VERSION, "an install older than pyproject.toml: pip install -e ."
 
 
 # ---------------------------------------------------------------- no import circle
