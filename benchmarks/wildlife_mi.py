@@ -22,11 +22,11 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from reproduction.run_configs import load_committed_run_config
 from reproduction.timing import example
 from torchrl_pmic import joint_entry
 from torchrl_pmic.envs import make_env
 from torchrl_pmic.experiments.checkpoint import latest_checkpoint
-from torchrl_pmic.experiments.config import load_run_config
 
 #: behaviour -> (agent 0's target, agent 1's target); 0 tiger, 1 deer, 2 cat, None: stays put
 BEHAVIOURS = {
@@ -70,7 +70,7 @@ def pmic_runs(sweep: Path) -> list[Path]:
 
 
 def estimates(run: Path, data: dict, batches: int, batch_size: int, generator: torch.Generator) -> dict:
-    cfg = load_run_config(run)
+    cfg = load_committed_run_config(run)
     env = next(iter(data.values()))[1]
     mi_loss = example("maddpg_pmic").make_replay_and_pmic(env, cfg)[1].mi_loss
     state = torch.load(latest_checkpoint(run / "checkpoints") / "state.pt", weights_only=True)

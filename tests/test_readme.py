@@ -180,11 +180,8 @@ def test_default_run_needs_only_the_vmas_and_examples_extras(tmp_path):
     ``.[vmas,examples]`` only, as near as one interpreter gets to it)."""
     pytest.importorskip("vmas")
     pytest.importorskip("hydra")
-    sys.path.insert(0, str(ROOT / "tests"))
-    try:
-        from example_runs import TINY
-    finally:
-        sys.path.remove(str(ROOT / "tests"))
+    from example_runs import TINY
+
     code = (
         "import runpy, sys\n"
         f"for name in {NOT_IN_THE_SMALLEST_SET!r}:\n"
