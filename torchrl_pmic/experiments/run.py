@@ -479,7 +479,11 @@ class Run:
         ``make_collector()`` builds the collector; it is built anew after every checkpoint
         that :meth:`end_batch` writes before the end (its first reset then draws from the
         RNG state the checkpoint saved), so a resumed run collects exactly what this one
-        does. Call :meth:`end_batch` once per batch.
+        does. On a resume from a compact checkpoint (one without the replay D), it first
+        refills D by collecting with the restored policy, before the first batch it yields.
+        Bit-for-bit resume rests on both, which is why the examples take their batches from
+        here rather than iterating the collector themselves. Call :meth:`end_batch` once per
+        batch.
 
         After SIGINT or SIGTERM the batch under way is collected, trained on and ended
         (:meth:`end_batch`), then a checkpoint is written and no batch follows: call
