@@ -45,6 +45,10 @@ ADDED = {
     "pmic.mine_bonus_floor": None,
 }
 
+#: defaults changed since d5bf9d2 that change nothing a run computes, ``option: (then, now)``: a recorded
+#: command that composed the former default composes the new one
+CHANGED_DEFAULTS = {"checkpoint.keep": (2, 1)}  # one checkpoint on disk by default (a default run's 525 MB was two)
+
 #: recorded overrides of options since merged, and how they are spelled today
 RESPELLED = {"pmic.mine.row_sums=softplus": "pmic.mine.implementation=fused_softplus"}
 
@@ -204,6 +208,9 @@ def test_every_recorded_command_composes_the_values_it_composed_before():
                 for name, leaf in added_pmic_options(merged_mine_options(_flat(before))).items()
                 if name not in REMOVED
             }
+            for name, (then, today) in CHANGED_DEFAULTS.items():
+                if expected.get(name) == then:
+                    expected[name] = today
             assert _flat(after) == expected, f"{example} {command!r}"
 
 

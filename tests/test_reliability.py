@@ -74,11 +74,11 @@ SAVER = textwrap.dedent(
     rb.extend(TensorDict({"x": torch.randn(200_000, 64)}, [200_000]))
     frames = 1
     start = time.perf_counter()
-    checkpoint.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=2)
+    checkpoint.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=1)
     print("first", time.perf_counter() - start, flush=True)
     while True:
         frames += 1
-        checkpoint.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=2)
+        checkpoint.save_checkpoint(sys.argv[1], frames, {"frames": frames}, rb, keep=1)
     """
 )
 
@@ -110,6 +110,12 @@ def test_a_kill_while_saving_leaves_a_loadable_latest_checkpoint(tmp_path):
         state = checkpoint.load_checkpoint(directory, buffer)
         assert state["frames"] >= 1 and len(buffer) == 200_000
     assert interrupted, "no kill landed inside a save: the test proved nothing"
+
+
+def test_a_run_keeps_one_checkpoint_by_default(tmp_path):
+    _, run_dir = run_example(tmp_path, "maddpg_pmic", "total_frames=1600", "checkpoint.interval_frames=400")
+    kept = sorted(path.name for path in (run_dir / "checkpoints").glob("frames_*"))
+    assert kept == ["frames_000000001600"]  # 400, 800 and 1200 were written and went as the next one came
 
 
 def test_same_seed_same_logs(tmp_path):

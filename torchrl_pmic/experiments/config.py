@@ -348,7 +348,7 @@ class LoggerConfig(Node):
 class CheckpointConfig(Node):
     enabled: bool = True  # false: no checkpoint at all (benchmarks)
     interval_frames: int = 250_000  # 0: only at the end
-    keep: int = 2  # checkpoints kept on disk
+    keep: int = 1  # checkpoints kept on disk (each is written whole before the older one goes)
 
     AT_LEAST_ONE = ("keep",)
     NON_NEGATIVE = ("interval_frames",)
