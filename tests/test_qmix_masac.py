@@ -309,7 +309,9 @@ def assert_same_state(a_dir: Path, b_dir: Path, frames: int) -> None:
 
 @pytest.mark.parametrize("example", ["qmix_pmic", "masac_pmic"])
 def test_resume_continues_exactly(tmp_path, example):
-    _, straight = run(tmp_path, example, "total_frames=1600", "checkpoint.interval_frames=800", name="straight")
+    _, straight = run(
+        tmp_path, example, "total_frames=1600", "checkpoint.interval_frames=800", "checkpoint.keep=2", name="straight"
+    )
     # killed after its checkpoint at 800 frames: the straight run's copy, cut back to it, resumed to 1600
     cut = tmp_path / "cut"
     shutil.copytree(straight, cut)
